@@ -22,6 +22,7 @@ from numba import njit
 from hybridauv.allocation.stack import ControlStack, stack_step_kernel
 from hybridauv.control.config import load_controller
 from hybridauv.simulation.closed_loop import closed_loop_kernel, run_closed_loop
+from hybridauv.simulation.faults import no_faults
 from hybridauv.simulation.open_loop import simulate_constant_input
 from hybridauv.simulation.plant import build_plant
 from hybridauv.vehicle.params import load_vehicle
@@ -87,11 +88,13 @@ def main() -> None:
         cmds = np.zeros((n_control, plant.n_act))
         info = np.zeros((n_control, stack.info_size))
         slog = np.zeros((n_control, stack.state_size))
+        fault_free = no_faults(n_control, plant.n_act)
+        meas_log = np.zeros((n_control, 12))
 
         def run():
             st = stack.reset()
             return closed_loop_kernel(plant, stack.arrays, x0c, st, refs, noise, currents, H, spc, spc,
-                                      states, cmds, info, slog)
+                                      states, cmds, info, slog, fault_free, meas_log)
 
         status = run()[0]
         # Interleave closed loop and baseline so that load from other processes hits both.

@@ -125,6 +125,7 @@ def kernel_only(study, repeats: int = 5) -> float:
     """Seconds per run of the closed-loop kernel alone (no wrapper, no log assembly)."""
     from hybridauv.allocation.stack import ControlStack
     from hybridauv.simulation.closed_loop import closed_loop_kernel
+    from hybridauv.simulation.faults import no_faults
     from hybridauv.simulation.plant import build_plant
 
     entry = study.controllers[0]
@@ -141,7 +142,7 @@ def kernel_only(study, repeats: int = 5) -> float:
         st = stack.reset()
         t0 = time.perf_counter()
         closed_loop_kernel(plant, stack.arrays, x0, st, entry.references, np.zeros((n, 12)), np.zeros((n, 3)),
-                           study.plant_step, spc, spc, *bufs)
+                           study.plant_step, spc, spc, *bufs, no_faults(n, plant.n_act), np.zeros((n, 12)))
         best = min(best, time.perf_counter() - t0)
     return best
 

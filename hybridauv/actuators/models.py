@@ -201,8 +201,13 @@ def tunnel_thrust_factor(par, surge_speed):
 
 
 @hot_kernel
-def actuator_forces(act, states, nu_r, out):
-    """Generalised force tau (6,) of all actuators at states ``states`` (n,), into ``out``."""
+def actuator_forces(act, states, nu_r, out, efficiency=None):
+    """Generalised force tau (6,) of all actuators at states ``states`` (n,), into ``out``.
+
+    ``efficiency`` (n,), optional: each actuator's force factor (1 healthy, 0 no force: an
+    injected fault, :mod:`hybridauv.simulation.faults`); omitted, every actuator is healthy.
+    It does not reach a table surface, whose force is in the coefficient table.
+    """
     for i in range(6):
         out[i] = 0.0
     rho = act.rho
@@ -211,24 +216,27 @@ def actuator_forces(act, states, nu_r, out):
         d = act.direction[j]
         par = act.par[j]
         k = act.kind[j]
+        gain = 1.0
+        if efficiency is not None:
+            gain = efficiency[j]
         if act.force_model[j] != FORCE_PHYSICAL:
             # Table actuators: a surface's force is in the coefficient table (added by the
             # plant); a table propeller gives its thrust here.
             if k == PROPELLER:
-                t = table_propeller_thrust(par, states[j])
+                t = gain * table_propeller_thrust(par, states[j])
                 _add_force(out, pos, t * d[0], t * d[1], t * d[2])
             continue
         if k == PROPELLER:
             ux, uy, uz = _local_velocity(nu_r, pos)
             ua = ux * d[0] + uy * d[1] + uz * d[2]
-            t = (1.0 - par[P_DEDUCTION]) * propeller_thrust(par, rho, states[j], ua)
+            t = gain * (1.0 - par[P_DEDUCTION]) * propeller_thrust(par, rho, states[j], ua)
             _add_force(out, pos, t * d[0], t * d[1], t * d[2])
-            qk = -par[P_TORQUE_SIGN] * propeller_torque(par, rho, states[j], ua)
+            qk = -gain * par[P_TORQUE_SIGN] * propeller_torque(par, rho, states[j], ua)
             out[3] += qk * d[0]
             out[4] += qk * d[1]
             out[5] += qk * d[2]
         elif k == TUNNEL_THRUSTER:
-            t = states[j] * tunnel_thrust_factor(par, nu_r[0])
+            t = gain * states[j] * tunnel_thrust_factor(par, nu_r[0])
             _add_force(out, pos, t * d[0], t * d[1], t * d[2])
         else:
             ux, uy, uz = _local_velocity(nu_r, pos)
@@ -241,7 +249,7 @@ def actuator_forces(act, states, nu_r, out):
             alpha = states[j] - math.atan2(vn, abs(ux))
             cl = surface_lift_coefficient(alpha, par[S_CL_ALPHA], par[S_STALL])
             cd = par[S_CD0] + cl * cl / (math.pi * SURFACE_OSWALD_EFFICIENCY * par[S_ASPECT])
-            qa = 0.5 * rho * par[S_AREA] * speed2
+            qa = gain * 0.5 * rho * par[S_AREA] * speed2
             # Unit vectors in the (x, n) plane: flow direction and its normal.
             fx_, fn_ = abs(ux) / speed, vn / speed
             lift_x, lift_n = -fn_, fx_

@@ -82,7 +82,10 @@ def prepare(scenario: Scenario, duration: float | None = None):
 
     Returns (vehicle, [(variant, controller config)], duration).
     """
+    from ..simulation.faults import check_faults
+
     vehicle = load_vehicle(scenario.scenario.vehicle)
+    check_faults(scenario.faults, vehicle, f"scenario '{scenario.name}': faults")
     configs = []
     for v in scenario.variants:
         cfg = variant_controller(scenario, v, vehicle)
@@ -104,7 +107,8 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
             vehicle, cfg, refs, n_control * period, h=scenario.scenario.plant_step,
             noise=sensor_noise(scenario, n_control), current_ned=scenario.current.values(t_control),
             eta0=scenario.initial.eta, nu0=scenario.initial.nu,
-            log_every=_log_every(scenario, cfg), plant=plant)
+            log_every=_log_every(scenario, cfg), plant=plant, faults=scenario.faults,
+            fault_seed=scenario.scenario.seed)
         diverged = None
     except SimulationDiverged as err:
         log, diverged = err.log, str(err)

@@ -25,6 +25,7 @@ from pydantic import Field, model_validator
 
 from ..core.config import FrozenModel, builtin_names, read_toml, resolve_data_file, validate_mapping
 from ..core.errors import ConfigError
+from ..simulation.faults import ANGLE_CHANNELS, Fault
 
 Pos = Annotated[float, Field(gt=0.0)]
 NonNeg = Annotated[float, Field(ge=0.0)]
@@ -219,6 +220,7 @@ class Scenario(FrozenModel):
     initial: Initial = Initial()
     current: Current = Current()
     noise: Noise = Noise()
+    faults: tuple[Fault, ...] = ()  # injected faults (hybridauv.simulation.faults)
     claims: tuple[Claim, ...] = ()
 
 
@@ -283,6 +285,35 @@ def _convert_degrees(data: dict, source: str) -> dict:
     return data
 
 
+#: Fault keys that take degrees with a ``_deg`` suffix (surfaces' positions, angle channels).
+FAULT_ANGLE_KEYS = ("position", "bias", "std")
+
+
+def _convert_fault_degrees(data: dict, source: str) -> dict:
+    """``position_deg`` of a stuck surface, ``bias_deg`` / ``std_deg`` of an angle channel -> rad."""
+    faults = data.get("faults")
+    if not isinstance(faults, list):
+        return data
+    for i, f in enumerate(faults):
+        if not isinstance(f, dict):
+            continue
+        for key in [k for k in f if k.endswith("_deg")]:
+            base = key[:-4]
+            where = f"{source}: faults.{i}.{key}"
+            angular = (base == "position" and "actuator" in f) or (
+                base in ("bias", "std") and f.get("channel") in ANGLE_CHANNELS)
+            if base not in FAULT_ANGLE_KEYS or not angular:
+                raise ConfigError(f"{where}: degrees are accepted only for a surface's position and for the "
+                                  f"bias / std of an angle channel ({', '.join(ANGLE_CHANNELS)})")
+            if base in f:
+                raise ConfigError(f"{source}: faults.{i}: give '{base}' or '{key}', not both")
+            value = f.pop(key)
+            if not isinstance(value, (int, float)):
+                raise ConfigError(f"{where} = {value!r}: must be a number")
+            f[base] = math.radians(value)
+    return data
+
+
 def builtin_scenarios() -> list[str]:
     return builtin_names("hybridauv.scenarios")
 
@@ -296,10 +327,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     from ..vehicle.params import vehicle_path
 
     path = scenario_path(name_or_path)
-    data = _convert_degrees(read_toml(path), str(path))
+    data = _convert_fault_degrees(_convert_degrees(read_toml(path), str(path)), str(path))
     scenario = validate_mapping(Scenario, data, str(path))
     try:
         vehicle_path(scenario.scenario.vehicle)
     except ConfigError as err:
         raise ConfigError(f"{path}: scenario.vehicle = {scenario.scenario.vehicle!r}: {err}") from None
+    if scenario.faults:
+        from ..simulation.faults import check_faults
+        from ..vehicle.params import load_vehicle
+
+        check_faults(scenario.faults, load_vehicle(scenario.scenario.vehicle), f"{path}: faults")
     return scenario

@@ -24,6 +24,15 @@ from ..allocation.stack import (
 )
 from ..core.errors import ConfigError, SimulationDiverged
 from .log import STATE_COLUMNS, STATE_UNITS, SimulationLog
+from .faults import (
+    ACT_HOLD_HERE,
+    ACT_HOLD_VALUE,
+    MEAS_DROPOUT,
+    MEAS_FROZEN,
+    FaultTables,
+    fault_tables,
+    no_faults,
+)
 from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
 
 #: Default plant step (s): 50 Hz.
@@ -33,7 +42,7 @@ DEFAULT_PLANT_STEP = 0.02
 @njit(cache=True)
 def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_ned, h,
                        steps_per_control, log_every, states_log, commands_log, info_log,
-                       stack_log):
+                       stack_log, faults, meas_log):
     """Run the closed loop (module doc) and log into the preallocated arrays.
 
     Parameters
@@ -51,6 +60,10 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
     states_log : (n_control * steps_per_control // log_every + 1, n_x); row 0 = x0
     commands_log : (n_control, n_act); info_log : (n_control, n_info);
     stack_log : (n_control, n_s) stack state after each control step
+    faults : FaultTables (:mod:`hybridauv.simulation.faults`), per control step: what the
+        plant's actuators do instead of their command, their force factors, and the
+        measurement channels' faults (:func:`~hybridauv.simulation.faults.no_faults`: none)
+    meas_log : (n_control, 12) the measurement the stack received at each control step
 
     Returns
     -------
@@ -59,10 +72,13 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
         first bad state (-1 if none); the number of control steps and state rows written.
     """
     n_control = references.shape[0]
+    n_act = ctrl.n_act
     ws = make_workspace(x0.shape[0])
     x = x0.copy()
-    meas = np.empty(12)
-    cmd = np.zeros(ctrl.n_act)
+    meas = np.zeros(12)
+    cmd = np.zeros(n_act)
+    plant_cmd = np.zeros(n_act)
+    held = np.zeros(n_act)
     info = np.empty(info_log.shape[1])
     states_log[0, :] = x
     row = 1
@@ -70,13 +86,29 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
     period = steps_per_control * h
     for k in range(n_control):
         for i in range(12):
-            meas[i] = x[i] + noise[k, i]
+            mode = faults.meas_mode[k, i]
+            if mode == MEAS_DROPOUT:
+                meas[i] = np.nan
+            elif mode != MEAS_FROZEN or k == 0:
+                meas[i] = x[i] + noise[k, i] + faults.meas_offset[k, i]
         stack_step_kernel(ctrl, stack_state, k * period, meas, references[k], cmd, info)
+        meas_log[k, :] = meas
         commands_log[k, :] = cmd
         info_log[k, :] = info
         stack_log[k, :] = stack_state
+        for j in range(n_act):
+            mode = faults.act_mode[k, j]
+            if mode == ACT_HOLD_HERE:
+                if k == 0 or faults.act_mode[k - 1, j] != ACT_HOLD_HERE:
+                    held[j] = x[12 + j]
+                plant_cmd[j] = held[j]
+            elif mode == ACT_HOLD_VALUE:
+                plant_cmd[j] = faults.act_value[k, j]
+            else:
+                plant_cmd[j] = cmd[j]
+            ws.efficiency[j] = faults.act_efficiency[k, j]
         for _ in range(steps_per_control):
-            rk4_step(plant, x, cmd, current_ned[k], h, ws, x)
+            rk4_step(plant, x, plant_cmd, current_ned[k], h, ws, x)
             step += 1
             status = check_state(plant, x)
             if status != STATUS_OK:
@@ -117,7 +149,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
                     h: float = DEFAULT_PLANT_STEP, noise=None, current_ned=(0.0, 0.0, 0.0),
                     eta0=None, nu0=None, actuators0=None, nominal_vehicle=None,
                     log_every: int | str = "control", plant=None, stack: ControlStack | None = None,
-                    stack_state=None) -> SimulationLog:
+                    stack_state=None, faults=(), fault_seed: int = 0) -> SimulationLog:
     """Simulate the vehicle under the control stack.
 
     Parameters
@@ -148,6 +180,9 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         state rows.
     plant, stack : optional prebuilt :class:`PlantArrays` / :class:`ControlStack`.
     stack_state : optional initial stack state (default ``stack.reset()``).
+    faults : sequence of faults or FaultTables, optional
+        Injected faults (:mod:`hybridauv.simulation.faults`), on the plant (``vehicle``)
+        and its measurement; ``fault_seed`` seeds their noise bursts.
 
     Returns
     -------
@@ -155,6 +190,9 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         Columns: the 12 state columns, the actuator states (by name), ``cmd_<actuator>``,
         the references ``u_d, psi_d, z_d``, then the stack internals (``eps``,
         ``theta_d``, ``demand_Z``, ``residual_N``, ``s_M``, ``h_Z``, ``memory_X``, ...).
+        With faults, ``efficiency_<actuator>`` (force factor), ``stuck_<actuator>`` (1 while
+        the actuator does not follow its command: stuck, or a dead drive) and the measurement
+        the stack received, ``meas_<x..r>``, per control step.
         ``log.meta`` holds the final stack state and the run's settings.
 
     Raises
@@ -199,12 +237,24 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     commands_log = np.zeros((n_control, plant.n_act))
     info_log = np.zeros((n_control, stack.info_size))
     stack_log = np.zeros((n_control, stack.state_size))
+    meas_log = np.zeros((n_control, 12))
     current_tab = current_table(current_ned, n_control)
+    if isinstance(faults, FaultTables):
+        fault_tab = faults
+        if fault_tab.act_mode.shape[0] < n_control or fault_tab.act_mode.shape[1] != plant.n_act:
+            raise ConfigError(f"faults: tables of shape {fault_tab.act_mode.shape}, need (>= {n_control}, "
+                              f"{plant.n_act})")
+        fault_tab = FaultTables(*(np.ascontiguousarray(a[:n_control]) for a in fault_tab))
+    elif faults:
+        fault_tab = fault_tables(faults, vehicle, n_control, period, fault_seed)
+    else:
+        fault_tab = no_faults(n_control, plant.n_act)
     status, bad_step, n_done, rows = closed_loop_kernel(
         plant, stack.arrays, x0, state, refs, noise_tab, current_tab,
-        float(h), spc, every, states_log, commands_log, info_log, stack_log)
+        float(h), spc, every, states_log, commands_log, info_log, stack_log, fault_tab, meas_log)
     log = _make_log(vehicle, stack, states_log[:rows], commands_log[:n_done], info_log[:n_done],
-                    refs[:n_done], h * every, period, state, stack_log[:n_done])
+                    refs[:n_done], h * every, period, state, stack_log[:n_done],
+                    fault_tab if (isinstance(faults, FaultTables) or faults) else None, meas_log[:n_done])
     if status != STATUS_OK:
         t_bad = bad_step * h
         raise SimulationDiverged(
@@ -214,7 +264,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
 
 
 def _make_log(vehicle, stack, states, commands, info, refs, sample_dt, period, final_state,
-              stack_log) -> SimulationLog:
+              stack_log, fault_tab=None, meas_log=None) -> SimulationLog:
     rows = states.shape[0]
     t = np.arange(rows) * sample_dt
     if commands.shape[0] == 0:
@@ -236,6 +286,16 @@ def _make_log(vehicle, stack, states, commands, info, refs, sample_dt, period, f
     for i, (c, u) in enumerate(zip(stack.info_names, stack.info_units)):
         signals[c] = info[idx, i] if info.shape[0] else np.zeros(rows)
         units[c] = u
+    if fault_tab is not None:
+        n = max(commands.shape[0], 1)
+        for j, a in enumerate(names):
+            signals[f"efficiency_{a}"] = fault_tab.act_efficiency[:n][idx, j].copy()
+            units[f"efficiency_{a}"] = "1"
+            signals[f"stuck_{a}"] = (fault_tab.act_mode[:n][idx, j] != 0).astype(np.float64)
+            units[f"stuck_{a}"] = "1"
+        for i, (c, u) in enumerate(zip(STATE_COLUMNS, STATE_UNITS)):
+            signals[f"meas_{c}"] = meas_log[idx, i] if meas_log.shape[0] else np.zeros(rows)
+            units[f"meas_{c}"] = u
     meta = {"vehicle": vehicle.name, "controller": stack.config.kind,
             "controller_source": stack.config.source, "control_period": period,
             "sample_dt": sample_dt, "final_stack_state": final_state.copy(),

@@ -107,7 +107,12 @@ def build_plant(vehicle: Vehicle | CoefficientVehicle, terms: int = TERM_ALL) ->
 
 
 class Workspace(NamedTuple):
-    """Scratch arrays so that the hot loop allocates nothing."""
+    """Scratch arrays so that the hot loop allocates nothing, and the actuators' force factors.
+
+    ``efficiency`` (n_act,) is the force factor of each actuator (1 healthy; an injected
+    fault lowers it, :mod:`hybridauv.simulation.faults`): a fresh workspace is all ones, and
+    only the closed loop of a run with faults writes it, at its control instants.
+    """
 
     nu_r: np.ndarray
     tau: np.ndarray
@@ -118,12 +123,14 @@ class Workspace(NamedTuple):
     k4: np.ndarray
     xs: np.ndarray
     z: np.ndarray  # (MAX_TABLE_VARIABLES,) variables of a coefficient table
+    efficiency: np.ndarray  # (n_act,) actuator force factors, 1 = healthy
 
 
 @njit(cache=True)
 def make_workspace(n_state):
     return Workspace(np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(n_state), np.zeros(n_state),
-                     np.zeros(n_state), np.zeros(n_state), np.zeros(n_state), np.zeros(MAX_TABLE_VARIABLES))
+                     np.zeros(n_state), np.zeros(n_state), np.zeros(n_state), np.zeros(MAX_TABLE_VARIABLES),
+                     np.ones(n_state - 12))
 
 
 @hot_kernel
@@ -180,7 +187,7 @@ def plant_rhs(plant, x, cmd, current_ned, ws, out):
         for i in range(6):
             tau[i] -= f[i]
     if plant.terms & TERM_ACTUATORS:
-        actuator_forces(plant.act, states, nu_r, f)
+        actuator_forces(plant.act, states, nu_r, f, ws.efficiency)
         for i in range(6):
             tau[i] += f[i]
         if table:

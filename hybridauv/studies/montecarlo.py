@@ -327,7 +327,8 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
                                   h=h, noise=noise[:entry.n_control],
                                   current_ned=cond.current_ned if entry.current is None else entry.current,
                                   eta0=cond.eta0, nu0=cond.nu0, nominal_vehicle=study.vehicle,
-                                  log_every=entry.log_every, plant=plant, stack=stack)
+                                  log_every=entry.log_every, plant=plant, stack=stack,
+                                  faults=cond.faults, fault_seed=int(run_seed))
         except SimulationDiverged as err:
             log = err.log
             row["status"], row["message"] = STATUS_DIVERGED, str(err)[:500]

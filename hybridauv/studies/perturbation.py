@@ -80,6 +80,7 @@ class Conditions:
     nu0: np.ndarray
     noise_std: np.ndarray
     values: dict
+    faults: tuple = ()  # the scenario's injected faults, with their perturbed times / magnitudes
 
 
 def _thaw(obj):
@@ -112,6 +113,7 @@ class _State:
         self.eta0 = [float(v) for v in scenario.initial.eta]
         self.nu0 = [float(v) for v in scenario.initial.nu]
         self.noise = {k: float(getattr(scenario.noise, k)) for k in NOISE_KEYS}
+        self.faults = [f.model_dump() for f in getattr(scenario, "faults", ())]
 
     def conditions(self, values: dict) -> Conditions:
         if self.vehicle is None:
@@ -121,7 +123,16 @@ class _State:
         cur = np.array([self.current_speed * math.cos(self.current_direction),
                         self.current_speed * math.sin(self.current_direction), self.current_down])
         return Conditions(vehicle, cur, np.array(self.eta0), np.array(self.nu0), _noise_vector(self.noise),
-                          dict(values))
+                          dict(values), self.fault_models())
+
+    def fault_models(self) -> tuple:
+        """The faults as validated models (pydantic ValidationError if a draw broke one)."""
+        from pydantic import TypeAdapter
+
+        from ..simulation.faults import Fault
+
+        adapter = TypeAdapter(Fault)
+        return tuple(adapter.validate_python(f) for f in self.faults)
 
 
 # --------------------------------------------------------------------------- parameters
@@ -264,6 +275,28 @@ def _noise(key):
     return (lambda s: s.noise[key]), (lambda s, v: s.noise.__setitem__(key, float(v)))
 
 
+#: Faults of a scenario whose times and magnitudes can be drawn (``faults.0`` .. ``faults.3``).
+VARIED_FAULTS = 4
+#: Fault fields that can be drawn: (field, unit, description, lower bound).
+FAULT_FIELDS = (("start", "s", "start time", 0.0), ("end", "s", "end time", 0.0),
+                ("efficiency", "1", "force factor of a degraded actuator", 0.0),
+                ("position", "rpm, N or rad", "position of a stuck actuator", None),
+                ("bias", "SI", "bias of a measurement channel", None),
+                ("std", "SI", "standard deviation of a noise burst", 0.0))
+
+
+def _fault_field(i: int, key: str):
+    def get(s: _State):
+        if i >= len(s.faults):
+            return None
+        value = s.faults[i].get(key)
+        return None if value is None else float(value)
+
+    def set_(s: _State, value: float):
+        s.faults[i][key] = float(value)
+    return get, set_
+
+
 def _build_parameters() -> dict[str, ParameterInfo]:
     P: list[ParameterInfo] = []
     rb = "rigid_body"
@@ -324,6 +357,11 @@ def _build_parameters() -> dict[str, ParameterInfo]:
                                              ("r", "rad/s", True))):
         g, s = _attr("nu0", i)
         P.append(ParameterInfo(f"initial.{name}", unit, f"initial {name} (body frame)", g, s, angle=angle))
+    for i in range(VARIED_FAULTS):
+        for key, unit, what, lower in FAULT_FIELDS:
+            g, s = _fault_field(i, key)
+            P.append(ParameterInfo(f"faults.{i}.{key}", unit, f"{what} of the scenario's fault {i} ([[faults]] "
+                                   f"entry {i + 1})", g, s, lower, block="faults"))
     return {p.name: p for p in P}
 
 
@@ -595,6 +633,9 @@ def check_perturbations(items, vehicle, scenario) -> PerturbationSet:
         where = p.source or p.label()
         info = p.info
         nominal = info.get(state)
+        if nominal is None and info.block == "faults":
+            raise ConfigError(f"{where}: scenario '{scenario.name}' has no {info.name} (its [[faults]] "
+                              f"entry is missing or has no such key); remove this perturbation")
         if nominal is None:
             raise ConfigError(f"{where}: vehicle '{vehicle.name}' has no {info.name} "
                               f"(its file has no such section); remove this perturbation")
@@ -637,7 +678,14 @@ def _check_blocks(items, vehicle, scenario) -> None:
                 sub = PerturbationSet(tuple(items[i] for i in group))
                 try:
                     sub.apply(vehicle, scenario, corner)
-                except ValidationError as err:  # from the vehicle schema
+                except ValidationError as err:
+                    if block == "faults":  # from the fault models (start < end, efficiency < 1, ...)
+                        where = ", ".join(items[i].source or items[i].label() for i in group)
+                        at = ", ".join(f"{items[i].parameter} draw {c:+.4g}" for i, c in zip(group, corner))
+                        reason = "; ".join(format_validation_error("fault", err).splitlines())
+                        raise ConfigError(f"{where}: at the edge of the distribution ({at}) a fault is not "
+                                          f"valid: {reason}; narrow the distribution") from None
+                    # from the vehicle schema
                     where = ", ".join(items[i].source or items[i].label() for i in group)
                     reason = "; ".join(format_validation_error("vehicle", err).splitlines())
                     at = ", ".join(f"{items[i].parameter} draw {c:+.4g}" for i, c in zip(group, corner))
