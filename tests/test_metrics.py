@@ -236,6 +236,62 @@ def test_oscillation_power_is_a_fraction(e, f):
     assert 0.0 <= frac <= 1.0 + 1e-12
 
 
+# ---------------------------------------------------------------- oscillation RMS
+def test_oscillation_rms_known_ripple_on_a_slow_error():
+    # A 0.5 m error at the reference frequency (below the cut-off) carrying a 2 cm ripple
+    # whose period (17.3 s) does not fit the record a whole number of times.
+    t = np.arange(0.0, 600.0, 0.5)
+    slow = 0.5 * np.sin(2 * np.pi * t / 300.0 + 0.3)
+    ripple = 0.02 * np.sin(2 * np.pi * t / 17.3 + 1.0)
+    cutoff = 2.0 / 300.0
+    assert m.oscillation_rms(t, 3.0 + slow + ripple, cutoff) == pytest.approx(0.02 / math.sqrt(2), rel=0.03)
+    assert m.oscillation_rms(t, 3.0 + slow, cutoff) < 1e-3 * 0.5
+    # A slow sinusoid whose ends do not meet (1.33 cycles) plus a drift: ~0.5 % leaks.
+    odd = 0.5 * np.sin(2 * np.pi * t / 450.0 + 0.3) + 0.2 * t / 600.0
+    assert m.oscillation_rms(t, odd, 2.0 / 450.0) < 0.01 * 0.5
+    hp = m.high_pass(t, slow + ripple, cutoff)
+    mid = (t > 60) & (t < 540)  # away from the ends, the high-pass returns the ripple itself
+    assert np.max(np.abs(hp[mid] - ripple[mid])) < 0.1 * 0.02
+
+
+def test_oscillation_rms_ripple_after_a_transient():
+    # A descent-like decaying error (5 m, 30 s) with a 1 cm, 10 s ripple: the record's
+    # ends do not meet, and the transient must not count as oscillation.
+    t = np.arange(0.0, 600.0, 0.5)
+    ripple = 0.01 * np.sin(2 * np.pi * t / 10.0)
+    e = 5.0 * np.exp(-t / 120.0) + ripple
+    assert m.oscillation_rms(t, e, 0.02) == pytest.approx(0.01 / math.sqrt(2), rel=0.1)
+
+
+def test_oscillation_rms_measures_size_the_power_fraction_does_not():
+    t = np.arange(0.0, 600.0, 0.5)
+    e = 0.1 * np.sin(2 * np.pi * t / 300.0) + 0.01 * np.sin(2 * np.pi * t / 12.0)
+    f = 2.0 / 300.0
+    assert m.oscillation_power(t, 100.0 * e, f) == pytest.approx(m.oscillation_power(t, e, f), rel=1e-9)
+    assert m.oscillation_rms(t, 100.0 * e, f) == pytest.approx(100.0 * m.oscillation_rms(t, e, f), rel=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(e=st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=64), f=st.floats(0.0, 2.0))
+def test_oscillation_rms_bounded_by_the_rms_about_the_mean(e, f):
+    t = np.arange(len(e)) * 0.25
+    x = np.asarray(e)
+    osc = m.oscillation_rms(t, x, f)
+    assert 0.0 <= osc <= m.rms(x - np.mean(x)) * (1 + 1e-9) + 1e-9
+
+
+def test_direction_rms_separates_rise_and_fall():
+    t = np.arange(0.0, 600.0, 0.5)
+    ref = np.sin(2 * np.pi * t / 300.0)
+    falling = np.gradient(ref, t) < 0
+    e = np.where(falling, 0.3, -0.1)
+    assert m.direction_rms(t, ref, e, -1) == pytest.approx(0.3)
+    assert m.direction_rms(t, ref, e, 1) == pytest.approx(0.1)
+    assert math.isnan(m.direction_rms(t, np.ones_like(t), e, 1))
+    with pytest.raises(ValueError, match="direction must be 1"):
+        m.direction_rms(t, ref, e, 0)
+
+
 # ---------------------------------------------------------------- actuator activity
 def test_reversal_count_zigzag():
     zigzag = np.array([0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0])  # 5 reversals
@@ -276,12 +332,12 @@ def test_reversal_count_monotone_in_deadband(x, d1, d2):
     assert m.reversal_count(x, 0.0) <= max(x.size - 2, 0)
 
 
-def test_total_variation_and_actuator_energy():
+def test_total_variation_and_squared_integral():
     x = np.array([0.0, 2.0, -1.0, -1.0, 3.0])
     assert m.total_variation(x) == pytest.approx(9.0)
     t = np.linspace(0.0, 10.0, 101)
-    assert m.actuator_energy(t, np.full(t.size, 3.0)) == pytest.approx(90.0)
-    assert m.actuator_energy(t, t) == pytest.approx(1000.0 / 3.0, rel=1e-3)
+    assert m.squared_integral(t, np.full(t.size, 3.0)) == pytest.approx(90.0)
+    assert m.squared_integral(t, t) == pytest.approx(1000.0 / 3.0, rel=1e-3)
 
 
 # ---------------------------------------------------------------- angles
@@ -318,7 +374,7 @@ def test_validation_messages():
     with pytest.raises(ValueError, match=r"error must be finite, got error\[1\] = nan"):
         m.iae(t, [1.0, np.nan, 3.0])
     with pytest.raises(ValueError, match="t must be finite"):
-        m.actuator_energy([0.0, np.inf, 3.0], [1.0, 2.0, 3.0])
+        m.squared_integral([0.0, np.inf, 3.0], [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="1-D"):
         m.rms(np.ones((2, 2)))
     with pytest.raises(ValueError, match="deadband must be >= 0"):
@@ -331,7 +387,7 @@ def test_tracking_metrics_sinusoid():
     res = _sine(T_GRID, amplitude=0.8, offset=1.0, delay=10.0)
     out = m.tracking_metrics(T_GRID, ref, res, period=PERIOD)
     assert set(out) == {"iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio",
-                        "oscillation_fraction"}
+                        "oscillation_fraction", "oscillation_rms", "rms_error_rising", "rms_error_falling"}
     assert set(out) <= set(m.METRIC_UNITS)
     assert out["lag"] == pytest.approx(10.0, abs=0.05)
     assert out["amplitude_ratio"] == pytest.approx(0.8, rel=1e-6)

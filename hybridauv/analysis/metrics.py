@@ -37,9 +37,12 @@ __all__ = [
     "sinusoid_lag",
     "step_metrics",
     "oscillation_power",
+    "high_pass",
+    "oscillation_rms",
+    "direction_rms",
     "reversal_count",
     "total_variation",
-    "actuator_energy",
+    "squared_integral",
     "angle_error",
     "tracking_metrics",
 ]
@@ -552,6 +555,114 @@ def oscillation_power(t, error, frequency: float, *, window: str = "rect") -> fl
     return float(np.sum(power[freqs > frequency]) / total)
 
 
+#: Degree of the polynomial :func:`high_pass` removes with the slow Fourier terms.
+HIGH_PASS_POLYNOMIAL_DEGREE = 3
+
+
+def high_pass(t, signal, frequency: float) -> np.ndarray:
+    """A signal's content above ``frequency``: the signal minus its least-squares slow part.
+
+    The slow part is fitted over the record ``[t0, t1]`` (length ``T``) on a cubic polynomial
+    in time plus the record's Fourier terms ``cos, sin(2 pi k (t - t0) / T)`` for every
+    ``k`` with ``k / T <= frequency``. The Fourier terms take the slow periodic content;
+    the polynomial takes what a record-periodic basis cannot (a trend, a transient, a slow
+    sinusoid whose ends do not meet), which a plain FFT would smear into every bin as an
+    end-to-end jump. Content at ``1.5 x frequency`` is kept to ~90 %, at ``2 x`` to ~98 %;
+    at or below ``frequency`` it is removed (to ~0.5 % of a slow sinusoid's amplitude).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times, s, strictly increasing.
+    signal : array_like, shape (n,)
+        Signal, any unit (e.g. a depth error, m).
+    frequency : float
+        Cut-off, Hz, >= 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The high-passed signal, in the signal's unit. Records of no more samples than
+        fitted terms return zeros (nothing is left above the fit).
+    """
+    t = _as_time(t)
+    x = _as_signal(signal, "signal", t.size)
+    frequency = _as_finite_scalar(frequency, "frequency")
+    if frequency < 0.0:
+        raise ValueError(f"frequency must be >= 0 Hz, got {frequency!r}")
+    span = (t[-1] - t[0]) * t.size / (t.size - 1)  # the record's period, s
+    s = (t - t[0]) / span
+    n_fourier = int(math.floor(frequency * span + 1e-9))
+    columns = [s ** d for d in range(HIGH_PASS_POLYNOMIAL_DEGREE + 1)]
+    for k in range(1, n_fourier + 1):
+        columns += [np.cos(2.0 * np.pi * k * s), np.sin(2.0 * np.pi * k * s)]
+    if len(columns) >= t.size:
+        return np.zeros_like(x)
+    basis = np.column_stack(columns)
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    return x - basis @ coef
+
+
+def oscillation_rms(t, error, frequency: float) -> float:
+    """RMS of an error's content above ``frequency``: how large an oscillation is.
+
+    Unlike :func:`oscillation_power` (a share of the error's power, blind to its size), this
+    is in the error's own unit: a 2 mm ripple on a 2 cm error and a 2 m ripple on a 2 m
+    error have the same power fraction, but oscillation RMS 2 mm and 2 m.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times, s, strictly increasing.
+    error : array_like, shape (n,)
+        Error signal, in the DOF's SI unit (m, m/s, rad).
+    frequency : float
+        Cut-off, Hz, >= 0 (see :func:`high_pass`).
+
+    Returns
+    -------
+    float
+        ``sqrt(mean(high_pass(error)**2))``, in the error's unit; >= 0. A sinusoid of
+        amplitude ``a`` above the cut-off gives ``a / sqrt(2)``; one below it gives ~0.
+    """
+    hp = high_pass(t, error, frequency)
+    return float(np.sqrt(np.mean(hp * hp)))
+
+
+def direction_rms(t, reference, error, direction: int) -> float:
+    """RMS of the error over the samples where the reference rises (+1) or falls (-1).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times, s, strictly increasing.
+    reference : array_like, shape (n,)
+        Reference signal (e.g. a speed sinusoid, m/s).
+    error : array_like, shape (n,)
+        Error signal, same unit.
+    direction : {1, -1}
+        1: samples where the reference's slope (central difference) is > 0; -1: < 0.
+
+    Returns
+    -------
+    float
+        RMS of those samples, in the error's unit; NaN if the reference never moves that
+        way. Separates e.g. the speed error of the decline from that of the rise (the
+        paper blames its Fig. 4 lag on the weaker reverse thrust).
+    """
+    t = _as_time(t)
+    ref = _as_signal(reference, "reference", t.size)
+    e = _as_signal(error, "error", t.size)
+    if direction not in (1, -1):
+        raise ValueError(f"direction must be 1 (rising) or -1 (falling), got {direction!r}")
+    slope = np.gradient(ref, t)
+    scale = float(np.max(np.abs(slope))) if slope.size else 0.0
+    sel = direction * slope > 1e-9 * max(scale, 1e-300)
+    if not np.any(sel):
+        return math.nan
+    return float(np.sqrt(np.mean(e[sel] ** 2)))
+
+
 # --------------------------------------------------------------------------- actuators
 def reversal_count(signal, deadband: float = 0.0) -> int:
     """Number of direction reversals of a command signal, with hysteresis.
@@ -634,7 +745,7 @@ def total_variation(signal) -> float:
     return float(np.sum(np.abs(np.diff(x))))
 
 
-def actuator_energy(t, signal) -> float:
+def squared_integral(t, signal) -> float:
     """Integral of the squared signal over time, by the trapezoidal rule.
 
     Parameters
@@ -648,7 +759,7 @@ def actuator_energy(t, signal) -> float:
     -------
     float
         ``int signal**2 dt``, in (signal unit)**2 * s; >= 0. A proxy for actuator
-        effort, not a physical energy.
+        effort, not a physical energy (that is :mod:`hybridauv.analysis.energy`).
     """
     t = _as_time(t)
     x = _as_signal(signal, "signal", t.size)
@@ -665,6 +776,9 @@ METRIC_UNITS: Mapping[str, str] = MappingProxyType({
     "lag": "s",
     "amplitude_ratio": "1",
     "oscillation_fraction": "1",
+    "oscillation_rms": "{u}",
+    "rms_error_rising": "{u}",
+    "rms_error_falling": "{u}",
     "overshoot": "1",
     "settling_time": "s",
     "rise_time": "s",
@@ -699,7 +813,9 @@ def tracking_metrics(
     period : float, optional
         Period of a sinusoidal reference, s. Adds ``lag`` (s), ``amplitude_ratio`` and
         ``oscillation_fraction`` (power fraction of the error above twice the
-        reference frequency, i.e. above ``2 / period`` Hz).
+        reference frequency, i.e. above ``2 / period`` Hz), ``oscillation_rms`` (RMS of
+        the error above that frequency, in the error's unit) and ``rms_error_rising`` /
+        ``rms_error_falling`` (RMS error while the reference rises / falls).
     step : (float, float), optional
         ``(initial, target)`` of a step reference. Adds ``overshoot``,
         ``settling_time``, ``rise_time`` and ``steady_state_error`` (see
@@ -742,6 +858,9 @@ def tracking_metrics(
         out["lag"] = lag.lag
         out["amplitude_ratio"] = lag.amplitude_ratio
         out["oscillation_fraction"] = oscillation_power(tl, el, 2.0 / period)
+        out["oscillation_rms"] = oscillation_rms(tl, el, 2.0 / period)
+        out["rms_error_rising"] = direction_rms(tl, rl, el, 1)
+        out["rms_error_falling"] = direction_rms(tl, rl, el, -1)
     if step is not None:
         try:
             initial, target = step

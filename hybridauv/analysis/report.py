@@ -18,6 +18,7 @@ import numpy as np
 
 from ..scenarios.schema import Claim, Constant, Scenario, Sinusoid, Step
 from . import metrics as m
+from .energy import ENERGY_METRICS, run_energy
 
 #: reference DOF -> (response signal, reference signal, is an angle, unit)
 DOF_SIGNALS = {
@@ -76,8 +77,10 @@ def dof_metrics(scenario: Scenario, result, dof: str) -> dict[str, float]:
     if period is None:
         err = m.angle_error(ref, resp) if angle else ref - resp
         sel = t >= (start or 0.0)
-        out["oscillation_fraction"] = (m.oscillation_power(t[sel], err[sel], scenario.scenario.oscillation_cutoff_hz)
-                                       if sel.sum() > 8 else math.nan)
+        cutoff = scenario.scenario.oscillation_cutoff_hz
+        enough_samples = sel.sum() > 8
+        out["oscillation_fraction"] = m.oscillation_power(t[sel], err[sel], cutoff) if enough_samples else math.nan
+        out["oscillation_rms"] = m.oscillation_rms(t[sel], err[sel], cutoff) if enough_samples else math.nan
     values = np.unwrap(resp) if angle else resp
     out["response_min"] = float(np.min(values[t >= (start or 0.0)]))
     out["response_max"] = float(np.max(values[t >= (start or 0.0)]))
@@ -93,6 +96,8 @@ def dof_metrics(scenario: Scenario, result, dof: str) -> dict[str, float]:
 
 
 def metric_unit(metric: str, dof: str) -> str:
+    if metric in ENERGY_METRICS:
+        return "J"
     base = DOF_SIGNALS[dof][3]
     if metric in ("response_min", "response_max"):
         return base
@@ -103,14 +108,26 @@ def metric_unit(metric: str, dof: str) -> str:
     return m.METRIC_UNITS.get(metric, "1").format(u=base)
 
 
+#: The DOF label of metrics that belong to a whole run (actuator energy).
+RUN_DOF = "all"
+
+
 def run_metrics(scenario: Scenario, results) -> list[MetricRow]:
-    """Metric rows of every run of a scenario, every DOF."""
+    """Metric rows of every run of a scenario: every DOF, and the run's actuator energy."""
+    from ..actuators.models import build_actuators
+    from ..vehicle.params import load_vehicle
+
+    vehicle = load_vehicle(scenario.scenario.vehicle)
+    act = build_actuators(vehicle)
+    names = tuple(a.name for a in vehicle.actuators)
     rows = []
     for r in results:
         for dof in DOF_SIGNALS:
             for name, value in dof_metrics(scenario, r, dof).items():
                 rows.append(MetricRow(scenario.name, r.label, r.controller, dof, name, float(value),
                                       metric_unit(name, dof)))
+        for name, value in run_energy(act, names, r.log).items():
+            rows.append(MetricRow(scenario.name, r.label, r.controller, RUN_DOF, name, float(value), "J"))
     return rows
 
 
@@ -190,7 +207,7 @@ def markdown_metrics_table(rows: list[MetricRow], metrics: tuple[str, ...] | Non
 
 
 SUMMARY_METRICS = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "overshoot", "settling_time",
-                   "rise_time", "oscillation_fraction", "response_min", "response_max", "command_reversals",
+                   "rise_time", "oscillation_rms", "response_min", "response_max", "command_reversals",
                    "command_variation")
 
 
@@ -213,8 +230,18 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
         parts.append("")
     present = [k for k in SUMMARY_METRICS if any(r.metric == k for r in rows)]
     dof_rows = [r for r in rows if r.dof in DOF_SIGNALS]
-    parts += ["Metrics (errors are reference - response; units in metrics.csv):", "",
+    parts += ["Metrics (errors are reference - response; SI units: m, m/s, rad, s; all in metrics.csv):", "",
               markdown_metrics_table(dof_rows, tuple(present)), ""]
+    energy = [r for r in rows if r.dof == RUN_DOF and r.metric in ENERGY_METRICS]
+    if energy:
+        parts += ["Actuator energy per run, kJ (propeller shaft power, tunnel thrusters by momentum "
+                  "theory; models in `hybridauv/analysis/energy.py`):", "",
+                  "| variant | propellers | tunnel thrusters | total |", "|---|---|---|---|"]
+        for label in dict.fromkeys(r.variant for r in energy):
+            v = {r.metric: r.value for r in energy if r.variant == label}
+            parts.append(f"| {label} | " + " | ".join(
+                f"{v[k] / 1e3:.4g}" if math.isfinite(v[k]) else "n/a" for k in ENERGY_METRICS) + " |")
+        parts.append("")
     margin = [r for r in rows if r.metric.startswith("eq16_")]
     if margin:
         parts += ["Eq. 16 (the MSC's sufficient stability condition, evaluated with the true model along "

@@ -110,17 +110,25 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
         log, diverged = err.log, str(err)
     log.meta.update({"scenario": scenario.name, "variant": variant.label})
     return RunResult(scenario.name, variant.label, cfg.kind, log, diverged,
-                     _dof_actuators(cfg), _command_limits(vehicle), cfg)
+                     dof_actuators(cfg), _command_limits(vehicle), cfg)
 
 
-def _dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
-    """Actuators serving each reference DOF: depth is held by heave and pitch together."""
+def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
+    """Actuators whose commands are counted for each reference DOF.
+
+    Depth is held by heave and pitch together. An actuator that serves speed and heading
+    (a main propeller giving yaw by differential thrust) counts for speed only: its command
+    is dominated by the surge demand, and counting it for heading makes a constant heading
+    look as busy as a varying speed.
+    """
     def group(name):
         g = getattr(cfg.allocation, name)
         return tuple(g.thrusters) + tuple(g.surfaces)
 
+    speed = group("surge")
     depth = tuple(dict.fromkeys(group("heave") + group("pitch")))
-    return {"speed": group("surge"), "heading": group("yaw"), "depth": depth}
+    heading = tuple(a for a in group("yaw") if a not in speed)
+    return {"speed": speed, "heading": heading, "depth": depth}
 
 
 def _command_limits(vehicle: Vehicle) -> dict[str, tuple[float, float]]:

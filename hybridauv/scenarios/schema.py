@@ -167,8 +167,10 @@ class Variant(FrozenModel):
 
 
 METRIC_NAMES = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "oscillation_fraction",
+                "oscillation_rms", "rms_error_rising", "rms_error_falling",
                 "overshoot", "settling_time", "rise_time", "steady_state_error", "response_min",
-                "response_max", "command_reversals", "command_variation")
+                "response_max", "command_reversals", "command_variation",
+                "propeller_energy", "thruster_energy", "actuator_energy")
 
 
 class Claim(FrozenModel):

@@ -44,7 +44,7 @@ from ..analysis.report import DOF_SIGNALS, dof_metrics
 from ..control.config import ControllerConfig, check_against_vehicle
 from ..core.config import validate_mapping
 from ..core.errors import ConfigError, SimulationDiverged
-from ..scenarios.runner import RunResult, control_timing, variant_controller
+from ..scenarios.runner import RunResult, control_timing, dof_actuators, variant_controller
 from ..scenarios.schema import Scenario, Variant, load_scenario
 from ..simulation.closed_loop import run_closed_loop
 from ..simulation.log import atomic_write
@@ -222,16 +222,6 @@ def _log_every(sc: Scenario):
     if sc.scenario.sample_dt is None:
         return "control"
     return int(round(sc.scenario.sample_dt / sc.scenario.plant_step))
-
-
-def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
-    """Actuators serving each reference DOF (depth: heave and pitch together)."""
-    def group(name):
-        g = getattr(cfg.allocation, name)
-        return tuple(g.thrusters) + tuple(g.surfaces)
-
-    return {"speed": group("surge"), "heading": group("yaw"),
-            "depth": tuple(dict.fromkeys(group("heave") + group("pitch")))}
 
 
 # --------------------------------------------------------------------------- one run
