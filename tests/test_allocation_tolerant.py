@@ -129,7 +129,7 @@ def test_bounded_and_finite_for_any_mask(mask, stuck, demand, u):
     assert np.all(e >= lo - 1e-9) and np.all(e <= hi + 1e-9)
     for j in range(N):
         if np.isfinite(st_eff[j]):
-            assert e[j] == st_eff[j]
+            assert e[j] == min(max(st_eff[j], lo[j]), hi[j])
         elif mask[j] == 0.0:
             assert e[j] == 0.0
     for i in CONTROLLED:  # a DOF with a usable actuator assigned is not flagged
