@@ -19,7 +19,7 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.dirname(__file__),
 import numpy as np
 from numba import njit
 
-from hybridauv.allocation.stack import ControlStack, stack_step_kernel
+from hybridauv.stack.stack import ControlStack, stack_step_kernel
 from hybridauv.control.config import load_controller
 from hybridauv.simulation.closed_loop import closed_loop_kernel, run_closed_loop
 from hybridauv.simulation.open_loop import simulate_constant_input

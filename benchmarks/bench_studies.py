@@ -51,7 +51,7 @@ def run_conditions(study, runs: int):
 
 def plain_loop(study, conditions) -> tuple[float, int]:
     """The same runs as the study, by calling run_closed_loop in a loop: (seconds, plant steps)."""
-    from hybridauv.allocation.stack import ControlStack
+    from hybridauv.stack.stack import ControlStack
     from hybridauv.core.errors import SimulationDiverged
     from hybridauv.simulation.closed_loop import run_closed_loop
 
@@ -84,7 +84,7 @@ def plain_loop_on_worker(runs: int) -> float:
 
 def breakdown(study, runs: int = 20) -> dict[str, float]:
     """Mean ms per run of each piece of ``simulate_run``."""
-    from hybridauv.allocation.stack import ControlStack
+    from hybridauv.stack.stack import ControlStack
     from hybridauv.simulation.closed_loop import run_closed_loop
     from hybridauv.simulation.plant import build_plant
     from hybridauv.core.errors import SimulationDiverged
@@ -123,7 +123,7 @@ def breakdown(study, runs: int = 20) -> dict[str, float]:
 
 def kernel_only(study, repeats: int = 5) -> float:
     """Seconds per run of the closed-loop kernel alone (no wrapper, no log assembly)."""
-    from hybridauv.allocation.stack import ControlStack
+    from hybridauv.stack.stack import ControlStack
     from hybridauv.simulation.closed_loop import closed_loop_kernel
     from hybridauv.simulation.plant import build_plant
 

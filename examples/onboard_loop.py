@@ -9,7 +9,7 @@ On hardware, replace SimulatedVehicle by a driver with the same two methods
 
 import math
 
-from hybridauv.allocation.stack import ControlStack
+from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import load_controller
 from hybridauv.runtime.loop import ControlLoop
 from hybridauv.simulation.onboard import SimulatedVehicle

@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from hybridauv.allocation.stack import ControlStack
+from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import controller_from_mapping, controller_path, load_controller
 from hybridauv.core.config import read_toml
 from hybridauv.core.errors import SimulationDiverged
@@ -92,7 +92,8 @@ def test_depth_hold_at_0_3_mps_thrusters_only(oid1, configs, name):
 def test_printed_sign_of_eq6_does_not_converge(oid1, configs):
     # h as printed (decreasing) = the stack's h with Ks negated: the error grows.
     stack = ControlStack(oid1, configs["msc_oid1"])
-    stack.arrays = stack.arrays._replace(ks=-stack.arrays.ks)
+    a = stack.arrays
+    stack.arrays = a._replace(msc=a.msc._replace(ks=-a.msc.ks))
     try:
         log = run_closed_loop(oid1, configs["msc_oid1"], (2.0, math.radians(45), 5.0), 200.0,
                               eta0=[0, 0, 5, 0, 0, 0], nu0=[2, 0, 0, 0, 0, 0], stack=stack)

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from hybridauv.allocation.stack import ControlStack
+from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import (
     builtin_controllers,
     check_against_vehicle,

@@ -108,9 +108,13 @@ def test_surge_accumulation_sums_and_stays_bounded():
 
 
 def test_pid_anti_windup():
-    # Unsaturated: P + I + D with the integral updated first.
+    # Unsaturated: P + I + D with the integral term (ki int e) updated first.
     f, i = pid_output(1.0, 0.5, 0.0, 10.0, 2.0, 4.0, 0.5)
-    assert i == pytest.approx(0.5) and f == pytest.approx(10 + 2 * 0.5 + 4 * 0.5)
+    assert i == pytest.approx(2.0 * 0.5) and f == pytest.approx(10 + 2 * 0.5 + 4 * 0.5)
+    # Bumpless retuning: the stored term is ki int e, so a new ki changes no output now.
+    f_a, _ = pid_output(0.0, 0.0, i, 10.0, 2.0, 4.0, 0.5)
+    f_b, _ = pid_output(0.0, 0.0, i, 10.0, 7.0, 4.0, 0.5)
+    assert f_a == f_b == pytest.approx(i)
     # Saturated in the direction of the error: the integral does not grow.
     f, i2 = pid_output(100.0, 0.0, 3.0, 10.0, 2.0, 0.0, 0.5, -100.0, 100.0)
     assert f == 100.0 and i2 == 3.0
@@ -121,7 +125,7 @@ def test_pid_anti_windup():
     i = 0.0
     for _ in range(10_000):
         _, i = pid_output(0.5, 0.0, i, 0.0, 2.0, 0.0, 0.5, -1e9, 1e9, integral_limit=30.0)
-    assert 2.0 * i == pytest.approx(30.0)
+    assert i == pytest.approx(30.0)
 
 
 @settings(max_examples=200, deadline=None)

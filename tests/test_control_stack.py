@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridauv.allocation.stack import S_MEMORY, ControlStack
+from hybridauv.stack.stack import S_MEMORY, ControlStack
 from hybridauv.control.config import load_controller
 from hybridauv.vehicle.params import load_vehicle
 
@@ -125,3 +125,15 @@ def test_heading_error_is_wrapped(stacks):
     s = stacks["msc_oid1"]
     _, _, a = s.step(s.reset(), 0.0, _meas(psi=math.radians(179)), (2.0, math.radians(-179), 5.0))
     assert a["e_N"] == pytest.approx(math.radians(2.0))
+
+
+def test_pid_terms_are_logged_and_sum_to_the_output(stacks):
+    s = stacks["pid_oid1"]
+    st = s.reset()
+    for k in range(6):
+        _, st, info = s.step(st, 0.5 * k, _meas(z=5.0 - 0.01 * k, u=1.9), (2.0, 0.05, 5.2))
+    for d in ("X", "Z", "M", "N"):
+        assert info[f"pid_i_{d}"] == info[f"memory_{d}"]  # the integral term is the memory (%)
+        total = info[f"pid_p_{d}"] + info[f"pid_i_{d}"] + info[f"pid_d_{d}"]
+        assert info[f"f_pct_{d}"] == pytest.approx(total)  # small errors: no output limit
+    assert info["pid_i_Z"] > 0.0  # a persistent deeper-target error integrates downward force

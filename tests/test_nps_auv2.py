@@ -744,7 +744,7 @@ def test_closed_loop_speed_step(nps, nps_configs, name):
 def test_without_speed_the_stack_says_the_surfaces_cannot(nps, nps_configs, speed):
     """No tunnel thrusters: below the speed where the planes have authority the stack
     reports the unmet demand (residual flag, residual ~ demand) instead of pretending."""
-    from hybridauv.allocation.stack import ControlStack
+    from hybridauv.stack.stack import ControlStack
 
     stack = ControlStack(nps, nps_configs["msc_nps_auv2"])
     state = stack.reset()

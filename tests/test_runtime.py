@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybridauv.allocation.stack import ControlStack
+from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import load_controller
 from hybridauv.runtime.loop import ControlLoop
 from hybridauv.simulation.closed_loop import run_closed_loop

@@ -1,7 +1,8 @@
-"""allocation stage of hybridauv: switching (eq. 2), thrust distribution, the control stack.
+"""allocation stage of hybridauv: switching (eq. 2) and thrust distribution.
 
 - :mod:`.switching`: eps(u), the surface share (smooth, eq. 2, or a hard switch);
 - :mod:`.distribution`: demand -> efforts -> commands (weighted pseudo-inverse per group,
-  saturation redistributed, residual reported);
-- :mod:`.stack`: :class:`~.stack.ControlStack`, measurement + reference -> commands.
+  saturation redistributed, residual reported).
+
+The control stack that uses them is the next stage, :mod:`hybridauv.stack`.
 """

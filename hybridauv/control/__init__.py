@@ -7,5 +7,5 @@
 - :mod:`.margin`: the eq. 16 stability margin along a run.
 
 The complete onboard stack (laws + thrust distribution) is
-:class:`hybridauv.allocation.stack.ControlStack`; see ``docs/control.md``.
+:class:`hybridauv.stack.stack.ControlStack`; see ``docs/control.md``.
 """

@@ -14,7 +14,7 @@ naming the file, the key, the value and the rule): non-negative gains, positive 
 ``u1 < u2``, at least one actuator for each controlled DOF. Rules that need the vehicle
 (actuator names exist; each listed actuator can act on its DOF) are checked by
 :func:`check_against_vehicle`, called by :func:`load_controller` when a vehicle is given
-and by :class:`~hybridauv.control.stack.ControlStack`.
+and by :class:`~hybridauv.stack.stack.ControlStack`.
 """
 
 from __future__ import annotations

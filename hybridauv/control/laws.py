@@ -3,7 +3,7 @@
 Every law is a numba kernel on float64 scalars (``*_kernel``) plus a thin, validating
 Python wrapper with the plain name. No law keeps state: accumulators and adaptive offsets
 are passed in and the updated value is returned (the stack stores them, see
-:mod:`hybridauv.control.stack`).
+:mod:`hybridauv.stack.stack`).
 
 Units. Controller outputs are in **percent of a DOF's force authority** (the unit the
 paper's Ks and G_hat read naturally in): f [N or N m] = f [%] / 100 * force_scale, with
@@ -250,17 +250,18 @@ def surge_accumulate(f_prev: float, ks: float, h: float, dt: float, accumulation
 def pid_output_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral_limit, integral_band):
     """PID with anti-windup on the stack's interface; returns (f, new_integral).
 
-    f = clip(kp e + ki I + kd e_dot, f_min, f_max) percent. The integral I (error x s)
-    is updated by conditional integration (only while |e| <= integral_band, and not when
-    the unclipped output is saturated in the direction of the error) and bounded so that
-    |ki I| <= integral_limit percent.
+    f = clip(kp e + I + kd e_dot, f_min, f_max) percent, where I = int ki e dt is the
+    integral *term*, stored already multiplied by ki (simple-pid's habit): retuning ki
+    changes no output at the instant of the change (bumpless). I is updated by conditional
+    integration (only while |e| <= integral_band, and not when the output with the old I
+    is saturated in the direction of the error) and bounded to |I| <= integral_limit.
 
     Parameters
     ----------
     e, e_dot : float
         (Normalised) error and error rate.
     integral : float
-        Integral of the error so far, error units x s.
+        Integral term so far, % (ki x int e dt).
     kp, ki, kd : float
         Gains, % per error unit, % per (error unit x s), % per (error unit / s).
     dt : float
@@ -268,21 +269,19 @@ def pid_output_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral
     f_min, f_max : float
         Output bounds, %.
     integral_limit : float
-        Bound on the integral's contribution |ki I|, %.
+        Bound on the integral term |I|, %.
     integral_band : float
         The integral only runs while |e| <= integral_band (error units; inf = always).
     """
-    raw = kp * e + ki * integral + kd * e_dot
+    raw = kp * e + integral + kd * e_dot
     new_integral = integral
     if abs(e) <= integral_band and not ((raw >= f_max and e > 0.0) or (raw <= f_min and e < 0.0)):
-        new_integral = integral + e * dt
-        if ki > 0.0:
-            lim = integral_limit / ki
-            if new_integral > lim:
-                new_integral = lim
-            elif new_integral < -lim:
-                new_integral = -lim
-    f = kp * e + ki * new_integral + kd * e_dot
+        new_integral = integral + ki * e * dt
+        if new_integral > integral_limit:
+            new_integral = integral_limit
+        elif new_integral < -integral_limit:
+            new_integral = -integral_limit
+    f = kp * e + new_integral + kd * e_dot
     if f > f_max:
         f = f_max
     elif f < f_min:
@@ -293,7 +292,8 @@ def pid_output_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral
 def pid_output(e: float, e_dot: float, integral: float, kp: float, ki: float, kd: float,
                dt: float, f_min: float = -100.0, f_max: float = 100.0,
                integral_limit: float = 100.0, integral_band: float = math.inf) -> tuple[float, float]:
-    """PID with anti-windup (conditional integration + bounded integral); (f %, new integral)."""
+    """PID with anti-windup (conditional integration + bounded integral term); returns
+    (f %, new integral term %). ``integral`` is ki x int e dt (see the kernel)."""
     if min(kp, ki, kd) < 0.0 or dt <= 0.0 or f_min >= f_max or integral_limit < 0.0 or integral_band < 0.0:
         raise ValueError("PID needs kp, ki, kd >= 0, dt > 0, f_min < f_max, integral_limit >= 0, "
                          "integral_band >= 0")

@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..allocation.stack import ControlStack
+from ..stack.stack import ControlStack
 
 
 class VehicleInterface(Protocol):

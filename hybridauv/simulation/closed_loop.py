@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..allocation.stack import (
+from ..stack.stack import (
     DOF_LABELS,
     ControlStack,
     stack_step_kernel,

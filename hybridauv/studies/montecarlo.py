@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..allocation.stack import ControlStack
+from ..stack.stack import ControlStack
 from ..analysis.report import DOF_SIGNALS, dof_metrics
 from ..control.config import ControllerConfig, check_against_vehicle
 from ..core.config import validate_mapping

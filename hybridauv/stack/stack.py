@@ -19,9 +19,9 @@ inverse models) and nothing else of the plant. Its state is an explicit float64 
 (layout ``S_*``) returned by :meth:`ControlStack.reset` and by every
 :meth:`ControlStack.step`; the internals of a step are an info vector (layout ``I_*``).
 
-The stack lives in the allocation stage because it composes the control laws (stage
-``control``) with the thrust distribution (stage ``allocation``), and a stage imports only
-from the stages above it.
+The stack is its own stage (``hybridauv/stack/``, after ``allocation``): it composes the
+control laws (stage ``control``, per-law kernels in :mod:`.laws`) with the thrust
+distribution (stage ``allocation``).
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ import numpy as np
 from numba import njit
 
 from ..actuators.models import ActuatorArrays, build_actuators
+from ..allocation.distribution import allocate_kernel, allocation_masks, efforts_to_commands_kernel
+from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
 from ..control.config import (
     CONTROLLED_DOFS,
     ControllerConfig,
@@ -41,32 +43,36 @@ from ..control.config import (
     SplaneConfig,
     check_against_vehicle,
 )
-from ..control.laws import (
-    depth_to_pitch_kernel,
-    msc_output_kernel,
-    pid_output_kernel,
-    s_curve_kernel,
-    splane_offset_update_kernel,
-    splane_output_kernel,
-    surge_accumulate_kernel,
+from ..control.laws import depth_to_pitch_kernel
+from .laws import (
+    LAW_MSC,
+    LAW_NAMES,
+    LAW_PID,
+    LAW_SPLANE,
+    MscGains,
+    PidGains,
+    SplaneGains,
+    empty_msc,
+    empty_pid,
+    empty_splane,
+    law_step_kernel,
+    msc_gains,
+    pid_gains,
+    splane_gains,
 )
-from .distribution import allocate_kernel, allocation_masks, efforts_to_commands_kernel
-from .switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
 
-# Law codes.
-LAW_SPLANE = 0
-LAW_MSC = 1
-LAW_PID = 2
-LAW_NAMES = {LAW_SPLANE: "splane", LAW_MSC: "msc", LAW_PID: "pid"}
+__all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_step_kernel",
+           "LAW_MSC", "LAW_PID", "LAW_SPLANE", "LAW_NAMES"]
 
 # State vector layout.
 S_HAS_PREV = 0  # 1 after the first valid step
 S_T_PREV = 1  # s, time of the last valid step
 S_U_PREV = 2  # m/s, surge speed of the last valid step
 S_HOLDS = 3  # number of steps held because of a bad measurement or reference
-S_MEMORY = 4  # (6,) per DOF: MSC surge accumulator (%), S-plane dOmega, PID integral
-S_CMD = 10  # (n_act,) last commands
-N_STATE_FIXED = 10
+S_MEMORY = 4  # (6,) per DOF: surge accumulator (%), S-plane dOmega, PID integral term (%)
+S_REF_PREV = 10  # (6,) per DOF: the reference of the last valid step (u_d, -, z_d, -, theta_d, psi_d)
+S_CMD = 16  # (n_act,) last commands
+N_STATE_FIXED = 16
 
 # Info vector layout.
 I_FLAGS = 0  # bit set of FLAG_*
@@ -76,15 +82,19 @@ I_U_N = 3  # normalised speed u / u_ref
 I_DT = 4  # s, period used
 I_E = 5  # (6,) errors (SI)
 I_EDOT = 11  # (6,) error rates (SI)
-I_S = 17  # (6,) sliding variable / S-plane argument (dimensionless)
+I_S = 17  # (6,) sliding variable / S-plane argument (dimensionless; PID: 0)
 I_H = 23  # (6,) S-curve value h(s) (dimensionless; PID: 0)
-I_F = 29  # (6,) law output, % of force_scale
+I_F = 29  # (6,) law output, % of the DOF's authority
 I_DEMAND = 35  # (6,) demand, N / N m
 I_RESIDUAL = 41  # (6,) unmet demand, N / N m
 I_ACHIEVED = 47  # (6,) linearised force of the efforts, N / N m
-I_MEMORY = 53  # (6,) accumulator / offset / integral after the step
-I_EFFORT = 59  # (n_act,) efforts, N or rad
-N_INFO_FIXED = 59
+I_MEMORY = 53  # (6,) accumulator / offset / integral term after the step
+I_P = 59  # (6,) PID proportional term, % (other laws: 0)
+I_I = 65  # (6,) PID integral term Ki int e, %
+I_D = 71  # (6,) PID derivative term, %
+I_AUTHORITY = 77  # (6,) N / N m per 100 % of the law output at this step
+I_EFFORT = 83  # (n_act,) efforts, N or rad
+N_INFO_FIXED = 83
 
 FLAG_MEASUREMENT_INVALID = 1
 FLAG_REFERENCE_INVALID = 2
@@ -93,11 +103,14 @@ FLAG_OUTPUT_LIMITED = 8  # a law output hit its output_limit
 FLAG_COMMAND_INVALID = 16  # the allocation produced a non-finite command (held instead)
 
 DOF_LABELS = ("X", "Y", "Z", "K", "M", "N")
-_DOF_NAMES = {0: "surge", 2: "heave", 4: "pitch", 5: "yaw"}
 
 
 class ControlArrays(NamedTuple):
-    """A controller configuration as kernel-ready arrays (see :func:`build_control_arrays`)."""
+    """A controller configuration as kernel-ready arrays (see :func:`build_control_arrays`).
+
+    Common settings (timing, switching, guidance, scales, allocation) plus one small gain
+    tuple per law; only the tuple of ``law`` is used (the others are zeros).
+    """
 
     law: int
     period: float  # s
@@ -110,24 +123,13 @@ class ControlArrays(NamedTuple):
     max_pitch: float  # rad
     min_speed: float  # m/s
     pitch_by_eps: int
-    force_scale: np.ndarray  # (6,)
+    force_scale: np.ndarray  # (6,) N / N m per 100 %
     error_scale: np.ndarray  # (6,)
     rate_scale: np.ndarray  # (6,)
     output_limit: np.ndarray  # (6,) %
-    ks: np.ndarray  # (6,)
-    k1: np.ndarray
-    k2: np.ndarray
-    g_hat: np.ndarray
-    alpha: np.ndarray
-    accumulation_time: float  # s (MSC surge)
-    offset_rate: np.ndarray  # (6,) 1/s
-    offset_band: np.ndarray
-    offset_max: np.ndarray
-    kp: np.ndarray
-    ki: np.ndarray
-    kd: np.ndarray
-    integral_limit: np.ndarray
-    integral_band: np.ndarray  # (6,) error units
+    msc: MscGains
+    splane: SplaneGains
+    pid: PidGains
     thr_mask: np.ndarray  # (6, n_act)
     srf_mask: np.ndarray  # (6, n_act)
     regularisation: float
@@ -141,38 +143,21 @@ def build_control_arrays(vehicle, cfg: ControllerConfig) -> ControlArrays:
     check_against_vehicle(cfg, vehicle)
     act = build_actuators(vehicle)
     n_act = int(act.kind.shape[0])
-    z6 = lambda: np.zeros(6)  # noqa: E731
     force_scale, error_scale, rate_scale = np.ones(6), np.ones(6), np.ones(6)
     output_limit = np.full(6, 100.0)
-    ks, k1, k2, g_hat, alpha = z6(), z6(), z6(), z6(), z6()
-    offset_rate, offset_band, offset_max = z6(), z6(), z6()
-    kp, ki, kd, integral_limit = z6(), z6(), z6(), z6()
-    integral_band = np.full(6, np.inf)
-    accumulation_time = 1.0
+    msc, splane, pid = empty_msc(), empty_splane(), empty_pid()
     if isinstance(cfg, MscConfig):
-        law = LAW_MSC
+        law, msc = LAW_MSC, msc_gains(cfg)
     elif isinstance(cfg, SplaneConfig):
-        law = LAW_SPLANE
+        law, splane = LAW_SPLANE, splane_gains(cfg)
     elif isinstance(cfg, PidConfig):
-        law = LAW_PID
+        law, pid = LAW_PID, pid_gains(cfg)
     else:  # pragma: no cover
         raise TypeError(type(cfg).__name__)
     for name, i in CONTROLLED_DOFS.items():
         d = cfg.dof(name)
         force_scale[i], error_scale[i], rate_scale[i] = d.force_scale, d.error_scale, d.rate_scale
         output_limit[i] = d.output_limit
-        if law in (LAW_MSC, LAW_SPLANE):
-            ks[i], k1[i], k2[i] = d.ks, d.k1, d.k2
-        if law == LAW_MSC:
-            if name == "surge":
-                accumulation_time = d.accumulation_time
-            else:
-                g_hat[i], alpha[i] = d.g_hat, d.alpha
-        elif law == LAW_SPLANE:
-            offset_rate[i], offset_band[i], offset_max[i] = d.offset_rate, d.offset_band, d.offset_max
-        else:
-            kp[i], ki[i], kd[i], integral_limit[i] = d.kp, d.ki, d.kd, d.integral_limit
-            integral_band[i] = d.integral_band
     thr, srf = allocation_masks(vehicle, cfg.allocation)
     sw, g = cfg.switching, cfg.guidance
     return ControlArrays(
@@ -182,10 +167,7 @@ def build_control_arrays(vehicle, cfg: ControllerConfig) -> ControlArrays:
         mu=float(g.mu), max_pitch=float(g.max_pitch), min_speed=float(g.min_speed),
         pitch_by_eps=int(g.scale_by_switching),
         force_scale=force_scale, error_scale=error_scale, rate_scale=rate_scale,
-        output_limit=output_limit, ks=ks, k1=k1, k2=k2, g_hat=g_hat, alpha=alpha,
-        accumulation_time=float(accumulation_time), offset_rate=offset_rate,
-        offset_band=offset_band, offset_max=offset_max, kp=kp, ki=ki, kd=kd,
-        integral_limit=integral_limit, integral_band=integral_band, thr_mask=thr, srf_mask=srf,
+        output_limit=output_limit, msc=msc, splane=splane, pid=pid, thr_mask=thr, srf_mask=srf,
         regularisation=float(cfg.allocation.regularisation),
         max_iterations=int(cfg.allocation.max_iterations), act=act, n_act=n_act)
 
@@ -216,30 +198,24 @@ def _hold(ctrl, state, info, cmd_out, flag):
 
 
 @njit(cache=True)
-def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
-    """One control step (module doc); ``state`` is updated in place.
-
-    Parameters
-    ----------
-    ctrl : ControlArrays
-    state : (N_STATE_FIXED + n_act,) float64, stack state, updated in place
-    t : float, time of the measurement, s
-    meas : (12,) float64, measured [x, y, z, phi, theta, psi, u, v, w, p, q, r] (SI, NED/body)
-    ref : (3,) float64, (u_d m/s, psi_d rad, z_d m)
-    cmd_out : (n_act,) float64, commands written (rpm, N, rad)
-    info : (N_INFO_FIXED + n_act,) float64, internals written (layout I_*)
-    """
-    for i in range(info.shape[0]):
-        info[i] = 0.0
+def _invalid_input(meas, ref):
+    """FLAG_* of the first non-finite input (0 = all finite)."""
     for i in range(12):
         if not math.isfinite(meas[i]):
-            _hold(ctrl, state, info, cmd_out, FLAG_MEASUREMENT_INVALID)
-            return
+            return FLAG_MEASUREMENT_INVALID
     for i in range(3):
         if not math.isfinite(ref[i]):
-            _hold(ctrl, state, info, cmd_out, FLAG_REFERENCE_INVALID)
-            return
-    flags = 0
+            return FLAG_REFERENCE_INVALID
+    return 0
+
+
+@njit(cache=True)
+def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
+    """Guidance (eq. 1, D1/D5), errors and error rates of the controlled DOFs (SI).
+
+    Writes ``e``, ``ed`` (6,) and the per-DOF reference ``dof_ref`` (6,): (u_d, -, z_d, -,
+    theta_d, psi_d). Returns (dt, eps, u_n, theta_d).
+    """
     phi, theta, psi = meas[3], meas[4], meas[5]
     u, v, w, q, r = meas[6], meas[7], meas[8], meas[10], meas[11]
     z = meas[2]
@@ -263,58 +239,60 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
     theta_d = depth_to_pitch_kernel(depth_error, u, ctrl.mu, ctrl.max_pitch, ctrl.min_speed)
     if ctrl.pitch_by_eps != 0:
         theta_d *= eps
-
-    e = np.zeros(6)
-    ed = np.zeros(6)
+    for i in range(6):
+        e[i] = 0.0
+        ed[i] = 0.0
+        dof_ref[i] = 0.0
+    dof_ref[0], dof_ref[2], dof_ref[4], dof_ref[5] = ref[0], ref[2], theta_d, ref[1]
     e[0], ed[0] = ref[0] - u, -u_dot
     e[2], ed[2] = depth_error, -z_dot
     e[4], ed[4] = theta_d - theta, -theta_dot
     e[5], ed[5] = _wrap(ref[1] - psi), -psi_dot
+    return dt, eps, u_n, theta_d
 
-    demand = np.zeros(6)
-    mem_new = np.zeros(6)
-    for a in range(4):
-        i = 0 if a == 0 else (2 if a == 1 else (4 if a == 2 else 5))
-        en = e[i] / ctrl.error_scale[i]
-        edn = ed[i] / ctrl.rate_scale[i]
-        lim = ctrl.output_limit[i]
-        mem = state[S_MEMORY + i]
-        if ctrl.law == LAW_MSC:
-            s = ctrl.k1[i] * en + ctrl.k2[i] * edn
-            h = s_curve_kernel(s)
-            if i == 0:
-                f = surge_accumulate_kernel(mem, ctrl.ks[i], h, dt, ctrl.accumulation_time, -lim, lim)
-                mem = f
-            else:
-                f = msc_output_kernel(s, ctrl.g_hat[i], ctrl.ks[i], ctrl.alpha[i], u_n)
-        elif ctrl.law == LAW_SPLANE:
-            en = _clip(en, -1.0, 1.0)
-            edn = _clip(edn, -1.0, 1.0)
-            s = ctrl.k1[i] * en + ctrl.k2[i] * edn
-            h = s_curve_kernel(s)
-            omega = splane_output_kernel(en, edn, ctrl.k1[i], ctrl.k2[i], mem)
-            f = ctrl.ks[i] * omega
-            mem = splane_offset_update_kernel(mem, en, edn, omega, ctrl.offset_rate[i], dt,
-                                              ctrl.offset_band[i], ctrl.offset_max[i])
-        else:
-            s = ctrl.kp[i] * en + ctrl.kd[i] * edn
-            h = 0.0
-            f, mem = pid_output_kernel(en, edn, mem, ctrl.kp[i], ctrl.ki[i], ctrl.kd[i], dt,
-                                       -lim, lim, ctrl.integral_limit[i],
-                                       ctrl.integral_band[i])
-        if f > lim or f < -lim:
-            flags |= FLAG_OUTPUT_LIMITED
-            f = _clip(f, -lim, lim)
-        mem_new[i] = mem
-        demand[i] = f / 100.0 * ctrl.force_scale[i]
-        info[I_S + i] = s
-        info[I_H + i] = h
-        info[I_F + i] = f
-        info[I_MEMORY + i] = mem
 
-    nu_r = np.empty(6)
+@njit(cache=True)
+def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
+    """One control step (module doc); ``state`` is updated in place.
+
+    Parameters
+    ----------
+    ctrl : ControlArrays
+    state : (N_STATE_FIXED + n_act,) float64, stack state, updated in place
+    t : float, time of the measurement, s
+    meas : (12,) float64, measured [x, y, z, phi, theta, psi, u, v, w, p, q, r] (SI, NED/body)
+    ref : (3,) float64, (u_d m/s, psi_d rad, z_d m)
+    cmd_out : (n_act,) float64, commands written (rpm, N, rad)
+    info : (N_INFO_FIXED + n_act,) float64, internals written (layout I_*)
+    """
+    for i in range(info.shape[0]):
+        info[i] = 0.0
+    bad_input = _invalid_input(meas, ref)
+    if bad_input != 0:
+        _hold(ctrl, state, info, cmd_out, bad_input)
+        return
+    e, ed, dof_ref = np.zeros(6), np.zeros(6), np.zeros(6)
+    dt, eps, u_n, theta_d = errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
+    e_n, ed_n = np.zeros(6), np.zeros(6)
     for i in range(6):
-        nu_r[i] = meas[6 + i]
+        e_n[i] = e[i] / ctrl.error_scale[i]
+        ed_n[i] = ed[i] / ctrl.rate_scale[i]
+    mem = state[S_MEMORY:S_MEMORY + 6].copy()
+    f, mem_new = np.zeros(6), np.zeros(6)
+    s_val, h_val = np.zeros(6), np.zeros(6)
+    p_term, i_term, d_term = np.zeros(6), np.zeros(6), np.zeros(6)
+    law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, e_n, ed_n, u_n, dt, ctrl.output_limit,
+                    mem, f, mem_new, s_val, h_val, p_term, i_term, d_term)
+    flags = 0
+    demand = np.zeros(6)
+    for i in range(6):
+        lim = ctrl.output_limit[i]
+        if f[i] > lim or f[i] < -lim:
+            flags |= FLAG_OUTPUT_LIMITED
+            f[i] = _clip(f[i], -lim, lim)
+        demand[i] = f[i] / 100.0 * ctrl.force_scale[i]
+
+    nu_r = meas[6:12].copy()
     n = ctrl.n_act
     efforts = np.zeros(n)
     residual = np.zeros(6)
@@ -334,17 +312,25 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
         # command and keep the previous memories, as for an invalid measurement.
         _hold(ctrl, state, info, cmd_out, FLAG_COMMAND_INVALID)
         return
-    for i in range(6):
-        state[S_MEMORY + i] = mem_new[i]
     for j in range(n):
         cmd_out[j] = _clip(cmd_out[j], ctrl.act.cmd_min[j], ctrl.act.cmd_max[j])
         state[S_CMD + j] = cmd_out[j]
         info[I_EFFORT + j] = efforts[j]
     for i in range(6):
+        state[S_MEMORY + i] = mem_new[i]
+        state[S_REF_PREV + i] = dof_ref[i]
         if abs(residual[i]) > 0.01 * ctrl.force_scale[i]:
             flags |= FLAG_RESIDUAL
         info[I_E + i] = e[i]
         info[I_EDOT + i] = ed[i]
+        info[I_S + i] = s_val[i]
+        info[I_H + i] = h_val[i]
+        info[I_F + i] = f[i]
+        info[I_MEMORY + i] = mem_new[i]
+        info[I_P + i] = p_term[i]
+        info[I_I + i] = i_term[i]
+        info[I_D + i] = d_term[i]
+        info[I_AUTHORITY + i] = ctrl.force_scale[i]
         info[I_DEMAND + i] = demand[i]
         info[I_RESIDUAL + i] = residual[i]
         info[I_ACHIEVED + i] = achieved[i]
@@ -355,13 +341,14 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
     info[I_DT] = dt
     state[S_HAS_PREV] = 1.0
     state[S_T_PREV] = t
-    state[S_U_PREV] = u
+    state[S_U_PREV] = meas[6]
 
 
 def info_names(actuator_names) -> list[str]:
     """Names of the info vector's entries, in order (used as log signal names)."""
     names = ["flags", "eps", "theta_d", "u_n", "dt"]
-    for prefix in ("e", "e_dot", "s", "h", "f_pct", "demand", "residual", "achieved", "memory"):
+    for prefix in ("e", "e_dot", "s", "h", "f_pct", "demand", "residual", "achieved", "memory",
+                   "pid_p", "pid_i", "pid_d", "authority"):
         names += [f"{prefix}_{d}" for d in DOF_LABELS]
     names += [f"effort_{a}" for a in actuator_names]
     return names
@@ -373,7 +360,7 @@ def info_units(actuator_units) -> list[str]:
     units = ["1", "1", "rad", "1", "s"]
     units += ["m/s", "m", "m", "rad", "rad", "rad"]  # e (X: speed, Z: depth, M: pitch, N: heading)
     units += ["m/s^2", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
-    units += ["1"] * 12 + ["%"] * 6 + force * 3 + ["law"] * 6
+    units += ["1"] * 12 + ["%"] * 6 + force * 3 + ["law"] * 6 + ["%"] * 18 + force
     units += list(actuator_units)
     return units
 
