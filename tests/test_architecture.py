@@ -8,7 +8,7 @@ from pathlib import Path
 import hybridauv
 
 #: The data-flow order of the stages (docs/architecture.md, "Data flow and folders").
-STAGES = ("core", "vehicle", "actuators", "control", "allocation", "stack", "runtime", "simulation",
+STAGES = ("core", "vehicle", "actuators", "control", "allocation", "detection", "stack", "runtime", "simulation",
           "scenarios", "analysis", "studies", "cli")
 PACKAGE = Path(hybridauv.__file__).parent
 

@@ -1,0 +1,1 @@
+"""detection stage of hybridauv: onboard fault detection (actuator feedback, measurement plausibility, declarations)."""
