@@ -33,11 +33,11 @@ REPEATS = 7
 
 
 @njit(cache=True)
-def _stack_loop(ctrl, state, meas_table, refs, cmd, info, n):
+def _stack_loop(ctrl, state, meas_table, refs, cmd, info, n, feedback):
     """n stack steps on a table of measurements (for the per-step cost)."""
     acc = 0.0
     for k in range(n):
-        stack_step_kernel(ctrl, state, 0.5 * k, meas_table[k % meas_table.shape[0]], refs, cmd, info)
+        stack_step_kernel(ctrl, state, 0.5 * k, meas_table[k % meas_table.shape[0]], refs, cmd, info, feedback)
         acc += cmd[0]
     return acc
 
@@ -111,9 +111,10 @@ def main() -> None:
         c = np.zeros(plant.n_act)
         inf = np.zeros(stack.info_size)
         ref = np.array([2.0, 0.5, 5.0])
-        _stack_loop(stack.arrays, st, meas, ref, c, inf, 10)
+        fb = np.full(plant.n_act, np.nan)
+        _stack_loop(stack.arrays, st, meas, ref, c, inf, 10, fb)
         n_stack = 20000
-        t_stack = best_of(lambda: _stack_loop(stack.arrays, st, meas, ref, c, inf, n_stack))
+        t_stack = best_of(lambda: _stack_loop(stack.arrays, st, meas, ref, c, inf, n_stack, fb))
         us_stack = t_stack / n_stack * 1e6
         # End to end through the public wrapper (validation, stack build, log assembly).
         def wrapper():

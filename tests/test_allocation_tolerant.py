@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hybridauv.actuators.models import build_actuators
 from hybridauv.allocation.distribution import allocate, allocation_masks, effectiveness_matrix
 from hybridauv.allocation.switching import switching_weight
-from hybridauv.allocation.tolerant import DEFAULT_PRIORITY, allocate_tolerant
+from hybridauv.allocation.tolerant import allocate_tolerant
 from hybridauv.control.config import load_controller
 from hybridauv.vehicle.params import load_vehicle
 
@@ -145,8 +145,8 @@ def test_priority_never_reverses_a_higher_dofs_force(z, m, u, bow_ok, order):
     if not bow_ok:
         health[NAMES.index("bow_plane")] = 0.0
     demand = np.array([0.0, 0.0, z, 0.0, m, 0.0])
-    priority = np.array(list(order) + [5, 0])
-    r = allocate_tolerant(ACT, THR, SRF, SCALE, _nu(u), demand, 1.0, health=health, priority=priority)
+    priority = np.array(list(order) + [5])
+    r = allocate_tolerant(ACT, THR, SRF, SCALE, _nu(u), demand, 1.0, health=health, surface_priority=priority)
     top = order[0]
     got = r["achieved"][top]
     assert demand[top] * got >= -1e-9 * SCALE[top], (demand, r["achieved"])

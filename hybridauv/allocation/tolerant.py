@@ -16,13 +16,17 @@ pseudo-inverse per group, saturation redistributed), with what the stack knows o
    before the split: the others cancel it as a known disturbance. A stuck actuator's
    effort is reported as its stuck value.
 3. **Priority when saturated.** When a group cannot meet its share (an effort clamped
-   and a residual left), its rows are solved again level by level in the order
-   ``priority`` (DOF indices, e.g. pitch, heave, yaw, surge): pass p solves the rows of
-   levels 0..p with weights 1000^(p - q) on level q, so a lower level only gets what the
-   higher ones leave. A pass is kept only if it leaves every higher level's force with
-   its sign and no further from its target than the pass before; so a higher-priority
-   DOF's force never has the wrong sign because of a lower one (the known Z/M weakness of
-   a plain least-squares compromise between saturated rows).
+   and a residual left), its rows are solved again level by level in the group's
+   priority order (DOF indices; the controller file's ``[allocation]``
+   ``surface_priority`` and ``thruster_priority``): pass p solves the rows of the levels
+   kept so far and level p, each level weighing 100 times the next, so a lower level
+   only gets what the higher ones leave. A pass is kept only if every row it solves has
+   its force with the sign of its target and no further from it than nothing would be,
+   and no kept level is further from its target than before; otherwise level p gets
+   nothing of its own and the next level is tried. So a higher-priority DOF's force never
+   has the wrong sign because of a lower one (the known Z/M weakness of a plain
+   least-squares compromise between saturated rows). If no pass is kept the group gives
+   nothing (a zero effort is never worse than a wrong-sign one).
 4. **Residual and controllability.** The residual (demand - linearised force of all
    efforts, stuck included) is reported per DOF; a controlled DOF none of whose assigned
    actuators is usable is flagged uncontrollable (its residual is its demand less what
@@ -42,12 +46,18 @@ from numba import njit
 from ..actuators.models import PROPELLER, FORCE_PHYSICAL, _local_velocity, propeller_thrust, table_propeller_thrust
 from .distribution import CONTROLLED, effectiveness_matrix, solve_group
 
-#: Weight ratio between consecutive priority levels.
-PRIORITY_WEIGHT = 1000.0
+#: Weight ratio between consecutive priority levels (normalised units). Large enough that
+#: a pass is close to lexicographic, small enough that four levels keep the normal
+#: equations well conditioned; the acceptance test of each pass, not the weight, is what
+#: guarantees the higher levels.
+PRIORITY_WEIGHT = 100.0
 #: A row counts as met when its residual is below this fraction of its force scale.
 MET_TOLERANCE = 1e-9
-#: Default priority (pitch before heave, yaw before surge): DOF indices.
-DEFAULT_PRIORITY = np.array([4, 2, 5, 0], dtype=np.int64)
+#: Default priorities (DOF indices). Surfaces (at speed, where depth follows the pitch
+#: attitude): pitch before heave. Thrusters (at low speed, where the heave force holds the
+#: depth and eq. 1's pitch target is scaled to 0): heave before pitch; yaw before surge.
+DEFAULT_SURFACE_PRIORITY = np.array([4, 2, 5], dtype=np.int64)
+DEFAULT_THRUSTER_PRIORITY = np.array([2, 4, 5, 0], dtype=np.int64)
 
 
 @njit(cache=True)
@@ -107,51 +117,58 @@ def _solve_with_priority(B, lo, hi, rows, n_rows, members, n_mem, target, dof_sc
             order[n_ord] = rows[a]
             n_ord += 1
     best = np.zeros(n_act)
-    best_got = np.zeros(n_rows)  # achieved on order[0..] by the kept pass
+    best_got = np.zeros(n_rows)  # achieved by the kept pass, on the included levels (by position)
     trial = np.zeros(n_act)
     scale = np.empty(6)
     sub_target = np.zeros(6)
+    sub_rows = np.empty(n_rows, dtype=np.int64)
+    included = np.empty(n_rows, dtype=np.int64)  # the levels kept so far, in priority order
+    n_inc = 0
     trial_got = np.empty(n_rows)
-    kept = 0
     for p in range(n_ord):
+        # Rows of this pass: the kept levels, then level p; level q weighs PRIORITY_WEIGHT
+        # times the next (in normalised units).
+        for q in range(n_inc):
+            sub_rows[q] = included[q]
+        sub_rows[n_inc] = order[p]
+        m = n_inc + 1
         for i in range(6):
             scale[i] = dof_scale[i]
             sub_target[i] = 0.0
-        for q in range(p + 1):
-            i = order[q]
-            scale[i] = dof_scale[i] / PRIORITY_WEIGHT ** (p - q)
+        for q in range(m):
+            i = sub_rows[q]
+            scale[i] = dof_scale[i] / PRIORITY_WEIGHT ** (m - 1 - q)
             sub_target[i] = target[i]
         for j in range(n_act):
             trial[j] = 0.0
-        solve_group(B, lo, hi, order, p + 1, members, n_mem, sub_target, scale, reg, max_iter, trial)
-        _rows_achieved(B, trial, order, p + 1, trial_got)
+        solve_group(B, lo, hi, sub_rows, m, members, n_mem, sub_target, scale, reg, max_iter, trial)
+        _rows_achieved(B, trial, sub_rows, m, trial_got)
         ok = True
-        for q in range(p + 1):
-            i = order[q]
+        for q in range(m):
+            i = sub_rows[q]
             t = target[i]
-            tol = MET_TOLERANCE * dof_scale[i]
+            tol = 1e-6 * dof_scale[i]
             if t * trial_got[q] < 0.0 and abs(trial_got[q]) > tol:
                 ok = False  # wrong sign
-            if q < p and abs(t - trial_got[q]) > abs(t - best_got[q]) + 1e-6 * dof_scale[i]:
+            if abs(t - trial_got[q]) > abs(t) + tol:
+                ok = False  # worse than nothing
+            if q < n_inc and abs(t - trial_got[q]) > abs(t - best_got[q]) + tol:
                 ok = False  # a higher level lost ground
         if not ok:
-            break
+            continue  # level p gets nothing of its own; the next levels are still tried
         for j in range(n_act):
             best[j] = trial[j]
-        for q in range(p + 1):
+        for q in range(m):
             best_got[q] = trial_got[q]
-        kept = p + 1
-    if kept == 0:
-        for k in range(n_mem):
-            efforts_out[members[k]] = 0.0
-        return
+        included[n_inc] = order[p]
+        n_inc += 1
     for k in range(n_mem):
         efforts_out[members[k]] = best[members[k]]
 
 
 @njit(cache=True)
 def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
-                             stuck_effort, priority, efforts_out, residual_out, achieved_out,
+                             stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
                              uncontrollable_out):
     """Distribute ``demand`` (6,) over the usable actuators (module doc, steps 1-4).
 
@@ -161,7 +178,8 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
         As :func:`~hybridauv.allocation.distribution.allocate_kernel`.
     health : (n_act,) float64, known force factor of each actuator (1 healthy, 0 unusable)
     stuck_effort : (n_act,) float64, effort of a stuck actuator (N or rad), NaN if not stuck
-    priority : (n,) int64, DOF indices in priority order (highest first)
+    thr_priority, srf_priority : (k,) int64, DOF indices in priority order (highest first)
+        in the thruster and the surface group
     efforts_out : (n_act,) N or rad (stuck: the stuck value; unusable: 0)
     residual_out : (6,) N / N m, demand - linearised force of every effort (controlled DOFs)
     achieved_out : (6,) N / N m, linearised force of every effort
@@ -252,7 +270,7 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
                 n_mem += 1
         if n_mem > 0:
             _solve_with_priority(Bs, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
-                                 max_iter, priority, efforts_out)
+                                 max_iter, thr_priority if g == 0 else srf_priority, efforts_out)
         if g == 0:
             for i in range(6):
                 acc = 0.0
@@ -275,7 +293,8 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
 
 
 def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, health=None, stuck=None,
-                      priority=DEFAULT_PRIORITY, regularisation=1e-6, max_iterations=10):
+                      surface_priority=DEFAULT_SURFACE_PRIORITY, thruster_priority=DEFAULT_THRUSTER_PRIORITY,
+                      regularisation=1e-6, max_iterations=10):
     """Fault-tolerant distribution (pure; module doc), checked arguments.
 
     Parameters
@@ -288,7 +307,8 @@ def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, hea
     eps : float, surface share (eq. 2)
     health : (n_act,) known force factors (default all 1)
     stuck : (n_act,) stuck efforts, N or rad, NaN where not stuck (default none)
-    priority : DOF indices, highest first (default pitch, heave, yaw, surge)
+    surface_priority, thruster_priority : DOF indices, highest first, per group (defaults:
+        pitch, heave, yaw; heave, pitch, yaw, surge)
 
     Returns
     -------
@@ -309,12 +329,15 @@ def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, hea
     scale = vec(dof_scale, (6,), 1.0, "dof_scale")
     if np.any(~(scale > 0)):
         raise ValueError(f"dof_scale must be > 0, got {scale}")
-    pri = np.ascontiguousarray(priority, dtype=np.int64)
-    if pri.ndim != 1 or np.any((pri < 0) | (pri > 5)):
-        raise ValueError(f"priority must list DOF indices 0..5, got {priority}")
+    pris = []
+    for name, pr in (("thruster_priority", thruster_priority), ("surface_priority", surface_priority)):
+        a = np.ascontiguousarray(pr, dtype=np.int64)
+        if a.ndim != 1 or np.any((a < 0) | (a > 5)):
+            raise ValueError(f"{name} must list DOF indices 0..5, got {pr}")
+        pris.append(a)
     efforts, residual, achieved, unc = np.zeros(n), np.zeros(6), np.zeros(6), np.zeros(6)
     allocate_tolerant_kernel(act, thr, srf, scale, float(regularisation), int(max_iterations),
                              vec(nu_r, (6,), 0.0, "nu_r"), vec(demand, (6,), 0.0, "demand"), float(eps),
-                             vec(health, (n,), 1.0, "health"), vec(stuck, (n,), np.nan, "stuck"), pri,
-                             efforts, residual, achieved, unc)
+                             vec(health, (n,), 1.0, "health"), vec(stuck, (n,), np.nan, "stuck"), pris[0],
+                             pris[1], efforts, residual, achieved, unc)
     return {"efforts": efforts, "residual": residual, "achieved": achieved, "uncontrollable": unc > 0.5}

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..simulation.log import atomic_write_text
+from .faults import compares_faults, fault_rows, fault_section
 from .figures import plot_experiment, plot_stability_margin
 from .report import (
     ClaimResult,
@@ -96,6 +97,10 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
         timings.figures += time.perf_counter() - t0
     t0 = time.perf_counter()
     rows = run_metrics(scenario, results)
+    if compares_faults(scenario):
+        from ..vehicle.params import load_vehicle
+
+        rows += fault_rows(scenario, results, load_vehicle(scenario.scenario.vehicle))
     for label, mg in margins.items():
         rows += margin_rows(scenario.name, label, mg)
     diverged = {r.label: r.diverged for r in results if r.diverged}
@@ -108,9 +113,13 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
     written.append(atomic_write_text(folder / "claims.csv", _claims_csv(claims)))
     pngs = [p for p in figs if p.suffix == ".png"]
     local = scenario_section(scenario, rows, claims, [p.name for p in pngs], diverged)
+    if compares_faults(scenario):
+        local += "\n" + fault_section(scenario, rows, diverged)
     written.append(atomic_write_text(folder / "report.md", local + "\n"))
     base = relative_to or folder
     section = scenario_section(scenario, rows, claims, [str(p.relative_to(base)) for p in pngs], diverged)
+    if compares_faults(scenario):
+        section += "\n" + fault_section(scenario, rows, diverged)
     _replace_manifest(folder, written)
     timings.files += time.perf_counter() - t0
     return ExperimentOutput(scenario.name, rows, claims, written, section)

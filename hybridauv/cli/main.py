@@ -130,9 +130,8 @@ def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_headin
 
 
 def _with_variants(scenario, controllers: list[str] | None):
-    """The scenario, its variants replaced by one per named controller (if given)."""
-    from ..scenarios.schema import Variant
-
+    """The scenario, its variants replaced by one per named controller (if given; two, aware
+    and unaware, in a scenario that compares fault tolerance)."""
     if not controllers:
         return scenario
     import re
@@ -140,7 +139,7 @@ def _with_variants(scenario, controllers: list[str] | None):
     def label(c: str) -> str:  # a built-in name as it is; a file by its stem, made label-safe
         return re.sub(r"[^A-Za-z0-9_\-]", "_", Path(c).stem if c.endswith(".toml") else c)
 
-    variants = tuple(Variant(label=label(c), controller=c) for c in controllers)
+    variants = scenario.controller_variants([(label(c), c) for c in controllers])
     return scenario.model_copy(update={"variants": variants})
 
 
@@ -210,7 +209,7 @@ def compare_cmd(scenario, controllers, out, duration, formats):
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s (for a quick look)")
 @click.option("--formats", default="png,svg", show_default=True)
 def reproduce_cmd(out, duration, formats):
-    """Reproduce the paper's experiments (figures 2 and 4-7) with the S-plane, MSC and PID."""
+    """Reproduce the paper's experiments (figures 2 and 4-7) with the S-plane, MSC and PID, and the fault experiments."""
     import time
 
     from tqdm import tqdm
@@ -223,7 +222,10 @@ def reproduce_cmd(out, duration, formats):
     from ..simulation.warmup import warmup
 
     start = time.perf_counter()
-    scenarios = [load_scenario(n).with_duration(duration) for n in builtin_scenarios() if n.startswith("fig")]
+    # The paper's figures, then the fault-tolerance experiments (not in the paper).
+    reproduced = [n for n in builtin_scenarios() if n.startswith("fig")]
+    reproduced += [n for n in builtin_scenarios() if n.startswith("fault_") or n == "nps_auv2_saturated_planes"]
+    scenarios = [load_scenario(n).with_duration(duration) for n in reproduced]
     for sc in scenarios:  # every file checked before anything runs
         prepare(sc)
     timings = Timings()

@@ -94,9 +94,22 @@ class Allocation(FrozenModel):
     yaw: DofActuators
     regularisation: Annotated[float, Field(gt=0.0, le=1.0)] = 1e-6
     max_iterations: Annotated[int, Field(ge=1, le=32)] = 10
+    #: Order in which the fault-tolerant distribution serves saturated DOFs in each group
+    #: (highest first; hybridauv.allocation.tolerant; the fault-aware stack only).
+    #: Surfaces, at speed: pitch before heave (depth follows from the pitch attitude, and a
+    #: plain compromise between saturated Z and M rows can give the wrong-sign pitch
+    #: moment). Thrusters, at low speed: heave before pitch (the heave force holds the
+    #: depth there; eq. 1's pitch target is scaled to 0), yaw before surge (a lone
+    #: propeller's yaw moment is held before speed).
+    surface_priority: tuple[Literal["heave", "pitch", "yaw"], ...] = ("pitch", "heave", "yaw")
+    thruster_priority: tuple[Literal["surge", "heave", "pitch", "yaw"], ...] = ("heave", "pitch", "yaw", "surge")
 
     @model_validator(mode="after")
     def _every_dof_actuated(self) -> "Allocation":
+        for key in ("surface_priority", "thruster_priority"):
+            order = getattr(self, key)
+            if len(set(order)) != len(order):
+                raise ValueError(f"{key} {list(order)}: each DOF at most once")
         for dof in CONTROLLED_DOFS:
             a = getattr(self, dof)
             if not a.thrusters and not a.surfaces:
@@ -159,11 +172,25 @@ class PidDof(DofBase):
     integral_band: Pos = math.inf  # error units (after error_scale): integrate only while |e| <= band
 
 
+class Detection(FrozenModel):
+    """``[detection]``: thresholds of the onboard fault detection (hybridauv.detection),
+    used by the fault-aware stack."""
+
+    actuator_threshold: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.03  # fraction of the command range
+    actuator_persistence: Pos = 1.5  # s the mismatch must last
+    freeze_steps: Annotated[int, Field(ge=2)] = 6  # exact repeats that make a live channel frozen
+    jump_position: Pos = 1.0  # m, x y z against the kinematics
+    jump_attitude_deg: Pos = 5.0  # deg, phi theta psi against the rates
+    jump_velocity: Pos = 0.5  # m/s per control period, u v w
+    jump_rate_deg: Pos = 5.0  # deg/s per control period, p q r
+
+
 class ControllerBase(FrozenModel):
     controller: ControllerInfo = ControllerInfo()
     switching: Switching = Switching()
     guidance: Guidance = Guidance()
     allocation: Allocation
+    detection: Detection = Detection()
     _source: str = PrivateAttr(default="<controller>")
 
     @property

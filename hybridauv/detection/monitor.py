@@ -1,7 +1,8 @@
 """Onboard fault detection from what a vehicle really has: commands, actuator feedback,
 navigation.
 
-Three sources, each with a stated rule (thresholds in :class:`DetectionConfig`):
+Three sources, each with a stated rule (thresholds in the controller file's
+``[detection]``, :class:`hybridauv.control.config.Detection`):
 
 - **Actuators: commanded vs fed-back position / rpm.** The detector runs the nominal
   actuator model (first-order lag with rate limit, the model the stack itself assumes:
@@ -40,16 +41,13 @@ feedback: one value per actuator in command units (rpm, N, rad), NaN when not se
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numba import njit
-from pydantic import Field
 
 from ..actuators.models import ActuatorArrays, build_actuators
-from ..core.config import FrozenModel
-
-Pos = Annotated[float, Field(gt=0.0)]
+from ..control.config import Detection as DetectionConfig
 
 # Per-actuator state block (n_act blocks of N_ACT_STATE).
 D_MODEL = 0  # nominal model's position (command units)
@@ -86,18 +84,6 @@ CHANNEL_JUMP = 4
 
 #: Measured channels (the order of the measurement [eta, nu]).
 CHANNELS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
-
-
-class DetectionConfig(FrozenModel):
-    """Detector thresholds (the ``[detection]`` section of a controller file)."""
-
-    actuator_threshold: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.03  # fraction of the command range
-    actuator_persistence: Pos = 1.5  # s the mismatch must last
-    freeze_steps: Annotated[int, Field(ge=2)] = 6  # exact repeats that make a live channel frozen
-    jump_position: Pos = 1.0  # m, x y z against the kinematics
-    jump_attitude_deg: Pos = 5.0  # deg, phi theta psi against the rates
-    jump_velocity: Pos = 0.5  # m/s per control period, u v w
-    jump_rate_deg: Pos = 5.0  # deg/s per control period, p q r
 
 
 class DetectorArrays(NamedTuple):

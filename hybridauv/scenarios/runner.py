@@ -108,7 +108,7 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
             noise=sensor_noise(scenario, n_control), current_ned=scenario.current.values(t_control),
             eta0=scenario.initial.eta, nu0=scenario.initial.nu,
             log_every=_log_every(scenario, cfg), plant=plant, faults=scenario.faults,
-            fault_seed=scenario.scenario.seed)
+            fault_seed=scenario.scenario.seed, fault_tolerant=variant.fault_tolerant)
         diverged = None
     except SimulationDiverged as err:
         log, diverged = err.log, str(err)

@@ -165,6 +165,8 @@ class Variant(FrozenModel):
     label: Annotated[str, Field(pattern=r"^[A-Za-z0-9_\-]+$")]
     controller: str  # built-in controller name (e.g. "msc") or a TOML path
     switching_mode: Literal["smooth", "hard"] | None = None
+    #: the fault-aware stack (detection + fault-tolerant distribution); false: today's stack
+    fault_tolerant: bool = False
 
 
 METRIC_NAMES = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "oscillation_fraction",
@@ -251,6 +253,19 @@ class Scenario(FrozenModel):
     @property
     def name(self) -> str:
         return self.scenario.name
+
+    @property
+    def compares_fault_tolerance(self) -> bool:
+        """True when the scenario runs fault-aware variants (each law aware and unaware)."""
+        return any(v.fault_tolerant for v in self.variants)
+
+    def controller_variants(self, labelled) -> tuple[Variant, ...]:
+        """Variants for ``labelled`` [(label, controller)]: one each, or, in a scenario that
+        compares fault tolerance, ``<label>_aware`` and ``<label>_unaware`` for each."""
+        if not self.compares_fault_tolerance:
+            return tuple(Variant(label=lab, controller=c) for lab, c in labelled)
+        return tuple(Variant(label=f"{lab}_{kind}", controller=c, fault_tolerant=kind == "aware")
+                     for lab, c in labelled for kind in ("aware", "unaware"))
 
     def with_duration(self, duration: float | None) -> "Scenario":
         """The same scenario run for ``duration`` s (None: unchanged), e.g. a quick look."""

@@ -91,7 +91,9 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
                 meas[i] = np.nan
             elif mode != MEAS_FROZEN or k == 0:
                 meas[i] = x[i] + noise[k, i] + faults.meas_offset[k, i]
-        stack_step_kernel(ctrl, stack_state, k * period, meas, references[k], cmd, info)
+        # The actuator feedback is the plant's actuator state (what an encoder / tachometer
+        # reads): a stuck or dead actuator shows in it, a lost surface or a degraded one not.
+        stack_step_kernel(ctrl, stack_state, k * period, meas, references[k], cmd, info, x[12:])
         meas_log[k, :] = meas
         commands_log[k, :] = cmd
         info_log[k, :] = info
@@ -149,7 +151,8 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
                     h: float = DEFAULT_PLANT_STEP, noise=None, current_ned=(0.0, 0.0, 0.0),
                     eta0=None, nu0=None, actuators0=None, nominal_vehicle=None,
                     log_every: int | str = "control", plant=None, stack: ControlStack | None = None,
-                    stack_state=None, faults=(), fault_seed: int = 0) -> SimulationLog:
+                    stack_state=None, faults=(), fault_seed: int = 0,
+                    fault_tolerant: bool = False) -> SimulationLog:
     """Simulate the vehicle under the control stack.
 
     Parameters
@@ -183,6 +186,9 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     faults : sequence of faults or FaultTables, optional
         Injected faults (:mod:`hybridauv.simulation.faults`), on the plant (``vehicle``)
         and its measurement; ``fault_seed`` seeds their noise bursts.
+    fault_tolerant : bool
+        Build the stack fault-aware (detection on the actuator feedback, fault-tolerant
+        distribution); ignored when ``stack`` is given.
 
     Returns
     -------
@@ -201,7 +207,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         With the log truncated at the last good sample.
     """
     plant = plant or build_plant(vehicle)
-    stack = stack or ControlStack(nominal_vehicle or vehicle, controller_config)
+    stack = stack or ControlStack(nominal_vehicle or vehicle, controller_config, fault_tolerant)
     if stack.n_act != plant.n_act:
         raise ConfigError(f"nominal vehicle has {stack.n_act} actuators, plant has {plant.n_act}")
     period = stack.period

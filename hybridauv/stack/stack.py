@@ -14,6 +14,16 @@ One control step (:func:`stack_step_kernel`):
    -> demand tau_i = f_i / 100 * force_scale_i;
 6. thrust distribution (:mod:`hybridauv.allocation.distribution`) -> efforts -> commands.
 
+A *fault-aware* stack (``ControlStack(..., fault_tolerant=True)``, the ``<law>_aware``
+variants of the fault experiments) also runs the onboard detector
+(:mod:`hybridauv.detection.monitor`) on the commands it sent, the actuator feedback and the
+measurement, before step 1 (the feedback is independent of the navigation), and
+distributes with the fault-tolerant form (:mod:`hybridauv.allocation.tolerant`): the
+detector's health mask, its stuck positions as known disturbances, the controller file's
+priority orders when saturated. Its state carries the detector's state after the
+fixed part; its info adds ``health_<actuator>``, ``channel_<x..r>`` (the detector's
+channel bits) and ``uncontrollable_<DOF>``. The unaware stack ignores the feedback.
+
 The stack needs the nominal vehicle's actuator arrays (for the effectiveness and the
 inverse models) and nothing else of the plant. Its state is an explicit float64 vector
 (layout ``S_*``) returned by :meth:`ControlStack.reset` and by every
@@ -35,6 +45,10 @@ from numba import njit
 from ..actuators.models import ActuatorArrays, build_actuators
 from ..allocation.distribution import allocate_kernel, allocation_masks, efforts_to_commands_kernel
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
+from ..allocation.tolerant import allocate_tolerant_kernel, command_to_effort
+from ..detection.monitor import Detector, DetectorArrays, build_detector, detector_reset_kernel, detector_step_kernel
+from ..detection.monitor import CHANNELS as MEASURED_CHANNELS
+from ..detection.monitor import state_size as detector_state_size
 from ..control.config import (
     CONTROLLED_DOFS,
     ControllerConfig,
@@ -136,9 +150,13 @@ class ControlArrays(NamedTuple):
     max_iterations: int
     act: ActuatorArrays  # nominal vehicle's actuators
     n_act: int
+    tolerant: int  # 1: fault-aware (detector + fault-tolerant distribution), 0: not
+    thr_priority: np.ndarray  # (k,) int64 DOF indices, highest first, thruster group (fault-aware only)
+    srf_priority: np.ndarray  # (k,) int64, surface group
+    det: DetectorArrays  # detector thresholds (fault-aware only)
 
 
-def build_control_arrays(vehicle, cfg: ControllerConfig) -> ControlArrays:
+def build_control_arrays(vehicle, cfg: ControllerConfig, fault_tolerant: bool = False) -> ControlArrays:
     """Kernel arrays for ``cfg`` on the nominal ``vehicle`` (checked against it first)."""
     check_against_vehicle(cfg, vehicle)
     act = build_actuators(vehicle)
@@ -169,7 +187,11 @@ def build_control_arrays(vehicle, cfg: ControllerConfig) -> ControlArrays:
         force_scale=force_scale, error_scale=error_scale, rate_scale=rate_scale,
         output_limit=output_limit, msc=msc, splane=splane, pid=pid, thr_mask=thr, srf_mask=srf,
         regularisation=float(cfg.allocation.regularisation),
-        max_iterations=int(cfg.allocation.max_iterations), act=act, n_act=n_act)
+        max_iterations=int(cfg.allocation.max_iterations), act=act, n_act=n_act,
+        tolerant=int(bool(fault_tolerant)),
+        thr_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.thruster_priority], dtype=np.int64),
+        srf_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.surface_priority], dtype=np.int64),
+        det=build_detector(vehicle, cfg.detection))
 
 
 @njit(cache=True)
@@ -184,9 +206,11 @@ def _wrap(a):
 
 @njit(cache=True)
 def stack_reset_kernel(ctrl, state):
-    """Zero the stack state (no history, zero memories, zero last command)."""
+    """Zero the stack state (no history, zero memories, zero last command); a fresh detector."""
     for i in range(state.shape[0]):
         state[i] = 0.0
+    if ctrl.tolerant != 0:
+        detector_reset_kernel(ctrl.n_act, state[N_STATE_FIXED + ctrl.n_act:])
 
 
 @njit(cache=True)
@@ -252,21 +276,34 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
 
 
 @njit(cache=True)
-def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
+def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     """One control step (module doc); ``state`` is updated in place.
 
     Parameters
     ----------
     ctrl : ControlArrays
-    state : (N_STATE_FIXED + n_act,) float64, stack state, updated in place
+    state : (N_STATE_FIXED + n_act [+ detector state],) float64, stack state, updated in place
     t : float, time of the measurement, s
     meas : (12,) float64, measured [x, y, z, phi, theta, psi, u, v, w, p, q, r] (SI, NED/body)
     ref : (3,) float64, (u_d m/s, psi_d rad, z_d m)
     cmd_out : (n_act,) float64, commands written (rpm, N, rad)
-    info : (N_INFO_FIXED + n_act,) float64, internals written (layout I_*)
+    info : (N_INFO_FIXED + n_act [+ n_act + 18],) float64, internals written (layout I_*)
+    feedback : (n_act,) float64, fed-back actuator positions (rpm, N, rad), NaN where not
+        sent (read by a fault-aware stack only)
     """
     for i in range(info.shape[0]):
         info[i] = 0.0
+    n = ctrl.n_act
+    health = np.ones(n)
+    stuck = np.full(n, np.nan)
+    if ctrl.tolerant != 0:
+        channels = np.zeros(12)
+        detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback,
+                             meas, health, stuck, channels)
+        for j in range(n):
+            info[N_INFO_FIXED + n + j] = health[j]
+        for i in range(12):
+            info[N_INFO_FIXED + 2 * n + i] = channels[i]
     bad_input = _invalid_input(meas, ref)
     if bad_input != 0:
         _hold(ctrl, state, info, cmd_out, bad_input)
@@ -293,12 +330,24 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
         demand[i] = f[i] / 100.0 * ctrl.force_scale[i]
 
     nu_r = meas[6:12].copy()
-    n = ctrl.n_act
     efforts = np.zeros(n)
     residual = np.zeros(6)
     achieved = np.zeros(6)
-    allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                    ctrl.max_iterations, nu_r, demand, eps, efforts, residual, achieved)
+    if ctrl.tolerant != 0:
+        stuck_effort = np.full(n, np.nan)
+        for j in range(n):
+            if math.isfinite(stuck[j]):
+                stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck[j])
+        uncontrollable = np.zeros(6)
+        allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
+                                 ctrl.max_iterations, nu_r, demand, eps, health, stuck_effort, ctrl.thr_priority,
+                                 ctrl.srf_priority,
+                                 efforts, residual, achieved, uncontrollable)
+        for i in range(6):
+            info[N_INFO_FIXED + 2 * n + 12 + i] = uncontrollable[i]
+    else:
+        allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
+                        ctrl.max_iterations, nu_r, demand, eps, efforts, residual, achieved)
     efforts_to_commands_kernel(ctrl.act, nu_r, efforts, cmd_out)
     bad = False
     for j in range(n):
@@ -344,17 +393,21 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
     state[S_U_PREV] = meas[6]
 
 
-def info_names(actuator_names) -> list[str]:
+def info_names(actuator_names, fault_tolerant: bool = False) -> list[str]:
     """Names of the info vector's entries, in order (used as log signal names)."""
     names = ["flags", "eps", "theta_d", "u_n", "dt"]
     for prefix in ("e", "e_dot", "s", "h", "f_pct", "demand", "residual", "achieved", "memory",
                    "pid_p", "pid_i", "pid_d", "authority"):
         names += [f"{prefix}_{d}" for d in DOF_LABELS]
     names += [f"effort_{a}" for a in actuator_names]
+    if fault_tolerant:
+        names += [f"health_{a}" for a in actuator_names]
+        names += [f"channel_{c}" for c in MEASURED_CHANNELS]
+        names += [f"uncontrollable_{d}" for d in DOF_LABELS]
     return names
 
 
-def info_units(actuator_units) -> list[str]:
+def info_units(actuator_units, fault_tolerant: bool = False) -> list[str]:
     """Units of the info entries (same order as :func:`info_names`)."""
     force = ["N", "N", "N", "N m", "N m", "N m"]
     units = ["1", "1", "rad", "1", "s"]
@@ -362,6 +415,8 @@ def info_units(actuator_units) -> list[str]:
     units += ["m/s^2", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
     units += ["1"] * 12 + ["%"] * 6 + force * 3 + ["law"] * 6 + ["%"] * 18 + force
     units += list(actuator_units)
+    if fault_tolerant:
+        units += ["1"] * len(actuator_units) + ["bits"] * 12 + ["1"] * 6
     return units
 
 
@@ -375,6 +430,9 @@ class ControlStack:
         inverse models) and nothing else of the plant.
     config : ControllerConfig
         A validated controller (:func:`hybridauv.control.config.load_controller`).
+    fault_tolerant : bool
+        Fault-aware: detection on the actuator feedback and measurement, and the
+        fault-tolerant distribution (module doc). False: today's stack.
 
     Examples
     --------
@@ -383,17 +441,19 @@ class ControlStack:
     >>> cmd, state, info = stack.step(state, 0.0, measurement, (2.0, 0.0, 5.0))  # doctest: +SKIP
     """
 
-    def __init__(self, vehicle, config: ControllerConfig):
+    def __init__(self, vehicle, config: ControllerConfig, fault_tolerant: bool = False):
         self.vehicle = vehicle
         self.config = config
-        self.arrays = build_control_arrays(vehicle, config)
+        self.fault_tolerant = bool(fault_tolerant)
+        self.arrays = build_control_arrays(vehicle, config, fault_tolerant)
+        self.detector = Detector(vehicle, config.detection) if self.fault_tolerant else None
         self.actuator_names = [a.name for a in vehicle.actuators]
         kinds = self.arrays.act.kind
         unit_of = {0: "rpm", 1: "N", 2: "rad"}
         effort_of = {0: "N", 1: "N", 2: "rad"}
         self.command_units = [unit_of[int(k)] for k in kinds]
-        self.info_names = info_names(self.actuator_names)
-        self.info_units = info_units([effort_of[int(k)] for k in kinds])
+        self.info_names = info_names(self.actuator_names, self.fault_tolerant)
+        self.info_units = info_units([effort_of[int(k)] for k in kinds], self.fault_tolerant)
 
     @property
     def n_act(self) -> int:
@@ -406,11 +466,12 @@ class ControlStack:
 
     @property
     def state_size(self) -> int:
-        return N_STATE_FIXED + self.n_act
+        extra = detector_state_size(self.n_act) if self.fault_tolerant else 0
+        return N_STATE_FIXED + self.n_act + extra
 
     @property
     def info_size(self) -> int:
-        return N_INFO_FIXED + self.n_act
+        return N_INFO_FIXED + self.n_act + ((self.n_act + 18) if self.fault_tolerant else 0)
 
     def reset(self) -> np.ndarray:
         """A fresh stack state: no history, zero accumulators/offsets/integrals, zero command."""
@@ -418,7 +479,30 @@ class ControlStack:
         stack_reset_kernel(self.arrays, state)
         return state
 
-    def step(self, state: np.ndarray, t: float, measurement, reference):
+    def _with_detector_state(self, state, change):
+        if self.detector is None:
+            raise ValueError("this stack is not fault-aware (ControlStack(..., fault_tolerant=True))")
+        new = np.array(state, dtype=np.float64, copy=True)
+        if new.shape != (self.state_size,):
+            raise ValueError(f"state has shape {new.shape}, expected ({self.state_size},)")
+        start = N_STATE_FIXED + self.n_act
+        new[start:] = change(new[start:])
+        return new
+
+    def declare_fault(self, state: np.ndarray, actuator: str, kind: str, value: float | None = None) -> np.ndarray:
+        """A new state with a fault declared from outside (a status message, an operator).
+
+        ``kind``: "lost", "stuck" (at ``value``, command units; None: at its last feedback)
+        or "degraded" (``value`` = known efficiency). See
+        :meth:`hybridauv.detection.monitor.Detector.declare`.
+        """
+        return self._with_detector_state(state, lambda d: self.detector.declare(d, actuator, kind, value))
+
+    def clear_fault(self, state: np.ndarray, actuator: str) -> np.ndarray:
+        """A new state with ``actuator``'s detected or declared fault cleared (repaired)."""
+        return self._with_detector_state(state, lambda d: self.detector.clear(d, actuator))
+
+    def step(self, state: np.ndarray, t: float, measurement, reference, feedback=None):
         """One control step.
 
         Parameters
@@ -433,6 +517,9 @@ class ControlStack:
             ``info["measurement_invalid"]`` is True (the state only counts the hold).
         reference : (3,) array_like or mapping
             ``(u_d, psi_d, z_d)`` in m/s, rad, m, or a mapping with those keys.
+        feedback : (n_act,) array_like, optional
+            Fed-back actuator positions (rpm, N, rad; NaN or None where not sent), as the
+            onboard measurement message carries them; read by a fault-aware stack.
 
         Returns
         -------
@@ -460,10 +547,17 @@ class ControlStack:
             ref = np.asarray(reference, dtype=np.float64).reshape(-1)
             if ref.shape != (3,):
                 raise ValueError(f"reference has shape {ref.shape}, expected (3,) = (u_d, psi_d, z_d)")
+        if feedback is None:
+            fb = np.full(self.n_act, np.nan)
+        else:
+            fb = np.array([np.nan if v is None else v for v in np.asarray(feedback, dtype=object).reshape(-1)],
+                          dtype=np.float64)
+            if fb.shape != (self.n_act,):
+                raise ValueError(f"feedback has shape {fb.shape}, expected ({self.n_act},) = one per actuator")
         cmd = np.zeros(self.n_act)
         info = np.zeros(self.info_size)
         stack_step_kernel(self.arrays, new_state, float(t), np.ascontiguousarray(meas),
-                          np.ascontiguousarray(ref), cmd, info)
+                          np.ascontiguousarray(ref), cmd, info, fb)
         return cmd, new_state, self.decode_info(info)
 
     def decode_info(self, info: np.ndarray) -> dict:
@@ -480,4 +574,8 @@ class ControlStack:
         d["demand"] = info[I_DEMAND:I_DEMAND + 6].copy()
         d["residual"] = info[I_RESIDUAL:I_RESIDUAL + 6].copy()
         d["efforts"] = info[I_EFFORT:I_EFFORT + self.n_act].copy()
+        if self.fault_tolerant:
+            n = self.n_act
+            d["health"] = info[N_INFO_FIXED + n:N_INFO_FIXED + 2 * n].copy()
+            d["uncontrollable"] = info[N_INFO_FIXED + 2 * n + 12:N_INFO_FIXED + 2 * n + 18] > 0.5
         return d

@@ -45,7 +45,7 @@ from ..control.config import ControllerConfig, check_against_vehicle
 from ..core.config import validate_mapping
 from ..core.errors import ConfigError, SimulationDiverged
 from ..scenarios.runner import RunResult, control_timing, dof_actuators, variant_controller
-from ..scenarios.schema import Scenario, Variant, load_scenario
+from ..scenarios.schema import Scenario, load_scenario
 from ..simulation.closed_loop import run_closed_loop
 from ..simulation.log import atomic_write
 from ..simulation.plant import build_plant
@@ -77,6 +77,7 @@ class StudyController:
     references: np.ndarray  # (n_control, 3) u_d, psi_d, z_d per control step
     log_every: int | str
     current: np.ndarray | None = None  # (n_control, 3) m/s NED if the scenario's current varies
+    fault_tolerant: bool = False  # the fault-aware stack
 
     @property
     def n_control(self) -> int:
@@ -173,8 +174,8 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
         if len(set(labels)) != len(labels):
             raise ConfigError(f"--controllers {list(controllers)}: two controllers have the same label {labels}")
         # the scenario's claims name its own variants; a study does not check them
-        sc = sc.model_copy(update={"variants": tuple(Variant(label=lab, controller=c)
-                                                       for lab, c in zip(labels, controllers)), "claims": ()})
+        sc = sc.model_copy(update={"variants": sc.controller_variants(list(zip(labels, controllers))),
+                                   "claims": ()})
     if not (0.0 < saturation_threshold <= 1.0):
         raise ConfigError(f"saturation threshold {saturation_threshold}: must be in (0, 1]")
     vehicle = load_vehicle(sc.scenario.vehicle)
@@ -198,7 +199,8 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
         current = None
         if sc.current.table is not None:
             current = np.ascontiguousarray(sc.current.values(np.arange(n_control) * period))
-        entries.append(StudyController(v.label, cfg, np.ascontiguousarray(refs), every, current))
+        entries.append(StudyController(v.label, cfg, np.ascontiguousarray(refs), every, current,
+                                       v.fault_tolerant))
     items = parse_vary_options([x for x in vary if isinstance(x, str)])
     items += [x for x in vary if not isinstance(x, str)]
     perturbations = check_perturbations(items, vehicle, sc)
@@ -233,7 +235,7 @@ class Workspace:
 
 
 def make_workspace(study: MonteCarloStudy) -> Workspace:
-    return Workspace([ControlStack(study.vehicle, c.config) for c in study.controllers])
+    return Workspace([ControlStack(study.vehicle, c.config, c.fault_tolerant) for c in study.controllers])
 
 
 def actuator_usage(log, limits: dict) -> dict[str, float]:
