@@ -27,7 +27,7 @@ OID1 = load_vehicle("oid1")
 NOISE = Noise(position=0.1, depth=0.05, attitude=math.radians(0.2), velocity=0.02, rate=math.radians(0.1))
 
 
-def _replay(scenario, label="msc", detector=None):
+def _replay(scenario, label="msc_unaware", detector=None):
     """Run ``scenario`` (unaware stack) and feed its log to a detector, step by step.
 
     Feedback is the plant's actuator state at each control instant; the measurement is
@@ -78,7 +78,7 @@ def _sustained_departure_time(det, log, j, t_fault):
 
 def test_no_alarm_over_a_fault_free_fig7_run_with_noise():
     sc = load_scenario("fig7_depth_sine").model_copy(update={"noise": NOISE})
-    for label in ("msc", "pid", "splane"):
+    for label in ("msc", "pid", "splane"):  # fig. 7's own variants
         det, state, outs, _ = _replay(sc, label)
         last = outs[-1]
         assert last["flagged"] == [], (label, last["detected_at"])
@@ -111,7 +111,7 @@ def test_a_dead_thruster_is_flagged_a_degraded_one_is_not():
     assert sc.faults[0].start < t_detect < sc.faults[0].start + 10.0
     assert outs[-1]["flagged"] == ["stern_thruster"]
     # A degraded propeller keeps its rpm feedback: nothing in it shows the fault (stated).
-    weak = load_scenario("fig7_depth_sine").model_copy(update={
+    weak = load_scenario("fig7_depth_sine").model_copy(update={"variants": sc.variants,
         "noise": NOISE, "faults": (DegradedFault(kind="degraded", actuator="propeller_port", start=100.0,
                                                  efficiency=0.5),)})
     _, _, outs, _ = _replay(weak)
@@ -120,7 +120,7 @@ def test_a_dead_thruster_is_flagged_a_degraded_one_is_not():
 
 def test_measurement_plausibility():
     sc = load_scenario("fig7_depth_sine").with_duration(200.0).model_copy(update={
-        "noise": NOISE,
+        "noise": NOISE, "variants": load_scenario("fault_bow_plane_stuck").variants,
         "faults": (FreezeFault(kind="freeze", channel="z", start=50.0),
                    BiasFault(kind="bias", channel="theta", start=80.0, bias=math.radians(10.0)),
                    LossFault(kind="loss", actuator="rudder", start=190.0))})

@@ -331,6 +331,17 @@ def _convert_fault_degrees(data: dict, source: str) -> dict:
     return data
 
 
+def _controllers_beside(data: dict, folder: Path) -> None:
+    """A variant's relative controller path names a file beside the scenario file, if one
+    is there (so a scenario and its own controller files travel together)."""
+    for v in data.get("variants", []) if isinstance(data.get("variants"), list) else []:
+        c = v.get("controller") if isinstance(v, dict) else None
+        if isinstance(c, str) and c.endswith(".toml") and not Path(c).is_absolute():
+            beside = folder / c
+            if beside.is_file():
+                v["controller"] = str(beside)
+
+
 def builtin_scenarios() -> list[str]:
     return builtin_names("hybridauv.scenarios")
 
@@ -345,6 +356,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
     path = scenario_path(name_or_path)
     data = _convert_fault_degrees(_convert_degrees(read_toml(path), str(path)), str(path))
+    _controllers_beside(data, Path(path).parent)
     scenario = validate_mapping(Scenario, data, str(path))
     try:
         vehicle_path(scenario.scenario.vehicle)
