@@ -41,6 +41,8 @@ from ..vehicle.params import ControlSurface, Propeller, TunnelThruster, Vehicle
 PROPELLER = 0
 TUNNEL_THRUSTER = 1
 SURFACE = 2
+#: Unit of the command (and state) of each kind, indexed by the kind code.
+COMMAND_UNITS = ("rpm", "N", "rad")
 
 # Column layout of ActuatorArrays.par (per kind).
 P_DIAMETER, P_KT0, P_KT_SLOPE, P_KQ0, P_KQ_SLOPE, P_WAKE, P_REVERSE, P_TORQUE_SIGN, P_DEDUCTION = range(9)

@@ -392,5 +392,9 @@ def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, du
                f"--controller {folder / 'best_controller.toml'}")
 
 
+from .onboard_commands import register as _register_onboard_commands  # noqa: E402
+
+_register_onboard_commands(main)
+
 if __name__ == "__main__":  # pragma: no cover
     main()

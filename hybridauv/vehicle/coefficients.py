@@ -46,7 +46,9 @@ from .params import (
     StripSpan,
     SurfaceBase,
     VehicleLookup,
+    SafeAction,
     check_actuator_list,
+    check_safe_action,
     ActuatorBase,
     ControlSurface,
     Envelope,
@@ -292,10 +294,12 @@ class CoefficientVehicle(VehicleLookup, FrozenModel):
     hydrodynamics: Hydrodynamics
     envelope: Envelope = Envelope()
     actuators: tuple[CoefficientActuator, ...]
+    safe_action: SafeAction = SafeAction()
 
     @model_validator(mode="after")
     def _check(self) -> "CoefficientVehicle":
         check_actuator_list(self.actuators)
+        check_safe_action(self.safe_action, self.actuators)
         errors = _check_propeller(self) + _parse_errors(self)
         if not errors:
             errors = _check_added_mass(self) + _check_surface_signs(self)

@@ -942,6 +942,7 @@ class OidInputs:
     surface_stall_deg: float = 32.0
     surface_rate_deg_s: float = 15.0
     surface_time_constant: float = 0.2
+    safe_plane_deg: float = 15.0  # deg, planes nose-up in the safe action (half the limit)
 
 
 def oid1_hull(p: OidInputs = OidInputs()) -> HullShape:
@@ -1131,6 +1132,15 @@ def oid1_design(p: OidInputs = OidInputs()) -> VehicleDesign:
         surface("rudder", "rudder aft; positive deflection -> force to port at the tail, positive yaw moment",
                 x_tail + p.rudder_from_tail, (0.0, -1.0, 0.0), p.rudder_area,
                 p.rudder_ar, "m^2, upper + lower blade (2 x 0.50 m x 0.40 m), sized for straight-line stability"),
+        Table("safe_action", (
+            Entry("name", "surface"),
+            Entry("description", "propellers and tunnel thrusters to zero, planes nose-up, rudder centred: "
+                                 "OID-I is buoyant and rises while it coasts"),
+        ), comment="What the onboard node commands when it has lost its navigation (docs/onboard.md)."),
+        Table("safe_action.commands", (
+            Entry("bow_plane", math.radians(p.safe_plane_deg), f"rad = {p.safe_plane_deg:g} deg, nose-up"),
+            Entry("stern_plane", -math.radians(p.safe_plane_deg), f"rad = -{p.safe_plane_deg:g} deg, nose-up"),
+        )),
     )
     return VehicleDesign(
         title="OID-I (Harbin Engineering University) in matrix form, built from the paper's figures\n"

@@ -271,6 +271,29 @@ def check_actuator_list(actuators) -> None:
             raise ValueError(f"actuator '{a.name}': direction {d} must be a unit vector")
 
 
+class SafeAction(FrozenModel):
+    """What the onboard node commands when it has lost its navigation (docs/onboard.md).
+
+    ``commands`` maps actuator names to commands in the actuator's unit (rpm, N, rad); an
+    actuator not listed is commanded to zero. The default stops every actuator.
+    """
+
+    name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")] = "all_stop"
+    description: str = "every actuator to zero"
+    commands: dict[str, float] = {}
+
+
+def check_safe_action(safe_action: SafeAction, actuators) -> None:
+    """The safe action names only actuators of the vehicle (ValueError otherwise)."""
+    names = [a.name for a in actuators]
+    unknown = sorted(set(safe_action.commands) - set(names))
+    if unknown:
+        raise ValueError(f"safe_action.commands: no actuator {unknown}; actuators are {names}")
+    bad = {k: v for k, v in safe_action.commands.items() if not math.isfinite(v)}
+    if bad:
+        raise ValueError(f"safe_action.commands: values must be finite, got {bad}")
+
+
 class VehicleLookup:
     """Name and actuator look-up shared by every vehicle form (``vehicle``, ``actuators``)."""
 
@@ -299,10 +322,12 @@ class Vehicle(VehicleLookup, FrozenModel):
     damping: Damping
     envelope: Envelope = Envelope()
     actuators: tuple[Actuator, ...]
+    safe_action: SafeAction = SafeAction()
 
     @model_validator(mode="after")
     def _check(self) -> "Vehicle":
         check_actuator_list(self.actuators)
+        check_safe_action(self.safe_action, self.actuators)
         return self
 
 

@@ -1,0 +1,218 @@
+"""``hybridauv onboard``, ``vehicle-sim`` and ``sil``: the controller as a node over Zenoh.
+
+Registered on the main group by :func:`register`; see ``docs/onboard.md``.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import click
+
+from ..core.errors import ConfigError
+
+#: The default endpoint of the two-terminal bench: the onboard node listens, the
+#: simulator connects.
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def _stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM (the loops check it at least every 50 ms)."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def _scenario_and_vehicle(scenario_name, vehicle_name):
+    """The scenario (or None) and the vehicle: given, or the scenario's (they must agree)."""
+    from ..scenarios.schema import load_scenario
+    from ..vehicle.params import load_vehicle
+
+    sc = load_scenario(scenario_name) if scenario_name else None
+    if vehicle_name is None:
+        if sc is None:
+            raise click.UsageError("give --vehicle (or --scenario, whose vehicle is used)")
+        vehicle_name = sc.scenario.vehicle
+    vehicle = load_vehicle(vehicle_name)
+    if sc is not None and load_vehicle(sc.scenario.vehicle).name != vehicle.name:
+        raise ConfigError(f"--vehicle {vehicle_name}: the scenario '{sc.name}' is for vehicle "
+                          f"'{sc.scenario.vehicle}'")
+    return sc, vehicle
+
+
+def _timed_reference(table_source):
+    """``reference(t)`` from a scenario's references (one row per call)."""
+    import numpy as np
+
+    return lambda t: table_source.reference_table(np.array([float(t)]))[0]
+
+
+def _endpoints(listen, connect, default_listen: bool):
+    if not listen and not connect:
+        return ((DEFAULT_ENDPOINT,), ()) if default_listen else ((), (DEFAULT_ENDPOINT,))
+    return tuple(listen), tuple(connect)
+
+
+def _id_option(f):
+    return click.option("--id", "node_id", default="oid1", show_default=True,
+                        help="vehicle id: the <id> of the topics hybridauv/<id>/...")(f)
+
+
+def _endpoint_options(f):
+    f = click.option("--connect", multiple=True, metavar="ENDPOINT",
+                     help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")(f)
+    return click.option("--listen", multiple=True, metavar="ENDPOINT",
+                        help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)")(f)
+
+
+@click.command("onboard")
+@click.option("--vehicle", default=None, help="vehicle (built-in name or TOML); default: the scenario's")
+@click.option("--controller", required=True, help="controller: 'msc', 'splane', 'pid' or a TOML file")
+@_id_option
+@_endpoint_options
+@click.option("--clock", type=click.Choice(["wall", "sim"]), default="wall", show_default=True,
+              help="run on the machine's monotonic clock, or on the simulated clock of vehicle-sim")
+@click.option("--scenario", default=None,
+              help="take the references over time (and the control-period override) from this scenario; "
+                   "without it the node follows the reference topic")
+@click.option("--timeout-periods", type=int, default=3, show_default=True,
+              help="periods without a valid measurement before the safe action")
+@click.option("--resume-periods", type=int, default=4, show_default=True,
+              help="periods of blending from the safe command back to control")
+@click.option("--phase", type=float, default=0.0, show_default=True, help="s, offset of the periods")
+def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, timeout_periods,
+                resume_periods, phase):
+    """The control stack as a node: measurement + reference in, command + status out.
+
+    Without --listen/--connect it listens on tcp/127.0.0.1:7447. SIGINT/SIGTERM: the safe
+    command is sent once, then the node exits.
+    """
+    import numpy as np
+
+    from ..allocation.stack import ControlStack
+    from ..runtime.clock import SimClock, WallClock
+    from ..runtime.node import run_onboard
+    from ..runtime.onboard import OnboardNode, SafetySettings
+    from ..runtime.transport import Link, open_session
+    from ..scenarios.runner import resolve_controller, variant_controller
+    from ..scenarios.schema import Variant
+
+    sc, veh = _scenario_and_vehicle(scenario, vehicle)
+    if sc is not None:
+        cfg = variant_controller(sc, Variant(label="onboard", controller=controller), veh)
+    else:
+        cfg = resolve_controller(controller, veh)
+    stack = ControlStack(veh, cfg)
+    safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
+    node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None)
+    stack.step(stack.reset(), 0.0, np.zeros(12), (0.0, 0.0, 0.0))  # compile (or load) before the first period
+    if not 0.0 <= phase < stack.period:
+        raise ConfigError(f"--phase {phase}: must be in [0, {stack.period}) s")
+    stop = _stop_on_signals()
+    listen, connect = _endpoints(listen, connect, default_listen=True)
+    link = Link(open_session(listen, connect), node_id)
+    node_clock = SimClock(grace=0.5 * stack.period) if clock == "sim" else WallClock()
+    click.echo(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
+               f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
+               f"connect {list(connect)}", err=True)
+    try:
+        stats = run_onboard(node, link, node_clock, stop, phase=phase)
+    finally:
+        link.close()
+    s = stats.summary()
+    click.echo(f"onboard {node_id}: stopped after {s['ticks']} periods, {s['misses']} deadline misses; "
+               f"safe command sent", err=True)
+
+
+@click.command("vehicle-sim")
+@click.option("--vehicle", default=None, help="vehicle (built-in name or TOML); default: the scenario's")
+@click.option("--scenario", default=None, help="initial state, current, noise and plant step from this scenario")
+@click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
+@_id_option
+@_endpoint_options
+@click.option("--duration", type=float, default=None, help="stop after this many simulated seconds")
+@click.option("--sensor-rate", type=float, default=10.0, show_default=True, help="measurements per simulated s")
+@click.option("--clock-rate", type=float, default=10.0, show_default=True,
+              help="clock messages per simulated s (a multiple of the plant step)")
+@click.option("--plant-step", type=float, default=None, help="RK4 step, s (default: the scenario's, or 0.02)")
+@click.option("--seed", type=int, default=None, help="noise seed (default: the scenario's)")
+@click.option("--wait-for-controller", type=float, default=30.0, show_default=True,
+              help="s to wait for the onboard node's status before starting (0: start at once)")
+def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
+                    plant_step, seed, wait_for_controller):
+    """The plant as a node: command in, measurement + simulated clock out, at RATE x real time.
+
+    Without --listen/--connect it connects to tcp/127.0.0.1:7447.
+    """
+    import numpy as np
+
+    from ..core.errors import SimulationDiverged
+    from ..runtime.transport import Link, open_session
+    from ..simulation.vehicle_node import VehicleSimulator, run_vehicle_sim
+
+    sc, veh = _scenario_and_vehicle(scenario, vehicle)
+    for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate)):
+        if not value > 0:
+            raise ConfigError(f"{name} {value}: must be > 0")
+    h = plant_step or (sc.scenario.plant_step if sc is not None else 0.02)
+    if sc is not None:
+        current = lambda t: sc.current.values(np.array([t]))[0]  # noqa: E731
+        sim = VehicleSimulator(veh, h, sc.initial.eta, sc.initial.nu, current, sc.noise.std_vector(),
+                               sc.scenario.seed if seed is None else seed)
+    else:
+        sim = VehicleSimulator(veh, h, seed=seed)
+    VehicleSimulator(veh, h).step()  # compile (or load) the plant before the clock starts
+    stop = _stop_on_signals()
+    listen, connect = _endpoints(listen, connect, default_listen=False)
+    link = Link(open_session(listen, connect), node_id)
+    click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s; listen "
+               f"{list(listen)} connect {list(connect)}", err=True)
+    try:
+        t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
+                                wait_for_controller if wait_for_controller > 0 else None)
+    except SimulationDiverged as err:
+        link.close()
+        raise SimulationDiverged(f"vehicle-sim {node_id}: {err}", err.time, err.state) from None
+    link.close()
+    click.echo(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
+               f"{sum(sim.malformed.values())} refused", err=True)
+
+
+@click.command("sil")
+@click.argument("scenario")
+@click.option("--controller", required=True, help="controller: 'msc', 'splane', 'pid' or a TOML file")
+@click.option("--duration", type=float, default=None, help="s simulated (default: the scenario's)")
+@click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="results folder")
+@click.option("--foxglove", is_flag=True, help="serve the channels live on ws://127.0.0.1:8765 (foxglove-sdk)")
+@click.option("--formats", default="png", show_default=True, help="figure formats")
+def sil_cmd(scenario, controller, duration, rate, out, foxglove, formats):
+    """Software in the loop: vehicle-sim and onboard as two processes over Zenoh on loopback.
+
+    Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json.
+    """
+    from ..scenarios.schema import load_scenario
+    from ..sil.session import run_sil
+    from .main import _with_variants
+
+    sc = _with_variants(load_scenario(scenario), [controller]).with_duration(duration)
+    stop = _stop_on_signals()
+    result = run_sil(sc, scenario, controller, rate, Path(out), stop, foxglove=foxglove,
+                     formats=tuple(formats.split(",")), progress=lambda text: click.echo(text, err=True))
+    t = result.timing
+    click.echo(f"sil {sc.name}: depth differs from the in-process run by {result.max_depth_diff:.4f} m; "
+               f"latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms; "
+               f"{t['deadline_misses']} deadline misses; wrote {len(result.files)} files to {out}")
+    if result.error:
+        click.echo(f"error: {result.error}", err=True)
+        sys.exit(result.exit_code)
+
+
+def register(group: click.Group) -> None:
+    """Add the three commands to the ``hybridauv`` group."""
+    for command in (onboard_cmd, vehicle_sim_cmd, sil_cmd):
+        group.add_command(command)

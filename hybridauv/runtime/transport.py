@@ -1,0 +1,113 @@
+"""Zenoh transport of the onboard messages: a thin layer over ``eclipse-zenoh``.
+
+A session is a Zenoh *peer* with explicit endpoints only: it listens where ``listen``
+says and connects where ``connect`` says (``tcp/127.0.0.1:7447``); multicast and gossip
+scouting are off, so two nodes find each other only through the endpoints given. Peers do
+not route for each other: a third session (a recorder) connects to every node it records.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+import threading
+
+from ..core.errors import ConfigError
+from .messages import encode, topic
+
+_ENDPOINT = re.compile(r"^(tcp|udp|quic|tls|ws|unixsock-stream)/.+$")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """A Zenoh endpoint ``proto/address:port`` (ConfigError otherwise)."""
+    if not _ENDPOINT.match(endpoint):
+        raise ConfigError(f"endpoint '{endpoint}': expected PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447")
+    return endpoint
+
+
+def session_config(listen=(), connect=()):
+    """A peer configuration with only the given endpoints (no scouting)."""
+    import zenoh
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"peer"')
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/gossip/enabled", "false")
+    cfg.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in listen]))
+    cfg.insert_json5("connect/endpoints", json.dumps([check_endpoint(e) for e in connect]))
+    # keep retrying a connect endpoint that is not up yet (the other node may start later)
+    cfg.insert_json5("connect/timeout_ms", "-1")
+    cfg.insert_json5("connect/exit_on_failure", "false")
+    return cfg
+
+
+def open_session(listen=(), connect=()):
+    """An open Zenoh session (see :func:`session_config`)."""
+    import zenoh
+
+    try:
+        return zenoh.open(session_config(listen, connect))
+    except zenoh.ZError as err:
+        raise ConfigError(f"cannot open a Zenoh session (listen {list(listen)}, connect {list(connect)}): "
+                          f"{err}") from None
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now (for tests and ``sil``)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Link:
+    """Publishers and subscribers of one node's topics on a session.
+
+    ``publish(kind, message)`` encodes (schema-checked) and sends; ``subscribe(kind,
+    callback)`` calls ``callback(payload_bytes)`` on Zenoh's thread for every sample.
+    """
+
+    def __init__(self, session, node_id: str):
+        self.session = session
+        self.node_id = node_id
+        self._publishers = {}
+        self._subscribers = []
+        self._lock = threading.Lock()
+
+    def publish(self, kind: str, message: dict) -> bytes:
+        payload = encode(kind, message)
+        self.publish_raw(kind, payload)
+        return payload
+
+    def publish_raw(self, kind: str, payload: bytes) -> None:
+        with self._lock:
+            pub = self._publishers.get(kind)
+            if pub is None:
+                pub = self._publishers[kind] = self.session.declare_publisher(topic(self.node_id, kind))
+        pub.put(payload)
+
+    def subscribe(self, kind: str, callback) -> None:
+        def on_sample(sample):
+            callback(sample.payload.to_bytes())
+
+        self._subscribers.append(self.session.declare_subscriber(topic(self.node_id, kind), on_sample))
+
+    def subscribe_all(self, callback) -> None:
+        """``callback(kind, payload_bytes)`` for every topic of the node."""
+        prefix = topic(self.node_id, "")
+
+        def on_sample(sample):
+            key = str(sample.key_expr)
+            callback(key[len(prefix):], sample.payload.to_bytes())
+
+        self._subscribers.append(self.session.declare_subscriber(prefix + "*", on_sample))
+
+    def close(self) -> None:
+        for s in self._subscribers:
+            s.undeclare()
+        self._subscribers.clear()
+        with self._lock:
+            for p in self._publishers.values():
+                p.undeclare()
+            self._publishers.clear()
+        self.session.close()

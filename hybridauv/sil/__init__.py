@@ -1,0 +1,1 @@
+"""sil stage: software in the loop (vehicle-sim and onboard as processes), MCAP recording."""

@@ -1,0 +1,270 @@
+"""``hybridauv sil``: both nodes as OS processes over Zenoh on loopback, recorded, compared.
+
+Topology (explicit endpoints on 127.0.0.1, free ports picked at start, no scouting)::
+
+    recorder (this process)  listens R
+    onboard                  listens O, connects R
+    vehicle-sim              connects O and R
+
+The recorder is up first, the onboard node next (on the simulated clock), and the
+simulator waits for the onboard node's status before its clock starts, so every message
+from t = 0 is recorded. When the simulator has run the duration, the onboard node gets
+SIGTERM (and sends its safe command); then the run is analysed:
+
+* ``sil.mcap``: every message (:mod:`hybridauv.sil.recorder`);
+* ``<label>_sil.csv/.parquet`` and ``<label>_inprocess.csv/.parquet``, the figure,
+  metrics and report, as ``hybridauv run`` writes them (both runs in one figure);
+* ``sil_vs_inprocess.csv`` (``dof,max_abs_diff,unit``): the recorded states against the
+  in-process closed loop on the same scenario, at the in-process samples;
+* ``timing.json``: measurement -> command latency seen by the recorder (the measurement's
+  arrival to the arrival of the command computed from it), the onboard node's own deadline
+  statistics, and the spread of the command intervals seen by the recorder;
+* ``onboard.log``, ``vehicle-sim.log``: the two processes' messages.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..allocation.stack import DOF_LABELS
+from ..analysis.outputs import Timings, write_experiment
+from ..core.errors import ConfigError
+from ..runtime.transport import Link, free_tcp_port, open_session
+from ..scenarios.runner import RunResult, prepare, run_variant
+from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog, atomic_write_text
+from .recorder import Recorder
+
+#: The vehicle id of a SIL run's topics.
+SIL_ID = "sil"
+#: s (wall) allowed for both processes to start (imports, numba cache load).
+STARTUP_ALLOWANCE = 60.0
+#: s (wall) the onboard node has to exit after SIGTERM.
+STOP_ALLOWANCE = 10.0
+
+
+@dataclass
+class SilResult:
+    files: list[Path]
+    timing: dict
+    max_depth_diff: float
+    differences: dict = field(default_factory=dict)
+    error: str = ""
+    exit_code: int = 0
+
+
+def _endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def _node_command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "hybridauv.cli.main", *args]
+
+
+def _stop_process(proc: subprocess.Popen, allowance: float) -> int:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(allowance)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def _last_line(path: Path) -> str:
+    try:
+        lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return lines[-1] if lines else ""
+
+
+def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path, stop: threading.Event,
+            foxglove: bool = False, formats=("png",), progress=None) -> SilResult:
+    """Run ``scenario`` (one variant: ``controller``) in the loop and write ``out`` (module doc).
+
+    ``scenario_arg`` is the name or path the nodes load the scenario from.
+    """
+    say = progress or (lambda text: None)
+    if not rate > 0:
+        raise ConfigError(f"--rate {rate}: must be > 0")
+    vehicle, configs, duration = prepare(scenario)
+    variant, cfg = configs[0]
+    out.mkdir(parents=True, exist_ok=True)
+    p_rec, p_onboard = free_tcp_port(), free_tcp_port()
+    recorder = Recorder(out / "sil.mcap", SIL_ID, live=foxglove)
+    link = Link(open_session(listen=[_endpoint(p_rec)]), SIL_ID)
+    link.subscribe_all(recorder.receive)
+    logs = {"onboard": out / "onboard.log", "vehicle-sim": out / "vehicle-sim.log"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    procs: dict[str, subprocess.Popen] = {}
+    error, code = "", 0
+    try:
+        with open(logs["onboard"], "w") as log_onboard, open(logs["vehicle-sim"], "w") as log_sim:
+            procs["onboard"] = subprocess.Popen(
+                _node_command("onboard", "--controller", controller, "--scenario", scenario_arg, "--id", SIL_ID,
+                              "--clock", "sim", "--listen", _endpoint(p_onboard), "--connect", _endpoint(p_rec)),
+                stdout=log_onboard, stderr=subprocess.STDOUT, env=env)
+            procs["vehicle-sim"] = subprocess.Popen(
+                _node_command("vehicle-sim", "--scenario", scenario_arg, "--rate", repr(rate), "--duration",
+                              repr(duration), "--id", SIL_ID, "--connect", _endpoint(p_onboard), "--connect",
+                              _endpoint(p_rec), "--wait-for-controller", repr(STARTUP_ALLOWANCE)),
+                stdout=log_sim, stderr=subprocess.STDOUT, env=env)
+            say(f"sil {scenario.name}: {duration:g} s at {rate:g}x real time "
+                f"(~{duration / rate:.0f} s wall after start-up)")
+            limit = time.monotonic() + STARTUP_ALLOWANCE + 2.0 * duration / rate + 10.0
+            sim = procs["vehicle-sim"]
+            while sim.poll() is None and not stop.is_set():
+                if procs["onboard"].poll() is not None:
+                    error, code = f"the onboard node exited early: {_last_line(logs['onboard'])}", 1
+                    break
+                if time.monotonic() > limit:
+                    error, code = f"vehicle-sim did not finish within {limit:.0f} s", 1
+                    break
+                stop.wait(0.1)
+            if stop.is_set():
+                error, code = "interrupted", 130
+            elif not error and sim.returncode != 0:
+                error = f"vehicle-sim failed: {_last_line(logs['vehicle-sim'])}"
+                code = sim.returncode if sim.returncode > 0 else 1
+    finally:
+        rc = {name: _stop_process(p, STOP_ALLOWANCE) for name, p in procs.items()}
+        time.sleep(0.2)  # the onboard node's last messages (the safe command) are on their way
+        link.close()
+        files = [recorder.close()]
+    if not error and rc.get("onboard") not in (0, None):
+        error, code = f"the onboard node exited with {rc['onboard']}: {_last_line(logs['onboard'])}", 1
+    if error:
+        return SilResult(files + list(logs.values()), {}, float("nan"), error=error, exit_code=code)
+    say(f"sil {scenario.name}: recorded {sum(len(v) for v in recorder.messages.values())} messages; comparing")
+    run = within_run(recorder.messages, duration)
+    sil_log = sil_run_log(run, vehicle, cfg, variant.label)
+    inprocess = run_variant(scenario, vehicle, variant, cfg, duration)
+    diffs = state_differences(sil_log, inprocess.log)
+    files.append(atomic_write_text(out / "sil_vs_inprocess.csv", "dof,max_abs_diff,unit\n" + "".join(
+        f"{c},{diffs[c]!r},{u}\n" for c, u in zip(STATE_COLUMNS, STATE_UNITS))))
+    timing = timing_summary(run, rate, cfg.controller.control_period)
+    files.append(atomic_write_text(out / "timing.json", json.dumps(timing, indent=1) + "\n"))
+    results = [RunResult(scenario.name, f"{variant.label}_sil", cfg.kind, sil_log, None,
+                         inprocess.dof_actuators, inprocess.command_limits, cfg),
+               RunResult(scenario.name, f"{variant.label}_inprocess", cfg.kind, inprocess.log, inprocess.diverged,
+                         inprocess.dof_actuators, inprocess.command_limits, cfg)]
+    files += write_experiment(scenario, results, out, Timings(), formats).files
+    files += list(logs.values())
+    return SilResult(files, timing, diffs["z"], diffs, error, code)
+
+
+def within_run(messages: dict, duration: float) -> dict:
+    """The messages of the run's periods (stamps before ``duration``), as the in-process run
+    has them; after the simulator stops, the onboard node's timeout and shutdown follow."""
+    return {k: [(t, m) for t, m in v if m["stamp"] < duration - 1e-9] for k, v in messages.items()}
+
+
+def _series(messages, kind):
+    return [m for _, m in messages[kind] if kind != "command" or m["mode"] != "shutdown"]
+
+
+def sil_run_log(messages: dict, vehicle, cfg, label: str) -> SimulationLog:
+    """The recorded run as a log sampled at the control periods (columns as ``run`` logs them).
+
+    States and actuator states are the measurements at the period's start (linear
+    interpolation between measurement stamps if none falls on it); commands, references
+    and the stack's internals come from the period's command and status messages.
+    """
+    meas = sorted(_series(messages, "measurement"), key=lambda m: m["stamp"])
+    commands = sorted(_series(messages, "command"), key=lambda m: m["stamp"])
+    statuses = {m["stamp"]: m for m in _series(messages, "status") if m["state"] != "waiting"}
+    if not meas or not commands:
+        raise ConfigError("sil: no measurement or no command was recorded (see onboard.log and vehicle-sim.log)")
+    t_meas = np.array([m["stamp"] for m in meas])
+    states = np.array([m["eta"] + m["nu"] for m in meas])
+    names = [a.name for a in vehicle.actuators]
+    feedback = np.array([[next((f["value"] for f in m.get("actuator_feedback", ()) if f["name"] == n), np.nan)
+                          for n in names] for m in meas])
+    t = np.array([c["stamp"] for c in commands])
+    signals, units = {}, {}
+    for i, (c, u) in enumerate(zip(STATE_COLUMNS, STATE_UNITS)):
+        signals[c], units[c] = np.interp(t, t_meas, states[:, i]), u
+    cmd_units = commands[0]["actuators"]
+    for j, n in enumerate(names):
+        signals[n], units[n] = np.interp(t, t_meas, feedback[:, j]), cmd_units[j]["unit"]
+    for j, n in enumerate(names):
+        signals[f"cmd_{n}"] = np.array([c["actuators"][j]["value"] for c in commands])
+        units[f"cmd_{n}"] = cmd_units[j]["unit"]
+    rows = [statuses.get(s) for s in t]
+    status_of = lambda field, i=None: np.array([  # noqa: E731
+        (r[field] if i is None else r[field][i]) if r is not None else np.nan for r in rows], dtype=float)
+    for i, (c, u) in enumerate(zip(("u_d", "psi_d", "z_d"), ("m/s", "rad", "m"))):
+        signals[c], units[c] = status_of("reference", i), u
+    signals["eps"], units["eps"] = status_of("eps"), "1"
+    signals["theta_d"], units["theta_d"] = status_of("theta_d"), "rad"
+    force = ("N", "N", "N", "N m", "N m", "N m")
+    error_units = ("m/s", "m", "m", "rad", "rad", "rad")
+    for field_name, prefix, dof_units in (("errors", "e", error_units), ("demand", "demand", force),
+                                          ("residual", "residual", force)):
+        for i, d in enumerate(DOF_LABELS):
+            signals[f"{prefix}_{d}"], units[f"{prefix}_{d}"] = status_of(field_name, i), dof_units[i]
+    signals["mode_control"] = np.array([1.0 if c["mode"] == "control" else 0.0 for c in commands])
+    units["mode_control"] = "1"
+    meta = {"vehicle": vehicle.name, "controller": cfg.kind, "control_period": cfg.controller.control_period,
+            "variant": label, "sil": True}
+    return SimulationLog(t, signals, units, meta)
+
+
+def state_differences(sil: SimulationLog, inprocess: SimulationLog) -> dict[str, float]:
+    """max |SIL - in-process| per state column, at the in-process samples both runs cover.
+
+    Angles are compared modulo 2 pi.
+    """
+    keep = inprocess.t <= sil.t[-1] + 1e-9
+    out = {}
+    for c, u in zip(STATE_COLUMNS, STATE_UNITS):
+        d = np.interp(inprocess.t[keep], sil.t, sil[c]) - inprocess[c][keep]
+        if u == "rad":
+            d = (d + np.pi) % (2.0 * np.pi) - np.pi
+        out[c] = float(np.max(np.abs(d))) if d.size else float("nan")
+    return out
+
+
+def timing_summary(messages: dict, rate: float, period: float) -> dict:
+    """timing.json (module doc). Latencies and intervals in ms of wall-clock time."""
+    arrived_meas = {m["seq"]: t for t, m in messages["measurement"]}
+    commands = [(t, m) for t, m in messages["command"] if m["mode"] != "shutdown"]
+    latency = np.array([(t - arrived_meas[m["measurement_seq"]]) * 1e3 for t, m in commands
+                        if m["measurement_seq"] in arrived_meas])
+    intervals = np.diff([t for t, _ in commands]) * 1e3
+    statuses = [m for _, m in messages["status"] if m["state"] != "waiting"]
+    final = statuses[-1] if statuses else None
+    deadline = final["deadline"] if final else {}
+
+    def pct(a, q):
+        return float(np.percentile(a, q)) if a.size else float("nan")
+
+    return {
+        "rate": rate,
+        "control_period_s": period,
+        "periods": len(commands),
+        "latency_p50_ms": pct(latency, 50),
+        "latency_p99_ms": pct(latency, 99),
+        "latency_max_ms": float(latency.max()) if latency.size else float("nan"),
+        "period_jitter_ms": deadline.get("jitter_ms", float("nan")),
+        "command_interval_mean_ms": float(intervals.mean()) if intervals.size else float("nan"),
+        "command_interval_jitter_ms": float(intervals.std()) if intervals.size > 1 else float("nan"),
+        "deadline_misses": deadline.get("misses", -1),
+        "lateness_p50_ms": deadline.get("lateness_p50_ms", float("nan")),
+        "lateness_max_ms": deadline.get("lateness_max_ms", float("nan")),
+        "compute_p99_ms": deadline.get("compute_p99_ms", float("nan")),
+        "modes": {mode: sum(1 for _, m in commands if m["mode"] == mode)
+                  for mode in ("control", "hold", "resuming", "safe")},
+        "malformed_at_onboard": final["counters"]["malformed"] if final else -1,
+        "measurements_recorded": len(messages["measurement"]),
+    }

@@ -1,0 +1,175 @@
+"""The plant as a node: ``hybridauv vehicle-sim``.
+
+:class:`VehicleSimulator` is the plain part: the plant state, the latest command (held,
+zero-order, between commands; the actuator dynamics are the plant's), one RK4 step at a
+time, and the messages it publishes. :func:`run_vehicle_sim` paces it at ``rate`` x real
+time on the monotonic clock and talks over a link:
+
+* every sensor period (default 0.1 s of simulated time) a ``measurement`` (the plant's
+  [eta, nu] plus the seeded noise, and the actuator states as ``actuator_feedback``);
+* every clock period (default 0.1 s) a ``clock`` message, always after the measurement
+  of the same instant, so a node on simulated time sees the measurement of a period's
+  start before the period starts;
+* each plant step [t, t + h] is integrated when the wall clock reaches t + h, with the
+  last command received by then.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import numpy as np
+
+from ..actuators.models import COMMAND_UNITS
+from ..core.errors import ConfigError, SimulationDiverged
+from ..runtime.messages import MALFORMED_REASONS, MessageError, decode
+from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
+
+
+class VehicleSimulator:
+    """The plant of ``vehicle`` stepped one plant step at a time (module doc).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    h : float
+        Plant step, s.
+    eta0, nu0 : (6,) array_like, optional
+        Initial pose (m, rad; NED) and velocity (m/s, rad/s; body); zero if None.
+    current : callable, optional
+        ``current(t) -> (3,)`` ocean current (m/s, NED) at simulated time t, held over a
+        sensor period; none if None.
+    noise_std : (12,) array_like, optional
+        Standard deviation of the noise added to the measured [eta, nu] (SI).
+    seed : int, optional
+        Seed of the noise.
+    """
+
+    def __init__(self, vehicle, h: float = 0.02, eta0=None, nu0=None, current=None, noise_std=None,
+                 seed: int | None = None):
+        self.vehicle = vehicle
+        self.plant = build_plant(vehicle)
+        self.h = float(h)
+        self.x = initial_state(self.plant, eta=eta0, nu=nu0)
+        self.step_index = 0
+        self.cmd = np.zeros(self.plant.n_act)
+        self.names = [a.name for a in vehicle.actuators]
+        self._current_of = current
+        self.current = np.zeros(3) if current is None else np.asarray(current(0.0), dtype=float)
+        self._noise = None if noise_std is None or not np.any(noise_std) else np.asarray(noise_std, dtype=float)
+        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+        self._ws = make_workspace(self.x.shape[0])
+        self._lock = threading.Lock()
+        self._pending: np.ndarray | None = None
+        self.commands_received = 0
+        self.malformed = dict.fromkeys(MALFORMED_REASONS, 0)
+        self.last_error = ""
+        self._seq = 0
+        self.units = [COMMAND_UNITS[int(k)] for k in self.plant.act.kind]
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        return self.step_index * self.h
+
+    def receive_command(self, payload: bytes) -> bool:
+        """A ``command`` payload arrived (any thread); it applies from the next plant step."""
+        try:
+            msg = decode("command", payload)
+            cmd = self.cmd.copy() if self._pending is None else self._pending.copy()
+            for item in msg["actuators"]:
+                if item["name"] not in self.names:
+                    raise MessageError("unknown_actuator", f"command refused: no actuator '{item['name']}'; "
+                                                           f"actuators are {self.names}")
+                cmd[self.names.index(item["name"])] = item["value"]
+        except MessageError as err:
+            self.malformed[err.reason] += 1
+            self.last_error = str(err)
+            return False
+        with self._lock:
+            self._pending = cmd
+            self.commands_received += 1
+        return True
+
+    def step(self) -> None:
+        """One plant step with the latest command; raises SimulationDiverged out of the envelope."""
+        with self._lock:
+            if self._pending is not None:
+                self.cmd, self._pending = self._pending, None
+        rk4_step(self.plant, self.x, self.cmd, self.current, self.h, self._ws, self.x)
+        self.step_index += 1
+        status = check_state(self.plant, self.x)
+        if status != STATUS_OK:
+            raise SimulationDiverged(f"{self.vehicle.name}: {STATUS_MESSAGES[status]} at t = {self.t:.2f} s",
+                                     self.t, self.x.copy())
+
+    def update_current(self) -> None:
+        if self._current_of is not None:
+            self.current = np.asarray(self._current_of(self.t), dtype=float)
+
+    def measurement_message(self) -> dict:
+        m = self.x[:12].copy()
+        if self._noise is not None:
+            m += self._rng.standard_normal(12) * self._noise
+        msg = {"seq": self._seq, "stamp": self.t, "eta": [float(v) for v in m[:6]],
+               "nu": [float(v) for v in m[6:]],
+               "actuator_feedback": [{"name": n, "value": float(v), "unit": u}
+                                     for n, v, u in zip(self.names, self.x[12:], self.units)]}
+        self._seq += 1
+        return msg
+
+
+def _steps(period: float, h: float, what: str) -> int:
+    n = int(round(period / h))
+    if n < 1 or abs(n * h - period) > 1e-9 * max(1.0, period):
+        raise ConfigError(f"{what} {period} s must be a multiple of the plant step {h} s")
+    return n
+
+
+def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Event, duration: float | None = None,
+                    sensor_period: float = 0.1, clock_period: float = 0.1,
+                    wait_for_controller: float | None = 30.0) -> float:
+    """Run ``sim`` at ``rate`` x real time until ``stop`` or ``duration`` s simulated.
+
+    ``wait_for_controller`` (s, wall): first wait for a ``status`` message of the onboard
+    node (so that it is subscribed before the simulated clock starts); None: start at once.
+    Returns the simulated time reached.
+    """
+    if not rate > 0:
+        raise ConfigError(f"--rate {rate}: must be > 0")
+    sensor_every = _steps(sensor_period, sim.h, "sensor period")
+    clock_every = _steps(clock_period, sim.h, "clock period")
+    link.subscribe("command", sim.receive_command)
+    if wait_for_controller is not None:
+        heard = threading.Event()
+        link.subscribe("status", lambda payload: heard.set())
+        deadline = time.monotonic() + wait_for_controller
+        while not heard.is_set() and not stop.is_set():
+            if time.monotonic() > deadline:
+                raise ConfigError(f"no onboard node answered on hybridauv/{link.node_id}/status within "
+                                  f"{wait_for_controller:g} s (is it running, on a connected endpoint?)")
+            heard.wait(0.05)
+    epoch = f"{os.getpid()}-{time.monotonic_ns()}"
+
+    def publish_clock():
+        link.publish("clock", {"seq": sim.step_index // clock_every, "stamp": sim.t, "rate": float(rate),
+                               "epoch": epoch})
+
+    n_steps = None if duration is None else _steps(duration, sim.h, "duration")
+    link.publish("measurement", sim.measurement_message())
+    publish_clock()
+    wall0 = time.monotonic()
+    while not stop.is_set() and (n_steps is None or sim.step_index < n_steps):
+        target = wall0 + (sim.step_index + 1) * sim.h / rate
+        delay = target - time.monotonic()
+        if delay > 0 and stop.wait(delay):
+            break
+        sim.step()
+        if sim.step_index % sensor_every == 0:
+            sim.update_current()
+            link.publish("measurement", sim.measurement_message())
+        if sim.step_index % clock_every == 0:
+            publish_clock()
+    return sim.t
