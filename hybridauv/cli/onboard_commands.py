@@ -115,7 +115,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     stop = _stop_on_signals()
     listen, connect = _endpoints(listen, connect, default_listen=True)
     link = Link(open_session(listen, connect), node_id)
-    node_clock = SimClock(grace=0.5 * stack.period) if clock == "sim" else WallClock()
+    node_clock = SimClock(grace=0.75 * stack.period) if clock == "sim" else WallClock()
     click.echo(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
                f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
                f"connect {list(connect)}", err=True)

@@ -1,0 +1,170 @@
+"""The onboard node's logic without transport: messages, schedule, safety behaviour."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hybridauv.allocation.stack import ControlStack
+from hybridauv.control.config import load_controller
+from hybridauv.runtime.clock import DeadlineStats, PeriodicSchedule, SimClock
+from hybridauv.runtime.messages import SCHEMAS, SCHEMA_VERSION, MessageError, decode, encode
+from hybridauv.runtime.onboard import OnboardNode, SafetySettings
+from hybridauv.simulation.closed_loop import run_closed_loop
+from hybridauv.simulation.vehicle_node import VehicleSimulator
+from hybridauv.vehicle.params import load_vehicle
+
+REF = (2.0, 0.0, 5.0)
+_VEHICLE = load_vehicle("oid1")
+_OID1 = (_VEHICLE, load_controller("msc_oid1", _VEHICLE))
+
+
+@pytest.fixture(scope="module")
+def oid1():
+    return _OID1
+
+
+def _node(oid1, **safety):
+    vehicle, cfg = oid1
+    return OnboardNode("t", vehicle, ControlStack(vehicle, cfg), SafetySettings(**safety), reference=lambda t: REF)
+
+
+def _measurement(seq, stamp, z=5.0, u=2.0):
+    return encode("measurement", {"seq": seq, "stamp": stamp, "eta": [0, 0, z, 0, 0, 0], "nu": [u, 0, 0, 0, 0, 0]})
+
+
+def test_messages_round_trip_and_every_field_is_documented():
+    docs = (Path(__file__).parents[1] / "docs" / "onboard.md").read_text()
+    for kind, schema in SCHEMAS.items():
+        assert f"`{kind}`" in docs
+
+        def fields(s):
+            for name, sub in s.get("properties", {}).items():
+                yield name
+                yield from fields(sub)
+                yield from fields(sub.get("items", {}))
+
+        missing = [f for f in fields(schema) if f"`{f}`" not in docs]
+        assert not missing, f"{kind}: fields not in docs/onboard.md: {missing}"
+    msg = {"seq": 3, "stamp": 1.5, "eta": [0.0] * 6, "nu": [1.0] * 6}
+    assert decode("measurement", encode("measurement", msg)) == {"schema_version": SCHEMA_VERSION, **msg}
+
+
+@pytest.mark.parametrize("payload, reason", [
+    (b"{not json", "bad_json"),
+    (b"[1, 2]", "bad_json"),
+    (b'{"schema_version": 2, "seq": 0, "stamp": 0, "eta": [0,0,0,0,0,0], "nu": [0,0,0,0,0,0]}', "schema_version"),
+    (b'{"schema_version": 1, "seq": 0, "stamp": 0, "eta": [0,0,0,0,0], "nu": [0,0,0,0,0,0]}', "shape"),
+    (b'{"schema_version": 1, "seq": 0, "stamp": 0, "eta": [0,0,0,0,0,0], "nu": [0,0,0,0,0,0], "x": 1}', "shape"),
+    (b'{"schema_version": 1, "seq": 0, "stamp": 0, "eta": [0,0,NaN,0,0,0], "nu": [0,0,0,0,0,0]}', "non_finite"),
+    (b'{"schema_version": 1, "seq": 0, "stamp": 0, "eta": [0,0,1e400,0,0,0], "nu": [0,0,0,0,0,0]}', "non_finite"),
+    (b'{"schema_version": 1, "seq": 0, "stamp": 0, "eta": [0,0,"a",0,0,0], "nu": [0,0,0,0,0,0]}', "shape"),
+])
+def test_malformed_measurements_are_refused_with_a_reason(payload, reason):
+    with pytest.raises(MessageError) as err:
+        decode("measurement", payload)
+    assert err.value.reason == reason
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=200) | st.text(max_size=200).map(str.encode)
+       | st.recursive(st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=5),
+                      lambda c: st.lists(c, max_size=8) | st.dictionaries(st.text(max_size=6), c, max_size=6),
+                      max_leaves=30).map(lambda v: json.dumps(v).encode()))
+def test_the_node_never_raises_on_input(payload):
+    node = _node(_OID1)
+    accepted = node.receive("measurement", payload, 0.0)
+    assert accepted or sum(node.malformed.values()) == 1
+    node.tick(0.0)
+
+
+def test_schedule_is_absolute_and_the_sim_clock_freewheels():
+    s = PeriodicSchedule(0.5, 0.1)
+    assert s.start(1000) == pytest.approx(500.1)
+    assert s.first_at_or_after(0.1) == 0 and s.first_at_or_after(0.11) == 1
+    mono = [100.0]
+    clock = SimClock(grace=0.25, monotonic=lambda: mono[0])
+    assert not clock.due(0.0)
+    clock.update(0.0, 20.0, "a")
+    assert clock.due(0.0) and not clock.due(0.5)
+    mono[0] += 0.5 / 20.0
+    assert not clock.due(0.5)  # extrapolated to 0.5 but no message yet: wait the grace
+    mono[0] += 0.25 / 20.0 + 1e-9
+    assert clock.due(0.5)  # the simulator is silent: the node keeps time
+    assert clock.update(0.0, 20.0, "b") and clock.first_stamp() == 0.0  # a restart
+    stats = DeadlineStats(deadline=0.5)
+    assert not stats.record(0.0, 0.01, 0.02, 1.0, 0.0, 0.01)
+    assert stats.record(0.5, 0.6, 1.01, 1.0, 0.6, 1.01)
+    assert stats.summary()["misses"] == 1 and stats.summary()["ticks"] == 2
+
+
+def test_timeout_gives_the_safe_action_then_a_bumpless_return(oid1):
+    vehicle, _ = oid1
+    node = _node(oid1, timeout_periods=3, resume_periods=4)
+    modes, sent = [], []
+    t = 0.0
+    for k in range(20):  # steady control first
+        node.receive("measurement", _measurement(k, t), t)
+        sent.append(np.array([a["value"] for a in node.tick(t)["actuators"]]))
+        modes.append("control")
+        t += 0.5
+    for k in range(4):  # navigation lost
+        c = node.tick(t)
+        modes.append(c["mode"])
+        sent.append(np.array([a["value"] for a in c["actuators"]]))
+        t += 0.5
+    assert modes[20:] == ["hold", "hold", "safe", "safe"]
+    assert np.array_equal(sent[20], sent[19]) and np.array_equal(sent[21], sent[19])  # held
+    safe = sent[22]
+    assert safe[vehicle.actuator_index("bow_plane")] == pytest.approx(math.radians(15))
+    assert safe[vehicle.actuator_index("stern_plane")] == pytest.approx(-math.radians(15))
+    assert safe[vehicle.actuator_index("propeller_port")] == 0.0
+    status = node.status_message(t, {"ticks": 0, "misses": 0, "lateness_p50_ms": 0.0, "lateness_max_ms": 0.0,
+                                     "jitter_ms": 0.0, "compute_p99_ms": 0.0})
+    assert status["flags"]["measurement_timeout"] and status["health"] == "safe"
+    encode("status", status)
+    # back: a restarted source (its stamps start again at 0) is accepted after the timeout
+    resumed = []
+    for k in range(8):
+        node.receive("measurement", _measurement(k, 0.5 * k), t)
+        c = node.tick(t)
+        resumed.append((c["mode"], np.array([a["value"] for a in c["actuators"]])))
+        t += 0.5
+    assert [m for m, _ in resumed] == ["resuming"] * 4 + ["control"] * 4
+    steps = [np.abs(b - a) for a, b in zip([safe] + [c for _, c in resumed], [c for _, c in resumed])]
+    full = np.abs(resumed[-1][1] - safe) + 1e-9
+    assert all(np.all(s <= 0.5 * full + 1e-6) for s in steps[:4])  # no jump to the full command
+
+
+def test_stale_and_repeated_measurements_are_not_used(oid1):
+    node = _node(oid1, timeout_periods=5)
+    node.receive("measurement", _measurement(0, 0.0), 0.0)
+    assert node.tick(0.0)["measurement_seq"] == 0
+    assert node.tick(0.5)["mode"] == "hold"  # the same message again: not used twice
+    node.receive("measurement", _measurement(1, 0.7), 0.7)
+    assert node.tick(1.5)["mode"] == "hold"  # arrived 0.8 s before the period: older than one period
+    node.receive("measurement", _measurement(2, -1.0), 1.9)
+    assert node.tick(2.0)["mode"] == "hold"  # not newer than the last used
+    assert node.counters["stale"] == 2
+
+
+def test_simulator_node_reproduces_the_closed_loop_when_commands_arrive_at_once(oid1):
+    """The plant node, stepped with the node's commands at each period: the in-process loop."""
+    vehicle, cfg = oid1
+    log = run_closed_loop(vehicle, cfg, REF, 30.0, nu0=[2.0, 0, 0, 0, 0, 0], eta0=[0, 0, 5.0, 0, 0, 0])
+    sim = VehicleSimulator(vehicle, 0.02, eta0=[0, 0, 5.0, 0, 0, 0], nu0=[2.0, 0, 0, 0, 0, 0])
+    node = _node(oid1)
+    z = [sim.x[2]]
+    for k in range(60):
+        node.receive("measurement", encode("measurement", sim.measurement_message()), sim.t)
+        assert sim.receive_command(encode("command", node.tick(sim.t)))
+        for _ in range(25):
+            sim.step()
+        z.append(sim.x[2])
+    assert np.allclose(z, log["z"], atol=1e-9)

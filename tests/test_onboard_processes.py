@@ -1,0 +1,174 @@
+"""The onboard node and the simulator as real processes over Zenoh on 127.0.0.1.
+
+Every wait is bounded (a hang fails fast); the simulator runs at 20x real time.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from hybridauv.runtime.messages import MessageError, decode, encode
+from hybridauv.runtime.transport import Link, free_tcp_port, open_session
+
+RATE = 20.0
+PERIOD = 0.5
+TIMEOUT_PERIODS = 3
+WAIT = 30.0  # s, the longest any step may take (start-up included)
+
+
+def _ep(port):
+    return f"tcp/127.0.0.1:{port}"
+
+
+def _hybridauv(*args):
+    return subprocess.Popen([sys.executable, "-m", "hybridauv.cli.main", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+class Observer:
+    """A third Zenoh session recording what the nodes publish."""
+
+    def __init__(self, node_id, *ports):
+        self.link = Link(open_session(connect=[_ep(p) for p in ports]), node_id)
+        self.lock = threading.Lock()
+        self.seen: list[tuple[str, dict]] = []
+        self.link.subscribe_all(self._on)
+
+    def _on(self, kind, payload):
+        try:
+            msg = decode(kind, payload)
+        except (MessageError, KeyError):
+            return
+        with self.lock:
+            self.seen.append((kind, msg))
+
+    def of(self, kind):
+        with self.lock:
+            return [m for k, m in self.seen if k == kind]
+
+    def wait_for(self, what, predicate, timeout=WAIT):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            found = [m for m in self.of(what) if predicate(m)]
+            if found:
+                return found[0]
+            time.sleep(0.01)
+        raise AssertionError(f"no {what} message as expected within {timeout} s")
+
+    def close(self):
+        self.link.close()
+
+
+def _stop(proc):
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait(10)
+
+
+def test_sil_matches_the_in_process_run(tmp_path):
+    out = tmp_path / "sil"
+    run = subprocess.run([sys.executable, "-m", "hybridauv.cli.main", "sil", "fig7_depth_sine", "--controller", "msc",
+                          "--duration", "15", "--rate", str(RATE), "--out", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr + run.stdout
+    diffs = {r["dof"]: float(r["max_abs_diff"]) for r in csv.DictReader(open(out / "sil_vs_inprocess.csv"))}
+    assert diffs["z"] <= 0.05 and diffs["theta"] <= 0.01
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["deadline_misses"] == 0 and timing["periods"] == 30
+    assert timing["modes"]["control"] >= 28 and 0 < timing["latency_p50_ms"] <= timing["latency_p99_ms"]
+    for name in ("sil.mcap", "msc_sil.csv", "msc_sil.parquet", "msc_inprocess.csv", "figure.png"):
+        assert (out / name).stat().st_size > 0
+    from mcap.reader import make_reader
+
+    with open(out / "sil.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    encodings = {s.encoding for s in summary.schemas.values()}
+    topics = {c.topic for c in summary.channels.values()}
+    assert encodings == {"jsonschema"} and "hybridauv/sil/measurement" in topics
+
+
+def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
+    p_onboard = free_tcp_port()
+    onboard = _hybridauv("onboard", "--controller", "msc", "--scenario", "fig7_depth_sine", "--id", "k",
+                         "--clock", "sim", "--listen", _ep(p_onboard), "--timeout-periods", str(TIMEOUT_PERIODS))
+    sim_args = ("vehicle-sim", "--scenario", "fig7_depth_sine", "--rate", str(RATE), "--id", "k",
+                "--connect", _ep(p_onboard))
+    obs = Observer("k", p_onboard)
+    sim = _hybridauv(*sim_args)
+    try:
+        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 3.0)
+        sim.send_signal(signal.SIGKILL)
+        sim.wait(10)
+        safe = obs.wait_for("command", lambda m: m["mode"] == "safe")
+        # the last period controlled from a measurement came after (or at) the last
+        # measurement before the kill, so this bounds the delay from the kill itself
+        last = max(m["stamp"] for m in obs.of("command") if m["mode"] == "control" and m["seq"] < safe["seq"])
+        assert safe["stamp"] - last <= (TIMEOUT_PERIODS + 1) * PERIOD + 1e-9
+        assert safe["safe_action"] == "surface"
+        values = {a["name"]: a["value"] for a in safe["actuators"]}
+        assert values["propeller_port"] == 0.0 and values["bow_plane"] > 0.0 > values["stern_plane"]
+        status = obs.wait_for("status", lambda m: m["flags"]["measurement_timeout"])
+        assert status["health"] == "safe" and onboard.poll() is None
+        n_before = len(obs.of("command"))
+        sim = _hybridauv(*sim_args)  # the restarted simulator's time starts again at 0
+        resumed = obs.wait_for("command", lambda m: m["mode"] == "control" and m["seq"] > n_before)
+        modes = [m["mode"] for m in obs.of("command") if n_before <= m["seq"] <= resumed["seq"]]
+        assert "resuming" in modes  # blended back, not a jump
+        # SIGTERM: the safe command once, then exit
+        onboard.send_signal(signal.SIGTERM)
+        assert onboard.wait(10) == 0
+        final = obs.wait_for("command", lambda m: m["mode"] == "shutdown", timeout=5)
+        assert {a["name"]: a["value"] for a in final["actuators"]} == values
+        assert len([m for m in obs.of("command") if m["mode"] == "shutdown"]) == 1
+    finally:
+        _stop(sim)
+        _stop(onboard)
+        obs.close()
+
+
+@pytest.fixture(scope="module")
+def wall_node():
+    port = free_tcp_port()
+    proc = _hybridauv("onboard", "--vehicle", "oid1", "--controller", "msc", "--id", "m", "--listen", _ep(port))
+    obs = Observer("m", port)
+    try:
+        obs.wait_for("status", lambda m: True)
+        yield proc, obs
+    finally:
+        _stop(proc)
+        obs.close()
+
+
+def test_a_flood_of_malformed_messages_is_counted_and_survived(wall_node):
+    proc, obs = wall_node
+    good = {"seq": 0, "stamp": 0.0, "eta": [0.0] * 6, "nu": [0.0] * 6}
+    bad = [b"{oops", b"[]", json.dumps({**good, "eta": [0.0] * 5, "schema_version": 1}).encode(),
+           json.dumps({**good, "schema_version": 1}).replace("0.0]", "NaN]", 1).encode(),
+           json.dumps({**good, "schema_version": 1, "extra": 1}).encode()]
+    for i in range(1000):
+        obs.link.publish_raw("measurement", bad[i % len(bad)])
+    status = obs.wait_for("status", lambda m: m["counters"]["malformed"] >= 1000, timeout=10)
+    assert status["counters"]["malformed"] == 1000 and status["counters"]["measurements"] == 0
+    assert status["malformed"]["bad_json"] == 400 and status["malformed"]["non_finite"] == 200
+    n = len(obs.of("status"))
+    obs.wait_for("status", lambda m: m["seq"] > status["seq"] + 1)  # still running, still publishing
+    assert proc.poll() is None and len(obs.of("status")) > n
+    encode("measurement", good)  # (the good message itself is valid)
+
+
+def test_another_schema_version_is_refused_with_a_clear_status(wall_node):
+    proc, obs = wall_node
+    payload = json.dumps({"schema_version": 2, "seq": 0, "stamp": 0.0, "eta": [0.0] * 6, "nu": [0.0] * 6})
+    obs.link.publish_raw("measurement", payload.encode())
+    status = obs.wait_for("status", lambda m: m["flags"]["schema_mismatch"], timeout=10)
+    assert status["malformed"]["schema_version"] == 1
+    assert "schema_version 2" in status["last_error"] and "speaks 1" in status["last_error"]
+    assert proc.poll() is None
