@@ -9,7 +9,7 @@ import hybridauv
 
 #: The data-flow order of the stages (docs/architecture.md, "Data flow and folders").
 STAGES = ("core", "vehicle", "actuators", "control", "allocation", "stack", "runtime", "simulation",
-          "scenarios", "analysis", "studies", "cli")
+          "scenarios", "analysis", "sil", "studies", "cli")
 PACKAGE = Path(hybridauv.__file__).parent
 
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridauv.allocation.stack import ControlStack
+from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import load_controller
 from hybridauv.runtime.clock import DeadlineStats, PeriodicSchedule, SimClock
 from hybridauv.runtime.messages import SCHEMAS, SCHEMA_VERSION, MessageError, decode, encode

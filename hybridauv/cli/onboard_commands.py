@@ -93,7 +93,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     """
     import numpy as np
 
-    from ..allocation.stack import ControlStack
+    from ..stack.stack import ControlStack
     from ..runtime.clock import SimClock, WallClock
     from ..runtime.node import run_onboard
     from ..runtime.onboard import OnboardNode, SafetySettings

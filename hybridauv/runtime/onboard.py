@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..allocation.stack import DOF_LABELS
+from ..stack.stack import DOF_LABELS
 from ..core.errors import ConfigError
 from .messages import MALFORMED_REASONS, MessageError, decode
 

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..allocation.stack import DOF_LABELS
+from ..stack.stack import DOF_LABELS
 from ..analysis.outputs import Timings, write_experiment
 from ..core.errors import ConfigError
 from ..runtime.transport import Link, free_tcp_port, open_session
