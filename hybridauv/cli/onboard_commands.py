@@ -91,11 +91,9 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     Without --listen/--connect it listens on tcp/127.0.0.1:7447. SIGINT/SIGTERM: the safe
     command is sent once, then the node exits.
     """
-    import numpy as np
-
     from ..stack.stack import ControlStack
     from ..runtime.clock import SimClock, WallClock
-    from ..runtime.node import run_onboard
+    from ..runtime.node import run_onboard, warm_up
     from ..runtime.onboard import OnboardNode, SafetySettings
     from ..runtime.transport import Link, open_session
     from ..scenarios.runner import resolve_controller, variant_controller
@@ -109,7 +107,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     stack = ControlStack(veh, cfg)
     safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
     node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None)
-    stack.step(stack.reset(), 0.0, np.zeros(12), (0.0, 0.0, 0.0))  # compile (or load) before the first period
+    warm_up(node)
     if not 0.0 <= phase < stack.period:
         raise ConfigError(f"--phase {phase}: must be in [0, {stack.period}) s")
     stop = _stop_on_signals()
@@ -151,6 +149,7 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
     import numpy as np
 
     from ..core.errors import SimulationDiverged
+    from ..runtime.messages import encode
     from ..runtime.transport import Link, open_session
     from ..simulation.vehicle_node import VehicleSimulator, run_vehicle_sim
 
@@ -165,7 +164,9 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
                                sc.scenario.seed if seed is None else seed)
     else:
         sim = VehicleSimulator(veh, h, seed=seed)
-    VehicleSimulator(veh, h).step()  # compile (or load) the plant before the clock starts
+    probe = VehicleSimulator(veh, h)  # compile (or load) the plant, encode once: before the clock starts
+    probe.step()
+    encode("measurement", probe.measurement_message())
     stop = _stop_on_signals()
     listen, connect = _endpoints(listen, connect, default_listen=False)
     link = Link(open_session(listen, connect), node_id)

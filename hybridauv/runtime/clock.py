@@ -46,6 +46,10 @@ class WallClock:
         """Node time from which periods are scheduled (now, for a wall clock)."""
         return self.now()
 
+    def deadline_time(self) -> float:
+        """The time a command's deadline is judged on (now, for a wall clock)."""
+        return self.now()
+
     def due(self, t: float) -> bool:
         """Has node time ``t`` come?"""
         return self.now() >= t
@@ -90,6 +94,16 @@ class SimClock:
         is skipped, however late the node noticed the clock start."""
         with self._lock:
             return self._first
+
+    def deadline_time(self) -> float:
+        """The simulator's last reported time, s.
+
+        A command is late when the simulated world has passed its deadline: when the
+        simulator has reported a time beyond it. A silent simulator (the node
+        freewheeling) makes no command late.
+        """
+        with self._lock:
+            return self._stamp if self.started else 0.0
 
     def update(self, stamp: float, rate: float, epoch: str) -> bool:
         """A clock message arrived; returns True if it starts a new epoch."""
@@ -147,9 +161,10 @@ class PeriodicSchedule:
 class DeadlineStats:
     """Deadline bookkeeping of the periods run (kept for the last ``capacity`` periods).
 
-    A period misses its deadline when its command is sent more than ``deadline`` s (node
-    time) after the period's scheduled start, or when it is skipped because the node fell
-    a whole period behind. Lateness and compute times are kept in wall-clock ms.
+    A period misses its deadline when its command is sent more than ``deadline`` s after
+    the period's scheduled start (on the clock's ``deadline_time``: for a simulated clock,
+    the time the simulator has reported), or when it is skipped because the node fell a
+    whole period behind. Lateness and compute times are kept in wall-clock ms.
     """
 
     deadline: float
