@@ -117,7 +117,7 @@ def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
         assert values["propeller_port"] == 0.0 and values["bow_plane"] > 0.0 > values["stern_plane"]
         status = obs.wait_for("status", lambda m: m["flags"]["measurement_timeout"])
         assert status["health"] == "safe" and onboard.poll() is None
-        n_before = len(obs.of("command"))
+        n_before = max(m["seq"] for m in obs.of("command"))
         sim = _hybridauv(*sim_args)  # the restarted simulator's time starts again at 0
         resumed = obs.wait_for("command", lambda m: m["mode"] == "control" and m["seq"] > n_before)
         modes = [m["mode"] for m in obs.of("command") if n_before <= m["seq"] <= resumed["seq"]]
