@@ -168,3 +168,33 @@ def test_simulator_node_reproduces_the_closed_loop_when_commands_arrive_at_once(
             sim.step()
         z.append(sim.x[2])
     assert np.allclose(z, log["z"], atol=1e-9)
+
+
+def test_actuator_feedback_must_name_actuators_in_their_units(oid1):
+    node = _node(oid1)
+    base = {"seq": 0, "stamp": 0.0, "eta": [0.0] * 6, "nu": [2.0, 0, 0, 0, 0, 0]}
+    ok = [{"name": "propeller_port", "value": 900.0, "unit": "rpm"}]
+    assert node.receive("measurement", encode("measurement", {**base, "actuator_feedback": ok}), 0.0)
+    wrong_unit = [{"name": "propeller_port", "value": 900.0, "unit": "rad"}]
+    unknown = [{"name": "jet", "value": 1.0, "unit": "N"}]
+    assert not node.receive("measurement", encode("measurement", {**base, "actuator_feedback": wrong_unit}), 0.0)
+    assert not node.receive("measurement", encode("measurement", {**base, "actuator_feedback": unknown}), 0.0)
+    assert node.malformed["shape"] == 1 and node.malformed["unknown_actuator"] == 1
+    assert "propeller_port in rad, expected rpm" in node.last_error or "jet" in node.last_error
+    sim = VehicleSimulator(oid1[0])
+    command = node.tick(0.0)
+    assert sim.receive_command(encode("command", command))
+    command["actuators"][0]["unit"] = "N"
+    assert not sim.receive_command(encode("command", command)) and sim.malformed["shape"] == 1
+
+
+def test_without_a_reference_the_node_holds_the_safe_action(oid1):
+    vehicle, cfg = oid1
+    node = OnboardNode("t", vehicle, ControlStack(vehicle, cfg))  # follows the reference topic
+    node.receive("measurement", _measurement(0, 0.0), 0.0)
+    assert node.tick(0.0)["mode"] == "safe"
+    assert node.status_message(0.0, {})["flags"]["reference_missing"]
+    node.receive("reference", encode("reference", {"seq": 0, "stamp": 0.0, "u_d": 2.0, "psi_d": 0.0, "z_d": 5.0}), 0.1)
+    node.receive("measurement", _measurement(1, 0.5), 0.5)
+    assert node.tick(0.5)["mode"] == "resuming"
+    assert node.status_message(0.5, {})["reference"] == [2.0, 0.0, 5.0]

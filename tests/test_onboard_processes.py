@@ -5,9 +5,12 @@ Every wait is bounded (a hang fails fast); the simulator runs at 20x real time.
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
+import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -73,12 +76,59 @@ def _stop(proc):
     proc.wait(10)
 
 
+def _foxglove_channels(port: int, timeout: float) -> list[str]:
+    """Topics a Foxglove WebSocket server on 127.0.0.1:port advertises (a minimal client)."""
+    end = time.monotonic() + timeout
+    while True:
+        try:
+            sock = socket.create_connection(("127.0.0.1", port), timeout=timeout)
+            break
+        except OSError:
+            if time.monotonic() > end:
+                raise
+            time.sleep(0.05)
+    with sock:
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall(f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                     f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+                     f"Sec-WebSocket-Protocol: foxglove.sdk.v1, foxglove.websocket.v1\r\n\r\n".encode())
+        data = b""
+        while b"\r\n\r\n" not in data:
+            data += sock.recv(4096)
+        head, data = data.split(b"\r\n\r\n", 1)
+        assert b" 101 " in head.split(b"\r\n")[0]
+
+        def need(n):
+            nonlocal data
+            while len(data) < n:
+                data += sock.recv(65536)
+
+        while True:  # text frames until "advertise"
+            need(2)
+            opcode, size, at = data[0] & 0x0F, data[1] & 0x7F, 2
+            if size >= 126:
+                width = 2 if size == 126 else 8
+                need(2 + width)
+                size, at = int.from_bytes(data[2:2 + width], "big"), 2 + width
+            need(at + size)
+            body, data = data[at:at + size], data[at + size:]
+            if opcode == 1 and json.loads(body).get("op") == "advertise":
+                return [c["topic"] for c in json.loads(body)["channels"]]
+
+
 def test_sil_matches_the_in_process_run(tmp_path):
     out = tmp_path / "sil"
-    run = subprocess.run([sys.executable, "-m", "hybridauv.cli.main", "sil", "fig7_depth_sine", "--controller", "msc",
-                          "--duration", "15", "--rate", str(RATE), "--out", str(out)],
-                         capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr + run.stdout
+    port = free_tcp_port()
+    run = subprocess.Popen([sys.executable, "-m", "hybridauv.cli.main", "sil", "fig7_depth_sine", "--controller",
+                            "msc", "--duration", "15", "--rate", str(RATE), "--out", str(out), "--foxglove",
+                            "--foxglove-port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        live = _foxglove_channels(port, timeout=WAIT)  # the live view, while the run goes on
+        output, _ = run.communicate(timeout=120)
+    finally:
+        _stop(run)
+    assert run.returncode == 0, output
+    assert {f"hybridauv/sil/{k}" for k in ("measurement", "command", "status", "clock")} <= set(live)
     diffs = {r["dof"]: float(r["max_abs_diff"]) for r in csv.DictReader(open(out / "sil_vs_inprocess.csv"))}
     assert diffs["z"] <= 0.05 and diffs["theta"] <= 0.01
     timing = json.loads((out / "timing.json").read_text())

@@ -189,9 +189,11 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
 @click.option("--duration", type=float, default=None, help="s simulated (default: the scenario's)")
 @click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="results folder")
-@click.option("--foxglove", is_flag=True, help="serve the channels live on ws://127.0.0.1:8765 (foxglove-sdk)")
+@click.option("--foxglove", is_flag=True, help="serve the channels live over the Foxglove WebSocket protocol "
+                                               "(optional foxglove-sdk)")
+@click.option("--foxglove-port", type=int, default=8765, show_default=True, help="port of the live view on 127.0.0.1")
 @click.option("--formats", default="png", show_default=True, help="figure formats")
-def sil_cmd(scenario, controller, duration, rate, out, foxglove, formats):
+def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats):
     """Software in the loop: vehicle-sim and onboard as two processes over Zenoh on loopback.
 
     Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json.
@@ -202,7 +204,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, formats):
 
     sc = _with_variants(load_scenario(scenario), [controller]).with_duration(duration)
     stop = _stop_on_signals()
-    result = run_sil(sc, scenario, controller, rate, Path(out), stop, foxglove=foxglove,
+    result = run_sil(sc, scenario, controller, rate, Path(out), stop, foxglove=foxglove_port if foxglove else None,
                      formats=tuple(formats.split(",")), progress=lambda text: click.echo(text, err=True))
     t = result.timing
     click.echo(f"sil {sc.name}: depth differs from the in-process run by {result.max_depth_diff:.4f} m; "

@@ -79,6 +79,17 @@ def safe_command_vector(vehicle, stack) -> np.ndarray:
     return cmd
 
 
+def check_actuator_values(items, names, units, kind: str) -> None:
+    """``{name, value, unit}`` entries name actuators of the vehicle, in their units."""
+    for item in items:
+        if item["name"] not in names:
+            raise MessageError("unknown_actuator", f"{kind} refused: no actuator '{item['name']}'; "
+                                                   f"actuators are {names}")
+        unit = units[names.index(item["name"])]
+        if item["unit"] != unit:
+            raise MessageError("shape", f"{kind} refused: {item['name']} in {item['unit']}, expected {unit}")
+
+
 @dataclass
 class _Received:
     """A decoded measurement with the node time it arrived."""
@@ -164,10 +175,7 @@ class OnboardNode:
             self._schema_mismatch = True
 
     def _accept_measurement(self, msg: dict, arrived: float) -> None:
-        for item in msg.get("actuator_feedback", ()):
-            if item["name"] not in self._names:
-                raise MessageError("unknown_actuator", f"measurement refused: actuator_feedback names "
-                                                       f"'{item['name']}'; actuators are {self._names}")
+        check_actuator_values(msg.get("actuator_feedback", ()), self._names, self._units, "measurement")
         state = np.array(msg["eta"] + msg["nu"], dtype=np.float64)
         self._measurement = _Received(int(msg["seq"]), float(msg["stamp"]), float(arrived), state)
         self.counters["measurements"] += 1

@@ -31,13 +31,12 @@ class Recorder:
         The MCAP file (written as ``.<name>.*.tmp`` until :meth:`close`).
     node_id : str
         The vehicle id of the topics (channel names are the Zenoh keys).
-    live : bool
-        Also serve the channels over the Foxglove WebSocket protocol (``foxglove-sdk``).
-    port : int
-        Port of the live view (127.0.0.1).
+    live_port : int, optional
+        Also serve the channels over the Foxglove WebSocket protocol (``foxglove-sdk``) on
+        this port of 127.0.0.1.
     """
 
-    def __init__(self, path: Path, node_id: str, live: bool = False, port: int = 8765):
+    def __init__(self, path: Path, node_id: str, live_port: int | None = None):
         from mcap.writer import Writer
 
         self.path = Path(path)
@@ -56,9 +55,7 @@ class Recorder:
         self.messages: dict[str, list[tuple[float, dict]]] = {k: [] for k in KINDS}
         self.refused = 0
         self._closed = False
-        self._live = None
-        if live:
-            self._live = _LiveView(node_id, port)
+        self._live = None if live_port is None else _LiveView(node_id, live_port)
 
     def receive(self, kind: str, payload: bytes) -> None:
         arrived, wall_ns = time.monotonic(), time.time_ns()

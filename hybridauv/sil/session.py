@@ -89,10 +89,11 @@ def _last_line(path: Path) -> str:
 
 
 def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path, stop: threading.Event,
-            foxglove: bool = False, formats=("png",), progress=None) -> SilResult:
+            foxglove: int | None = None, formats=("png",), progress=None) -> SilResult:
     """Run ``scenario`` (one variant: ``controller``) in the loop and write ``out`` (module doc).
 
-    ``scenario_arg`` is the name or path the nodes load the scenario from.
+    ``scenario_arg`` is the name or path the nodes load the scenario from; ``foxglove`` a
+    port for the live view on 127.0.0.1 (None: no live view).
     """
     say = progress or (lambda text: None)
     if not rate > 0:
@@ -101,7 +102,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
     variant, cfg = configs[0]
     out.mkdir(parents=True, exist_ok=True)
     p_rec, p_onboard = free_tcp_port(), free_tcp_port()
-    recorder = Recorder(out / "sil.mcap", SIL_ID, live=foxglove)
+    recorder = Recorder(out / "sil.mcap", SIL_ID, live_port=foxglove)
     link = Link(open_session(listen=[_endpoint(p_rec)]), SIL_ID)
     link.subscribe_all(recorder.receive)
     logs = {"onboard": out / "onboard.log", "vehicle-sim": out / "vehicle-sim.log"}
@@ -153,7 +154,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
     files.append(atomic_write_text(out / "sil_vs_inprocess.csv", "dof,max_abs_diff,unit\n" + "".join(
         f"{c},{diffs[c]!r},{u}\n" for c, u in zip(STATE_COLUMNS, STATE_UNITS))))
     timing = timing_summary(run, rate, cfg.controller.control_period)
-    files.append(atomic_write_text(out / "timing.json", json.dumps(timing, indent=1) + "\n"))
+    files.append(atomic_write_text(out / "timing.json", json.dumps(_json_safe(timing), indent=1) + "\n"))
     results = [RunResult(scenario.name, f"{variant.label}_sil", cfg.kind, sil_log, None,
                          inprocess.dof_actuators, inprocess.command_limits, cfg),
                RunResult(scenario.name, f"{variant.label}_inprocess", cfg.kind, inprocess.log, inprocess.diverged,
@@ -233,6 +234,15 @@ def state_differences(sil: SimulationLog, inprocess: SimulationLog) -> dict[str,
             d = (d + np.pi) % (2.0 * np.pi) - np.pi
         out[c] = float(np.max(np.abs(d))) if d.size else float("nan")
     return out
+
+
+def _json_safe(value):
+    """NaN (nothing measured) as null: JSON has no NaN."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
 
 
 def timing_summary(messages: dict, rate: float, period: float) -> dict:

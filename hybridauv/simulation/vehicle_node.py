@@ -25,6 +25,7 @@ import numpy as np
 from ..actuators.models import COMMAND_UNITS
 from ..core.errors import ConfigError, SimulationDiverged
 from ..runtime.messages import MALFORMED_REASONS, MessageError, decode
+from ..runtime.onboard import check_actuator_values
 from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
 
 
@@ -78,11 +79,9 @@ class VehicleSimulator:
         """A ``command`` payload arrived (any thread); it applies from the next plant step."""
         try:
             msg = decode("command", payload)
+            check_actuator_values(msg["actuators"], self.names, self.units, "command")
             cmd = self.cmd.copy() if self._pending is None else self._pending.copy()
             for item in msg["actuators"]:
-                if item["name"] not in self.names:
-                    raise MessageError("unknown_actuator", f"command refused: no actuator '{item['name']}'; "
-                                                           f"actuators are {self.names}")
                 cmd[self.names.index(item["name"])] = item["value"]
         except MessageError as err:
             self.malformed[err.reason] += 1
