@@ -17,7 +17,9 @@ from hybridauv.core.errors import ConfigError
 from hybridauv.scenarios.runner import prepare, run_scenario, sensor_noise
 from hybridauv.scenarios.schema import builtin_scenarios, load_scenario
 
-PAPER = ["fig2_switching", "fig2b_single_crossing", "fig4_speed_sine_heading", "fig5_heading_sine", "fig6_speed_sine_depth", "fig7_depth_sine"]
+PAPER = ["fig1_switching_energy", "fig2_switching", "fig2b_single_crossing", "fig4_speed_sine_heading",
+         "fig4b_speed_sine_literal", "fig5_heading_sine", "fig6_speed_sine_depth", "fig6b_speed_sine_literal",
+         "fig7_depth_sine"]
 
 
 def test_the_five_experiments_ship():
@@ -122,11 +124,11 @@ def test_claim_verdict_follows_the_numbers():
 
     rows = [MetricRow(sc.name, "msc", "msc", "depth", "rms_error", 0.1, "m"),
             MetricRow(sc.name, "splane", "splane", "depth", "rms_error", 0.3, "m")]
-    verdicts = {c.claim.metric: c.verdict for c in evaluate_claims(sc, rows)}
-    assert verdicts["rms_error"] == "confirmed"
+    verdicts = {(c.claim.dof, c.claim.metric): c.verdict for c in evaluate_claims(sc, rows)}
+    assert verdicts["depth", "rms_error"] == "confirmed"
     rows[0] = MetricRow(sc.name, "msc", "msc", "depth", "rms_error", 0.5, "m")
-    verdicts = {c.claim.metric: c.verdict for c in evaluate_claims(sc, rows)}
-    assert verdicts["rms_error"] == "not confirmed"
+    verdicts = {(c.claim.dof, c.claim.metric): c.verdict for c in evaluate_claims(sc, rows)}
+    assert verdicts["depth", "rms_error"] == "not confirmed"
 
 
 def test_output_folder_is_not_mixed(tmp_path):

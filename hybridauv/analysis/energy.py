@@ -41,13 +41,15 @@ from ..actuators.models import (
     T_MAX_THRUST,
     propeller_torque,
 )
+from ..scenarios.schema import ENERGY_METRIC_NAMES
 
 #: Static thrust per unit tunnel area at full thrust, N/m^2 (sizes every tunnel thruster).
 DISK_LOADING = 5000.0
 #: Figure of merit of a tunnel thruster: ideal (momentum) power / shaft power.
 FIGURE_OF_MERIT = 0.5
 
-ENERGY_METRICS = ("propeller_energy", "thruster_energy", "actuator_energy")
+#: The metric names of a run's energy (declared with the scenario schema's metric names).
+ENERGY_METRICS = ENERGY_METRIC_NAMES
 
 
 def propeller_power(act: ActuatorArrays, j: int, rpm, advance_speed) -> np.ndarray:

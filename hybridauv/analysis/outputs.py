@@ -18,6 +18,7 @@ from pathlib import Path
 from ..simulation.log import atomic_write_text
 from .figures import plot_experiment, plot_stability_margin
 from .report import (
+    EQ16_NOTE,
     ClaimResult,
     MetricRow,
     claims_for_variants,
@@ -63,9 +64,9 @@ def _rows_csv(rows: list[MetricRow]) -> str:
 def _claims_csv(claims: list[ClaimResult]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["scenario", "claim", "dof", "metric", "verdict", "evidence"])
+    w.writerow(["scenario", "panel", "claim", "dof", "metric", "verdict", "evidence"])
     for c in claims:
-        w.writerow([c.scenario, c.claim.text, c.claim.dof, c.claim.metric, c.verdict, c.evidence])
+        w.writerow([c.scenario, c.claim.panel, c.claim.text, c.claim.dof, c.claim.metric, c.verdict, c.evidence])
     return buf.getvalue()
 
 
@@ -90,7 +91,7 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
     margins = stability_margins(scenario, results)
     if margins:
         t0 = time.perf_counter()
-        figs += plot_stability_margin(margins, f"{scenario.name}: eq. 16 sufficient condition (positive = holds)",
+        figs += plot_stability_margin(margins, f"{scenario.name}: eq. 16 force-balance margin (positive = holds)",
                                       folder / "eq16_margin", formats)
         written += figs[-len(formats):]
         timings.figures += time.perf_counter() - t0
@@ -202,7 +203,7 @@ def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timi
                  + "".join(f"| {k.replace('_', ' ')} (wall) | {v:.2f} |\n" for k, v in timings.extra.items())
                  + "\nFigures, metrics and files are written by parallel processes; their rows add up "
                    "those processes' time.\n")
-    text = report_markdown([o.section for o in outputs], claims, header) + timing_md
+    text = report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE) + timing_md
     files = [
         atomic_write_text(out / "report.md", text),
         atomic_write_text(out / "metrics.csv", _rows_csv(rows)),

@@ -159,15 +159,20 @@ def evaluate_claims(scenario: Scenario, rows: list[MetricRow], diverged: dict[st
                 verdicts.append(False)
                 continue
             va = _lookup(rows, a, c.dof, c.metric)
-            vb = c.value if b is None else _lookup(rows, b, c.dof, c.metric)
+            vb = c.value if b is None else _lookup(rows, b, c.dof, c.compared_metric)
+            name_a = a if c.other_metric is None else f"{a} {c.metric}"
+            name_b = "" if b is None else (b if c.other_metric is None else f"{b} {c.compared_metric}")
             if va is None or vb is None or not (math.isfinite(va) and math.isfinite(vb)):
-                evidence.append(f"{a}: {va}, {b or 'value'}: {vb} (not measurable)")
+                evidence.append(f"{name_a}: {va}, {name_b or 'value'}: {vb} (not measurable)")
                 verdicts.append(None)
                 continue
             ok = va < vb if c.relation == "less" else va > vb
             verdicts.append(ok)
             rel = "<" if c.relation == "less" else ">"
-            evidence.append(f"{a} {va:.4g} {rel if ok else 'not ' + rel} {b if b else ''} {vb:.4g}".replace("  ", " "))
+            unit = metric_unit(c.metric, c.dof)
+            unit = "" if unit in ("1", "count") else f" {unit}"
+            evidence.append(f"{name_a} {va:.4g} {rel if ok else 'not ' + rel} {name_b} {vb:.4g}{unit}"
+                            .replace("  ", " "))
         if any(v is None for v in verdicts) and not any(v is False for v in verdicts):
             verdict = "not evaluated"
         elif all(v is True for v in verdicts):
@@ -206,6 +211,20 @@ def markdown_metrics_table(rows: list[MetricRow], metrics: tuple[str, ...] | Non
     return "\n".join(lines)
 
 
+#: What the report says about eq. 16 (docs/control.md, "What eq. 16 guarantees").
+EQ16_NOTE = """## A note on eq. 16
+
+The paper presents eq. 16, lambda_min(Ks) >= ||M y_dot + (C + D) y + G_tilde|| / exp(alpha u^2),
+as the condition for V_dot < 0 and concludes that s -> 0. Its step from eq. 14 to eq. 15
+needs s^T h(s) >= ||s||, true for a sign function but false for the MSC's bounded
+h(s) = tanh(s/2): |s_i| tanh(|s_i|/2) < |s_i| for every s_i != 0, and ~ s_i^2/2 near 0, so
+nothing can be concluded near s = 0. What the argument gives is **ultimate boundedness**:
+for any delta > 0, if lambda_min(Ks) exp(alpha u^2) tanh(delta/2) > ||r||, s enters and stays in a
+ball of radius O(delta). Eq. 16 itself is the condition for the bounded force to balance the
+residual r at all; with a steady residual the MSC settles at s* = 2 atanh(r / (Ks exp(alpha u^2)))
+per DOF, a static error whenever G_hat differs from G. The eq. 16 margins below are therefore
+diagnostics of that force balance, not stability certificates (docs/control.md)."""
+
 SUMMARY_METRICS = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "overshoot", "settling_time",
                    "rise_time", "oscillation_rms", "response_min", "response_max", "command_reversals",
                    "command_variation")
@@ -225,8 +244,8 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
     for label, msg in diverged.items():
         parts += [f"**{label} diverged**: {msg}", ""]
     if claims:
-        parts += ["| the paper's claim | verdict | measured |", "|---|---|---|"]
-        parts += [f"| {c.claim.text} | **{c.verdict}** | {c.evidence} |" for c in claims]
+        parts += ["| panel | the paper's claim | verdict | measured |", "|---|---|---|---|"]
+        parts += [f"| {c.claim.panel} | {c.claim.text} | **{c.verdict}** | {c.evidence} |" for c in claims]
         parts.append("")
     present = [k for k in SUMMARY_METRICS if any(r.metric == k for r in rows)]
     dof_rows = [r for r in rows if r.dof in DOF_SIGNALS]
@@ -244,8 +263,9 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
         parts.append("")
     margin = [r for r in rows if r.metric.startswith("eq16_")]
     if margin:
-        parts += ["Eq. 16 (the MSC's sufficient stability condition, evaluated with the true model along "
-                  "the run; positive margin = the condition holds; figure eq16_margin.png):", ""]
+        parts += ["Eq. 16 margin (the force-balance condition of the MSC's Lyapunov argument, evaluated "
+                  "with the true model along the run; positive = it holds; with the bounded h it gives "
+                  "ultimate boundedness at best, see the note on eq. 16; figure eq16_margin.png):", ""]
         for label in dict.fromkeys(r.variant for r in margin):
             v = {r.metric: r.value for r in margin if r.variant == label}
             parts.append(f"- {label}: holds {100 * v['eq16_holds_fraction']:.0f} % of the run, minimum margin "
@@ -254,14 +274,18 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
     return "\n".join(parts)
 
 
-def report_markdown(sections: list[str], claim_results: list[ClaimResult], header: str) -> str:
-    """The whole report: a summary of the verdicts, then one section per experiment."""
+def report_markdown(sections: list[str], claim_results: list[ClaimResult], header: str,
+                    preamble: str = "") -> str:
+    """The whole report: every claim with its verdict and measured evidence, ``preamble``
+    (e.g. what eq. 16 guarantees), then one section per experiment."""
     counts: dict[str, int] = {}
     for c in claim_results:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
     summary = ", ".join(f"{n} {v}" for v, n in sorted(counts.items()))
     lines = [header, "", f"**Claims checked: {len(claim_results)}** ({summary}).", "",
-             "| experiment | claim | verdict |", "|---|---|---|"]
+             "| experiment | panel | the paper's claim | verdict | measured |", "|---|---|---|---|---|"]
     for c in claim_results:
-        lines.append(f"| {c.scenario} | {c.claim.text} | {c.verdict} |")
+        lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {c.verdict} | {c.evidence} |")
+    if preamble:
+        lines += ["", preamble]
     return "\n".join(lines + [""] + sections)

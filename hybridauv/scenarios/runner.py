@@ -45,7 +45,10 @@ def variant_controller(scenario: Scenario, variant: Variant, vehicle: Vehicle) -
     cfg = resolve_controller(variant.controller, vehicle)
     updates = {}
     if variant.switching_mode is not None:
-        updates["switching"] = cfg.switching.model_copy(update={"mode": variant.switching_mode})
+        switching = {"mode": variant.switching_mode}
+        if variant.switching_speed is not None:
+            switching["u_switch"] = variant.switching_speed
+        updates["switching"] = cfg.switching.model_copy(update=switching)
     if scenario.scenario.control_period is not None:
         updates["controller"] = cfg.controller.model_copy(
             update={"control_period": scenario.scenario.control_period})

@@ -164,6 +164,15 @@ class Variant(FrozenModel):
     label: Annotated[str, Field(pattern=r"^[A-Za-z0-9_\-]+$")]
     controller: str  # built-in controller name (e.g. "msc") or a TOML path
     switching_mode: Literal["smooth", "hard"] | None = None
+    #: m/s, the hard switch's speed (default: the controller's). A speed the run never
+    #: reaches gives the thrusters everything: the "thrusters only" vehicle.
+    switching_speed: Pos | None = None
+
+    @model_validator(mode="after")
+    def _speed_needs_hard(self) -> "Variant":
+        if self.switching_speed is not None and self.switching_mode != "hard":
+            raise ValueError("switching_speed applies to a hard switch: give switching_mode = \"hard\"")
+        return self
 
 
 METRIC_NAMES = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "oscillation_fraction",
@@ -171,27 +180,48 @@ METRIC_NAMES = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "
                 "overshoot", "settling_time", "rise_time", "steady_state_error", "response_min",
                 "response_max", "command_reversals", "command_variation",
                 "propeller_energy", "thruster_energy", "actuator_energy")
+#: Metrics of a whole run (claims on them take dof = "all"); the same names as
+#: :func:`hybridauv.analysis.energy.run_energy` returns.
+
+
+ENERGY_METRIC_NAMES = METRIC_NAMES[-3:]
 
 
 class Claim(FrozenModel):
     """A claim of the paper, made measurable: ``metric`` of ``dof`` for ``variant`` is
-    ``relation`` (less / greater) than the same metric of ``other`` (a variant label) or
-    than ``value``. Every listed variant pair in ``also`` is checked the same way."""
+    ``relation`` (less / greater) than ``other_metric`` (default: the same metric) of
+    ``other`` (a variant label, which may be ``variant`` itself) or than ``value``. Every
+    listed variant pair in ``also`` is checked the same way. ``panel`` names the paper's
+    panel the remark is about (e.g. "4(a)"); ``dof = "all"`` takes the run's energy."""
 
     text: str
-    dof: Literal["speed", "heading", "depth"]
+    dof: Literal["speed", "heading", "depth", "all"]
     metric: Literal[METRIC_NAMES]  # type: ignore[valid-type]
     variant: str
     relation: Literal["less", "greater"]
     other: str | None = None
+    other_metric: Literal[METRIC_NAMES] | None = None  # type: ignore[valid-type]
     value: float | None = None
     also: tuple[tuple[str, str], ...] = ()  # further (variant, other) pairs
+    panel: str = ""
 
     @model_validator(mode="after")
     def _target(self) -> "Claim":
         if (self.other is None) == (self.value is None):
             raise ValueError("give exactly one of 'other' (a variant label) or 'value'")
+        if self.other_metric is not None and self.other is None:
+            raise ValueError("'other_metric' compares with a variant: give 'other' too")
+        energy = self.metric in ENERGY_METRIC_NAMES
+        if energy != (self.dof == "all"):
+            raise ValueError(f"metric '{self.metric}' with dof '{self.dof}': the energy metrics "
+                             f"({', '.join(ENERGY_METRIC_NAMES)}) belong to dof 'all', the others to a DOF")
+        if not self.text.strip():
+            raise ValueError("text must say what the paper claims")
         return self
+
+    @property
+    def compared_metric(self) -> str:
+        return self.other_metric or self.metric
 
 
 class ScenarioInfo(FrozenModel):
