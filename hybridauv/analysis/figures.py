@@ -133,7 +133,11 @@ def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"))
             ax.set_xlabel("t [s]")
     info = scenario.scenario
     fig.suptitle(f"Fig. {info.figure} reproduced: {info.description}" if info.figure else info.description)
-    fig.tight_layout()
+    # Fixed margins in inches (tight_layout measures every label: a third of the figure's cost
+    # in a reproduction with many variants).
+    height = 4.2 + 2.4 * n_var
+    fig.subplots_adjust(left=0.06, right=0.94, bottom=0.45 / height, top=1.0 - 0.85 / height,
+                        hspace=0.55, wspace=0.18)
     return save_figure(fig, path, formats)
 
 
@@ -152,5 +156,5 @@ def plot_stability_margin(margins: dict[str, dict], title: str, path: str | Path
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=4)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.14, top=0.9)
     return save_figure(fig, path, formats)
