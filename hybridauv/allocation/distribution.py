@@ -202,6 +202,32 @@ def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
 
 
 @njit(cache=True)
+def group_share(mask, other, usable, i, g, eps):
+    """(served, share) of group ``g`` (0 thrusters, 1 surfaces) on DOF ``i`` (step 1).
+
+    ``served``: an actuator the group may use (``usable``, (n_act,) bool; None: every
+    actuator) is assigned to DOF i in ``mask``;
+    ``share``: the group's part of the demand: 1 for surge and for a DOF the other group
+    (``other``) cannot serve, else eps(u) for the surfaces and 1 - eps(u) for the thrusters.
+    """
+    mine = False
+    theirs = False
+    for j in range(mask.shape[1]):
+        ok = True
+        if usable is not None:
+            ok = usable[j]
+        if ok and mask[i, j] > 0.0:
+            mine = True
+        if ok and other[i, j] > 0.0:
+            theirs = True
+    if not mine:
+        return False, 0.0
+    if i == 0 or not theirs:
+        return True, 1.0
+    return True, (eps if g == 1 else 1.0 - eps)
+
+
+@njit(cache=True)
 def allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
                     efforts_out, residual_out, achieved_out):
     """Distribute a demand (6,) over the actuators (steps 1-4 of the module doc).
@@ -236,19 +262,9 @@ def allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, dem
         n_rows = 0
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
-            mine = False
-            theirs = False
-            for j in range(n_act):
-                if mask[i, j] > 0.0:
-                    mine = True
-                if other[i, j] > 0.0:
-                    theirs = True
-            if not mine:
+            served, share = group_share(mask, other, None, i, g, eps)
+            if not served:
                 continue
-            if i == 0 or not theirs:
-                share = 1.0
-            else:
-                share = eps if g == 1 else 1.0 - eps
             target[i] = share * demand[i]
             share_pos[i] = share > 0.0
             rows[n_rows] = i

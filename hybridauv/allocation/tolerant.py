@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from ..actuators.models import PROPELLER, FORCE_PHYSICAL, _local_velocity, propeller_thrust, table_propeller_thrust
-from .distribution import CONTROLLED, effectiveness_matrix, solve_group
+from .distribution import CONTROLLED, effectiveness_matrix, group_share, solve_group
 
 #: Weight ratio between consecutive priority levels (normalised units). Large enough that
 #: a pass is close to lexicographic, small enough that four levels keep the normal
@@ -231,19 +231,9 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
         n_rows = 0
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
-            mine = False
-            theirs = False
-            for j in range(n_act):
-                if usable[j] and mask[i, j] > 0.0:
-                    mine = True
-                if usable[j] and other[i, j] > 0.0:
-                    theirs = True
-            if not mine:
+            served, share = group_share(mask, other, usable, i, g, eps)
+            if not served:
                 continue
-            if i == 0 or not theirs:
-                share = 1.0
-            else:
-                share = eps if g == 1 else 1.0 - eps
             if g == 0:
                 t = share * net[i]
             else:

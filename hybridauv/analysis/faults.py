@@ -148,8 +148,7 @@ def fault_section(scenario, rows: list[MetricRow], diverged: dict[str, str]) -> 
     pairs = [(lab[:-6], lab, f"{lab[:-6]}_unaware") for lab in labels
              if lab.endswith("_aware") and f"{lab[:-6]}_unaware" in labels]
     t_fault = first_fault_time(scenario.faults)
-    main_dof = scenario.scenario.panels[0]
-    unit = DOF_SIGNALS[main_dof][3]
+    dofs = tuple(dict.fromkeys(scenario.scenario.panels))
     faults = "; ".join(f"{f.kind} {getattr(f, 'actuator', None) or getattr(f, 'channel', '')} from "
                        f"{f.start:g} s" for f in scenario.faults) or "none injected"
     parts = ["### Fault tolerance", "",
@@ -157,19 +156,19 @@ def fault_section(scenario, rows: list[MetricRow], diverged: dict[str, str]) -> 
              "the actuator feedback and the fault-tolerant distribution; `unaware`: today's stack. The true "
              "residual is the demand minus what the actuators really gave (module `hybridauv.analysis.faults`).",
              ""]
-    head = (f"| law | detection time | false alarms | {main_dof} RMS error aware / unaware | "
-            "true residual RMS Z, M, N aware | unaware | wrong-sign pitch steps aware / unaware | "
-            "max pitch aware / unaware | verdict |")
-    parts += [head, "|---|---|---|---|---|---|---|---|---|"]
+    err_heads = " | ".join(f"{d} RMS error aware / unaware" for d in dofs)
+    head = (f"| law | detection time | false alarms | {err_heads} | true residual RMS Z, M, N aware | unaware | "
+            "wrong-sign pitch steps aware / unaware | max pitch aware / unaware | verdict |")
+    parts += [head, "|---|---|---|" + "---|" * len(dofs) + "---|---|---|---|---|"]
     for law, a, u in pairs:
-        ea, eu = _value(rows, a, main_dof, "rms_error"), _value(rows, u, main_dof, "rms_error")
+        errs = " | ".join(f"{_fmt(_value(rows, a, d, 'rms_error'), DOF_SIGNALS[d][3])} / "
+                          f"{_fmt(_value(rows, u, d, 'rms_error'), DOF_SIGNALS[d][3])}" for d in dofs)
         res = {v: [_value(rows, v, "faults", f"true_residual_rms_{d}") for d in ("Z", "M", "N")] for v in (a, u)}
-        verdict = _verdict(scenario, rows, a, u, main_dof, diverged)
+        verdict = _verdict(rows, a, u, dofs, diverged)
         pitch = [_value(rows, v, "faults", "max_abs_pitch") for v in (a, u)]
         parts.append(
             f"| {law} | {_fmt(_value(rows, a, 'faults', 'detection_time'), 's')} | "
-            f"{_fmt(_value(rows, a, 'faults', 'false_alarms'))} | "
-            f"{_fmt(ea, unit)} / {_fmt(eu, unit)} | "
+            f"{_fmt(_value(rows, a, 'faults', 'false_alarms'))} | {errs} | "
             f"{', '.join(_fmt(x) for x in res[a])} | {', '.join(_fmt(x) for x in res[u])} | "
             f"{_fmt(_value(rows, a, 'faults', 'wrong_sign_pitch_steps'))} / "
             f"{_fmt(_value(rows, u, 'faults', 'wrong_sign_pitch_steps'))} | "
@@ -180,24 +179,30 @@ def fault_section(scenario, rows: list[MetricRow], diverged: dict[str, str]) -> 
     return "\n".join(parts + [""])
 
 
-def _verdict(scenario, rows, aware, unaware, dof, diverged) -> str:
-    """A sentence from the numbers: does redistribution help, and if not, why."""
+def _verdict(rows, aware, unaware, dofs, diverged) -> str:
+    """A sentence from the numbers: per DOF, does redistribution help, and if not, why."""
     if unaware in diverged and aware not in diverged:
         return "helps: the unaware run diverged, the aware one did not"
     if aware in diverged:
         return "the aware run diverged"
-    ea, eu = _value(rows, aware, dof, "rms_error"), _value(rows, unaware, dof, "rms_error")
-    if ea is None or eu is None or not (math.isfinite(ea) and math.isfinite(eu)):
-        return "not measurable"
     res = [_value(rows, aware, "faults", f"true_residual_rms_{d}") or 0.0 for d in ("Z", "M", "N")]
-    if ea < (1.0 - VERDICT_MARGIN) * eu:
-        return f"helps: {dof} error x{eu / ea:.2g} smaller" if ea > 0 else "helps"
-    why = ("the remaining actuators cannot give the demand (true residual above 10 % of a force scale)"
-           if _large_residual(rows, aware, res) else
-           "the unaware stack's own feedback already compensates: the fault leaves enough authority")
-    if ea > (1.0 + VERDICT_MARGIN) * eu:
-        return f"worse ({dof} error x{ea / eu:.2g} larger): {why}"
-    return f"no clear difference (within {100 * VERDICT_MARGIN:.0f} %): {why}"
+    why = ("the demand exceeds what the remaining actuators give (aware true residual above "
+           f"{100 * RESIDUAL_SHARE:.0f} % of a force scale)" if _large_residual(rows, aware, res) else
+           "the unaware stack's own feedback already compensates: the fault leaves it enough authority")
+    out, unhelped = [], False
+    for dof in dofs:
+        ea, eu = _value(rows, aware, dof, "rms_error"), _value(rows, unaware, dof, "rms_error")
+        if ea is None or eu is None or not (math.isfinite(ea) and math.isfinite(eu)):
+            out.append(f"{dof}: not measurable")
+        elif ea < (1.0 - VERDICT_MARGIN) * eu:
+            out.append(f"{dof}: helps, error x{eu / max(ea, 1e-300):.2g} smaller")
+        elif ea > (1.0 + VERDICT_MARGIN) * eu:
+            out.append(f"{dof}: worse, error x{ea / max(eu, 1e-300):.2g} larger")
+            unhelped = True
+        else:
+            out.append(f"{dof}: no clear difference (within {100 * VERDICT_MARGIN:.0f} %)")
+            unhelped = True
+    return "; ".join(out) + (f"; where it does not help: {why}" if unhelped else "")
 
 
 def _large_residual(rows, aware, res) -> bool:

@@ -153,8 +153,10 @@ def detector_reset_kernel(n_act, state):
 
 
 @njit(cache=True)
-def _predicted_change(i, meas, prev_nu, dt):
-    """Change of channel i over dt predicted from the velocities (mean of the two ends)."""
+def _predicted_changes(meas, prev_nu, dt, out):
+    """Changes of x, y, z, phi, theta, psi over dt predicted from the velocities (the mean
+    of the two ends) through the kinematics J(eta) nu (eq. 7); velocities and rates: 0
+    (bounded by their jump thresholds alone)."""
     phi, theta, psi = meas[3], meas[4], meas[5]
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
@@ -167,21 +169,14 @@ def _predicted_change(i, meas, prev_nu, dt):
     p = 0.5 * (meas[9] + prev_nu[3])
     q = 0.5 * (meas[10] + prev_nu[4])
     r = 0.5 * (meas[11] + prev_nu[5])
-    if i == 0:
-        rate = cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v + (spsi * sphi + cpsi * cphi * sth) * w
-    elif i == 1:
-        rate = spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v + (-cpsi * sphi + sth * spsi * cphi) * w
-    elif i == 2:
-        rate = -sth * u + cth * sphi * v + cth * cphi * w
-    elif i == 3:
-        rate = p + sphi * sth / cth * q + cphi * sth / cth * r
-    elif i == 4:
-        rate = cphi * q - sphi * r
-    elif i == 5:
-        rate = (sphi * q + cphi * r) / cth
-    else:
-        rate = 0.0  # velocities and rates: bounded by the jump threshold alone
-    return rate * dt
+    out[0] = dt * (cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v + (spsi * sphi + cpsi * cphi * sth) * w)
+    out[1] = dt * (spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v + (-cpsi * sphi + sth * spsi * cphi) * w)
+    out[2] = dt * (-sth * u + cth * sphi * v + cth * cphi * w)
+    out[3] = dt * (p + sphi * sth / cth * q + cphi * sth / cth * r)
+    out[4] = dt * (cphi * q - sphi * r)
+    out[5] = dt * ((sphi * q + cphi * r) / cth)
+    for i in range(6, 12):
+        out[i] = 0.0
 
 
 @njit(cache=True)
@@ -245,6 +240,10 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
             if declared != DECLARED_STUCK:
                 stuck_out[j] = last  # where the feedback says it is
     c0 = N_HEADER + N_ACT_STATE * n
+    expected = np.zeros(12)
+    predict = state[H_HAS_PREV] > 0.0 and dt > 0.0
+    if predict:
+        _predicted_changes(meas, state[H_PREV_NU:H_PREV_NU + 6], dt, expected)
     for i in range(12):
         b = c0 + N_CH_STATE * i
         flags = int(state[b + C_FLAGS])
@@ -266,10 +265,8 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
             change = x - prev
             if i == 5 or i == 3:  # heading and roll wrap
                 change = change - 2.0 * math.pi * math.floor((change + math.pi) / (2.0 * math.pi))
-            if state[H_HAS_PREV] > 0.0:
-                expected = _predicted_change(i, meas, state[H_PREV_NU:H_PREV_NU + 6], dt)
-                if abs(change - expected) > det.jump[i]:
-                    flags |= CHANNEL_JUMP
+            if predict and abs(change - expected[i]) > det.jump[i]:
+                flags |= CHANNEL_JUMP
         if flags != 0 and not math.isfinite(state[b + C_T_DETECT]):
             state[b + C_T_DETECT] = t
         state[b + C_FLAGS] = float(flags)

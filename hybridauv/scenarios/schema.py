@@ -309,6 +309,17 @@ class Scenario(FrozenModel):
         return np.column_stack([r.speed.values(t), r.heading.values(t), r.depth.values(t)])
 
 
+def _degrees_to_radians(table: dict, key: str, where: str) -> None:
+    """Replace ``table[key]`` (degrees, key ending in ``_deg``) by its base key in rad."""
+    base = key[:-4]
+    if base in table:
+        raise ConfigError(f"{where}: give '{base}' or '{key}', not both")
+    value = table.pop(key)
+    if not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}.{key} = {value!r}: must be a number")
+    table[base] = math.radians(value)
+
+
 def _convert_degrees(data: dict, source: str) -> dict:
     """``*_deg`` keys of the heading reference -> rad (only there: angles elsewhere are rad)."""
     refs = data.get("references")
@@ -323,12 +334,7 @@ def _convert_degrees(data: dict, source: str) -> dict:
                 if dof != "heading" or base not in ANGLE_KEYS:
                     raise ConfigError(f"{source}: references.{dof}.{key}: degrees are accepted only for "
                                       f"heading values ({', '.join(k + '_deg' for k in ANGLE_KEYS)})")
-                if base in ref:
-                    raise ConfigError(f"{source}: references.{dof}: give '{base}' or '{key}', not both")
-                value = ref.pop(key)
-                if not isinstance(value, (int, float)):
-                    raise ConfigError(f"{source}: references.{dof}.{key} = {value!r}: must be a number")
-                ref[base] = math.radians(value)
+                _degrees_to_radians(ref, key, f"{source}: references.{dof}")
     return data
 
 
@@ -352,12 +358,7 @@ def _convert_fault_degrees(data: dict, source: str) -> dict:
             if base not in FAULT_ANGLE_KEYS or not angular:
                 raise ConfigError(f"{where}: degrees are accepted only for a surface's position and for the "
                                   f"bias / std of an angle channel ({', '.join(ANGLE_CHANNELS)})")
-            if base in f:
-                raise ConfigError(f"{source}: faults.{i}: give '{base}' or '{key}', not both")
-            value = f.pop(key)
-            if not isinstance(value, (int, float)):
-                raise ConfigError(f"{where} = {value!r}: must be a number")
-            f[base] = math.radians(value)
+            _degrees_to_radians(f, key, f"{source}: faults.{i}")
     return data
 
 

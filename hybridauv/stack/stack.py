@@ -21,8 +21,9 @@ measurement, before step 1 (the feedback is independent of the navigation), and
 distributes with the fault-tolerant form (:mod:`hybridauv.allocation.tolerant`): the
 detector's health mask, its stuck positions as known disturbances, the controller file's
 priority orders when saturated. Its state carries the detector's state after the
-fixed part; its info adds ``health_<actuator>``, ``channel_<x..r>`` (the detector's
-channel bits) and ``uncontrollable_<DOF>``. The unaware stack ignores the feedback.
+fixed part; its info adds ``health_<actuator>``, ``stuck_position_<actuator>`` (command
+units, NaN when not stuck), ``channel_<x..r>`` (the detector's channel bits) and
+``uncontrollable_<DOF>``. The unaware stack ignores the feedback.
 
 The stack needs the nominal vehicle's actuator arrays (for the effectiveness and the
 inverse models) and nothing else of the plant. Its state is an explicit float64 vector
@@ -276,6 +277,38 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
 
 
 @njit(cache=True)
+def _detect(ctrl, state, t, meas, feedback, info):
+    """The detector's step (fault-aware stack): health, stuck positions, channel bits -> info."""
+    n = ctrl.n_act
+    health, stuck, channels = np.ones(n), np.full(n, np.nan), np.zeros(12)
+    detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback,
+                         meas, health, stuck, channels)
+    for j in range(n):
+        info[N_INFO_FIXED + n + j] = health[j]
+        info[N_INFO_FIXED + 2 * n + j] = stuck[j]
+    for i in range(12):
+        info[N_INFO_FIXED + 3 * n + i] = channels[i]
+
+
+@njit(cache=True)
+def _allocate_fault_aware(ctrl, nu_r, demand, eps, info, efforts, residual, achieved):
+    """The fault-tolerant distribution with the detector's outputs (read back from info)."""
+    n = ctrl.n_act
+    health = info[N_INFO_FIXED + n:N_INFO_FIXED + 2 * n].copy()
+    stuck_effort = np.full(n, np.nan)
+    for j in range(n):
+        stuck = info[N_INFO_FIXED + 2 * n + j]
+        if math.isfinite(stuck):
+            stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck)
+    uncontrollable = np.zeros(6)
+    allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
+                             ctrl.max_iterations, nu_r, demand, eps, health, stuck_effort, ctrl.thr_priority,
+                             ctrl.srf_priority, efforts, residual, achieved, uncontrollable)
+    for i in range(6):
+        info[N_INFO_FIXED + 3 * n + 12 + i] = uncontrollable[i]
+
+
+@njit(cache=True)
 def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     """One control step (module doc); ``state`` is updated in place.
 
@@ -287,23 +320,16 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     meas : (12,) float64, measured [x, y, z, phi, theta, psi, u, v, w, p, q, r] (SI, NED/body)
     ref : (3,) float64, (u_d m/s, psi_d rad, z_d m)
     cmd_out : (n_act,) float64, commands written (rpm, N, rad)
-    info : (N_INFO_FIXED + n_act [+ n_act + 18],) float64, internals written (layout I_*)
+    info : (N_INFO_FIXED + n_act [+ 2 n_act + 18],) float64, internals written (layout I_*;
+        fault-aware: health, stuck position per actuator, channel bits, uncontrollable DOFs)
     feedback : (n_act,) float64, fed-back actuator positions (rpm, N, rad), NaN where not
         sent (read by a fault-aware stack only)
     """
     for i in range(info.shape[0]):
         info[i] = 0.0
     n = ctrl.n_act
-    health = np.ones(n)
-    stuck = np.full(n, np.nan)
     if ctrl.tolerant != 0:
-        channels = np.zeros(12)
-        detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback,
-                             meas, health, stuck, channels)
-        for j in range(n):
-            info[N_INFO_FIXED + n + j] = health[j]
-        for i in range(12):
-            info[N_INFO_FIXED + 2 * n + i] = channels[i]
+        _detect(ctrl, state, t, meas, feedback, info)
     bad_input = _invalid_input(meas, ref)
     if bad_input != 0:
         _hold(ctrl, state, info, cmd_out, bad_input)
@@ -334,17 +360,7 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     residual = np.zeros(6)
     achieved = np.zeros(6)
     if ctrl.tolerant != 0:
-        stuck_effort = np.full(n, np.nan)
-        for j in range(n):
-            if math.isfinite(stuck[j]):
-                stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck[j])
-        uncontrollable = np.zeros(6)
-        allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                                 ctrl.max_iterations, nu_r, demand, eps, health, stuck_effort, ctrl.thr_priority,
-                                 ctrl.srf_priority,
-                                 efforts, residual, achieved, uncontrollable)
-        for i in range(6):
-            info[N_INFO_FIXED + 2 * n + 12 + i] = uncontrollable[i]
+        _allocate_fault_aware(ctrl, nu_r, demand, eps, info, efforts, residual, achieved)
     else:
         allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
                         ctrl.max_iterations, nu_r, demand, eps, efforts, residual, achieved)
@@ -402,12 +418,13 @@ def info_names(actuator_names, fault_tolerant: bool = False) -> list[str]:
     names += [f"effort_{a}" for a in actuator_names]
     if fault_tolerant:
         names += [f"health_{a}" for a in actuator_names]
+        names += [f"stuck_position_{a}" for a in actuator_names]
         names += [f"channel_{c}" for c in MEASURED_CHANNELS]
         names += [f"uncontrollable_{d}" for d in DOF_LABELS]
     return names
 
 
-def info_units(actuator_units, fault_tolerant: bool = False) -> list[str]:
+def info_units(actuator_units, fault_tolerant: bool = False, command_units=None) -> list[str]:
     """Units of the info entries (same order as :func:`info_names`)."""
     force = ["N", "N", "N", "N m", "N m", "N m"]
     units = ["1", "1", "rad", "1", "s"]
@@ -416,7 +433,7 @@ def info_units(actuator_units, fault_tolerant: bool = False) -> list[str]:
     units += ["1"] * 12 + ["%"] * 6 + force * 3 + ["law"] * 6 + ["%"] * 18 + force
     units += list(actuator_units)
     if fault_tolerant:
-        units += ["1"] * len(actuator_units) + ["bits"] * 12 + ["1"] * 6
+        units += ["1"] * len(actuator_units) + list(command_units or actuator_units) + ["bits"] * 12 + ["1"] * 6
     return units
 
 
@@ -453,7 +470,7 @@ class ControlStack:
         effort_of = {0: "N", 1: "N", 2: "rad"}
         self.command_units = [unit_of[int(k)] for k in kinds]
         self.info_names = info_names(self.actuator_names, self.fault_tolerant)
-        self.info_units = info_units([effort_of[int(k)] for k in kinds], self.fault_tolerant)
+        self.info_units = info_units([effort_of[int(k)] for k in kinds], self.fault_tolerant, self.command_units)
 
     @property
     def n_act(self) -> int:
@@ -471,7 +488,7 @@ class ControlStack:
 
     @property
     def info_size(self) -> int:
-        return N_INFO_FIXED + self.n_act + ((self.n_act + 18) if self.fault_tolerant else 0)
+        return N_INFO_FIXED + self.n_act + ((2 * self.n_act + 18) if self.fault_tolerant else 0)
 
     def reset(self) -> np.ndarray:
         """A fresh stack state: no history, zero accumulators/offsets/integrals, zero command."""
@@ -577,5 +594,6 @@ class ControlStack:
         if self.fault_tolerant:
             n = self.n_act
             d["health"] = info[N_INFO_FIXED + n:N_INFO_FIXED + 2 * n].copy()
-            d["uncontrollable"] = info[N_INFO_FIXED + 2 * n + 12:N_INFO_FIXED + 2 * n + 18] > 0.5
+            d["stuck_position"] = info[N_INFO_FIXED + 2 * n:N_INFO_FIXED + 3 * n].copy()
+            d["uncontrollable"] = info[N_INFO_FIXED + 3 * n + 12:N_INFO_FIXED + 3 * n + 18] > 0.5
         return d
