@@ -81,7 +81,7 @@ def test_depth_hold_at_0_3_mps_thrusters_only(oid1, configs, name):
                           eta0=[0, 0, 5, 0, 0, 0], nu0=[0.3, 0, 0, 0, 0, 0])
     err = np.abs(log["z"] - 5.0)
     assert np.all(err[_after(log, 150.0)] <= 0.1)
-    assert err.max() <= 1.2
+    assert err.max() <= 1.3  # reset start: the S-plane and PID learn the 152 N buoyancy from zero
     assert np.all(log["eps"] == 0.0)
     for s in ("bow_plane", "stern_plane", "rudder"):
         assert np.all(log[f"cmd_{s}"] == 0.0)

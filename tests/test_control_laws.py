@@ -66,12 +66,13 @@ def test_splane_output_eq3():
         splane_output(0.1, 0.1, -1.0, 1.0)
 
 
-def test_offset_law_integrates_steady_errors_only_and_is_bounded():
-    # Steady error (small rate): integrates rate * e * dt, whatever the size of the error.
+def test_offset_law_integrates_errors_in_its_band_and_is_bounded():
+    # Error inside the band: integrates rate * e * dt, whatever the error rate (a moving
+    # reference is never steady, and a weight change during it must still be learnt).
     assert splane_offset_update(0.1, 0.2, 0.0, 0.3, 0.5, 0.5, 0.25, 1.0) == pytest.approx(0.1 + 0.5 * 0.2 * 0.5)
-    assert splane_offset_update(0.1, 0.9, 0.1, 0.3, 0.5, 0.5, 0.25, 1.0) == pytest.approx(0.1 + 0.5 * 0.9 * 0.5)
-    # A transient (error rate outside the band): frozen.
-    assert splane_offset_update(0.1, 0.1, 0.6, 0.3, 0.5, 0.5, 0.25, 1.0) == 0.1
+    assert splane_offset_update(0.1, 0.2, 5.0, 0.3, 0.5, 0.5, 0.25, 1.0) == pytest.approx(0.1 + 0.5 * 0.2 * 0.5)
+    # A large error (outside the band, where the surface saturates): frozen.
+    assert splane_offset_update(0.1, 0.9, 0.0, 0.3, 0.5, 0.5, 0.25, 1.0) == 0.1
     # Anti-windup: output saturated in the direction of the update -> frozen.
     assert splane_offset_update(0.1, 0.2, 0.0, 1.0, 0.5, 0.5, 0.25, 1.0) == 0.1
     assert splane_offset_update(0.1, -0.2, 0.0, 1.0, 0.5, 0.5, 0.25, 1.0) < 0.1

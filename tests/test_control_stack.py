@@ -132,8 +132,11 @@ def test_pid_terms_are_logged_and_sum_to_the_output(stacks):
     st = s.reset()
     for k in range(6):
         _, st, info = s.step(st, 0.5 * k, _meas(z=5.0 - 0.01 * k, u=1.9), (2.0, 0.05, 5.2))
-    for d in ("X", "Z", "M", "N"):
+    for k, d in enumerate(("X", "Z", "M", "N")):
+        i = (0, 2, 4, 5)[k]
         assert info[f"pid_i_{d}"] == info[f"memory_{d}"]  # the integral term is the memory (%)
-        total = info[f"pid_p_{d}"] + info[f"pid_i_{d}"] + info[f"pid_d_{d}"]
-        assert info[f"f_pct_{d}"] == pytest.approx(total)  # small errors: no output limit
+        # P + D in % of the DOF's authority at this speed, I in % of its force_scale.
+        feedback = (info[f"pid_p_{d}"] + info[f"pid_d_{d}"]) / 100 * info[f"authority_{d}"]
+        static = info[f"pid_i_{d}"] / 100 * s.arrays.force_scale[i]
+        assert info[f"demand_{d}"] == pytest.approx(feedback + static)  # small errors: no limit
     assert info["pid_i_Z"] > 0.0  # a persistent deeper-target error integrates downward force

@@ -278,6 +278,44 @@ def allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, dem
 
 
 @njit(cache=True)
+def dof_authority_kernel(act, thr_mask, srf_mask, nu_r, eps, out):
+    """Authority of each controlled DOF at ``nu_r``: the force its actuators give at their
+    effort limits, each group weighted by its share (step 1), N or N m.
+
+    A_i = (1 - eps) T_i + eps S_i, with T_i (S_i) = sum over the DOF's thrusters (surfaces)
+    of |b_ij| max(|effort_min_j|, |effort_max_j|) at the measured velocity; a DOF served by
+    one group only (and surge) gets that group's sum. Rows of uncontrolled DOFs are 0.
+    This is what 100 % of a law's feedback output means at the current speed, the same
+    for every law (docs/control.md, "Authority").
+    """
+    n_act = act.kind.shape[0]
+    b = np.zeros(6)
+    thr = np.zeros(6)
+    srf = np.zeros(6)
+    has_thr = np.zeros(6, dtype=np.bool_)
+    has_srf = np.zeros(6, dtype=np.bool_)
+    for j in range(n_act):
+        lo, hi = actuator_effectiveness(act, j, nu_r, b)
+        reach = max(abs(lo), abs(hi))
+        for a in range(CONTROLLED.shape[0]):
+            i = CONTROLLED[a]
+            if thr_mask[i, j] > 0.0:
+                thr[i] += abs(b[i]) * reach
+                has_thr[i] = True
+            if srf_mask[i, j] > 0.0:
+                srf[i] += abs(b[i]) * reach
+                has_srf[i] = True
+    for i in range(6):
+        out[i] = 0.0
+    for a in range(CONTROLLED.shape[0]):
+        i = CONTROLLED[a]
+        if has_thr[i] and has_srf[i] and i != 0:
+            out[i] = (1.0 - eps) * thr[i] + eps * srf[i]
+        else:
+            out[i] = thr[i] + srf[i]
+
+
+@njit(cache=True)
 def efforts_to_commands_kernel(act, nu_r, efforts, commands_out):
     """Inverse actuator models: efforts (N or rad) -> commands (rpm, N, rad), clamped."""
     for j in range(act.kind.shape[0]):

@@ -157,6 +157,22 @@ def _echo_claims(output):
         click.echo(f"  [{c.verdict}] {c.claim.text}: {c.evidence}")
 
 
+@main.command("design")
+@click.argument("vehicle")
+@click.option("--out", type=click.Path(file_okay=False), required=True,
+              help="folder for msc_/splane_/pid_<vehicle>.toml")
+@click.option("--speed", type=float, default=None,
+              help="design speed u*, m/s (default: the vehicle's cruise speed)")
+def design_cmd(vehicle, out, speed):
+    """Apply the gain procedure (docs/control.md, "Gains") to VEHICLE (a built-in name or a
+    TOML file): writes MSC, S-plane and PID controllers that `run --controller FILE` takes."""
+    from ..studies.design import write_design
+    from ..vehicle.params import load_vehicle
+
+    for path in write_design(load_vehicle(vehicle), Path(out), speed):
+        click.echo(f"wrote {path}")
+
+
 @main.command("scenarios")
 def scenarios_cmd():
     """List the built-in scenarios."""

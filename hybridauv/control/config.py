@@ -99,10 +99,10 @@ class Allocation(FrozenModel):
     def _every_dof_actuated(self) -> "Allocation":
         for dof in CONTROLLED_DOFS:
             a = getattr(self, dof)
-            if not a.thrusters and not a.surfaces:
+            if not a.thrusters and not a.surfaces and dof != "heave":
                 raise ValueError(
-                    f"{dof}: no actuator (rule: every controlled DOF needs at least one "
-                    f"actuator in 'thrusters' or 'surfaces')")
+                    f"{dof}: no actuator (rule: every controlled DOF but heave needs at least one "
+                    f"actuator in 'thrusters' or 'surfaces'; heave may be left to pitch, eq. 1)")
         if self.surge.surfaces:
             raise ValueError("surge.surfaces: surge is not split by eps(u); list surge actuators "
                              "under 'thrusters'")
@@ -118,8 +118,9 @@ class DofBase(FrozenModel):
     output_limit: Annotated[float, Field(gt=0.0, le=1000.0)] = 300.0  # %, |f| <= limit
 
 
-class MscSurge(DofBase):
-    """Surge of the MSC: S-plane with bounded output accumulation (eq. 17, i = 1)."""
+class AccumulatedSurge(DofBase):
+    """Surge of the MSC and of the S-plane: S-plane with bounded output accumulation
+    (eq. 17, i = 1). The law has neither of the MSC's two modifications, so both use it."""
 
     ks: NonNeg  # %
     k1: NonNeg
@@ -139,13 +140,14 @@ class MscDof(DofBase):
 
 
 class SplaneDof(DofBase):
-    """S-plane (eq. 3) with the bounded adaptive offset (D3); f = ks * Omega percent."""
+    """S-plane (eq. 3) with the bounded adaptive offset (D3): f = ks h(s) percent of the
+    authority + ks dOmega percent of force_scale."""
 
     ks: NonNeg = 100.0  # %: output gain (100 = Omega is the fraction of full authority)
     k1: NonNeg
     k2: NonNeg
     offset_rate: NonNeg = 0.0  # 1/s
-    offset_band: NonNeg = 1.0  # normalised |e_n|, |e_dot_n| below which dOmega adapts
+    offset_band: NonNeg = 1.0  # normalised |e_n| below which dOmega adapts
     offset_max: NonNeg = 0.5  # normalised bound on |dOmega|
 
 
@@ -179,7 +181,7 @@ class MscConfig(ControllerBase):
     """Modified S-plane controller (eq. 4-6, 17)."""
 
     kind: Literal["msc"]
-    surge: MscSurge
+    surge: AccumulatedSurge
     heave: MscDof
     pitch: MscDof
     yaw: MscDof
@@ -189,7 +191,7 @@ class SplaneConfig(ControllerBase):
     """Plain S-plane controller on every DOF (eq. 3)."""
 
     kind: Literal["splane"]
-    surge: SplaneDof
+    surge: AccumulatedSurge
     heave: SplaneDof
     pitch: SplaneDof
     yaw: SplaneDof

@@ -115,17 +115,19 @@ def splane_offset_update_kernel(offset, e_n, e_dot_n, omega, rate, dt, band, off
     """Bounded adaptive-offset law for dOmega of eq. 3 (the paper gives none; D3).
 
     dOmega <- clip(dOmega + rate * e_n * dt, -offset_max, offset_max), applied only while
-    the error is steady (|e_dot_n| <= band: a persistent deviation, not a transient) and
-    frozen when the output is saturated (|Omega| >= 1) in the direction the update would
-    push (anti-windup). The error itself is not gated: a disturbance larger than the
-    S surface can answer (a large steady error) is exactly what the offset must remove.
+    the error is inside the band where the surface is near-linear (|e_n| <= band:
+    conditional integration, the PID's rule) and frozen when the output is saturated
+    (|Omega| >= 1) in the direction the update would push (anti-windup). The error rate is
+    not gated: a disturbance that appears while the reference moves (a weight change
+    during a depth sinusoid) must be learnt too, and a moving reference is never steady.
 
     Parameters
     ----------
     offset : float
         Current dOmega, normalised.
     e_n, e_dot_n : float
-        Normalised error and error rate.
+        Normalised error and error rate (the rate is not used by the rule; kept for the
+        stable signature).
     omega : float
         Current S-plane output Omega (before the update), normalised.
     rate : float
@@ -133,11 +135,11 @@ def splane_offset_update_kernel(offset, e_n, e_dot_n, omega, rate, dt, band, off
     dt : float
         Control period, s.
     band : float
-        Steady-state band on |e_dot_n| (normalised).
+        Band on |e_n| inside which dOmega adapts (normalised).
     offset_max : float
         Bound |dOmega| <= offset_max (normalised).
     """
-    if abs(e_dot_n) > band:
+    if abs(e_n) > band:
         return offset
     step = rate * e_n * dt
     if (omega >= 1.0 and step > 0.0) or (omega <= -1.0 and step < 0.0):

@@ -11,6 +11,8 @@ from ..core.errors import ConfigError, SimulationDiverged
 from ..simulation.closed_loop import run_closed_loop
 from ..simulation.log import SimulationLog
 from ..simulation.plant import build_plant
+from ..simulation.trim import trimmed_start
+from ..stack.stack import ControlStack
 from ..vehicle.params import Vehicle, load_vehicle
 from .schema import Scenario, Variant
 
@@ -99,18 +101,34 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
     n_control = int(round(duration / period))
     t_control = np.arange(n_control) * period
     refs = scenario.reference_table(t_control)
+    stack = ControlStack(vehicle, cfg)
+    stack_state, actuators0 = start_state(scenario, variant, stack, refs[0], plant)
     try:
         log = run_closed_loop(
             vehicle, cfg, refs, n_control * period, h=scenario.scenario.plant_step,
             noise=sensor_noise(scenario, n_control), current_ned=scenario.current.values(t_control),
-            eta0=scenario.initial.eta, nu0=scenario.initial.nu,
-            log_every=_log_every(scenario, cfg), plant=plant)
+            eta0=scenario.initial.eta, nu0=scenario.initial.nu, actuators0=actuators0,
+            log_every=_log_every(scenario, cfg), plant=plant, stack=stack, stack_state=stack_state)
         diverged = None
     except SimulationDiverged as err:
         log, diverged = err.log, str(err)
     log.meta.update({"scenario": scenario.name, "variant": variant.label})
     return RunResult(scenario.name, variant.label, cfg.kind, log, diverged,
                      dof_actuators(cfg), _command_limits(vehicle), cfg)
+
+
+def start_state(scenario: Scenario, variant: Variant, stack: ControlStack, reference0, plant=None,
+                eta0=None, nu0=None):
+    """(stack state, actuator states) at t = 0 for the variant's start mode: "trim" (the
+    nominal model's steady trim of the initial condition) or "reset" (None, None: a reset
+    stack, actuators at rest). ``eta0``/``nu0`` override the scenario's initial condition
+    (a study's perturbed one); ``plant`` is the *nominal* plant."""
+    mode = variant.start or scenario.initial.start
+    if mode == "reset":
+        return None, None
+    eta = scenario.initial.eta if eta0 is None else eta0
+    nu = scenario.initial.nu if nu0 is None else nu0
+    return trimmed_start(stack, eta, nu, reference0, plant=plant)
 
 
 def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:

@@ -112,9 +112,17 @@ class References(FrozenModel):
     depth: Reference  # m
 
 
+StartMode = Literal["trim", "reset"]
+
+
 class Initial(FrozenModel):
+    """Initial condition; ``start``: "trim" (default) starts from the steady trim of this
+    condition on the nominal model (memories and actuators as after cruising under control,
+    the same rule for every law), "reset" from a reset stack with the actuators at rest."""
+
     eta: tuple[float, float, float, float, float, float] = (0.0,) * 6  # m, rad
     nu: tuple[float, float, float, float, float, float] = (0.0,) * 6  # m/s, rad/s
+    start: StartMode = "trim"
 
 
 class Current(FrozenModel):
@@ -164,6 +172,7 @@ class Variant(FrozenModel):
     label: Annotated[str, Field(pattern=r"^[A-Za-z0-9_\-]+$")]
     controller: str  # built-in controller name (e.g. "msc") or a TOML path
     switching_mode: Literal["smooth", "hard"] | None = None
+    start: StartMode | None = None  # None: the scenario's initial.start
 
 
 METRIC_NAMES = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "oscillation_fraction",

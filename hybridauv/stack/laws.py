@@ -18,6 +18,9 @@ code of the configuration (no string dispatch in the loop). The MSC and the S-pl
 :func:`surface_kernel` and :func:`accumulate_kernel`, so with the MSC's two modifications
 off (alpha = 0, G_hat = 0) and the S-plane's offset off the two laws are the same
 arithmetic (a test checks it to 1e-12 over a run).
+
+Each law writes a feedback part (percent of the DOF's authority at the current speed) and
+a static part (percent of the DOF's fixed force_scale): see the comment above the laws.
 """
 
 from __future__ import annotations
@@ -66,7 +69,7 @@ class SplaneGains(NamedTuple):
     offset_rate: np.ndarray  # 1/s
     offset_band: np.ndarray  # normalised
     offset_max: np.ndarray  # normalised
-    accumulation_time: float  # s, surge (0: direct surge, eq. 3)
+    accumulation_time: float  # s, surge (the MSC's accumulated law)
 
 
 class PidGains(NamedTuple):
@@ -88,7 +91,7 @@ def empty_msc() -> MscGains:
 
 
 def empty_splane() -> SplaneGains:
-    return SplaneGains(_z6(), _z6(), _z6(), _z6(), _z6(), _z6(), 0.0)
+    return SplaneGains(_z6(), _z6(), _z6(), _z6(), _z6(), _z6(), 1.0)
 
 
 def empty_pid() -> PidGains:
@@ -113,8 +116,9 @@ def splane_gains(cfg: SplaneConfig) -> SplaneGains:
     for name, i in CONTROLLED_DOFS.items():
         d = cfg.dof(name)
         g.ks[i], g.k1[i], g.k2[i] = d.ks, d.k1, d.k2
-        g.offset_rate[i], g.offset_band[i], g.offset_max[i] = d.offset_rate, d.offset_band, d.offset_max
-    return g
+        if name != "surge":
+            g.offset_rate[i], g.offset_band[i], g.offset_max[i] = d.offset_rate, d.offset_band, d.offset_max
+    return g._replace(accumulation_time=float(cfg.surge.accumulation_time))
 
 
 def pid_gains(cfg: PidConfig) -> PidGains:
@@ -146,76 +150,102 @@ def accumulate_kernel(f_prev, ks, h, dt, accumulation_time, limit):
 
 
 # --------------------------------------------------------------------------- the laws
+# Every law writes two parts per DOF: ``fb``, the feedback part in percent of the DOF's
+# authority at the current speed, and ``static``, the part that stands for a force (the
+# MSC's G_hat, the S-plane's adaptive offset, the PID integral, the surge accumulator) in
+# percent of the DOF's fixed force_scale (docs/control.md, "Authority").
 @njit(cache=True)
-def msc_law_kernel(g, e_n, ed_n, u_n, dt, limit, mem, f, mem_out, s_out, h_out):
+def msc_law_kernel(g, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, s_out, h_out):
     """MSC (eq. 17) on the controlled DOFs; arrays (6,), written for those DOFs only.
 
-    Surge: f_1 = clip(f_1 + Ks1 h(s1) dt / T_acc); heave/pitch/yaw: eq. 4,
-    f = G_hat + Ks exp(alpha u_n^2) h(s).
+    Surge: f_1 = clip(f_1 + Ks1 h(s1) dt / T_acc) (static part); heave/pitch/yaw: eq. 4,
+    f = G_hat (static) + Ks exp(alpha u_n^2) h(s) (feedback).
     """
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
         s, h = surface_kernel(g.k1[i], g.k2[i], e_n[i], ed_n[i])
         if i == 0:
-            f[i] = accumulate_kernel(mem[i], g.ks[i], h, dt, g.accumulation_time, limit[i])
-            mem_out[i] = f[i]
+            static[i] = accumulate_kernel(mem[i], g.ks[i], h, dt, g.accumulation_time, limit[i])
+            fb[i] = 0.0
+            mem_out[i] = static[i]
         else:
-            f[i] = g.g_hat[i] + g.ks[i] * math.exp(g.alpha[i] * u_n * u_n) * h
+            fb[i] = g.ks[i] * math.exp(g.alpha[i] * u_n * u_n) * h
+            static[i] = g.g_hat[i]
             mem_out[i] = mem[i]
         s_out[i] = s
         h_out[i] = h
 
 
 @njit(cache=True)
-def splane_law_kernel(g, e_n, ed_n, u_n, dt, limit, mem, f, mem_out, s_out, h_out):
-    """S-plane (eq. 3) on the controlled DOFs: f = Ks (h(s) + dOmega), dOmega adapted (D3).
+def splane_law_kernel(g, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, s_out, h_out):
+    """S-plane (eq. 3) on the controlled DOFs: f = Ks h(s) (feedback) + Ks dOmega (static),
+    dOmega the bounded adaptive offset (D3).
 
-    Surge accumulates like the MSC's when ``accumulation_time`` > 0 (the MSC's surge law
-    has neither of the MSC's modifications, so it is the S-plane's too); 0 = direct.
+    Surge accumulates exactly as the MSC's (eq. 17, i = 1): that law has neither of the
+    MSC's two modifications, so it is the S-plane's surge too.
     """
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
-        if i == 0 and g.accumulation_time > 0.0:
-            s, h = surface_kernel(g.k1[i], g.k2[i], e_n[i], ed_n[i])
-            f[i] = accumulate_kernel(mem[i], g.ks[i], h, dt, g.accumulation_time, limit[i])
-            mem_out[i] = f[i]
+        s, h = surface_kernel(g.k1[i], g.k2[i], e_n[i], ed_n[i])
+        if i == 0:
+            static[i] = accumulate_kernel(mem[i], g.ks[i], h, dt, g.accumulation_time, limit[i])
+            fb[i] = 0.0
+            mem_out[i] = static[i]
         else:
-            en = _clip(e_n[i], -1.0, 1.0)
-            edn = _clip(ed_n[i], -1.0, 1.0)
-            s, h = surface_kernel(g.k1[i], g.k2[i], en, edn)
-            omega = h + mem[i]
-            f[i] = g.ks[i] * omega
-            mem_out[i] = splane_offset_update_kernel(mem[i], en, edn, omega, g.offset_rate[i],
+            fb[i] = g.ks[i] * h
+            static[i] = g.ks[i] * mem[i]
+            mem_out[i] = splane_offset_update_kernel(mem[i], e_n[i], ed_n[i], h + mem[i], g.offset_rate[i],
                                                      dt, g.offset_band[i], g.offset_max[i])
         s_out[i] = s
         h_out[i] = h
 
 
 @njit(cache=True)
-def pid_law_kernel(g, e_n, ed_n, dt, limit, mem, f, mem_out, p_out, i_out, d_out):
-    """PID with anti-windup; the memory is the integral term Ki int e (%), so retuning Ki
-    changes no output (bumpless).
+def pid_law_kernel(g, e_n, ed_n, dt, limit, mem, fb, static, mem_out, p_out, i_out, d_out):
+    """PID with anti-windup: P + D feedback, the integral term Ki int e (the memory, %) as
+    the static part, so retuning Ki changes no output (bumpless).
 
     The integral runs only while |e_n| <= integral_band and the output is not saturated in
     the error's direction (conditional integration), bounded to +-integral_limit.
     """
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
-        f[i], mem_out[i] = pid_output_kernel(e_n[i], ed_n[i], mem[i], g.kp[i], g.ki[i], g.kd[i], dt,
-                                             -limit[i], limit[i], g.integral_limit[i],
-                                             g.integral_band[i])
+        f, mem_out[i] = pid_output_kernel(e_n[i], ed_n[i], mem[i], g.kp[i], g.ki[i], g.kd[i], dt,
+                                          -limit[i], limit[i], g.integral_limit[i], g.integral_band[i])
         p_out[i] = g.kp[i] * e_n[i]
         i_out[i] = mem_out[i]
         d_out[i] = g.kd[i] * ed_n[i]
+        static[i] = mem_out[i]
+        fb[i] = f - mem_out[i]
 
 
 @njit(cache=True)
-def law_step_kernel(law, msc, splane, pid, e_n, ed_n, u_n, dt, limit, mem, f, mem_out, s_out, h_out,
-                    p_out, i_out, d_out):
+def law_step_kernel(law, msc, splane, pid, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out,
+                    s_out, h_out, p_out, i_out, d_out):
     """The one step interface of the laws: the kernel of ``law`` (integer code LAW_*)."""
     if law == LAW_MSC:
-        msc_law_kernel(msc, e_n, ed_n, u_n, dt, limit, mem, f, mem_out, s_out, h_out)
+        msc_law_kernel(msc, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, s_out, h_out)
     elif law == LAW_SPLANE:
-        splane_law_kernel(splane, e_n, ed_n, u_n, dt, limit, mem, f, mem_out, s_out, h_out)
+        splane_law_kernel(splane, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, s_out, h_out)
     else:
-        pid_law_kernel(pid, e_n, ed_n, dt, limit, mem, f, mem_out, p_out, i_out, d_out)
+        pid_law_kernel(pid, e_n, ed_n, dt, limit, mem, fb, static, mem_out, p_out, i_out, d_out)
+
+
+@njit(cache=True)
+def trim_memory_kernel(law, msc, splane, pid, trim_pct, mem_out):
+    """Memories that make each law's output at zero error equal the trim force (bumpless
+    start from trim; the same rule for every law).
+
+    ``trim_pct`` (6,): the trim generalised force in percent of force_scale. Surge
+    accumulator and PID integral term = trim; S-plane offset = trim / Ks; the MSC's
+    heave, pitch and yaw have no memory (their static term is G_hat).
+    """
+    for a in range(CONTROLLED_INDEX.shape[0]):
+        i = CONTROLLED_INDEX[a]
+        if law == LAW_PID or i == 0:
+            mem_out[i] = trim_pct[i]
+        elif law == LAW_SPLANE:
+            ks = splane.ks[i]
+            mem_out[i] = _clip(trim_pct[i] / ks, -splane.offset_max[i], splane.offset_max[i]) if ks > 0.0 else 0.0
+        else:
+            mem_out[i] = 0.0

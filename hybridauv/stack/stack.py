@@ -33,7 +33,12 @@ import numpy as np
 from numba import njit
 
 from ..actuators.models import ActuatorArrays, build_actuators
-from ..allocation.distribution import allocate_kernel, allocation_masks, efforts_to_commands_kernel
+from ..allocation.distribution import (
+    allocate_kernel,
+    allocation_masks,
+    dof_authority_kernel,
+    efforts_to_commands_kernel,
+)
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
 from ..control.config import (
     CONTROLLED_DOFS,
@@ -45,6 +50,7 @@ from ..control.config import (
 )
 from ..control.laws import depth_to_pitch_kernel
 from .laws import (
+    CONTROLLED_INDEX,
     LAW_MSC,
     LAW_NAMES,
     LAW_PID,
@@ -59,6 +65,7 @@ from .laws import (
     msc_gains,
     pid_gains,
     splane_gains,
+    trim_memory_kernel,
 )
 
 __all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_step_kernel",
@@ -84,7 +91,7 @@ I_E = 5  # (6,) errors (SI)
 I_EDOT = 11  # (6,) error rates (SI)
 I_S = 17  # (6,) sliding variable / S-plane argument (dimensionless; PID: 0)
 I_H = 23  # (6,) S-curve value h(s) (dimensionless; PID: 0)
-I_F = 29  # (6,) law output, % of the DOF's authority
+I_F = 29  # (6,) law output, the demand in % of force_scale
 I_DEMAND = 35  # (6,) demand, N / N m
 I_RESIDUAL = 41  # (6,) unmet demand, N / N m
 I_ACHIEVED = 47  # (6,) linearised force of the efforts, N / N m
@@ -92,14 +99,14 @@ I_MEMORY = 53  # (6,) accumulator / offset / integral term after the step
 I_P = 59  # (6,) PID proportional term, % (other laws: 0)
 I_I = 65  # (6,) PID integral term Ki int e, %
 I_D = 71  # (6,) PID derivative term, %
-I_AUTHORITY = 77  # (6,) N / N m per 100 % of the law output at this step
+I_AUTHORITY = 77  # (6,) N / N m: 100 % of a law's feedback part at this step (the DOF's authority)
 I_EFFORT = 83  # (n_act,) efforts, N or rad
 N_INFO_FIXED = 83
 
 FLAG_MEASUREMENT_INVALID = 1
 FLAG_REFERENCE_INVALID = 2
 FLAG_RESIDUAL = 4  # a DOF's demand was not met (|residual| > 1 % of its force_scale)
-FLAG_OUTPUT_LIMITED = 8  # a law output hit its output_limit
+FLAG_OUTPUT_LIMITED = 8  # a law's feedback part hit its output_limit
 FLAG_COMMAND_INVALID = 16  # the allocation produced a non-finite command (held instead)
 
 DOF_LABELS = ("X", "Y", "Z", "K", "M", "N")
@@ -213,18 +220,23 @@ def _invalid_input(meas, ref):
 def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     """Guidance (eq. 1, D1/D5), errors and error rates of the controlled DOFs (SI).
 
+    e = r - y per DOF (speed, depth, pitch, heading wrapped to (-pi, pi]); the error rate
+    is e_dot = r_dot - y_dot (D12): the reference's rate by a backward difference over the
+    period (0 on the first step), the measured rate from the velocities through the
+    kinematics (z_dot, theta_dot, psi_dot) and, for surge, by a backward difference.
     Writes ``e``, ``ed`` (6,) and the per-DOF reference ``dof_ref`` (6,): (u_d, -, z_d, -,
     theta_d, psi_d). Returns (dt, eps, u_n, theta_d).
     """
     phi, theta, psi = meas[3], meas[4], meas[5]
     u, v, w, q, r = meas[6], meas[7], meas[8], meas[10], meas[11]
     z = meas[2]
+    has_prev = state[S_HAS_PREV] > 0.0
     dt = ctrl.period
-    if state[S_HAS_PREV] > 0.0:
+    if has_prev:
         elapsed = t - state[S_T_PREV]
         if elapsed > 0.0 and elapsed < 10.0 * ctrl.period:
             dt = elapsed
-    u_dot = (u - state[S_U_PREV]) / dt if state[S_HAS_PREV] > 0.0 else 0.0
+    u_dot = (u - state[S_U_PREV]) / dt if has_prev else 0.0
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
     if abs(cth) < 1e-6:
@@ -244,10 +256,15 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
         ed[i] = 0.0
         dof_ref[i] = 0.0
     dof_ref[0], dof_ref[2], dof_ref[4], dof_ref[5] = ref[0], ref[2], theta_d, ref[1]
-    e[0], ed[0] = ref[0] - u, -u_dot
-    e[2], ed[2] = depth_error, -z_dot
-    e[4], ed[4] = theta_d - theta, -theta_dot
-    e[5], ed[5] = _wrap(ref[1] - psi), -psi_dot
+    ref_rate = np.zeros(6)
+    if has_prev:
+        for i in range(6):
+            ref_rate[i] = (dof_ref[i] - state[S_REF_PREV + i]) / dt
+        ref_rate[5] = _wrap(dof_ref[5] - state[S_REF_PREV + 5]) / dt
+    e[0], ed[0] = ref[0] - u, ref_rate[0] - u_dot
+    e[2], ed[2] = depth_error, ref_rate[2] - z_dot
+    e[4], ed[4] = theta_d - theta, ref_rate[4] - theta_dot
+    e[5], ed[5] = _wrap(ref[1] - psi), ref_rate[5] - psi_dot
     return dt, eps, u_n, theta_d
 
 
@@ -278,21 +295,55 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
         e_n[i] = e[i] / ctrl.error_scale[i]
         ed_n[i] = ed[i] / ctrl.rate_scale[i]
     mem = state[S_MEMORY:S_MEMORY + 6].copy()
-    f, mem_new = np.zeros(6), np.zeros(6)
+    fb, static, mem_new = np.zeros(6), np.zeros(6), np.zeros(6)
     s_val, h_val = np.zeros(6), np.zeros(6)
     p_term, i_term, d_term = np.zeros(6), np.zeros(6), np.zeros(6)
     law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, e_n, ed_n, u_n, dt, ctrl.output_limit,
-                    mem, f, mem_new, s_val, h_val, p_term, i_term, d_term)
+                    mem, fb, static, mem_new, s_val, h_val, p_term, i_term, d_term)
+    nu_r = meas[6:12].copy()
+    authority = np.zeros(6)
+    dof_authority_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, nu_r, eps, authority)
     flags = 0
     demand = np.zeros(6)
-    for i in range(6):
+    f_pct = np.zeros(6)
+    for a in range(CONTROLLED_INDEX.shape[0]):
+        i = CONTROLLED_INDEX[a]
         lim = ctrl.output_limit[i]
-        if f[i] > lim or f[i] < -lim:
+        if fb[i] > lim or fb[i] < -lim:
             flags |= FLAG_OUTPUT_LIMITED
-            f[i] = _clip(f[i], -lim, lim)
-        demand[i] = f[i] / 100.0 * ctrl.force_scale[i]
+            fb[i] = _clip(fb[i], -lim, lim)
+        demand[i] = fb[i] / 100.0 * authority[i] + static[i] / 100.0 * ctrl.force_scale[i]
+        f_pct[i] = 100.0 * demand[i] / ctrl.force_scale[i]
+    _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out, info, flags)
+    if info[I_FLAGS] == float(FLAG_COMMAND_INVALID):
+        return
+    for i in range(6):
+        state[S_REF_PREV + i] = dof_ref[i]
+        info[I_E + i] = e[i]
+        info[I_EDOT + i] = ed[i]
+        info[I_S + i] = s_val[i]
+        info[I_H + i] = h_val[i]
+        info[I_F + i] = f_pct[i]
+        info[I_P + i] = p_term[i]
+        info[I_I + i] = i_term[i]
+        info[I_D + i] = d_term[i]
+        info[I_AUTHORITY + i] = authority[i]
+    info[I_EPS] = eps
+    info[I_THETA_D] = theta_d
+    info[I_U_N] = u_n
+    info[I_DT] = dt
+    state[S_HAS_PREV] = 1.0
+    state[S_T_PREV] = t
+    state[S_U_PREV] = meas[6]
 
-    nu_r = meas[6:12].copy()
+
+@njit(cache=True)
+def _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out, info, flags):
+    """Thrust distribution of ``demand``, commands, and the state/info that go with them.
+
+    A non-finite intermediate (absurd but finite inputs can overflow) holds the last command
+    and keeps the previous memories, as for an invalid measurement (flag COMMAND_INVALID).
+    """
     n = ctrl.n_act
     efforts = np.zeros(n)
     residual = np.zeros(6)
@@ -305,11 +356,9 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
         if not math.isfinite(cmd_out[j]):
             bad = True
     for i in range(6):
-        if not math.isfinite(mem_new[i]):
+        if not math.isfinite(mem_new[i]) or not math.isfinite(demand[i]):
             bad = True
     if bad:
-        # A non-finite intermediate (absurd but finite inputs can overflow): hold the last
-        # command and keep the previous memories, as for an invalid measurement.
         _hold(ctrl, state, info, cmd_out, FLAG_COMMAND_INVALID)
         return
     for j in range(n):
@@ -318,29 +367,54 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
         info[I_EFFORT + j] = efforts[j]
     for i in range(6):
         state[S_MEMORY + i] = mem_new[i]
-        state[S_REF_PREV + i] = dof_ref[i]
         if abs(residual[i]) > 0.01 * ctrl.force_scale[i]:
             flags |= FLAG_RESIDUAL
-        info[I_E + i] = e[i]
-        info[I_EDOT + i] = ed[i]
-        info[I_S + i] = s_val[i]
-        info[I_H + i] = h_val[i]
-        info[I_F + i] = f[i]
         info[I_MEMORY + i] = mem_new[i]
-        info[I_P + i] = p_term[i]
-        info[I_I + i] = i_term[i]
-        info[I_D + i] = d_term[i]
-        info[I_AUTHORITY + i] = ctrl.force_scale[i]
         info[I_DEMAND + i] = demand[i]
         info[I_RESIDUAL + i] = residual[i]
         info[I_ACHIEVED + i] = achieved[i]
     info[I_FLAGS] = float(flags)
-    info[I_EPS] = eps
-    info[I_THETA_D] = theta_d
-    info[I_U_N] = u_n
-    info[I_DT] = dt
+
+
+@njit(cache=True)
+def stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
+    """A stack state as after cruising at trim: memories from the trim force, the trim's
+    commands as the last command, the measurement and references as the previous sample.
+
+    ``trim_force`` (6,): the generalised force (N, N m) that holds the nominal vehicle in
+    its initial condition (:func:`hybridauv.simulation.trim.trim_force`). Each law's
+    memories are set by :func:`~.laws.trim_memory_kernel` (the same rule for every law);
+    the commands are the allocation of the demand the law then gives at zero error.
+    """
+    for i in range(state.shape[0]):
+        state[i] = 0.0
+    trim_pct = np.zeros(6)
+    for i in range(6):
+        trim_pct[i] = 100.0 * trim_force[i] / ctrl.force_scale[i]
+    mem = np.zeros(6)
+    trim_memory_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, trim_pct, mem)
+    zeros = np.zeros(6)
+    fb, static, mem_new = np.zeros(6), np.zeros(6), np.zeros(6)
+    s_val, h_val = np.zeros(6), np.zeros(6)
+    p_term, i_term, d_term = np.zeros(6), np.zeros(6), np.zeros(6)
+    u_n = _clip(meas[6] / ctrl.u_ref, -2.0, 2.0)
+    # One law evaluation at zero error with dt -> 0 leaves every memory where it is.
+    law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, zeros, zeros, u_n, 1e-300,
+                    ctrl.output_limit, mem, fb, static, mem_new, s_val, h_val, p_term, i_term, d_term)
+    demand = np.zeros(6)
+    for a in range(CONTROLLED_INDEX.shape[0]):
+        i = CONTROLLED_INDEX[a]
+        demand[i] = static[i] / 100.0 * ctrl.force_scale[i]
+    nu_r = meas[6:12].copy()
+    eps = switching_weight_kernel(meas[6], ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
+    info = np.zeros(N_INFO_FIXED + ctrl.n_act)
+    _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem, cmd_out, info, 0)
+    e, ed, dof_ref = np.zeros(6), np.zeros(6), np.zeros(6)
+    errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
+    for i in range(6):
+        state[S_REF_PREV + i] = dof_ref[i]
     state[S_HAS_PREV] = 1.0
-    state[S_T_PREV] = t
+    state[S_T_PREV] = t - ctrl.period
     state[S_U_PREV] = meas[6]
 
 
@@ -465,6 +539,71 @@ class ControlStack:
         stack_step_kernel(self.arrays, new_state, float(t), np.ascontiguousarray(meas),
                           np.ascontiguousarray(ref), cmd, info)
         return cmd, new_state, self.decode_info(info)
+
+    def authority(self, measurement) -> np.ndarray:
+        """(6,) authority of each controlled DOF at the measured speed, N / N m: what 100 %
+        of a law's feedback part means there (the same for every law)."""
+        meas = self._measurement(measurement)
+        eps = switching_weight_kernel(float(meas[6]), self.arrays.u1, self.arrays.u2,
+                                      self.arrays.switch_mode, self.arrays.u_switch)
+        out = np.zeros(6)
+        dof_authority_kernel(self.arrays.act, self.arrays.thr_mask, self.arrays.srf_mask,
+                             np.ascontiguousarray(meas[6:12]), eps, out)
+        return out
+
+    def allocate(self, measurement, demand) -> np.ndarray:
+        """Actuator commands (rpm, N, rad) for a generalised-force ``demand`` (6,) N / N m
+        at ``measurement`` (the stack's thrust distribution, without any law)."""
+        meas = self._measurement(measurement)
+        dem = np.asarray(demand, dtype=np.float64).reshape(-1)
+        if dem.shape != (6,) or not np.all(np.isfinite(dem)):
+            raise ValueError(f"demand must be 6 finite values (N, N m); got {dem}")
+        a = self.arrays
+        eps = switching_weight_kernel(float(meas[6]), a.u1, a.u2, a.switch_mode, a.u_switch)
+        efforts, residual, achieved, cmd = np.zeros(self.n_act), np.zeros(6), np.zeros(6), np.zeros(self.n_act)
+        nu_r = np.ascontiguousarray(meas[6:12])
+        allocate_kernel(a.act, a.thr_mask, a.srf_mask, a.force_scale, a.regularisation, a.max_iterations,
+                        nu_r, np.ascontiguousarray(dem), eps, efforts, residual, achieved)
+        efforts_to_commands_kernel(a.act, nu_r, efforts, cmd)
+        return np.clip(cmd, a.act.cmd_min, a.act.cmd_max)
+
+    def trim_state(self, t: float, measurement, reference, trim_force) -> tuple[np.ndarray, np.ndarray]:
+        """A stack state as if the vehicle had been cruising under this controller at trim.
+
+        Parameters
+        ----------
+        t : float
+            Time of the first step, s.
+        measurement : (12,) array_like
+            The initial condition [eta, nu].
+        reference : (3,) array_like
+            The references at ``t`` (u_d, psi_d, z_d).
+        trim_force : (6,) array_like
+            Generalised force that holds the nominal vehicle there, N / N m
+            (:func:`hybridauv.simulation.trim.trim_force`).
+
+        Returns
+        -------
+        (state, commands): the state (memories set by the same rule for every law, the
+        previous sample = this one) and the commands the law gives at zero error, which are
+        also the state's last command (the actuators' initial states).
+        """
+        meas = self._measurement(measurement)
+        ref = np.asarray(reference, dtype=np.float64).reshape(-1)
+        tf = np.asarray(trim_force, dtype=np.float64).reshape(-1)
+        if ref.shape != (3,) or tf.shape != (6,) or not (np.all(np.isfinite(ref)) and np.all(np.isfinite(tf))):
+            raise ValueError("reference must be 3 and trim_force 6 finite values")
+        state = np.zeros(self.state_size)
+        cmd = np.zeros(self.n_act)
+        stack_trim_kernel(self.arrays, state, float(t), meas, ref, np.ascontiguousarray(tf), cmd)
+        return state, cmd
+
+    @staticmethod
+    def _measurement(measurement) -> np.ndarray:
+        meas = np.asarray(measurement, dtype=np.float64).reshape(-1)
+        if meas.shape != (12,) or not np.all(np.isfinite(meas)):
+            raise ValueError(f"measurement must be 12 finite values [eta, nu]; got shape {meas.shape}")
+        return np.ascontiguousarray(meas)
 
     def decode_info(self, info: np.ndarray) -> dict:
         """An info vector as a dict of named values (and the decoded flags)."""

@@ -44,7 +44,7 @@ from ..analysis.report import DOF_SIGNALS, dof_metrics
 from ..control.config import ControllerConfig, check_against_vehicle
 from ..core.config import validate_mapping
 from ..core.errors import ConfigError, SimulationDiverged
-from ..scenarios.runner import RunResult, control_timing, dof_actuators, variant_controller
+from ..scenarios.runner import RunResult, control_timing, dof_actuators, start_state, variant_controller
 from ..scenarios.schema import Scenario, Variant, load_scenario
 from ..simulation.closed_loop import run_closed_loop
 from ..simulation.log import atomic_write
@@ -77,6 +77,7 @@ class StudyController:
     references: np.ndarray  # (n_control, 3) u_d, psi_d, z_d per control step
     log_every: int | str
     current: np.ndarray | None = None  # (n_control, 3) m/s NED if the scenario's current varies
+    variant: Variant | None = None  # the scenario's variant (its start mode)
 
     @property
     def n_control(self) -> int:
@@ -198,7 +199,7 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
         current = None
         if sc.current.table is not None:
             current = np.ascontiguousarray(sc.current.values(np.arange(n_control) * period))
-        entries.append(StudyController(v.label, cfg, np.ascontiguousarray(refs), every, current))
+        entries.append(StudyController(v.label, cfg, np.ascontiguousarray(refs), every, current, v))
     items = parse_vary_options([x for x in vary if isinstance(x, str)])
     items += [x for x in vary if not isinstance(x, str)]
     perturbations = check_perturbations(items, vehicle, sc)
@@ -230,10 +231,12 @@ class Workspace:
     """Per-process objects reused across the runs of a batch (stacks on the nominal vehicle)."""
 
     stacks: list
+    nominal_plant: object = None  # PlantArrays of the nominal vehicle (the trim's model)
 
 
 def make_workspace(study: MonteCarloStudy) -> Workspace:
-    return Workspace([ControlStack(study.vehicle, c.config) for c in study.controllers])
+    return Workspace([ControlStack(study.vehicle, c.config) for c in study.controllers],
+                     build_plant(study.vehicle))
 
 
 def actuator_usage(log, limits: dict) -> dict[str, float]:
@@ -313,11 +316,17 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
         log = None
         spc = int(round(entry.config.controller.control_period / h))
         try:
+            # Trim of the *nominal* model at the (perturbed) initial condition: a perturbed
+            # plant then starts off its own trim, as a real vehicle whose model is wrong.
+            stack_state, actuators0 = start_state(study.scenario, entry.variant or Variant(
+                label=entry.label, controller=entry.label), stack, entry.references[0],
+                workspace.nominal_plant, eta0=cond.eta0, nu0=cond.nu0)
             log = run_closed_loop(cond.vehicle, entry.config, entry.references, entry.n_control * stack.period,
                                   h=h, noise=noise[:entry.n_control],
                                   current_ned=cond.current_ned if entry.current is None else entry.current,
-                                  eta0=cond.eta0, nu0=cond.nu0, nominal_vehicle=study.vehicle,
-                                  log_every=entry.log_every, plant=plant, stack=stack)
+                                  eta0=cond.eta0, nu0=cond.nu0, actuators0=actuators0,
+                                  nominal_vehicle=study.vehicle, log_every=entry.log_every, plant=plant,
+                                  stack=stack, stack_state=stack_state)
         except SimulationDiverged as err:
             log = err.log
             row["status"], row["message"] = STATUS_DIVERGED, str(err)[:500]

@@ -1,0 +1,367 @@
+"""The gain procedure: one design rule for every law and every vehicle (docs/control.md, "Gains").
+
+:func:`design` applies it to a vehicle file (matrix or coefficient form) and gives the
+three controllers (MSC, S-plane, PID) as validated configurations; :func:`write_design`
+writes them as ``msc_<vehicle>.toml``, ``splane_<vehicle>.toml``, ``pid_<vehicle>.toml``
+(the CLI's ``hybridauv design``). The shipped controllers are its output (a test checks it).
+
+The same for every law:
+
+* **information**: error e = r - y and error rate e_dot = r_dot - y_dot per DOF (D12);
+* **normalisation**: raw SI (error_scale = rate_scale = 1: m, m/s, rad, rad/s), the unit
+  the paper's printed gains read in, except the surge acceleration, whose scale R is
+  derived (:func:`surge_rate_scale`); the same for every law;
+* **authority**: 100 % of a feedback term is the DOF's authority at the current speed
+  (:func:`hybridauv.allocation.distribution.dof_authority_kernel`); static terms (G_hat,
+  adaptive offset, integral, surge accumulator) are forces in % of the DOF's fixed
+  ``force_scale`` = the authority of its thrusters at rest, or, for a DOF without
+  thrusters, of its surfaces at u2 (where eq. 2 gives them the whole DOF).
+
+Then the MSC differs from the S-plane by its two modifications only (exp(alpha u_n^2) and
+G_hat in place of the adaptive offset); the PID is the S-plane surface linearised at
+e = 0 (h(s) ~ s / 2), with the same integral.
+
+Constants: the paper's where printed; every other one derived by a stated rule from the
+nominal vehicle at the design speed u* (:class:`DerivedFactors` scales each rule's result,
+1 = the rule; the sensitivity table varies them by x0.5 and x2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from ..actuators.models import PROPELLER, SURFACE, TUNNEL_THRUSTER, actuator_effectiveness, build_actuators
+from ..allocation.distribution import allocation_masks, dof_authority_kernel
+from ..allocation.switching import SWITCH_SMOOTH, switching_weight_kernel
+from ..control.config import Allocation, ControllerConfig, controller_from_mapping
+from ..core.errors import ConfigError
+from ..simulation.log import atomic_write_text
+from ..simulation.plant import build_plant, initial_state, make_workspace, plant_rhs
+from .tuning import controller_to_toml
+
+#: The paper's printed constants (section 3): guidance, switching, surge, heave, yaw.
+PAPER = {
+    "mu": -0.025, "u1": 0.5, "u2": 0.8, "control_period": 0.5,
+    "surge": {"ks": 100.0, "k1": 7.0, "k2": 8.0},
+    "heave": {"ks": 100.0, "k1": 0.5, "k2": 2.2, "alpha": 0.8, "g_hat": 31.0},
+    "yaw": {"ks": 95.0, "k1": 3.0, "k2": 2.0, "alpha": 5.0, "g_hat": 15.0},
+}
+#: Guidance settings of ours (D1): pitch saturation and low-speed guard.
+MAX_PITCH_DEG = 15.0
+MIN_GUIDANCE_SPEED = 0.25  # m/s
+#: Rule constants (the "10" of a decade, the "2" of twice the hull's instability, ...).
+INTEGRAL_DECADE = 10.0  # T_i = 10 / omega_n: the integral a decade below the loop's natural frequency
+#: DOFs with integral action in the baselines: where eq. 7's static force G acts (residual
+#: buoyancy in heave, restoring moment in pitch), the MSC's G_hat answers it; yaw has none (D8).
+INTEGRAL_DOFS = ("heave", "pitch")
+STIFFNESS_RATIO = 2.0  # pitch stiffness = 2 x the hull's pitch-moment slope
+LINEAR_H = 0.5  # integrate while |h(k1 e)| <= 0.5: the near-linear part of the S curve
+#: A DOF's actuator counts when it gives at least this share of the DOF's largest one.
+MIN_SHARE = 1e-3
+DOF_INDEX = {"surge": 0, "heave": 2, "pitch": 4, "yaw": 5}
+
+
+@dataclass(frozen=True)
+class DerivedFactors:
+    """Multipliers of the derived constants (1 = the procedure's rule; docs/control.md).
+
+    accumulation_time : T_acc = factor x the hull's surge time constant m_x / D_x(u*)
+    surge_rate_scale : R = factor x the rate scale that makes the surge loop critically damped
+    pitch_stiffness : k15 = factor x the rule's value (stiffness 2 x the hull's slope)
+    pitch_rate : k25 = factor x k15 k26 / k16
+    integral_time : T_i = factor x 10 / omega_n, omega_n = sqrt(Ks k1 / 200 A(u*) / M_ii)
+    integral_band : band = factor x 2 atanh(0.5) / k1 (S-plane offset, PID integral)
+    """
+
+    accumulation_time: float = 1.0
+    surge_rate_scale: float = 1.0
+    pitch_stiffness: float = 1.0
+    pitch_rate: float = 1.0
+    integral_time: float = 1.0
+    integral_band: float = 1.0
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+@dataclass(frozen=True)
+class VehicleFacts:
+    """What the procedure reads from the nominal vehicle (SI)."""
+
+    design_speed: float  # m/s, u*
+    max_speed: float  # m/s, u_ref (D4)
+    surge_time_constant: float  # s, m_x / D_x at u*
+    pitch_slope: float  # N m/rad, u* dM/dw at u* (> 0: destabilising, the Munk moment)
+    static_force: np.ndarray  # (6,) N / N m that cancels the restoring forces at rest, level
+    inertia: dict  # DOF -> kg or kg m^2, diagonal of M_RB + M_A
+    force_scale: dict  # DOF -> N / N m (the fixed 100 %)
+    authority_design: dict  # DOF -> N / N m at u*
+    allocation: dict  # DOF -> {"thrusters": [...], "surfaces": [...]}
+
+
+def _actuator_groups(vehicle) -> dict:
+    """Which actuators serve which DOF: every actuator with a useful share of the DOF's
+    force (at rest for thrusters, at the cruise speed for surfaces); surge by propellers."""
+    act = build_actuators(vehicle)
+    names = [a.name for a in vehicle.actuators]
+    b = np.zeros(6)
+    groups = {d: {"thrusters": [], "surfaces": []} for d in DOF_INDEX}
+    reach = {}
+    for j, name in enumerate(names):
+        kind = int(act.kind[j])
+        speed = vehicle.vehicle.cruise_speed if kind == SURFACE else 0.0
+        lo, hi = actuator_effectiveness(act, j, np.array([speed, 0, 0, 0, 0, 0.0]), b)
+        reach[name] = (kind, np.abs(b) * max(abs(lo), abs(hi)))
+    for dof, i in DOF_INDEX.items():
+        best = max(r[i] for _, r in reach.values()) if reach else 0.0
+        for name, (kind, r) in reach.items():
+            if best <= 0.0 or r[i] < MIN_SHARE * best:
+                continue
+            if dof == "surge" and kind != PROPELLER:
+                continue
+            if kind == SURFACE:
+                groups[dof]["surfaces"].append(name)
+            elif kind in (PROPELLER, TUNNEL_THRUSTER):
+                groups[dof]["thrusters"].append(name)
+        if not groups[dof]["thrusters"] and not groups[dof]["surfaces"]:
+            raise ConfigError(f"{vehicle.name}: no actuator has authority in {dof} (rule: the procedure "
+                              f"needs at least one actuator that produces force in every controlled DOF: "
+                              f"surge, heave, pitch, yaw)")
+    if not groups["heave"]["thrusters"] and _rank_zm([reach[n][1] for n in groups["heave"]["surfaces"]]) < 2:
+        # One plane (or planes acting together) cannot give heave without pitch: its heave
+        # force comes with the pitch moment that drives the vehicle the other way. Depth is
+        # then held through pitch alone (eq. 1); the heave law has no actuator.
+        groups["heave"]["surfaces"] = []
+    return groups
+
+
+def _rank_zm(columns) -> int:
+    """Rank of the actuators' (Z, M) columns (relative tolerance 1e-6)."""
+    if not columns:
+        return 0
+    a = np.array([[c[2], c[4]] for c in columns])
+    a = a / np.maximum(np.abs(a).max(axis=0), 1e-300)
+    return int(np.linalg.matrix_rank(a, tol=1e-6))
+
+
+def _actuator_surfaces_in(vehicle, act, dof_index: int) -> list[str]:
+    b = np.zeros(6)
+    out = []
+    for j, a in enumerate(vehicle.actuators):
+        if int(act.kind[j]) == SURFACE:
+            actuator_effectiveness(act, j, np.array([vehicle.vehicle.cruise_speed, 0, 0, 0, 0, 0.0]), b)
+            if b[dof_index] != 0.0:
+                out.append(a.name)
+    return out
+
+
+def _authority(act, thr, srf, speed: float, u1: float, u2: float) -> np.ndarray:
+    out = np.zeros(6)
+    eps = switching_weight_kernel(speed, u1, u2, SWITCH_SMOOTH, 0.5 * (u1 + u2))
+    dof_authority_kernel(act, thr, srf, np.array([speed, 0, 0, 0, 0, 0.0]), eps, out)
+    return out
+
+
+def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
+    """Read the procedure's inputs from the nominal ``vehicle`` at ``design_speed``
+    (default: its cruise speed)."""
+    u = float(design_speed if design_speed is not None else vehicle.vehicle.cruise_speed)
+    if not 0.0 < u <= vehicle.vehicle.max_speed:
+        raise ConfigError(f"{vehicle.name}: design speed {u} m/s must be in (0, max_speed = "
+                          f"{vehicle.vehicle.max_speed}] m/s")
+    groups = _actuator_groups(vehicle)
+    alloc = Allocation(**{d: g for d, g in groups.items()})
+    thr, srf = allocation_masks(vehicle, alloc)
+    act = build_actuators(vehicle)
+    u1, u2 = PAPER["u1"], PAPER["u2"]
+    plant = build_plant(vehicle)
+    M = np.linalg.inv(plant.hull.M_inv)
+    ws = make_workspace(12 + plant.n_act)
+    xdot = np.zeros(12 + plant.n_act)
+    cmd0 = np.zeros(plant.n_act)
+
+    def force(nu):  # hull + restoring generalised force (N, N m), actuators at rest
+        x = initial_state(plant, eta=[0, 0, 10.0, 0, 0, 0], nu=nu, actuators=cmd0)
+        plant_rhs(plant, x, cmd0, np.zeros(3), ws, xdot)
+        return M @ xdot[6:12]
+
+    static = -force(np.zeros(6))
+    du = 1e-3 * u
+    slope_u = (force([u + du, 0, 0, 0, 0, 0])[0] - force([u - du, 0, 0, 0, 0, 0])[0]) / (2 * du)
+    if not slope_u < 0.0:
+        raise ConfigError(f"{vehicle.name}: the hull has no surge damping at {u} m/s (dX/du = {slope_u:.3g})")
+    dw = 1e-3 * u
+    slope_w = (force([u, 0, dw, 0, 0, 0])[4] - force([u, 0, -dw, 0, 0, 0])[4]) / (2 * dw)
+    at_rest = _authority(act, thr, srf, 0.0, u1, u2)
+    at_u2 = _authority(act, thr, srf, u2, u1, u2)
+    at_design = _authority(act, thr, srf, u, u1, u2)
+    scale, auth = {}, {}
+    heave_alone = {"thrusters": [], "surfaces": _actuator_surfaces_in(vehicle, act, 2)}
+    for dof, i in DOF_INDEX.items():
+        scale[dof] = float(at_rest[i] if groups[dof]["thrusters"] else at_u2[i])
+        auth[dof] = float(at_design[i])
+        if dof == "heave" and not (groups[dof]["thrusters"] or groups[dof]["surfaces"]):
+            # Heave left to pitch: the units of its (unused) law output are still the heave
+            # authority of the surfaces at u2.
+            h_thr, h_srf = allocation_masks(vehicle, Allocation(**dict(groups, heave=heave_alone)))
+            scale[dof] = float(_authority(act, h_thr, h_srf, u2, u1, u2)[i])
+            auth[dof] = float(_authority(act, h_thr, h_srf, u, u1, u2)[i])
+        if not scale[dof] > 0.0 or not auth[dof] > 0.0:
+            raise ConfigError(f"{vehicle.name}: no authority in {dof} (its actuators {groups[dof]} give "
+                              f"{scale[dof]:.3g} at the reference speed and {auth[dof]:.3g} at u* = {u} m/s)")
+    inertia = {d: float(M[i, i]) for d, i in DOF_INDEX.items()}
+    return VehicleFacts(design_speed=u, max_speed=float(vehicle.vehicle.max_speed), inertia=inertia,
+                        surge_time_constant=float(M[0, 0] / -slope_u), pitch_slope=float(u * slope_w),
+                        static_force=static, force_scale=scale, authority_design=auth, allocation=groups)
+
+
+def _common(vehicle, facts: VehicleFacts, kind: str, description: str) -> dict:
+    return {
+        "kind": kind,
+        "controller": {"description": description, "control_period": PAPER["control_period"],
+                       "reference_speed": facts.max_speed},
+        "switching": {"mode": "smooth", "u1": PAPER["u1"], "u2": PAPER["u2"]},
+        "guidance": {"mu": PAPER["mu"], "max_pitch_deg": MAX_PITCH_DEG, "min_speed": MIN_GUIDANCE_SPEED,
+                     "scale_by_switching": True},
+        "allocation": {d: {k: list(v) for k, v in g.items() if v} for d, g in facts.allocation.items()},
+    }
+
+
+def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) -> dict:
+    """The sliding surfaces (Ks, k1, k2) and the MSC's alpha, G_hat per DOF, and T_acc.
+
+    Paper values where printed; pitch (not printed): Ks5 = Ks6 and alpha5 = alpha6 (pitch
+    and yaw of a body of revolution), k15 such that the surface's small-signal stiffness at
+    u*, Ks5/100 A_M(u*) k15 / 2, is twice the hull's pitch-moment slope |u* dM/dw| (the
+    Munk moment that a pitch change at speed excites), k25 = k15 k26 / k16. G_hat from the
+    nominal model's static force (oid1: 31 % heave, the printed G_hat3; 0 % yaw, D8).
+    """
+    p = PAPER
+    yaw, heave = p["yaw"], p["heave"]
+    ks5 = yaw["ks"]
+    k15 = factors.pitch_stiffness * 2.0 * STIFFNESS_RATIO * abs(facts.pitch_slope) / (
+        ks5 / 100.0 * facts.authority_design["pitch"])
+    k25 = factors.pitch_rate * k15 * yaw["k2"] / yaw["k1"]
+    g_hat = {}
+    for d in ("heave", "pitch", "yaw"):
+        value = 100.0 * float(facts.static_force[DOF_INDEX[d]]) / facts.force_scale[d]
+        g_hat[d] = value if abs(value) > 1e-9 else 0.0  # no "-0.0" from a symmetric model
+    t_acc = factors.accumulation_time * facts.surge_time_constant
+    return {
+        "surge": dict(p["surge"], accumulation_time=t_acc,
+                      rate_scale=factors.surge_rate_scale * surge_rate_scale(facts, t_acc)),
+        "heave": {"ks": heave["ks"], "k1": heave["k1"], "k2": heave["k2"], "alpha": heave["alpha"],
+                  "g_hat": g_hat["heave"]},
+        "pitch": {"ks": ks5, "k1": k15, "k2": k25, "alpha": yaw["alpha"], "g_hat": g_hat["pitch"]},
+        "yaw": {"ks": yaw["ks"], "k1": yaw["k1"], "k2": yaw["k2"], "alpha": yaw["alpha"], "g_hat": g_hat["yaw"]},
+    }
+
+
+def surge_rate_scale(facts: VehicleFacts, accumulation_time: float) -> float:
+    """R (m/s^2) of the surge error rate: the accumulated law linearised at u* is a PI on
+    the speed error, Kp = Ks1 k21 F / (200 T_acc R), Ki = Ks1 k11 F / (200 T_acc) (N per
+    m/s, per m); with the hull's m_x and D_x = m_x / tau_u the loop is
+    m_x s^2 + (D_x + Kp) s + Ki; R makes it critically damped (D_x + Kp = 2 sqrt(Ki m_x)).
+    The paper prints k21 without a unit; its heave and yaw gains read in raw SI."""
+    p = PAPER["surge"]
+    m = facts.inertia["surge"]
+    damping = m / facts.surge_time_constant
+    c = p["ks"] * facts.force_scale["surge"] / (200.0 * accumulation_time)
+    kp_needed = 2.0 * math.sqrt(c * p["k1"] * m) - damping
+    if not kp_needed > 0.0:
+        return 1.0  # the hull alone damps the loop enough: raw SI
+    return c * p["k2"] / kp_needed
+
+
+def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFactors) -> tuple[float, float]:
+    """(rate 1/s of the normalised offset, band on |e|) of a DOF's integral (S-plane, PID).
+
+    T_i = 10 / omega_n, omega_n = sqrt(K / M_ii) the natural frequency of the surface's
+    small-signal stiffness K = Ks k1 / 200 A(u*) on the DOF's inertia: the integral a decade
+    below the loop. Integrating only while |h(k1 e)| <= 0.5 (band = 2 atanh(0.5) / k1).
+    Rate 0 outside :data:`INTEGRAL_DOFS`.
+    """
+    k1 = surface["k1"]
+    band = factors.integral_band * 2.0 * math.atanh(LINEAR_H) / k1
+    if dof not in INTEGRAL_DOFS:
+        return 0.0, band
+    stiffness = surface["ks"] * k1 / 200.0 * facts.authority_design[dof]
+    omega_n = math.sqrt(stiffness / facts.inertia[dof])
+    integral_time = factors.integral_time * INTEGRAL_DECADE / omega_n
+    return k1 / (2.0 * integral_time), band
+
+
+def design_mappings(vehicle, design_speed: float | None = None,
+                    factors: DerivedFactors = DerivedFactors()) -> dict[str, dict]:
+    """The three controllers as TOML-ready mappings: {"msc": ..., "splane": ..., "pid": ...}."""
+    facts = vehicle_facts(vehicle, design_speed)
+    surf = surfaces(facts, factors)
+    u_star = facts.design_speed
+    out = {}
+    msc = _common(vehicle, facts, "msc", f"MSC (eq. 4-6, 17) for {vehicle.name}: the paper's gains, "
+                  f"the rest by the gain procedure at u* = {u_star:.4g} m/s")
+    spl = _common(vehicle, facts, "splane", f"S-plane (eq. 3) for {vehicle.name}: the MSC's surfaces without "
+                  f"its two modifications (adaptive offset instead of G_hat, no speed factor)")
+    pid = _common(vehicle, facts, "pid", f"PID for {vehicle.name}: the S-plane surface linearised at e = 0, "
+                  f"the same integral")
+    for dof in DOF_INDEX:
+        base = {"force_scale": facts.force_scale[dof], "error_scale": 1.0, "rate_scale": 1.0}
+        s = surf[dof]
+        if dof == "surge":
+            base["rate_scale"] = s["rate_scale"]
+            acc = {"ks": s["ks"], "k1": s["k1"], "k2": s["k2"], "accumulation_time": s["accumulation_time"],
+                   "output_limit": 100.0}
+            msc[dof] = dict(base, **acc)
+            spl[dof] = dict(base, **acc)
+            k_acc = s["ks"] / (2.0 * s["accumulation_time"])
+            ratio = facts.force_scale[dof] / facts.authority_design[dof]
+            kp = k_acc * s["k2"] / s["rate_scale"] * ratio
+            pid[dof] = dict(base, kp=kp, ki=k_acc * s["k1"], kd=0.0, integral_limit=100.0,
+                            integral_band=math.inf, output_limit=100.0)  # the accumulator has no band
+            continue
+        rate, band = _integral(dof, s, facts, factors)
+        msc[dof] = dict(base, ks=s["ks"], k1=s["k1"], k2=s["k2"], alpha=s["alpha"], g_hat=s["g_hat"],
+                        output_limit=300.0)
+        spl[dof] = dict(base, ks=s["ks"], k1=s["k1"], k2=s["k2"], offset_rate=rate, offset_band=band,
+                        offset_max=1.0, output_limit=300.0)
+        pid[dof] = dict(base, kp=s["ks"] * s["k1"] / 2.0, ki=s["ks"] * rate, kd=s["ks"] * s["k2"] / 2.0,
+                        integral_limit=100.0, integral_band=band, output_limit=300.0)
+    out["msc"], out["splane"], out["pid"] = msc, spl, pid
+    return out
+
+
+def design(vehicle, design_speed: float | None = None,
+           factors: DerivedFactors = DerivedFactors()) -> dict[str, ControllerConfig]:
+    """The procedure's controllers for ``vehicle``, validated: {"msc", "splane", "pid"}."""
+    maps = design_mappings(vehicle, design_speed, factors)
+    return {k: controller_from_mapping(m, f"design of {vehicle.name} ({k})") for k, m in maps.items()}
+
+
+def design_texts(vehicle, design_speed: float | None = None,
+                 factors: DerivedFactors = DerivedFactors()) -> dict[str, str]:
+    """File name -> TOML text of the three designed controllers."""
+    facts = vehicle_facts(vehicle, design_speed)
+    cfgs = design(vehicle, design_speed, factors)
+    speed = "" if design_speed is None else f" --speed {design_speed:g}"
+    header = [f"GENERATED by `hybridauv design {vehicle.name}{speed}` (hybridauv.studies.design):",
+              "the gain procedure of docs/control.md (\"Gains\"). Do not edit by hand: a test",
+              "checks the shipped files against the procedure.",
+              f"Design speed u* = {facts.design_speed:g} m/s; hull surge time constant "
+              f"{facts.surge_time_constant:.4g} s; pitch-moment slope {facts.pitch_slope:.4g} N m/rad.",
+              "Units: feedback in % of the DOF's authority at the current speed, static terms in % of",
+              "force_scale (N, N m); errors SI (m/s, m, rad; rates per s)."]
+    if any(v != 1.0 for v in vars(factors).values()):
+        header.append(f"Derived constants scaled: {vars(factors)}")
+    return {f"{k}_{vehicle.name}.toml": controller_to_toml(c, header) for k, c in cfgs.items()}
+
+
+def write_design(vehicle, out: Path, design_speed: float | None = None) -> list[Path]:
+    """Write ``msc_/splane_/pid_<vehicle>.toml`` into ``out`` (atomically); returns the paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return [atomic_write_text(out / name, text) for name, text in design_texts(vehicle, design_speed).items()]
