@@ -659,7 +659,7 @@ def _in_band_from(t, err, band):
     return 0.0 if bad.size == 0 else (t[bad[-1] + 1] if bad[-1] + 1 < t.size else math.inf)
 
 
-@pytest.mark.parametrize("name", ["splane_nps_auv2", "pid_nps_auv2"])
+@pytest.mark.parametrize("name", NPS_CONTROLLERS)
 def test_closed_loop_depth_step(nps, nps_configs, name):
     """Depth 0 -> 5 m at 1.8 m/s by the planes alone: in 0.25 m from 180 s, no overshoot."""
     from hybridauv.simulation.closed_loop import run_closed_loop
@@ -672,22 +672,24 @@ def test_closed_loop_depth_step(nps, nps_configs, name):
     assert np.all(np.abs(log["psi"]) <= math.radians(1.0))
 
 
-def test_msc_planes_limit_cycle_on_nps_auv2(nps, nps_configs):
-    """The MSC's speed factor exp(alpha u_n^2) is 95 at 1.8 m/s on NPS AUV II (u_ref = its
-    1.885 m/s maximum, alpha5 = alpha6 = 5): its pitch loop, 95 x the S-plane's, makes the
-    planes limit-cycle at the control period, and their drag costs speed. Measured on a
-    5 m depth step: planes over their whole +-20 deg range at the end (the S-plane: still),
-    depth 0.2 m short, speed 0.1 m/s down."""
+def test_msc_pitch_with_the_yaw_exponent_limit_cycles(nps, nps_configs):
+    """Why the procedure gives pitch the vertical plane's alpha3 = 0.8, not yaw's alpha6 = 5:
+    with alpha5 = 5 the MSC's pitch feedback is exp(5 u_n^2) = 95 x the S-plane's at 1.8 m/s
+    (u_ref = the 1.885 m/s maximum), and the planes limit-cycle over their +-20 deg at the
+    control period; the drag costs speed and the depth step settles short. The shipped MSC
+    (alpha5 = 0.8) holds the planes still."""
+    from hybridauv.control.config import controller_from_mapping
     from hybridauv.simulation.closed_loop import run_closed_loop
 
-    logs = {n: run_closed_loop(nps, nps_configs[n], (DESIGN_SPEED, 0.0, 5.0), 400.0,
-                               nu0=[DESIGN_SPEED, 0, 0, 0, 0, 0]) for n in ("msc_nps_auv2", "splane_nps_auv2")}
-    late = {n: lg.t >= 300.0 for n, lg in logs.items()}
-    msc, spl = logs["msc_nps_auv2"], logs["splane_nps_auv2"]
-    assert np.ptp(msc["cmd_stern_plane"][late["msc_nps_auv2"]]) >= math.radians(35.0)
-    assert np.ptp(spl["cmd_stern_plane"][late["splane_nps_auv2"]]) <= math.radians(1.0)
-    assert np.abs(msc["z"][late["msc_nps_auv2"]] - 5.0).max() <= 0.3  # still within the issue's band
-    assert msc["u"][late["msc_nps_auv2"]].mean() < spl["u"][late["splane_nps_auv2"]].mean() - 0.05
+    data = nps_configs["msc_nps_auv2"].model_dump()
+    data["pitch"]["alpha"] = 5.0
+    stiff = controller_from_mapping(data)
+    logs = {k: run_closed_loop(nps, c, (DESIGN_SPEED, 0.0, 5.0), 400.0, nu0=[DESIGN_SPEED, 0, 0, 0, 0, 0])
+            for k, c in (("alpha5", stiff), ("shipped", nps_configs["msc_nps_auv2"]))}
+    late = logs["alpha5"].t >= 300.0
+    assert np.ptp(logs["alpha5"]["cmd_stern_plane"][late]) >= math.radians(35.0)
+    assert np.ptp(logs["shipped"]["cmd_stern_plane"][late]) <= math.radians(1.0)
+    assert logs["alpha5"]["u"][late].mean() < logs["shipped"]["u"][late].mean() - 0.05
 
 
 @pytest.mark.parametrize("name", NPS_CONTROLLERS)
@@ -704,7 +706,7 @@ def test_closed_loop_heading_step(nps, nps_configs, name):
     assert np.all(np.abs(log["z"] - 5.0) <= 0.5)
 
 
-@pytest.mark.parametrize("name", ["splane_nps_auv2", "pid_nps_auv2"])
+@pytest.mark.parametrize("name", NPS_CONTROLLERS)
 def test_closed_loop_speed_step(nps, nps_configs, name):
     """Speed 1.5 -> 1.8 m/s at 5 m: in 0.05 m/s from 100 s, max 1.9 m/s."""
     from hybridauv.simulation.closed_loop import run_closed_loop

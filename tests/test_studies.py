@@ -254,7 +254,9 @@ def test_outputs_table_summary_and_figures(tmp_path):
     assert {"runs.parquet", "runs.csv", "summary.csv", "summary.md", "envelope.csv", "metrics.png",
             "envelope.png"} <= names
     back = pd.read_parquet(tmp_path / "runs.parquet")
-    pd.testing.assert_frame_equal(back, res.table, check_dtype=False)  # parquet reads text as pandas strings
+    # parquet reads text back as pandas strings (missing = NaN): compare the messages as text
+    pd.testing.assert_frame_equal(back.drop(columns="message"), res.table.drop(columns="message"))
+    assert list(back["message"].fillna("")) == list(res.table["message"].fillna(""))
     assert len(pd.read_csv(tmp_path / "runs.csv")) == 8
     env = envelopes(study, res.table, traj, ntraj)
     z = env[(env["signal"] == "z") & (env["controller"] == "msc")]

@@ -24,7 +24,8 @@ from .plant import build_plant, initial_state, make_workspace, plant_rhs
 _CONTROLLED = (0, 2, 4, 5)
 
 
-def trim_force(stack, eta, nu, *, plant=None, iterations: int = 60, tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+def trim_force(stack, eta, nu, *, plant=None, iterations: int = 60, tol: float = 1e-7,
+               strict: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(tau (6,) N / N m, commands (n_act,)) that hold the nominal vehicle at (eta, nu).
 
     Parameters
@@ -38,11 +39,15 @@ def trim_force(stack, eta, nu, *, plant=None, iterations: int = 60, tol: float =
         The nominal plant (default: built from ``stack.vehicle``).
     iterations, tol : int, float
         Iteration cap and tolerance on |nu_dot| (m/s^2, rad/s^2).
+    strict : bool
+        No trim (the actuators cannot hold the condition): raise (True), or return the
+        closest the actuators come, each DOF's force bounded by its authority there (False:
+        a start "as close to trim as the vehicle can be", e.g. thrusters only at speed).
 
     Raises
     ------
     ConfigError
-        If no trim is found (the actuators cannot hold the condition): names the DOF.
+        With ``strict``, if no trim is found: names the DOF.
     """
     plant = plant or build_plant(stack.vehicle)
     eta = np.asarray(eta, dtype=np.float64)
@@ -63,6 +68,9 @@ def trim_force(stack, eta, nu, *, plant=None, iterations: int = 60, tol: float =
             return tau, cmd
         for i in _CONTROLLED:
             tau[i] -= step[i]
+    if not strict:
+        bound = stack.authority(meas)
+        return np.clip(tau, -bound, bound), stack.allocate(meas, np.clip(tau, -bound, bound))
     worst = max(_CONTROLLED, key=lambda i: abs(nu_dot[i]))
     name = {0: "surge", 2: "heave", 4: "pitch", 5: "yaw"}[worst]
     raise ConfigError(f"{stack.vehicle.name}: no steady trim at u = {nu[0]:.3g} m/s, depth {eta[2]:.3g} m: "
@@ -76,8 +84,9 @@ def trimmed_start(stack, eta0, nu0, reference0, *, plant=None) -> tuple[np.ndarr
     memories bumplessly (:meth:`ControlStack.trim_state`, the same rule for every law); the
     actuators start at the commands the law gives there, as after cruising under control.
     ``reference0`` (3,): the references at t = 0. ``plant``: the nominal plant (optional).
+    Where no exact trim exists the closest one is used (:func:`trim_force`, strict=False).
     """
     eta0 = np.zeros(6) if eta0 is None else np.asarray(eta0, dtype=np.float64)
     nu0 = np.zeros(6) if nu0 is None else np.asarray(nu0, dtype=np.float64)
-    tau, _ = trim_force(stack, eta0, nu0, plant=plant)
+    tau, _ = trim_force(stack, eta0, nu0, plant=plant, strict=False)
     return stack.trim_state(0.0, np.concatenate([eta0, nu0]), reference0, tau)

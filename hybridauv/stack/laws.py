@@ -242,8 +242,11 @@ def trim_memory_kernel(law, msc, splane, pid, trim_pct, mem_out):
     """
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
-        if law == LAW_PID or i == 0:
-            mem_out[i] = trim_pct[i]
+        if law == LAW_PID:
+            lim = pid.integral_limit[i]
+            mem_out[i] = _clip(trim_pct[i], -lim, lim)
+        elif i == 0:
+            mem_out[i] = _clip(trim_pct[i], -100.0, 100.0)
         elif law == LAW_SPLANE:
             ks = splane.ks[i]
             mem_out[i] = _clip(trim_pct[i] / ks, -splane.offset_max[i], splane.offset_max[i]) if ks > 0.0 else 0.0

@@ -235,8 +235,10 @@ def _common(vehicle, facts: VehicleFacts, kind: str, description: str) -> dict:
 def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) -> dict:
     """The sliding surfaces (Ks, k1, k2) and the MSC's alpha, G_hat per DOF, and T_acc.
 
-    Paper values where printed; pitch (not printed): Ks5 = Ks6 and alpha5 = alpha6 (pitch
-    and yaw of a body of revolution), k15 such that the surface's small-signal stiffness at
+    Paper values where printed; pitch (not printed): Ks5 = Ks6 (pitch and yaw of a body of
+    revolution, in % of their authority), alpha5 = alpha3 (pitch serves the depth, eq. 1:
+    the vertical plane's printed speed exponent; with yaw's alpha6 = 5 the MSC's planes
+    limit-cycle on NPS AUV II and REMUS 100, docs/control.md), k15 such that the surface's small-signal stiffness at
     u*, Ks5/100 A_M(u*) k15 / 2, is twice the hull's pitch-moment slope |u* dM/dw| (the
     Munk moment that a pitch change at speed excites), k25 = k15 k26 / k16. G_hat from the
     nominal model's static force (oid1: 31 % heave, the printed G_hat3; 0 % yaw, D8).
@@ -257,7 +259,7 @@ def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) ->
                       rate_scale=factors.surge_rate_scale * surge_rate_scale(facts, t_acc)),
         "heave": {"ks": heave["ks"], "k1": heave["k1"], "k2": heave["k2"], "alpha": heave["alpha"],
                   "g_hat": g_hat["heave"]},
-        "pitch": {"ks": ks5, "k1": k15, "k2": k25, "alpha": yaw["alpha"], "g_hat": g_hat["pitch"]},
+        "pitch": {"ks": ks5, "k1": k15, "k2": k25, "alpha": heave["alpha"], "g_hat": g_hat["pitch"]},
         "yaw": {"ks": yaw["ks"], "k1": yaw["k1"], "k2": yaw["k2"], "alpha": yaw["alpha"], "g_hat": g_hat["yaw"]},
     }
 
