@@ -49,8 +49,9 @@ def open_session(listen=(), connect=()):
     try:
         return zenoh.open(session_config(listen, connect))
     except zenoh.ZError as err:
+        reason = re.sub(r" at \S+\.rs:\d+\.?", "", str(err))  # drop the Rust source locations
         raise ConfigError(f"cannot open a Zenoh session (listen {list(listen)}, connect {list(connect)}): "
-                          f"{err}") from None
+                          f"{reason}") from None
 
 
 def free_tcp_port() -> int:
