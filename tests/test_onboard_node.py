@@ -175,6 +175,7 @@ def test_actuator_feedback_must_name_actuators_in_their_units(oid1):
     base = {"seq": 0, "stamp": 0.0, "eta": [0.0] * 6, "nu": [2.0, 0, 0, 0, 0, 0]}
     ok = [{"name": "propeller_port", "value": 900.0, "unit": "rpm"}]
     assert node.receive("measurement", encode("measurement", {**base, "actuator_feedback": ok}), 0.0)
+    assert node.actuator_feedback == {"propeller_port": 900.0}
     wrong_unit = [{"name": "propeller_port", "value": 900.0, "unit": "rad"}]
     unknown = [{"name": "jet", "value": 1.0, "unit": "N"}]
     assert not node.receive("measurement", encode("measurement", {**base, "actuator_feedback": wrong_unit}), 0.0)

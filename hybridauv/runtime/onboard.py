@@ -132,6 +132,8 @@ class OnboardNode:
         self._timed_reference = reference
         self.state = stack.reset()
         self.counters = {"measurements": 0, "references": 0, "stale": 0}
+        #: latest reported actuator states by name (rpm, N, rad), from ``actuator_feedback``
+        self.actuator_feedback: dict[str, float] = {}
         self.malformed = dict.fromkeys(MALFORMED_REASONS, 0)
         self.last_error = ""
         self._schema_mismatch = False
@@ -175,7 +177,9 @@ class OnboardNode:
             self._schema_mismatch = True
 
     def _accept_measurement(self, msg: dict, arrived: float) -> None:
-        check_actuator_values(msg.get("actuator_feedback", ()), self._names, self._units, "measurement")
+        feedback = msg.get("actuator_feedback", ())
+        check_actuator_values(feedback, self._names, self._units, "measurement")
+        self.actuator_feedback.update({item["name"]: float(item["value"]) for item in feedback})
         state = np.array(msg["eta"] + msg["nu"], dtype=np.float64)
         self._measurement = _Received(int(msg["seq"]), float(msg["stamp"]), float(arrived), state)
         self.counters["measurements"] += 1
