@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..actuators.models import ActuatorArrays, build_actuators
+from ..actuators.models import COMMAND_UNITS, ActuatorArrays, build_actuators
 from ..allocation.distribution import allocate_kernel, allocation_masks, efforts_to_commands_kernel
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
 from ..control.config import (
@@ -389,9 +389,8 @@ class ControlStack:
         self.arrays = build_control_arrays(vehicle, config)
         self.actuator_names = [a.name for a in vehicle.actuators]
         kinds = self.arrays.act.kind
-        unit_of = {0: "rpm", 1: "N", 2: "rad"}
         effort_of = {0: "N", 1: "N", 2: "rad"}
-        self.command_units = [unit_of[int(k)] for k in kinds]
+        self.command_units = [COMMAND_UNITS[int(k)] for k in kinds]
         self.info_names = info_names(self.actuator_names)
         self.info_units = info_units([effort_of[int(k)] for k in kinds])
 
