@@ -280,6 +280,21 @@ def test_oscillation_rms_bounded_by_the_rms_about_the_mean(e, f):
     assert 0.0 <= osc <= m.rms(x - np.mean(x)) * (1 + 1e-9) + 1e-9
 
 
+def test_periodic_rms_measures_a_forced_oscillation():
+    # Depth under a 300 s speed sinusoid: a 3 cm wobble at the period and a 1 cm second
+    # harmonic, on a settling drift and an offset; plus a 17.3 s ripple it must not count.
+    t = np.arange(150.0, 600.0, 0.5)
+    forced = 0.03 * np.sin(2 * np.pi * t / 300.0 + 0.4) + 0.01 * np.cos(2 * np.pi * t / 150.0)
+    e = 0.2 + 0.0004 * t + forced
+    expected = math.sqrt(np.mean(forced ** 2))  # 1.5 periods: not exactly the whole-period a / sqrt(2)
+    assert m.periodic_rms(t, e, 300.0) == pytest.approx(expected, rel=1e-9)
+    ripple = 0.02 * np.sin(2 * np.pi * t / 17.3)
+    assert m.periodic_rms(t, e + ripple, 300.0) == pytest.approx(expected, rel=0.05)
+    assert m.periodic_rms(t, 0.2 + 0.0004 * t, 300.0) < 1e-12
+    with pytest.raises(ValueError, match="harmonics must be an integer"):
+        m.periodic_rms(t, e, 300.0, harmonics=0)
+
+
 def test_direction_rms_separates_rise_and_fall():
     t = np.arange(0.0, 600.0, 0.5)
     ref = np.sin(2 * np.pi * t / 300.0)

@@ -40,6 +40,7 @@ __all__ = [
     "high_pass",
     "oscillation_rms",
     "direction_rms",
+    "periodic_rms",
     "reversal_count",
     "total_variation",
     "squared_integral",
@@ -627,6 +628,56 @@ def oscillation_rms(t, error, frequency: float) -> float:
     """
     hp = high_pass(t, error, frequency)
     return float(np.sqrt(np.mean(hp * hp)))
+
+
+#: Harmonics of an excitation period that :func:`periodic_rms` counts (1 = the fundamental).
+FORCED_HARMONICS = 3
+
+
+def periodic_rms(t, error, period: float, harmonics: int = FORCED_HARMONICS) -> float:
+    """RMS of the part of an error that repeats with ``period``: a forced oscillation's size.
+
+    The error is fitted by least squares on a constant, a linear drift and
+    ``sin, cos(2 pi k t / period)`` for ``k = 1 .. harmonics``; the RMS of the fitted
+    periodic terms is returned (the constant and the drift are not counted). This is the
+    oscillation that a periodic excitation elsewhere forces on a DOF held constant (the
+    depth under a sinusoidal speed, Fig. 6(b)); it is measured at the frequencies where it
+    is, so a record of two periods is enough, where a high-pass would have to separate it
+    from a slow settling at the same frequency.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times, s, strictly increasing.
+    error : array_like, shape (n,)
+        Error signal, in the DOF's SI unit.
+    period : float
+        Period of the excitation, s, > 0.
+    harmonics : int, default 3
+        Number of harmonics fitted, >= 1.
+
+    Returns
+    -------
+    float
+        RMS of the fitted periodic part, in the error's unit; a sinusoid of amplitude ``a``
+        at the period (or a harmonic) gives ``a / sqrt(2)``.
+    """
+    t = _as_time(t)
+    e = _as_signal(error, "error", t.size)
+    period = _as_positive(period, "period")
+    if int(harmonics) != harmonics or harmonics < 1:
+        raise ValueError(f"harmonics must be an integer >= 1, got {harmonics!r}")
+    tc = t - 0.5 * (t[0] + t[-1])
+    columns = [np.ones_like(t), tc / max(float(np.max(np.abs(tc))), 1e-300)]
+    for k in range(1, int(harmonics) + 1):
+        arg = 2.0 * np.pi * k * tc / period
+        columns += [np.sin(arg), np.cos(arg)]
+    if len(columns) >= t.size:
+        raise ValueError(f"{t.size} samples cannot fit {len(columns)} terms: give a longer record")
+    basis = np.column_stack(columns)
+    coef, *_ = np.linalg.lstsq(basis, e, rcond=None)
+    periodic = basis[:, 2:] @ coef[2:]
+    return float(np.sqrt(np.mean(periodic * periodic)))
 
 
 def direction_rms(t, reference, error, direction: int) -> float:

@@ -47,6 +47,13 @@ def _initial_value(scenario: Scenario, dof: str) -> float:
     return float(state[idx])
 
 
+def _excitation_period(scenario: Scenario) -> float | None:
+    """The period of the scenario's sinusoidal reference (the slowest if several), s."""
+    periods = [r.period for r in (scenario.references.speed, scenario.references.heading,
+                                  scenario.references.depth) if isinstance(r, Sinusoid)]
+    return max(periods) if periods else None
+
+
 def dof_metrics(scenario: Scenario, result, dof: str) -> dict[str, float]:
     """All applicable metrics of one DOF of one run (see module doc)."""
     log = result.log
@@ -80,7 +87,15 @@ def dof_metrics(scenario: Scenario, result, dof: str) -> dict[str, float]:
         cutoff = scenario.scenario.oscillation_cutoff_hz
         enough_samples = sel.sum() > 8
         out["oscillation_fraction"] = m.oscillation_power(t[sel], err[sel], cutoff) if enough_samples else math.nan
-        out["oscillation_rms"] = m.oscillation_rms(t[sel], err[sel], cutoff) if enough_samples else math.nan
+        excitation = _excitation_period(scenario)
+        if not enough_samples:
+            out["oscillation_rms"] = math.nan
+        elif excitation is not None and t[sel][-1] - t[sel][0] >= excitation:
+            # Held while another DOF follows a sinusoid: the oscillation the coupling forces is
+            # at that sinusoid's frequency and harmonics, below any cut-off that would pass it.
+            out["oscillation_rms"] = m.periodic_rms(t[sel], err[sel], excitation)
+        else:
+            out["oscillation_rms"] = m.oscillation_rms(t[sel], err[sel], cutoff)
     values = np.unwrap(resp) if angle else resp
     out["response_min"] = float(np.min(values[t >= (start or 0.0)]))
     out["response_max"] = float(np.max(values[t >= (start or 0.0)]))
