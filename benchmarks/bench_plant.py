@@ -1,8 +1,18 @@
 """Plant speed: microseconds per RK4 step, end to end with logging, vs a numpy baseline.
 
-Usage: python benchmarks/bench_plant.py [VEHICLE]   (default remus100)
+Usage:
+    python benchmarks/bench_plant.py [VEHICLE]   (default remus100)
+    python benchmarks/bench_plant.py --baseline OTHER_PYTHON [VEHICLE ...]
 
-Prints, all measured in this process:
+The second form compares the plant step of this tree with another installation of
+hybridauv (e.g. the commit before a change, installed in its own venv: OTHER_PYTHON is that
+venv's python). Both are measured in the same run, interleaved round by round (each round
+one fresh process per installation and vehicle, best of the rounds kept), and the ratio
+printed. VEHICLE may be a built-in name or ``NAME=PATH_FOR_THE_BASELINE`` when the
+baseline knows the vehicle under another file (default vehicles: oid1, nps_auv2,
+remus100_matrix (the baseline's remus100 file) and remus100, this tree's torpedo form).
+
+The first form prints, all measured in this process:
 - jitted open-loop run of 10,000 plant steps (200 s at 50 Hz) logged every step;
 - the plain-numpy statement of the same step (hybridauv.simulation.reference) and the ratio;
 - cost at 10k / 20k / 40k steps (linear growth: the per-step cost stays flat);
@@ -34,7 +44,8 @@ def best_of(fn, repeat=5):
     return best
 
 
-def main(name: str = "remus100") -> None:
+def _constant_turn(name: str):
+    """(vehicle, plant, settings, run(steps)) of a 50 Hz constant-rudder run at 80 % rpm, compiled."""
     vehicle = load_vehicle(name)
     plant = build_plant(vehicle)
     settings = {a.name: 0.0 for a in vehicle.actuators}
@@ -47,6 +58,12 @@ def main(name: str = "remus100") -> None:
     h = 0.02
     run = lambda steps: run_open_loop(vehicle, settings, steps * h, speed=1.5, h=h, sample_dt=h, plant=plant)
     run(100)  # compile / load cache
+    return vehicle, plant, settings, run
+
+
+def main(name: str = "remus100") -> None:
+    vehicle, plant, settings, run = _constant_turn(name)
+    h = 0.02
     t_jit = best_of(lambda: run(10_000)) / 10_000
     # numpy baseline on fewer steps (it is slow), same per-step quantity.
     x = np.zeros(12 + plant.n_act)
@@ -61,14 +78,18 @@ def main(name: str = "remus100") -> None:
     def ref():
         y = x.copy()
         for k in range(n_ref):
-            y = rk4_step_reference(plant, y, cmd, np.zeros(3), h)
+            y = rk4_step_reference(vehicle, y, cmd, np.zeros(3), h)
             log[k] = y
 
-    t_ref = best_of(ref, 3) / n_ref
     print(f"vehicle {name}: RK4 step, 50 Hz, logged every step")
     print(f"  jitted kernel       : {t_jit * 1e6:8.3f} us/step")
-    print(f"  numpy reference     : {t_ref * 1e6:8.1f} us/step")
-    print(f"  speed-up            : {t_ref / t_jit:8.0f} x   (target: <= 2 us/step)")
+    try:
+        t_ref = best_of(ref, 3) / n_ref
+    except ValueError as err:  # a form the numpy statement does not cover
+        print(f"  numpy reference     : ({err})")
+    else:
+        print(f"  numpy reference     : {t_ref * 1e6:8.1f} us/step")
+        print(f"  speed-up            : {t_ref / t_jit:8.0f} x   (target: <= 2 us/step)")
     for steps in (10_000, 20_000, 40_000):
         print(f"  {steps:6d} steps       : {best_of(lambda: run(steps), 3) / steps * 1e6:8.3f} us/step")
     # Whole CLI process for a 200 s manoeuvre.
@@ -86,5 +107,47 @@ def main(name: str = "remus100") -> None:
           f"(bare 'import numpy, numba, matplotlib.figure' {base:5.2f} s; target warm < 2 s)")
 
 
+def plant_step_us(name: str, steps: int = 10_000, repeat: int = 5) -> float:
+    """Best microseconds per logged 50 Hz RK4 step of a 200 s constant-input run of ``name``.
+
+    Uses only the API common to every installation compared (load_vehicle, build_plant,
+    run_open_loop with plant=).
+    """
+    run = _constant_turn(name)[3]
+    return best_of(lambda: run(steps), repeat) / steps * 1e6
+
+
+def compare_with_baseline(baseline_python: str, names: list[str], rounds: int = 5) -> None:
+    """This tree against ``baseline_python``'s installation, same run, interleaved rounds."""
+    here = os.path.abspath(__file__)
+    specs = [n.split("=", 1) if "=" in n else (n, n) for n in names]
+    best_new = {n: float("inf") for n, _ in specs}
+    best_old = {n: float("inf") for n, _ in specs}
+    for _ in range(rounds):
+        for name, old_name in specs:
+            new = subprocess.run([sys.executable, here, "--measure", name], check=True, capture_output=True, text=True)
+            best_new[name] = min(best_new[name], float(new.stdout.split()[-1]))
+            if old_name != "-":
+                # Its own compile cache: the two installations' kernels must not meet.
+                env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tempfile.gettempdir(), "hybridauv-baseline-cache"))
+                old = subprocess.run([baseline_python, here, "--measure", old_name], check=True,
+                                     capture_output=True, text=True, cwd=tempfile.gettempdir(), env=env)
+                best_old[name] = min(best_old[name], float(old.stdout.split()[-1]))
+    print(f"plant step, us per logged 50 Hz RK4 step (best of {rounds} interleaved rounds; "
+          f"baseline {baseline_python})")
+    for name, old_name in specs:
+        if old_name == "-":
+            print(f"  {name:16s} this tree {best_new[name]:7.3f}   (no baseline: a new form)")
+        else:
+            print(f"  {name:16s} this tree {best_new[name]:7.3f}   baseline {best_old[name]:7.3f} ({old_name})"
+                  f"   ratio {best_new[name] / best_old[name]:5.3f}")
+
+
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    args = sys.argv[1:]
+    if args[:1] == ["--measure"]:
+        print(f"{plant_step_us(args[1]):.6f}")
+    elif args[:1] == ["--baseline"]:
+        compare_with_baseline(args[1], args[2:] or ["oid1", "nps_auv2", "remus100_matrix=remus100", "remus100=-"])
+    else:
+        main(*args)

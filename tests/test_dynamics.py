@@ -43,7 +43,7 @@ def _simulate(plant, x0, cmd, h, duration, current=(0.0, 0.0, 0.0)):
 
 def test_kinetic_energy_conserved_without_damping_restoring_inputs(test_vehicle):
     plant = build_plant(test_vehicle, terms=0)
-    M = plant.hull.M_RB + plant.hull.M_A
+    M = plant.body.M_RB + plant.body.M_A
     x0 = initial_state(plant, nu=[1.2, 0.3, -0.2, 0.4, 0.3, -0.5])
     out = _simulate(plant, x0, np.zeros(plant.n_act), 0.01, 30.0)
     energy = 0.5 * np.einsum("ni,ij,nj->n", out[:, 6:12], M, out[:, 6:12])
@@ -57,27 +57,28 @@ def test_kinetic_energy_conserved_without_damping_restoring_inputs(test_vehicle)
 def test_coriolis_is_skew_symmetric(nu, nu_r):
     vehicle = _vehicle(added_mass={"matrix": [[5, 0, 0, 0, 0, 0], [0, 60, 0, 0, 0, 4], [0, 0, 60, 0, -4, 0],
                                               [0, 0, 0, 0.2, 0, 0], [0, 0, -4, 0, 15, 0], [0, 4, 0, 0, 0, 15]]})
-    hull = build_plant(vehicle).hull
-    C = coriolis_matrix(hull, nu, nu_r)
+    plant = build_plant(vehicle)
+    C = coriolis_matrix(plant.body, plant.hydro, nu, nu_r)
     assert np.allclose(C + C.T, 0.0, atol=1e-9)
     nu = np.asarray(nu)
-    C_same = coriolis_matrix(hull, nu)
+    C_same = coriolis_matrix(plant.body, plant.hydro, nu)
     assert abs(nu @ C_same @ nu) < 1e-8 * (1 + nu @ nu) ** 1.5
 
 
 @pytest.mark.parametrize("munk", [1.0, 0.3, 0.0])
 def test_coriolis_kernels_match_matrix_form(munk, rng):
-    from hybridauv.vehicle.dynamics import coriolis_added_mass_times_nu, coriolis_rigid_body_times_nu
+    from hybridauv.vehicle.dynamics import coriolis_added_mass_times_nu
+    from hybridauv.vehicle.rigid_body import coriolis_rigid_body_times_nu
 
-    hull = build_plant(_vehicle(added_mass={"diagonal": [2.0, 70.0, 70.0, 0.1, 18.0, 18.0],
-                                            "munk_moment_factor": munk})).hull
+    plant = build_plant(_vehicle(added_mass={"diagonal": [2.0, 70.0, 70.0, 0.1, 18.0, 18.0],
+                                             "munk_moment_factor": munk}))
     for _ in range(5):
         nu = rng.normal(size=6)
         a, b = np.zeros(6), np.zeros(6)
-        coriolis_rigid_body_times_nu(hull, nu, a)
-        coriolis_added_mass_times_nu(hull.M_A, hull.munk_factor, nu, b)
+        coriolis_rigid_body_times_nu(plant.body, nu, a)
+        coriolis_added_mass_times_nu(plant.hydro.M_A, plant.hydro.munk_factor, nu, b)
         both = a + b
-        assert np.allclose(both, coriolis_matrix(hull, nu) @ nu, atol=1e-10)
+        assert np.allclose(both, coriolis_matrix(plant.body, plant.hydro, nu) @ nu, atol=1e-10)
 
 
 def test_bottom_heavy_vehicle_returns_to_level(test_vehicle):
@@ -241,5 +242,25 @@ def test_kernel_matches_numpy_reference(eta, nu, act, current):
     ws = make_workspace(x.shape[0])
     fast = np.zeros_like(x)
     plant_rhs(plant, x, cmd, np.asarray(current, float), ws, fast)
-    slow = plant_rhs_reference(plant, x, cmd, current)
+    slow = plant_rhs_reference(vehicle, x, cmd, current)
+    assert np.allclose(fast, slow, rtol=1e-9, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-0.6, 0.6), min_size=6, max_size=6), st.lists(st.floats(-1, 1), min_size=6, max_size=6),
+       st.lists(st.floats(-1, 1), min_size=3, max_size=3), st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3))
+def test_torpedo_kernel_matches_numpy_reference(eta, nu, act, current):
+    """The torpedo form (remus100) against its numpy statement from the validated vehicle."""
+    from hybridauv.simulation.plant import make_workspace, plant_rhs
+    from hybridauv.simulation.reference import plant_rhs_reference
+    from hybridauv.vehicle.params import load_vehicle
+
+    vehicle = load_vehicle("remus100")
+    plant = build_plant(vehicle)
+    nu = [1.5 + nu[0], 0.3 * nu[1], 0.3 * nu[2], 0.3 * nu[3], 0.3 * nu[4], 0.3 * nu[5]]
+    states = np.array([0.3 * act[0], 0.3 * act[1], 1500 * act[2]])
+    x = np.concatenate([eta, nu, states])
+    fast = np.zeros_like(x)
+    plant_rhs(plant, x, states, np.asarray(current, float), make_workspace(x.shape[0]), fast)
+    slow = plant_rhs_reference(vehicle, x, states, current)
     assert np.allclose(fast, slow, rtol=1e-9, atol=1e-9)

@@ -26,7 +26,7 @@ def test_remus100_reaches_a_steady_turn():
     # Kinematic consistency of a steady turn: D = 2 U / r.
     assert m.steady_diameter == pytest.approx(2 * m.steady_speed / abs(m.steady_turn_rate), rel=0.02)
     # Figures stated in docs/vehicles.md (regression band, not a target).
-    assert 25.0 < m.steady_diameter < 45.0
+    assert 20.0 < m.steady_diameter < 30.0  # 24.5 m (the MSS model, docs/vehicles.md)
     assert m.tactical_diameter == pytest.approx(m.steady_diameter, rel=0.15)
 
 

@@ -32,8 +32,6 @@ from hybridauv.core.config import validate_mapping
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import (
-    FORM_COEFFICIENTS,
-    FORM_MATRIX,
     TERM_ALL,
     build_plant,
     make_workspace,
@@ -41,11 +39,13 @@ from hybridauv.simulation.plant import (
     rk4_step,
 )
 from hybridauv.vehicle.coefficients import (
+    CoefficientArrays,
     CoefficientVehicle,
     coefficient_forces,
     parse_coefficient_name,
     propeller_u_epsilon,
 )
+from hybridauv.vehicle.dynamics import MatrixHydro
 from hybridauv.vehicle.params import Vehicle, load_vehicle
 
 RUDDER, STERN, BOW_P, BOW_S, PROP = range(5)
@@ -221,11 +221,11 @@ def test_u_epsilon_is_the_published_epsilon_times_u(nps_plant, u, rpm):
     prop = pm["advance_gain"] * n / u
     ct, ct1 = pm["ct_gain"] * L**2 * prop * prop / 2, pm["ct_gain"] * L**2 / 2
     eps = -1 + (math.sqrt(ct + 1) - 1) / (math.sqrt(ct1 + 1) - 1)
-    assert propeller_u_epsilon(nps_plant.coef, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
+    assert propeller_u_epsilon(nps_plant.hydro, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
 
 
 def test_epsilon_vanishes_at_the_self_propelled_point_and_is_finite_at_rest(nps_plant):
-    coef = nps_plant.coef
+    coef = nps_plant.hydro
     rpm = 1200.0
     u_sp = 0.012 * rpm * 2 * math.pi / 60  # prop = 1
     assert propeller_u_epsilon(coef, u_sp, rpm) == pytest.approx(0.0, abs=1e-12)
@@ -332,7 +332,7 @@ def test_dive_at_5deg_stern_plane(nps):
     c, L, rho = data["hydrodynamics"]["coefficients"], 5.3, 1025.0
     u, w = log["u"][-1], log["w"][-1]
     r3 = 0.5 * rho * L**3
-    eps = propeller_u_epsilon(build_plant(nps).coef, u, 1500.0) / u
+    eps = propeller_u_epsilon(build_plant(nps).hydro, u, 1500.0) / u
     d = math.radians(5.0)
     plane_and_munk = r3 * u * u * d * (c["Mds"] + eps * c["Mdsn"]) + r3 * u * w * (c["Muw"] + eps * c["Mwn"])
     restoring = -0.061 * 53400.0 * math.sin(theta)
@@ -342,7 +342,7 @@ def test_dive_at_5deg_stern_plane(nps):
 # --------------------------------------------------------------------------- allocation API
 def test_surface_effectiveness_matches_the_table(nps, nps_plant):
     """dtau/d(delta) from actuator_effectiveness = finite difference of the table at straight flight."""
-    act, coef = nps_plant.act, nps_plant.coef
+    act, coef = nps_plant.act, nps_plant.hydro
     u = 1.8
     nu_r = np.array([u, 0, 0, 0, 0, 0.0])
     rpm_sp = u / 0.012 * 60 / (2 * math.pi)  # self-propelled: epsilon = 0
@@ -448,8 +448,8 @@ def _both_forms():
 def test_coefficient_form_reproduces_matrix_form(nu, angles, current):
     matrix, coeff = _both_forms()
     pm, pc = build_plant(matrix), build_plant(coeff)
-    assert (pm.form, pc.form) == (FORM_MATRIX, FORM_COEFFICIENTS)
-    assert np.allclose(pc.hull.M_RB + pc.hull.M_A, pm.hull.M_RB + pm.hull.M_A, rtol=1e-13, atol=1e-12)
+    assert isinstance(pm.hydro, MatrixHydro) and isinstance(pc.hydro, CoefficientArrays)
+    assert np.allclose(pc.body.M_RB + pc.body.M_A, pm.body.M_RB + pm.body.M_A, rtol=1e-13, atol=1e-12)
     x = np.zeros(12 + pm.n_act)
     x[3:6] = angles
     x[6:12] = nu

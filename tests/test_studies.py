@@ -122,7 +122,7 @@ def test_the_same_parameter_twice_and_coefficient_vehicles_are_refused(oid1, fig
     with pytest.raises(ConfigError, match="perturbed twice"):
         check(["mass=normal(0, 1%)", "mass=uniform(-1%, 1%)"], oid1, fig7)
     nps = load_vehicle("nps_auv2")
-    with pytest.raises(ConfigError, match="coefficient form"):
+    with pytest.raises(ConfigError, match="in coefficients form"):
         check(["mass=normal(0, 1%)"], nps, fig7)
     check(["current.speed=uniform(0, 0.2)"], nps, fig7)  # run conditions work on every vehicle
 

@@ -1,4 +1,4 @@
-"""The shipped vehicle files (remus100, oid1) and the geometry method that builds them.
+"""The shipped matrix-form vehicle files (remus100_matrix, oid1) and the geometry method that builds them.
 
 Checks: both files load; M_RB + M_A is symmetric positive definite; each file equals what
 ``hybridauv.vehicle.geometry`` computes (so neither is hand-edited alone); the geometry
@@ -47,7 +47,7 @@ def _assert_same(a, b, where="", rel=1e-8):
 
 def _mass_matrix(vehicle) -> np.ndarray:
     rb = vehicle.rigid_body
-    return gm.rigid_body_mass_matrix(rb.mass, rb.r_g, rb.inertia_cg) + vehicle.added_mass.as_array()
+    return gm.rigid_body_mass_matrix_cg(rb.mass, rb.r_g, rb.inertia_cg) + vehicle.added_mass.as_array()
 
 
 def _file_thrust(vehicle, u: float, rpm_fraction: float = 1.0) -> float:
@@ -106,7 +106,7 @@ def _edit(design: gm.VehicleDesign, header: str, key: str, value=None, drop=Fals
 # ----------------------------------------------------------------------- the files
 
 
-@pytest.mark.parametrize("name", ["remus100", "oid1"])
+@pytest.mark.parametrize("name", ["remus100_matrix", "oid1"])
 def test_builtin_file_loads(name):
     v = load_vehicle(name)
     assert v.name == name
@@ -114,7 +114,7 @@ def test_builtin_file_loads(name):
 
 
 def test_actuator_names():
-    assert [a.name for a in load_vehicle("remus100").actuators] == ["rudder", "stern_plane", "propeller"]
+    assert [a.name for a in load_vehicle("remus100_matrix").actuators] == ["rudder", "stern_plane", "propeller"]
     oid = load_vehicle("oid1")
     assert {a.name for a in oid.actuators} == {
         "propeller_port", "propeller_starboard", "bow_thruster", "stern_thruster",
@@ -124,14 +124,14 @@ def test_actuator_names():
     assert kinds["bow_thruster"] == kinds["stern_thruster"] == "tunnel_thruster"
 
 
-@pytest.mark.parametrize("name", ["remus100", "oid1"])
+@pytest.mark.parametrize("name", ["remus100_matrix", "oid1"])
 def test_mass_matrix_symmetric_positive_definite(name):
     m = _mass_matrix(load_vehicle(name))
     assert np.allclose(m, m.T, rtol=0, atol=1e-9 * np.abs(m).max())
     assert np.linalg.eigvalsh(m).min() > 0.0
 
 
-@pytest.mark.parametrize("name", ["remus100", "oid1"])
+@pytest.mark.parametrize("name", ["remus100_matrix", "oid1"])
 def test_file_equals_geometry_computation(name):
     """The shipped file holds what geometry.py computes; regenerate with
     ``python -m hybridauv.vehicle.geometry NAME --write hybridauv/vehicle/data/NAME.toml``."""
@@ -143,7 +143,7 @@ def test_file_equals_geometry_computation(name):
     _assert_same(on_disk, gm.design_values(design), name, rel=1e-9)
 
 
-@pytest.mark.parametrize("name", ["remus100", "oid1"])
+@pytest.mark.parametrize("name", ["remus100_matrix", "oid1"])
 def test_render_parses_to_design_values(name):
     design = gm.DESIGNS[name]()
     _assert_same(tomllib.loads(gm.render_toml(design)), gm.design_values(design), name, rel=1e-9)
@@ -242,7 +242,7 @@ def test_hoerner_and_lift_slope_values():
 
 
 def test_remus_matches_published_parameters():
-    v = load_vehicle("remus100")
+    v = load_vehicle("remus100_matrix")
     rb = v.rigid_body
     assert rb.mass == pytest.approx(1026.0 * math.pi / 6 * 1.6 * 0.19**2, rel=1e-9)
     assert rb.displaced_volume * v.environment.rho == pytest.approx(rb.mass, rel=1e-12)  # neutral
@@ -255,7 +255,7 @@ def test_remus_matches_published_parameters():
 
 
 def test_remus_full_rpm_speed_close_to_published_2_5():
-    v = load_vehicle("remus100")
+    v = load_vehicle("remus100_matrix")
     u = _steady_speed_bisection(v)
     assert u == pytest.approx(2.5, rel=0.05)
 
@@ -333,7 +333,7 @@ def test_oid_straight_line_dynamically_stable_with_full_munk_moment(u0):
 
 def test_remus_unstable_with_full_munk_moment_stable_without():
     """Why MSS drops the Munk moment of REMUS 100: with it the linear model diverges."""
-    v = load_vehicle("remus100")
+    v = load_vehicle("remus100_matrix")
     yaw_full, _ = gm.straight_line_eigenvalues(v, 1.5, munk_factor=1.0)
     yaw_none, pitch_none = gm.straight_line_eigenvalues(v, 1.5, munk_factor=0.0)
     assert yaw_full.real.max() > 0.0

@@ -36,16 +36,19 @@ from ..vehicle.coefficients import (
     surface_effectiveness_coefficients,
     table_propeller_thrust_constant,
 )
-from ..vehicle.params import ControlSurface, Propeller, TunnelThruster, Vehicle
+from ..vehicle.params import ControlSurface, LinearFin, Propeller, TunnelThruster, Vehicle
 
 PROPELLER = 0
 TUNNEL_THRUSTER = 1
 SURFACE = 2
 
 # Column layout of ActuatorArrays.par (per kind).
-P_DIAMETER, P_KT0, P_KT_SLOPE, P_KQ0, P_KQ_SLOPE, P_WAKE, P_REVERSE, P_TORQUE_SIGN, P_DEDUCTION = range(9)
+P_DIAMETER, P_KT0, P_KT_SLOPE, P_KQ0, P_KQ_SLOPE, P_WAKE, P_REVERSE, P_TORQUE_SIGN, P_DEDUCTION, P_INFLOW = range(10)
+#: P_INFLOW values: V_a from the axial flow at the propeller, or from the speed |nu_r[:3]|.
+INFLOW_AXIAL, INFLOW_SPEED = 0.0, 1.0
 T_MAX_THRUST, T_SPEED_LOSS = range(2)
 S_AREA, S_CL_ALPHA, S_CD0, S_ASPECT, S_STALL = range(5)
+F_AREA, F_LIFT_SLOPE = range(2)
 N_PAR = 12
 
 # How an actuator's force is computed (ActuatorArrays.force_model). A coefficient-form
@@ -53,6 +56,8 @@ N_PAR = 12
 # their forces from the vehicle's coefficient table (hybridauv.vehicle.coefficients).
 FORCE_PHYSICAL = 0
 FORCE_TABLE = 1
+#: A ``linear_fin`` (kind SURFACE): lift linear in delta, drag in delta^2 (MSS remus100.m).
+FORCE_LINEAR_FIN = 2
 # par columns of table actuators: a table surface's force per rad at straight flight is
 # par[TS_U2 + i] u^2 + par[TS_UABSU + i] u|u| (i = X..N); a table propeller's thrust is
 # par[TP_THRUST] n|n| with n in rad/s.
@@ -109,13 +114,20 @@ def build_actuators(vehicle: Vehicle) -> ActuatorArrays:
             kind[j] = PROPELLER
             direction[j] = a.direction
             lo[j], hi[j], rate[j] = -a.rpm_limit, a.rpm_limit, a.rpm_rate_limit
-            par[j, :9] = (a.diameter, a.kt0, a.kt_slope, a.kq0, a.kq_slope, a.wake_fraction,
-                          a.reverse_factor, a.torque_sign, a.thrust_deduction)
+            par[j, :10] = (a.diameter, a.kt0, a.kt_slope, a.kq0, a.kq_slope, a.wake_fraction,
+                           a.reverse_factor, a.torque_sign, a.thrust_deduction,
+                           INFLOW_SPEED if a.inflow == "speed" else INFLOW_AXIAL)
         elif isinstance(a, TunnelThruster):
             kind[j] = TUNNEL_THRUSTER
             direction[j] = a.direction
             lo[j], hi[j], rate[j] = -a.max_thrust, a.max_thrust, a.thrust_rate_limit
             par[j, :2] = (a.max_thrust, a.speed_loss)
+        elif isinstance(a, LinearFin):
+            kind[j], model[j] = SURFACE, FORCE_LINEAR_FIN
+            direction[j] = a.lift_direction
+            lim = math.radians(a.angle_limit_deg)
+            lo[j], hi[j], rate[j] = -lim, lim, math.radians(a.rate_limit_deg_s)
+            par[j, :2] = (a.area, a.lift_slope)
         elif isinstance(a, ControlSurface):
             kind[j] = SURFACE
             direction[j] = a.lift_direction
@@ -142,6 +154,22 @@ def _local_velocity(nu_r, pos):
     return (nu_r[0] + q * pos[2] - r * pos[1],
             nu_r[1] + r * pos[0] - p * pos[2],
             nu_r[2] + p * pos[1] - q * pos[0])
+
+
+@hot_kernel
+def propeller_inflow(par, nu_r, pos, d):
+    """The speed u_a (m/s) of V_a = (1 - w) u_a: the axial flow at the propeller, or |nu_r[:3]|."""
+    if par[P_INFLOW] == INFLOW_SPEED:
+        return math.sqrt(nu_r[0] * nu_r[0] + nu_r[1] * nu_r[1] + nu_r[2] * nu_r[2])
+    ux, uy, uz = _local_velocity(nu_r, pos)
+    return ux * d[0] + uy * d[1] + uz * d[2]
+
+
+@hot_kernel
+def fin_plane_dynamic_pressure(rho, nu_r, d):
+    """1/2 rho U^2 with U^2 = u_r^2 + (nu_r[:3] . d)^2, the flow of CO in a fin's plane (Pa)."""
+    vn = nu_r[1] * d[1] + nu_r[2] * d[2]
+    return 0.5 * rho * (nu_r[0] * nu_r[0] + vn * vn)
 
 
 @hot_kernel
@@ -211,16 +239,22 @@ def actuator_forces(act, states, nu_r, out):
         d = act.direction[j]
         par = act.par[j]
         k = act.kind[j]
-        if act.force_model[j] != FORCE_PHYSICAL:
+        model = act.force_model[j]
+        if model == FORCE_TABLE:
             # Table actuators: a surface's force is in the coefficient table (added by the
-            # plant); a table propeller gives its thrust here.
+            # vehicle form); a table propeller gives its thrust here.
             if k == PROPELLER:
                 t = table_propeller_thrust(par, states[j])
                 _add_force(out, pos, t * d[0], t * d[1], t * d[2])
             continue
+        if model == FORCE_LINEAR_FIN:
+            delta = states[j]
+            qa = fin_plane_dynamic_pressure(rho, nu_r, d) * par[F_AREA] * par[F_LIFT_SLOPE]
+            lift = qa * delta
+            _add_force(out, pos, -qa * delta * delta, lift * d[1], lift * d[2])
+            continue
         if k == PROPELLER:
-            ux, uy, uz = _local_velocity(nu_r, pos)
-            ua = ux * d[0] + uy * d[1] + uz * d[2]
+            ua = propeller_inflow(par, nu_r, pos, d)
             t = (1.0 - par[P_DEDUCTION]) * propeller_thrust(par, rho, states[j], ua)
             _add_force(out, pos, t * d[0], t * d[1], t * d[2])
             qk = -par[P_TORQUE_SIGN] * propeller_torque(par, rho, states[j], ua)
@@ -292,7 +326,11 @@ def actuator_effectiveness(act, j, nu_r, b_out):
     d = act.direction[j]
     par = act.par[j]
     k = act.kind[j]
-    if act.force_model[j] != FORCE_PHYSICAL:
+    if act.force_model[j] == FORCE_LINEAR_FIN:
+        g = fin_plane_dynamic_pressure(act.rho, nu_r, d) * par[F_AREA] * par[F_LIFT_SLOPE]
+        _add_force(b_out, pos, 0.0, g * d[1], g * d[2])
+        return act.cmd_min[j], act.cmd_max[j]
+    if act.force_model[j] == FORCE_TABLE:
         if k == PROPELLER:
             _add_force(b_out, pos, d[0], d[1], d[2])
             return table_propeller_thrust(par, act.cmd_min[j]), table_propeller_thrust(par, act.cmd_max[j])
@@ -301,8 +339,7 @@ def actuator_effectiveness(act, j, nu_r, b_out):
             b_out[i] = par[TS_U2 + i] * u * u + par[TS_UABSU + i] * u * abs(u)
         return act.cmd_min[j], act.cmd_max[j]
     if k == PROPELLER:
-        ux, uy, uz = _local_velocity(nu_r, pos)
-        ua = ux * d[0] + uy * d[1] + uz * d[2]
+        ua = propeller_inflow(par, nu_r, pos, d)
         ded = 1.0 - par[P_DEDUCTION]
         _add_force(b_out, pos, ded * d[0], ded * d[1], ded * d[2])
         t_max = propeller_thrust(par, act.rho, act.cmd_max[j], ua)
@@ -324,17 +361,14 @@ def actuator_effectiveness(act, j, nu_r, b_out):
 def effort_to_command(act, j, nu_r, effort):
     """Invert an effort (N or rad) into actuator ``j``'s command (rpm, N or rad), clamped."""
     k = act.kind[j]
-    if k == PROPELLER and act.force_model[j] != FORCE_PHYSICAL:
+    if k == PROPELLER and act.force_model[j] == FORCE_TABLE:
         # Table propeller: T = c n|n|  ->  n = sgn(T) sqrt(|T| / c), rad/s -> rpm.
         c_t = act.par[j, TP_THRUST]
         n = math.copysign(math.sqrt(abs(effort) / c_t), effort) if c_t > 0.0 else 0.0
         cmd = n * (60.0 / (2.0 * math.pi))
     elif k == PROPELLER:
         par = act.par[j]
-        pos = act.position[j]
-        d = act.direction[j]
-        ux, uy, uz = _local_velocity(nu_r, pos)
-        ua = ux * d[0] + uy * d[1] + uz * d[2]
+        ua = propeller_inflow(par, nu_r, act.position[j], act.direction[j])
         D = par[P_DIAMETER]
         c = act.rho * D ** 4
         if effort >= 0.0:

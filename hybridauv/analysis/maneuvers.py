@@ -19,6 +19,19 @@ class TurningCircle:
     time_to_180: float  # s
 
 
+def fitted_circle_radius(x, y) -> float:
+    """Radius (m) of the least-squares circle through the points (x, y) (m).
+
+    Algebraic fit x^2 + y^2 + D x + E y + F = 0 (Kasa); NaN for fewer than 3 points.
+    """
+    xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if xs.size < 3:
+        return float("nan")
+    A = np.column_stack([xs, ys, np.ones_like(xs)])
+    (Dc, Ec, Fc), *_ = np.linalg.lstsq(A, -(xs**2 + ys**2), rcond=None)
+    return float(np.sqrt(Dc**2 / 4 + Ec**2 / 4 - Fc))
+
+
 def turning_circle_metrics(t, x, y, psi, u, v, r) -> TurningCircle:
     """Figures from a turning-circle log (NED, psi unwrapped, starting at psi = 0)."""
     t, x, y, psi, u, v, r = (np.asarray(a, dtype=float) for a in (t, x, y, psi, u, v, r))
@@ -36,13 +49,7 @@ def turning_circle_metrics(t, x, y, psi, u, v, r) -> TurningCircle:
     # Last full turn: samples where the heading is within 2 pi of the final heading.
     last = np.nonzero(dpsi >= dpsi[-1] - 2 * np.pi)[0]
     if dpsi[-1] >= 2 * np.pi + np.pi and last.size > 10:
-        xs, ys = x[last], y[last]
-        # Algebraic least-squares circle fit: x^2 + y^2 + D x + E y + F = 0.
-        A = np.column_stack([xs, ys, np.ones_like(xs)])
-        b = -(xs**2 + ys**2)
-        (Dc, Ec, Fc), *_ = np.linalg.lstsq(A, b, rcond=None)
-        radius = np.sqrt(Dc**2 / 4 + Ec**2 / 4 - Fc)
-        steady_d = float(2 * radius)
+        steady_d = 2.0 * fitted_circle_radius(x[last], y[last])
         rate = float(np.mean(r[last]))
         speed = float(np.mean(np.hypot(u[last], v[last])))
     else:

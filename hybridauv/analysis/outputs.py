@@ -122,11 +122,12 @@ def stability_margins(scenario, results) -> dict[str, dict]:
     Matrix-form vehicles only: eq. 16 needs M, C(nu), D(nu) as matrices.
     """
     from ..simulation.closed_loop import eq16_margin_of_log
-    from ..vehicle.params import Vehicle, load_vehicle
+    from ..vehicle.forms import has_matrices
+    from ..vehicle.params import load_vehicle
 
     msc_runs = [r for r in results if r.controller == "msc" and r.config is not None and not r.diverged]
     vehicle = load_vehicle(scenario.scenario.vehicle)
-    if not msc_runs or not isinstance(vehicle, Vehicle):
+    if not msc_runs or not has_matrices(vehicle):
         return {}
     return {r.label: eq16_margin_of_log(r.log, vehicle, r.config) for r in msc_runs}
 

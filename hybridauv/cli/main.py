@@ -92,14 +92,26 @@ def vehicles_cmd():
 @click.option("--sample-dt", type=float, default=0.1, show_default=True, help="log interval, s")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="CSV file (a PNG plot is written beside it)")
 @click.option("--plot/--no-plot", default=True, show_default=True)
+@click.option("--compare", "compare_csv", type=click.Path(dir_okay=False), default=None,
+              help="recorded trajectory (CSV with t,x,y[,z,phi,theta,psi,u,v,w,p,q,r]) to compare the run with")
+@click.option("--mirror", is_flag=True, default=False,
+              help="with --compare: mirror the recording (y, phi, psi, v, p, r negated), for the other rudder convention")
 def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_heading, rudder_name,
-                 plant_step, sample_dt, out, plot):
-    """Open-loop manoeuvre of VEHICLE (a built-in name or a TOML file)."""
+                 plant_step, sample_dt, out, plot, compare_csv, mirror):
+    """Open-loop manoeuvre of VEHICLE (a built-in name or a TOML file).
+
+    With --compare, the last line of the output is a one-line summary: the largest position
+    error, its share of the recorded path and both fitted turn radii.
+    """
+    from ..analysis.comparison import compare_trajectories, describe, mirrored, read_trajectory_csv
     from ..analysis.maneuvers import turning_circle_metrics, zigzag_metrics
     from ..simulation.maneuvers import turning_circle, zigzag
     from ..simulation.open_loop import run_open_loop
     from ..vehicle.params import load_vehicle
 
+    if mirror and not compare_csv:
+        raise click.BadParameter("--mirror needs --compare")
+    recording = read_trajectory_csv(compare_csv) if compare_csv else None
     veh = load_vehicle(vehicle)
     commands = parse_settings(veh, settings)
     metrics: dict = {}
@@ -127,6 +139,12 @@ def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_headin
 
             for p in plot_maneuver(log, f"{veh.name}: {kind}", Path(out).with_suffix(".png")):
                 click.echo(f"wrote {p}")
+    if recording is not None:
+        run = {"t": log.t, **{c: log[c] for c in recording if c != "t"}}
+        comparison = compare_trajectories(run, mirrored(recording) if mirror else recording)
+        for line in describe(comparison):
+            click.echo(line)
+        click.echo(comparison.summary())
 
 
 def _with_variants(scenario, controllers: list[str] | None):

@@ -21,13 +21,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..vehicle.dynamics import build_hull, coriolis_matrix, damping_forces, restoring_forces
+from ..vehicle.dynamics import build_matrix, coriolis_matrix, damping_forces
+from ..vehicle.forms import has_matrices
+from ..vehicle.rigid_body import restoring_forces
 from .config import MscConfig
 
 _ROWS = {"heave": 2, "pitch": 4, "yaw": 5}
 
 
-def _damping_jacobian(hull, nu: np.ndarray, step: float = 1e-5) -> np.ndarray:
+def _damping_jacobian(hydro, nu: np.ndarray, step: float = 1e-5) -> np.ndarray:
     """D(nu) = -d(viscous force)/d(nu), 6x6, by central differences."""
     D = np.zeros((6, 6))
     fp, fm = np.zeros(6), np.zeros(6)
@@ -35,8 +37,8 @@ def _damping_jacobian(hull, nu: np.ndarray, step: float = 1e-5) -> np.ndarray:
         a, b = nu.copy(), nu.copy()
         a[j] += step
         b[j] -= step
-        damping_forces(hull, a, fp)
-        damping_forces(hull, b, fm)
+        damping_forces(hydro, a, fp)
+        damping_forces(hydro, b, fm)
         D[:, j] = -(fp - fm) / (2.0 * step)
     return D
 
@@ -61,9 +63,7 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
         (n,); ``bound`` (n,) = || r_hat ||; ``ks_min`` = min Ks_i / 100.
         Positive = the sufficient condition holds at that instant.
     """
-    from ..vehicle.params import Vehicle
-
-    if not isinstance(vehicle, Vehicle):
+    if not has_matrices(vehicle):
         raise ValueError(f"vehicle '{vehicle.name}': eq. 16 is evaluated for matrix-form vehicles only "
                          "(it needs M, C(nu) and D(nu) as matrices)")
     t = np.asarray(t, dtype=float)
@@ -71,8 +71,8 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
     nu = np.asarray(nu, dtype=float)
     errors = np.asarray(errors, dtype=float)
     n = t.shape[0]
-    hull = build_hull(vehicle)
-    M = hull.M_RB + hull.M_A
+    body, hydro = build_matrix(vehicle)
+    M = body.M_RB + body.M_A
     u_ref = msc.controller.reference_speed
     y = np.zeros((n, 6))
     for name, i in _ROWS.items():
@@ -89,9 +89,9 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
     g = np.zeros(6)
     ks_min = min(getattr(msc, k).ks / 100.0 for k in _ROWS)
     for k in range(n):
-        C = coriolis_matrix(hull, nu[k])
-        D = _damping_jacobian(hull, nu[k].copy())
-        restoring_forces(hull, eta[k], g)
+        C = coriolis_matrix(body, hydro, nu[k])
+        D = _damping_jacobian(hydro, nu[k].copy())
+        restoring_forces(body, eta[k], g)
         r = M @ y_dot[k] + (C + D) @ y[k] + (g - g_hat)
         un2 = (nu[k, 0] / u_ref) ** 2
         sq = 0.0

@@ -14,44 +14,18 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..core.kernels import hot_kernel
-
 from ..actuators.models import ActuatorArrays, actuator_forces, actuator_rates, build_actuators
 from ..core.frames import PITCH_SINGULARITY_MARGIN, eta_dot_trig
-from ..vehicle.dynamics import (
-    HullArrays,
-    build_hull,
-    coriolis_added_mass_times_nu,
-    coriolis_rigid_body_times_nu,
-    damping_forces,
-    restoring_forces,
-)
-from ..vehicle.coefficients import (
-    MAX_TABLE_VARIABLES,
-    NO_TABLE,
-    CoefficientArrays,
-    CoefficientVehicle,
-    build_coefficient_arrays,
-    build_coefficient_hull,
-    control_coefficient_forces_of,
-    hull_coefficient_forces_of,
-    table_variables_of,
-)
-from ..vehicle.params import Vehicle
+from ..core.kernels import hot_kernel
+from ..vehicle.coefficients import MAX_TABLE_VARIABLES
+from ..vehicle.forms import build_form, hydrodynamic_forces
+from ..vehicle.rigid_body import RigidBodyArrays, coriolis_rigid_body_times_nu, restoring_forces
+from ..vehicle.terms import TERM_ACTUATORS, TERM_ALL, TERM_DAMPING, TERM_RESTORING  # noqa: F401 (TERM_ALL, TERM_DAMPING re-exported)
 
-# Integer switches of a plant: which force terms are on (for physics tests).
-TERM_DAMPING = 1
-TERM_RESTORING = 2
-TERM_ACTUATORS = 4
-TERM_ALL = TERM_DAMPING | TERM_RESTORING | TERM_ACTUATORS
-
-# Vehicle forms (PlantArrays.form): how the hydrodynamic forces are computed.
-#   FORM_MATRIX:       C_A(nu_r) nu_r + damping of the matrix form (hybridauv.vehicle.params)
-#   FORM_COEFFICIENTS: the coefficient table + cross-flow (hybridauv.vehicle.coefficients);
-#                      TERM_DAMPING switches the table's hull terms, TERM_ACTUATORS its
-#                      control terms (those with a control angle or epsilon).
-FORM_MATRIX = 0
-FORM_COEFFICIENTS = 1
+#: The state layout x = [eta (6), nu (6), actuator states (n_act)]: where each part starts.
+ETA_START = 0  # NED position (m), ZYX Euler angles (rad)
+NU_START = 6  # body velocity (m/s, rad/s)
+ACTUATORS_START = 12  # actuator states (rpm, N, rad)
 
 # Divergence status codes returned by kernels.
 STATUS_OK = 0
@@ -72,7 +46,8 @@ STATUS_MESSAGES = {
 class PlantArrays(NamedTuple):
     """Everything the plant kernels need, as arrays (build with :func:`build_plant`)."""
 
-    hull: HullArrays
+    body: RigidBodyArrays
+    hydro: NamedTuple  # the vehicle form's HydroArrays (hybridauv.vehicle.forms)
     act: ActuatorArrays
     n_act: int
     terms: int  # bit set of TERM_*
@@ -80,29 +55,22 @@ class PlantArrays(NamedTuple):
     max_rate: float
     max_depth: float
     min_depth: float
-    form: int  # FORM_MATRIX or FORM_COEFFICIENTS
-    coef: CoefficientArrays | None  # the coefficient table; None (NO_TABLE) for the matrix form
 
 
-def build_plant(vehicle: Vehicle | CoefficientVehicle, terms: int = TERM_ALL) -> PlantArrays:
-    """Kernel-ready arrays for a validated vehicle (matrix or coefficient form)."""
+def build_plant(vehicle, terms: int = TERM_ALL) -> PlantArrays:
+    """Kernel-ready arrays for a validated vehicle of any form."""
     env = vehicle.envelope
-    n_act = len(vehicle.actuators)
-    if isinstance(vehicle, CoefficientVehicle):
-        hull, form, coef = build_coefficient_hull(vehicle), FORM_COEFFICIENTS, build_coefficient_arrays(vehicle)
-    else:
-        hull, form, coef = build_hull(vehicle), FORM_MATRIX, NO_TABLE
+    body, hydro = build_form(vehicle)
     return PlantArrays(
-        hull=hull,
+        body=body,
+        hydro=hydro,
         act=build_actuators(vehicle),
-        n_act=n_act,
+        n_act=len(vehicle.actuators),
         terms=int(terms),
         max_speed=float(env.max_speed),
         max_rate=float(env.max_rate),
         max_depth=float(env.max_depth),
         min_depth=float(env.min_depth),
-        form=form,
-        coef=coef,
     )
 
 
@@ -128,11 +96,15 @@ def make_workspace(n_state):
 
 @hot_kernel
 def plant_rhs(plant, x, cmd, current_ned, ws, out):
-    """x_dot of the plant (eq. 7 solved for nu_dot, kinematics, actuator lags) into ``out``."""
-    hull = plant.hull
-    eta = x[0:6]
-    nu = x[6:12]
-    states = x[12:]
+    """x_dot of the plant (eq. 7 solved for nu_dot, kinematics, actuator lags) into ``out``.
+
+    tau = -C_RB(nu) nu + (the form's hydrodynamic forces) - M_A [omega x v_c^b; 0] - g(eta)
+    + tau_actuators; nu_dot = M^-1 tau.
+    """
+    body = plant.body
+    eta = x[ETA_START:NU_START]
+    nu = x[NU_START:ACTUATORS_START]
+    states = x[ACTUATORS_START:]
     # Current in the body frame: v_c^b = R^T v_c^n.
     cphi, sphi = math.cos(eta[3]), math.sin(eta[3])
     cth, sth = math.cos(eta[4]), math.sin(eta[4])
@@ -150,48 +122,32 @@ def plant_rhs(plant, x, cmd, current_ned, ws, out):
     nu_r[5] = nu[5]
     tau = ws.tau
     f = ws.f
-    coriolis_rigid_body_times_nu(hull, nu, f)
+    coriolis_rigid_body_times_nu(body, nu, f)
     for i in range(6):
         tau[i] = -f[i]
-    table = plant.form == FORM_COEFFICIENTS
-    if table:
-        # The table holds the added-mass velocity couplings itself (no C_A term).
-        table_variables_of(plant.coef, nu_r, states, ws.z)
-    else:
-        coriolis_added_mass_times_nu(hull.M_A, hull.munk_factor, nu_r, f)
-        for i in range(6):
-            tau[i] -= f[i]
+    hydrodynamic_forces(plant.hydro, nu, nu_r, states, plant.terms, ws.z, f, tau)
     # M_A [omega x v_c^b; 0]: the added-mass reaction to the current turning with the body.
     p, q, r = nu[3], nu[4], nu[5]
     wx0 = q * vcz - r * vcy
     wx1 = r * vcx - p * vcz
     wx2 = p * vcy - q * vcx
     for i in range(6):
-        tau[i] -= hull.M_A[i, 0] * wx0 + hull.M_A[i, 1] * wx1 + hull.M_A[i, 2] * wx2
-    if plant.terms & TERM_DAMPING:
-        if table:
-            hull_coefficient_forces_of(plant.coef, ws.z, nu_r, tau)
-        else:
-            damping_forces(hull, nu_r, f)
-            for i in range(6):
-                tau[i] += f[i]
+        tau[i] -= body.M_A[i, 0] * wx0 + body.M_A[i, 1] * wx1 + body.M_A[i, 2] * wx2
     if plant.terms & TERM_RESTORING:
-        restoring_forces(hull, eta, f)
+        restoring_forces(body, eta, f)
         for i in range(6):
             tau[i] -= f[i]
     if plant.terms & TERM_ACTUATORS:
         actuator_forces(plant.act, states, nu_r, f)
         for i in range(6):
             tau[i] += f[i]
-        if table:
-            control_coefficient_forces_of(plant.coef, ws.z, tau)
-    eta_dot_trig(cphi, sphi, cth, sth, cpsi, spsi, nu, out[0:6])
+    eta_dot_trig(cphi, sphi, cth, sth, cpsi, spsi, nu, out[ETA_START:NU_START])
     for i in range(6):
         acc = 0.0
         for j in range(6):
-            acc += hull.M_inv[i, j] * tau[j]
-        out[6 + i] = acc
-    actuator_rates(plant.act, states, cmd, out[12:])
+            acc += body.M_inv[i, j] * tau[j]
+        out[NU_START + i] = acc
+    actuator_rates(plant.act, states, cmd, out[ACTUATORS_START:])
 
 
 @hot_kernel
@@ -208,7 +164,7 @@ def rk4_step(plant, x, cmd, current_ned, h, ws, x_out):
         xs[i] = x[i]
     for j in range(plant.n_act):
         if act.time_constant[j] <= 0.0:
-            xs[12 + j] = min(max(cmd[j], act.cmd_min[j]), act.cmd_max[j])
+            xs[ACTUATORS_START + j] = min(max(cmd[j], act.cmd_min[j]), act.cmd_max[j])
     k1, k2, k3, k4 = ws.k1, ws.k2, ws.k3, ws.k4
     plant_rhs(plant, xs, cmd, current_ned, ws, k1)
     for i in range(n):
@@ -230,24 +186,27 @@ def check_state(plant, x):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return STATUS_NONFINITE
-    if math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2) > plant.max_speed:
+    u, v, w = x[NU_START], x[NU_START + 1], x[NU_START + 2]
+    p, q, r = x[NU_START + 3], x[NU_START + 4], x[NU_START + 5]
+    if math.sqrt(u * u + v * v + w * w) > plant.max_speed:
         return STATUS_SPEED
-    if math.sqrt(x[9] ** 2 + x[10] ** 2 + x[11] ** 2) > plant.max_rate:
+    if math.sqrt(p * p + q * q + r * r) > plant.max_rate:
         return STATUS_RATE
-    if x[2] > plant.max_depth or x[2] < plant.min_depth:
+    depth = x[ETA_START + 2]
+    if depth > plant.max_depth or depth < plant.min_depth:
         return STATUS_DEPTH
-    if abs(x[4]) > 0.5 * math.pi - PITCH_SINGULARITY_MARGIN:
+    if abs(x[ETA_START + 4]) > 0.5 * math.pi - PITCH_SINGULARITY_MARGIN:
         return STATUS_PITCH
     return STATUS_OK
 
 
 def initial_state(plant: PlantArrays, eta=None, nu=None, actuators=None) -> np.ndarray:
     """A plant state vector from parts (zeros where not given)."""
-    x = np.zeros(12 + plant.n_act)
+    x = np.zeros(ACTUATORS_START + plant.n_act)
     if eta is not None:
-        x[0:6] = eta
+        x[ETA_START:NU_START] = eta
     if nu is not None:
-        x[6:12] = nu
+        x[NU_START:ACTUATORS_START] = nu
     if actuators is not None:
-        x[12:] = actuators
+        x[ACTUATORS_START:] = actuators
     return x

@@ -45,6 +45,7 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from ..core.config import FrozenModel, format_validation_error, read_toml, validate_mapping
+from ..vehicle.forms import is_perturbable
 from ..core.errors import ConfigError
 
 #: DOF names in the order of the 6-DOF vectors (used in parameter names).
@@ -581,16 +582,17 @@ def check_perturbations(items, vehicle, scenario) -> PerturbationSet:
             raise ConfigError(f"{p.source or p.parameter}: parameter '{p.parameter}' is perturbed twice "
                               f"(also by {seen[p.parameter]}); give it once")
         seen[p.parameter] = p.source or p.label()
-    if any(p.info.vehicle for p in items) and getattr(vehicle, "form", "matrix") != "matrix":
+    perturbable = is_perturbable(vehicle)
+    if any(p.info.vehicle for p in items) and not perturbable:
         names = [p.parameter for p in items if p.info.vehicle]
-        raise ConfigError(f"--vary {names}: vehicle '{vehicle.name}' is in coefficient form; vehicle "
+        raise ConfigError(f"--vary {names}: vehicle '{vehicle.name}' is in {vehicle.form} form; vehicle "
                           f"parameters can be perturbed only on matrix-form vehicles (current, noise and "
                           f"initial.* work on every vehicle)")
     varying = [p.parameter for p in items if p.parameter.startswith("current.")]
     if varying and getattr(scenario.current, "table", None) is not None:
         raise ConfigError(f"--vary {varying}: scenario '{scenario.name}' gives its current as a table over time; "
                           f"current.* perturbations need a constant current (current.velocity_ned)")
-    state = _State(vehicle, scenario, getattr(vehicle, "form", "matrix") == "matrix")
+    state = _State(vehicle, scenario, perturbable)
     for p in items:
         where = p.source or p.label()
         info = p.info

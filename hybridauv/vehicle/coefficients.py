@@ -34,31 +34,36 @@ from dataclasses import dataclass
 from typing import Annotated, Literal, NamedTuple, Union
 
 import numpy as np
-from numba import types
-from numba.extending import overload
 from pydantic import Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from ..core.config import FrozenModel, validate_mapping
+from ..core.config import FrozenModel
 from ..core.errors import ConfigError
 from ..core.kernels import hot_kernel
 from .params import (
-    StripSpan,
-    SurfaceBase,
-    VehicleLookup,
-    check_actuator_list,
     ActuatorBase,
     ControlSurface,
-    Envelope,
     Environment,
+    LinearFin,
     Mat3,
     NonNegative,
     Positive,
     Propeller,
+    StripSpan,
+    SurfaceBase,
     TunnelThruster,
     Vec3,
-    VehicleInfo,
+    VehicleBase,
 )
+from .rigid_body import RigidBodyArrays, build_rigid_body, inertia_about_co, rigid_body_mass_matrix
+from .terms import TERM_ACTUATORS, TERM_DAMPING
+
+#: The file's ``form`` key of this form.
+FORM = "coefficients"
+#: Capability flags: no M, C(nu), D(nu) matrices (eq. 16's margin needs them); Monte Carlo
+#: perturbations are defined on the matrix form's keys only.
+HAS_MATRICES = False
+PERTURBABLE = False
 
 # --------------------------------------------------------------------------- codes
 #: Equations (rows of tau) by their SNAME letter.
@@ -115,6 +120,10 @@ class CoefficientRigidBody(FrozenModel):
     r_b: Vec3 = (0.0, 0.0, 0.0)  # m, CB relative to CO
     inertia_co: Mat3 | None = None  # kg m^2 about CO
     inertia_cg: Mat3 | None = None  # kg m^2 about CG
+    #: "newton_euler": C_RB(nu) nu of the equations of motion. "mss_npsauv_2024": as MSS
+    #: ``npsauv.m`` (rev. 2025-06-05) states it, with the whole heave row of C_RB nu and the
+    #: (I_z - I_x) p r pitch term of opposite sign (docs/vehicles.md).
+    coriolis_statement: Literal["newton_euler", "mss_npsauv_2024"] = "newton_euler"
 
     @model_validator(mode="after")
     def _check(self) -> "CoefficientRigidBody":
@@ -150,9 +159,7 @@ class CoefficientRigidBody(FrozenModel):
         """Inertia dyadic about CO (parallel-axis theorem if given about CG), kg m^2."""
         if self.inertia_co is not None:
             return np.asarray(self.inertia_co, dtype=float)
-        rg = np.asarray(self.r_g, dtype=float)
-        S = np.array([[0.0, -rg[2], rg[1]], [rg[2], 0.0, -rg[0]], [-rg[1], rg[0], 0.0]])
-        return np.asarray(self.inertia_cg, dtype=float) - self.mass_kg(env) * S @ S
+        return inertia_about_co(self.mass_kg(env), self.r_g, self.inertia_cg)
 
 
 class CoefficientCrossFlow(StripSpan):
@@ -170,6 +177,11 @@ class CoefficientCrossFlow(StripSpan):
     height: Positive  # m, projected height (seen by sway flow)
     width: Positive  # m, projected width (seen by heave flow)
     strips: Annotated[int, Field(ge=2, le=200)] = 10
+    #: s in the pitch moment M = -x drag (s w - x q) / U_cf of a strip: 1 gives M = -x Z;
+    #: MSS ``npsauv.m`` integrates (w + x q) there (s = -1).
+    pitch_moment_w_sign: Literal[1, -1] = 1
+    #: m/s added to U_cf in the denominator (MSS ``npsauv.m``: 1e-6).
+    speed_floor: NonNegative = 0.0
 
 
 class PropellerModel(FrozenModel):
@@ -250,7 +262,7 @@ class TablePropeller(ActuatorBase):
 
 
 CoefficientActuator = Annotated[
-    Union[Propeller, TunnelThruster, ControlSurface, TableSurface, TablePropeller],
+    Union[Propeller, TunnelThruster, ControlSurface, LinearFin, TableSurface, TablePropeller],
     Field(discriminator="kind"),
 ]
 
@@ -282,20 +294,16 @@ class TableTerm:
         return (self.equation, self.acceleration, tuple(sorted(self.factors)))
 
 
-class CoefficientVehicle(VehicleLookup, FrozenModel):
+class CoefficientVehicle(VehicleBase):
     """A vehicle in coefficient form (file key ``form = "coefficients"``)."""
 
     form: Literal["coefficients"]
-    vehicle: VehicleInfo
-    environment: Environment = Environment()
     rigid_body: CoefficientRigidBody
     hydrodynamics: Hydrodynamics
-    envelope: Envelope = Envelope()
     actuators: tuple[CoefficientActuator, ...]
 
     @model_validator(mode="after")
     def _check(self) -> "CoefficientVehicle":
-        check_actuator_list(self.actuators)
         errors = _check_propeller(self) + _parse_errors(self)
         if not errors:
             errors = _check_added_mass(self) + _check_surface_signs(self)
@@ -314,6 +322,9 @@ class CoefficientVehicle(VehicleLookup, FrozenModel):
             e = errors[0]
             raise ConfigError(f"vehicle '{self.name}': {'.'.join(map(str, e['loc']))}: {e['type'].message()}")
         return terms
+
+
+Schema = CoefficientVehicle
 
 
 # --------------------------------------------------------------------------- names
@@ -504,15 +515,7 @@ def added_mass_matrix(vehicle: CoefficientVehicle) -> np.ndarray:
 def rigid_body_matrix(vehicle: CoefficientVehicle) -> np.ndarray:
     """M_RB about CO (Fossen 2021, eq. 3.44) with the inertia about CO."""
     env, rb = vehicle.environment, vehicle.rigid_body
-    m = rb.mass_kg(env)
-    rg = np.asarray(rb.r_g, dtype=float)
-    S = np.array([[0.0, -rg[2], rg[1]], [rg[2], 0.0, -rg[0]], [-rg[1], rg[0], 0.0]])
-    M = np.zeros((6, 6))
-    M[:3, :3] = m * np.eye(3)
-    M[:3, 3:] = -m * S
-    M[3:, :3] = m * S
-    M[3:, 3:] = rb.inertia_about_co(env)
-    return M
+    return rigid_body_mass_matrix(rb.mass_kg(env), rb.r_g, rb.inertia_about_co(env))
 
 
 def _check_added_mass(vehicle: CoefficientVehicle) -> list[InitErrorDetails]:
@@ -566,12 +569,6 @@ def _check_surface_signs(vehicle: CoefficientVehicle) -> list[InitErrorDetails]:
     return errors
 
 
-# --------------------------------------------------------------------------- loading
-def coefficient_vehicle_from_mapping(data: dict, source: str) -> CoefficientVehicle:
-    """Validate a coefficient-form vehicle mapping; errors name ``source`` and the key."""
-    return validate_mapping(CoefficientVehicle, data, source)
-
-
 # --------------------------------------------------------------------------- kernels
 class CoefficientArrays(NamedTuple):
     """A coefficient table as kernel-ready arrays (see :func:`build_coefficient_arrays`).
@@ -590,10 +587,18 @@ class CoefficientArrays(NamedTuple):
     strip_x: np.ndarray  # (m,) m
     strip_cy: np.ndarray  # (m,) kg/m^2 x m: rho/2 cd_y h dx
     strip_cz: np.ndarray  # (m,) rho/2 cd_z b dx
+    strip_pitch_w_sign: float  # s of the pitch moment's (s w - x q)
+    strip_speed_floor: float  # m/s added to U_cf
     prop_index: int  # actuator index of the propeller (rpm), -1 if none
     prop_advance_gain: float  # k, m/rad
     prop_ct: float  # a = c L^2 / 2
     prop_g1: float  # sqrt(a + 1) - 1
+    slip_mass: float  # kg: m when the MSS 2024 heave-row slip is reproduced, else 0
+    slip_r_g: np.ndarray  # (3,) m
+    slip_pitch_inertia: float  # kg m^2: 2 (I_z - I_x) of the MSS 2024 pitch slip, else 0
+
+
+HydroArrays = CoefficientArrays
 
 
 def build_coefficient_arrays(vehicle: CoefficientVehicle) -> CoefficientArrays:
@@ -632,8 +637,29 @@ def build_coefficient_arrays(vehicle: CoefficientVehicle) -> CoefficientArrays:
         k, g1 = float(prop.advance_gain), math.sqrt(a + 1.0) - 1.0
     else:
         prop_index, k, a, g1 = -1, 0.0, 0.0, 1.0
-    return CoefficientArrays(len(hull), eq, value, factors, len(symbols), weights, strip_x, strip_cy,
-                             strip_cz, int(prop_index), float(k), float(a), float(g1))
+    rb = vehicle.rigid_body
+    slip = rb.coriolis_statement == "mss_npsauv_2024"
+    inertia = rb.inertia_about_co(env)
+    return CoefficientArrays(
+        len(hull), eq, value, factors, len(symbols), weights, strip_x, strip_cy, strip_cz,
+        float(cf.pitch_moment_w_sign) if cf is not None else 1.0, float(cf.speed_floor) if cf is not None else 0.0,
+        int(prop_index), float(k), float(a), float(g1),
+        rb.mass_kg(env) if slip else 0.0, np.asarray(rb.r_g, dtype=float),
+        2.0 * (inertia[2, 2] - inertia[0, 0]) if slip else 0.0)
+
+
+def build_coefficients(vehicle: CoefficientVehicle) -> tuple[RigidBodyArrays, CoefficientArrays]:
+    """Rigid-body and table arrays of a validated coefficient-form vehicle.
+
+    Mass matrices and restoring terms as every form; M_A from the acceleration coefficients.
+    """
+    env, rb = vehicle.environment, vehicle.rigid_body
+    body = build_rigid_body(vehicle.name, rb.mass_kg(env), rb.r_g, rb.r_b, rb.inertia_about_co(env),
+                            rb.weight_n(env), rb.buoyancy_n(env), added_mass_matrix(vehicle))
+    return body, build_coefficient_arrays(vehicle)
+
+
+build = build_coefficients
 
 
 def table_propeller_thrust_constant(vehicle: CoefficientVehicle) -> float:
@@ -694,6 +720,8 @@ def table_terms(coef, z, first, last, out):
 def crossflow_terms(coef, nu_r, out):
     """Add the strip-theory cross-flow drag (see :class:`CoefficientCrossFlow`) into ``out``."""
     v, w, q, r = nu_r[1], nu_r[2], nu_r[4], nu_r[5]
+    s = coef.strip_pitch_w_sign
+    floor = coef.strip_speed_floor
     for k in range(coef.strip_x.shape[0]):
         x = coef.strip_x[k]
         vn = v + x * r
@@ -701,12 +729,12 @@ def crossflow_terms(coef, nu_r, out):
         speed2 = vn * vn + wn * wn
         if speed2 <= 0.0:
             continue
-        g = (coef.strip_cy[k] * vn * vn + coef.strip_cz[k] * wn * wn) / math.sqrt(speed2)
+        g = (coef.strip_cy[k] * vn * vn + coef.strip_cz[k] * wn * wn) / (math.sqrt(speed2) + floor)
         fy = -g * vn
         fz = -g * wn
         out[1] += fy
         out[2] += fz
-        out[4] -= x * fz
+        out[4] += x * g * (s * w - x * q)
         out[5] += x * fy
 
 
@@ -723,50 +751,39 @@ def control_coefficient_forces(coef, z, out):
     table_terms(coef, z, coef.n_hull, coef.term_eq.shape[0], out)
 
 
-# ---- form dispatch by type: a matrix-form plant carries ``coef = None`` (NO_TABLE), so its
-# compiled plant step contains no table code and passes no table arrays (the integer form
-# code in PlantArrays selects the path at run time; these make the unused path free).
-#: The ``coef`` of a plant without a coefficient table.
-NO_TABLE = None
+@hot_kernel
+def coriolis_statement_slip(coef, nu_r, out):
+    """The MSS 2024 statement's sign slips (``coriolis_statement = "mss_npsauv_2024"``), added.
+
+    Its heave row is +m [(w x v)_z + (w x (w x r_g))_z] where the equations of motion have
+    the opposite sign, and its pitch row has -(I_z - I_x) p r for +(I_z - I_x) p r: twice
+    each is added to the Newton-Euler C_RB nu of the plant. Zero for a correct statement.
+    """
+    m = coef.slip_mass
+    if m != 0.0:
+        u, v, p, q, r = nu_r[0], nu_r[1], nu_r[3], nu_r[4], nu_r[5]
+        rg = coef.slip_r_g
+        out[2] += 2.0 * m * (p * v - q * u + rg[0] * p * r + rg[1] * q * r - rg[2] * (p * p + q * q))
+    out[4] -= coef.slip_pitch_inertia * nu_r[3] * nu_r[5]
 
 
-def table_variables_of(coef, nu_r, states, z):
-    """:func:`table_variables` if ``coef`` is a table, nothing for :data:`NO_TABLE`."""
-    if coef is not None:
-        table_variables(coef, nu_r, states, z)
+@hot_kernel
+def coefficient_forces_kernel(coef, nu, nu_r, states, terms, z, f, out):
+    """The coefficient form's hydrodynamic forces, added to ``out`` (form-kernel interface).
 
-
-def hull_coefficient_forces_of(coef, z, nu_r, out):
-    """:func:`hull_coefficient_forces` if ``coef`` is a table, nothing for :data:`NO_TABLE`."""
-    if coef is not None:
+    The table's hull terms and cross-flow with TERM_DAMPING, its control terms (a control
+    angle or epsilon) with TERM_ACTUATORS, the statement slips always. ``z`` is scratch of
+    :data:`MAX_TABLE_VARIABLES`.
+    """
+    table_variables(coef, nu_r, states, z)
+    if terms & TERM_DAMPING:
         hull_coefficient_forces(coef, z, nu_r, out)
-
-
-def control_coefficient_forces_of(coef, z, out):
-    """:func:`control_coefficient_forces` if ``coef`` is a table, nothing for :data:`NO_TABLE`."""
-    if coef is not None:
+    if terms & TERM_ACTUATORS:
         control_coefficient_forces(coef, z, out)
+    coriolis_statement_slip(coef, nu_r, out)
 
 
-@overload(table_variables_of, jit_options={"_nrt": False})
-def _table_variables_of(coef, nu_r, states, z):
-    if isinstance(coef, types.NoneType):
-        return lambda coef, nu_r, states, z: None
-    return lambda coef, nu_r, states, z: table_variables(coef, nu_r, states, z)
-
-
-@overload(hull_coefficient_forces_of, jit_options={"_nrt": False})
-def _hull_coefficient_forces_of(coef, z, nu_r, out):
-    if isinstance(coef, types.NoneType):
-        return lambda coef, z, nu_r, out: None
-    return lambda coef, z, nu_r, out: hull_coefficient_forces(coef, z, nu_r, out)
-
-
-@overload(control_coefficient_forces_of, jit_options={"_nrt": False})
-def _control_coefficient_forces_of(coef, z, out):
-    if isinstance(coef, types.NoneType):
-        return lambda coef, z, out: None
-    return lambda coef, z, out: control_coefficient_forces(coef, z, out)
+forces = coefficient_forces_kernel
 
 
 def coefficient_forces(coef: CoefficientArrays, nu_r, states, hull: bool = True,
@@ -790,33 +807,3 @@ def coefficient_forces(coef: CoefficientArrays, nu_r, states, hull: bool = True,
     if controls:
         control_coefficient_forces(coef, z, out)
     return out
-
-
-def build_coefficient_hull(vehicle: CoefficientVehicle):
-    """:class:`~hybridauv.vehicle.dynamics.HullArrays` of a coefficient-form vehicle.
-
-    Mass matrices and restoring terms as in the matrix form; the matrix-form damping
-    entries are empty (the table and its cross-flow replace them).
-    """
-    from .dynamics import HullArrays
-
-    env, rb = vehicle.environment, vehicle.rigid_body
-    M_RB = rigid_body_matrix(vehicle)
-    M_A = added_mass_matrix(vehicle)
-    return HullArrays(
-        M_RB=M_RB,
-        M_A=M_A,
-        M_inv=np.linalg.inv(M_RB + M_A),
-        mass=rb.mass_kg(env),
-        r_g=np.asarray(rb.r_g, dtype=float),
-        r_b=np.asarray(rb.r_b, dtype=float),
-        inertia_co=M_RB[3:, 3:].copy(),
-        weight=rb.weight_n(env),
-        buoyancy=rb.buoyancy_n(env),
-        D_lin=np.zeros((6, 6)),
-        D_quad=np.zeros(6),
-        strip_x=np.zeros(0),
-        strip_coef=np.zeros(0),
-        lift_coef=0.0,
-        lift_x=0.0,
-    )

@@ -8,12 +8,12 @@ drag coefficient and hull lift slope. The method is the one Fossen (2021, Handbo
 Marine Craft Hydrodynamics and Motion Control, 2nd ed., Wiley; sections 8.4.2 and 6.x)
 uses for the REMUS 100 model of the MSS toolbox.
 
-The module also holds the *design* of the two shipped vehicles (``remus100`` and
+The module also holds the *design* of two shipped vehicles (``remus100_matrix`` and
 ``oid1``): every value with a comment giving its source, rendered to TOML by
 :func:`render_toml`. The files in ``hybridauv/vehicle/data/`` are generated with::
 
     python -m hybridauv.vehicle.geometry oid1 --write hybridauv/vehicle/data/oid1.toml
-    python -m hybridauv.vehicle.geometry remus100 --write hybridauv/vehicle/data/remus100.toml
+    python -m hybridauv.vehicle.geometry remus100_matrix --write hybridauv/vehicle/data/remus100_matrix.toml
 
 and ``tests/test_vehicle_data.py`` checks that the files equal what this module computes,
 so neither can be edited without the other. Conventions: SI, body axes x forward,
@@ -30,6 +30,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .rigid_body import inertia_about_co, rigid_body_mass_matrix
 
 # --------------------------------------------------------------------------------------
 # Hull shape
@@ -188,25 +190,13 @@ def solid_inertia(hull: HullShape, mass: float) -> tuple[float, float, float]:
 # --------------------------------------------------------------------------------------
 
 
-def skew(v) -> np.ndarray:
-    """Skew-symmetric matrix S(v) with S(v) w = v x w."""
-    x, y, z = (float(c) for c in v)
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def rigid_body_mass_matrix(mass: float, r_g, inertia_cg) -> np.ndarray:
+def rigid_body_mass_matrix_cg(mass: float, r_g, inertia_cg) -> np.ndarray:
     """M_RB about CO (6x6) from mass (kg), CG position r_g (m) and inertia about CG (kg m^2).
 
-    M_RB = [[m I, -m S(r_g)], [m S(r_g), I_cg - m S(r_g)^2]] (Fossen 2021, eq. 3.44 with
-    the parallel-axis theorem, eq. 3.37).
+    Fossen (2021), eq. 3.44 with the parallel-axis theorem (eq. 3.37), by
+    :mod:`hybridauv.vehicle.rigid_body`.
     """
-    s = skew(r_g)
-    m = np.zeros((6, 6))
-    m[:3, :3] = mass * np.eye(3)
-    m[:3, 3:] = -mass * s
-    m[3:, :3] = mass * s
-    m[3:, 3:] = np.asarray(inertia_cg, dtype=float) - mass * s @ s
-    return m
+    return rigid_body_mass_matrix(mass, r_g, inertia_about_co(mass, r_g, inertia_cg))
 
 
 def lamb_k_factors(length: float, diameter: float) -> tuple[float, float, float]:
@@ -531,7 +521,7 @@ def straight_line_eigenvalues(vehicle, u0: float, munk_factor: float = 1.0):
     rb = vehicle.rigid_body
     rho = vehicle.environment.rho
     mass = rb.mass
-    m_total = rigid_body_mass_matrix(mass, rb.r_g, rb.inertia_cg) + vehicle.added_mass.as_array()
+    m_total = rigid_body_mass_matrix_cg(mass, rb.r_g, rb.inertia_cg) + vehicle.added_mass.as_array()
     add = vehicle.added_mass.as_array()
     dlin = vehicle.damping.linear_array()
     hl = vehicle.damping.hull_lift
@@ -739,7 +729,7 @@ def remus100_design(p: RemusInputs = RemusInputs()) -> VehicleDesign:
     inertia = solid_inertia(hull, mass)
     r_g = (0.0, 0.0, p.z_g)
     madd = spheroid_added_mass(p.length, vol, p.rho, p.roll_ratio)
-    m_total = rigid_body_mass_matrix(mass, r_g, np.diag(inertia)) + np.diag(madd)
+    m_total = rigid_body_mass_matrix_cg(mass, r_g, np.diag(inertia)) + np.diag(madd)
     weight = mass * G
     restoring = weight * p.z_g
     t_surge = speed_averaged_time_constant(p.t_surge0, p.fade_rate, p.max_speed)
@@ -756,8 +746,8 @@ def remus100_design(p: RemusInputs = RemusInputs()) -> VehicleDesign:
 
     tables = (
         Table("vehicle", (
-            Entry("name", "remus100"),
-            Entry("description", "REMUS 100 AUV as modelled by Fossen (2021) and the MSS toolbox"),
+            Entry("name", "remus100_matrix"),
+            Entry("description", "REMUS 100 parameters in the matrix form (an approximation; the published MSS model is remus100)"),
             Entry("length", p.length, "m, Fossen (2021) sec. 8.4.2"),
             Entry("diameter", p.diameter, "m, Fossen (2021) sec. 8.4.2"),
             Entry("cruise_speed", 1.5, "m/s, typical REMUS 100 survey speed (assumption)"),
@@ -863,11 +853,13 @@ def remus100_design(p: RemusInputs = RemusInputs()) -> VehicleDesign:
         ), array=True),
     )
     return VehicleDesign(
-        title="REMUS 100 (Hydroid / WHOI) in matrix form, after Fossen (2021) and the MSS toolbox.",
+        title="REMUS 100 (Hydroid / WHOI) parameters in matrix form, built by the geometry method.",
         tables=tables,
         notes=(
-            "Differences from MSS that the schema forces: linear surge/sway damping is constant",
-            "(speed-averaged, not faded by exp(-3U)); the Munk moment is not switched off here.",
+            "NOT the published model: MSS remus100.m is the vehicle 'remus100' (torpedo form).",
+            "This file approximates it in the matrix form: linear surge/sway damping is constant",
+            "(speed-averaged, not faded by exp(-3U)), the Munk moment is not switched off here,",
+            "and hull lift, cross-flow and propeller follow the matrix form's own models.",
         ),
     )
 
@@ -973,7 +965,7 @@ def oid1_design(p: OidInputs = OidInputs()) -> VehicleDesign:
     madd = spheroid_added_mass(p.length, vol, p.rho, p.roll_ratio)
     deq = equivalent_spheroid_diameter(p.length, vol)
     k1, k2, kp = lamb_k_factors(p.length, deq)
-    m_total = rigid_body_mass_matrix(p.mass, r_g, np.diag(inertia)) + np.diag(madd)
+    m_total = rigid_body_mass_matrix_cg(p.mass, r_g, np.diag(inertia)) + np.diag(madd)
     weight = p.mass * G
     restoring = weight * p.z_g  # z_b = 0
     ts = froude_time_scale(p)
@@ -1167,7 +1159,7 @@ def oid1_surge_model(p: OidInputs = OidInputs()) -> SurgeModel:
     return _surge_model_from_values(design_values(oid1_design(p)), "propeller")
 
 
-DESIGNS = {"remus100": remus100_design, "oid1": oid1_design}
+DESIGNS = {"remus100_matrix": remus100_design, "oid1": oid1_design}
 
 
 def summary(name: str) -> str:

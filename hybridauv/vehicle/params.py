@@ -186,6 +186,10 @@ class Propeller(ActuatorBase):
     thrust_deduction: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.0  # t: hull sees (1 - t) T
     reverse_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
     torque_sign: Literal[-1, 0, 1] = 1
+    #: The speed u_a in V_a = (1 - w) u_a: "axial" = the water's axial velocity at the
+    #: propeller; "speed" = the vehicle's speed through the water |(u_r, v_r, w_r)| (MSS
+    #: ``remus100.m``: V_a = 0.944 U).
+    inflow: Literal["axial", "speed"] = "axial"
     rpm_limit: Positive  # rpm, |n| <= rpm_limit
     rpm_rate_limit: Positive = 1.0e6  # rpm/s
 
@@ -236,8 +240,20 @@ class ControlSurface(SurfaceBase):
     stall_angle_deg: Annotated[float, Field(gt=0.0, le=45.0)] = 25.0
 
 
+class LinearFin(SurfaceBase):
+    """Rudder or plane with lift linear in the deflection (MSS ``remus100.m``'s fins).
 
-Actuator = Annotated[Union[Propeller, TunnelThruster, ControlSurface], Field(discriminator="kind")]
+    Lift 1/2 rho U^2 A C_Ld delta along ``lift_direction`` and drag 1/2 rho U^2 A C_Ld delta^2
+    against body x, at ``position``; U^2 = u_r^2 + (nu_r[:3] . lift_direction)^2 is the speed
+    of CO in the fin's plane (MSS: U_rh for the rudder, U_rv for the stern planes).
+    """
+
+    kind: Literal["linear_fin"]
+    area: Positive  # m^2 (all panels of the actuator together)
+    lift_slope: Positive  # C_Ld, 1/rad
+
+
+Actuator = Annotated[Union[Propeller, TunnelThruster, ControlSurface, LinearFin], Field(discriminator="kind")]
 
 
 class Envelope(FrozenModel):
@@ -288,22 +304,28 @@ class VehicleLookup:
         )
 
 
-class Vehicle(VehicleLookup, FrozenModel):
-    """A vehicle in matrix form (Fossen 2021, eq. 7-10 of the paper)."""
+class VehicleBase(VehicleLookup, FrozenModel):
+    """What every vehicle file has: ``[vehicle]``, ``[environment]``, ``[envelope]``, and
+    actuators (declared by each form, with unique names and unit directions)."""
 
-    form: Literal["matrix"] = "matrix"  # file key; "coefficients" files load a CoefficientVehicle
     vehicle: VehicleInfo
     environment: Environment = Environment()
+    envelope: Envelope = Envelope()
+
+    @model_validator(mode="after")
+    def _actuators_valid(self):
+        check_actuator_list(self.actuators)
+        return self
+
+
+class Vehicle(VehicleBase):
+    """A vehicle in matrix form (Fossen 2021, eq. 7-10 of the paper)."""
+
+    form: Literal["matrix"] = "matrix"  # file key (hybridauv.vehicle.forms); the default form
     rigid_body: RigidBody
     added_mass: AddedMass
     damping: Damping
-    envelope: Envelope = Envelope()
     actuators: tuple[Actuator, ...]
-
-    @model_validator(mode="after")
-    def _check(self) -> "Vehicle":
-        check_actuator_list(self.actuators)
-        return self
 
 
 def builtin_vehicles() -> list[str]:
@@ -316,26 +338,20 @@ def vehicle_path(name_or_path: str | Path) -> Path:
     return resolve_data_file("vehicle", "hybridauv.vehicle", name_or_path)
 
 
-#: The vehicle file forms (the top-level ``form`` key).
-VEHICLE_FORMS = ("matrix", "coefficients")
-
-
 def load_vehicle(name_or_path: str | Path):
     """Load and validate a vehicle data file (a built-in name or a path).
 
-    The file's top-level ``form`` key chooses the schema: ``"matrix"`` (the default) gives
-    a :class:`Vehicle`, ``"coefficients"`` a
-    :class:`~hybridauv.vehicle.coefficients.CoefficientVehicle`.
+    The file's top-level ``form`` key chooses the schema (:mod:`hybridauv.vehicle.forms`):
+    ``"matrix"`` (the default) gives a :class:`Vehicle`, ``"coefficients"`` a
+    :class:`~hybridauv.vehicle.coefficients.CoefficientVehicle`, ``"torpedo"`` a
+    :class:`~hybridauv.vehicle.torpedo.TorpedoVehicle`.
     """
     from ..core.config import read_toml, validate_mapping
+    from .forms import DEFAULT_FORM, form_keys, schema_of
 
     path = vehicle_path(name_or_path)
     data = read_toml(path)
-    form = data.get("form", "matrix")
-    if form == "coefficients":
-        from .coefficients import CoefficientVehicle
-
-        return validate_mapping(CoefficientVehicle, data, str(path))
-    if form != "matrix":
-        raise ConfigError(f"{path}: form = {form!r}: must be one of {list(VEHICLE_FORMS)}")
-    return validate_mapping(Vehicle, data, str(path))
+    form = data.get("form", DEFAULT_FORM)
+    if form not in form_keys():
+        raise ConfigError(f"{path}: form = {form!r}: must be one of {list(form_keys())}")
+    return validate_mapping(schema_of(form), data, str(path))
