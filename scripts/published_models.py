@@ -12,7 +12,7 @@ import copy
 import math
 from pathlib import Path
 
-from hybridauv.analysis.comparison import compare_trajectories, mirrored, read_trajectory_csv
+from hybridauv.analysis.comparison import compare_trajectories, read_trajectory_csv
 from hybridauv.core.config import read_toml, validate_mapping
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.vehicle.coefficients import CoefficientVehicle
@@ -85,7 +85,7 @@ def main() -> None:
     for csv, name, commands, u0, duration, h in CASES:
         c, _ = compare(load_vehicle(name), csv, commands, u0, duration, h)
         print(f"{csv} | {name} (h = {h} s) | {c.max_position_error:.3g} m | {100 * c.error_share:.3g} % of "
-              f"{c.path_length:.1f} m | {c.turn_radius_run:.2f} / {c.turn_radius_reference:.2f} m")
+              f"{c.path_length:.1f} m | {c.radius_label(c.turn_radius_run)} / {c.radius_label(c.turn_radius_reference)}")
     print()
     print("NPS AUV II variant | turn: max error vs MSS, radius | dive (60 s): max error vs MSS, depth, pitch")
     for label, vehicle in nps_variants():

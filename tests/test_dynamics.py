@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import make_test_vehicle_dict
-from hybridauv.core.config import validate_mapping
+from hybridauv.core.config import toml_document, validate_mapping
 from hybridauv.core.errors import ConfigError, SimulationDiverged
 from hybridauv.core.frames import attitude_transform, eta_dot, rotation
 from hybridauv.simulation.open_loop import run_open_loop, simulate_constant_input
@@ -177,7 +177,7 @@ def test_bad_vehicle_files_name_the_key(tmp_path, path, value, needle):
         node = node[int(k)] if k.isdigit() else node[k]
     node[keys[-1]] = value
     f = tmp_path / "bad.toml"
-    f.write_text(_to_toml(d))
+    f.write_text(toml_document(d))
     from hybridauv.vehicle.params import load_vehicle
 
     with pytest.raises(ConfigError) as info:
@@ -192,39 +192,9 @@ def test_missing_key_is_named(tmp_path):
     d = make_test_vehicle_dict()
     del d["rigid_body"]["mass"]
     f = tmp_path / "v.toml"
-    f.write_text(_to_toml(d))
+    f.write_text(toml_document(d))
     with pytest.raises(ConfigError, match=r"rigid_body\.mass: required key is missing"):
         load_vehicle(f)
-
-
-def _to_toml(d: dict) -> str:
-    """Minimal TOML writer for the test vehicle dict (tables, arrays of tables)."""
-    lines: list[str] = []
-
-    def value(v):
-        if isinstance(v, str):
-            return '"' + v + '"'
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(float(v)) if isinstance(v, float) else str(v)
-
-    def table(prefix, t):
-        scalars = {k: v for k, v in t.items() if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))}
-        for k, v in scalars.items():
-            lines.append(f"{k} = {value(v)}")
-        for k, v in t.items():
-            if isinstance(v, dict):
-                lines.append(f"\n[{prefix}{k}]")
-                table(f"{prefix}{k}.", v)
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    lines.append(f"\n[[{prefix}{k}]]")
-                    table(f"{prefix}{k}.", item)
-
-    table("", d)
-    return "\n".join(lines) + "\n"
 
 
 @settings(max_examples=40, deadline=None)

@@ -349,8 +349,10 @@ def test_angle_error_wraps():
     assert m.angle_error(math.pi, 0.0) == pytest.approx(math.pi)
     assert m.angle_error(-math.pi, 0.0) == pytest.approx(math.pi)
     assert m.angle_error(0.0, 0.0) == 0.0
-    # Just above pi, np.mod rounds up to 2 pi; the result must still be in (-pi, pi].
-    assert m.angle_error(np.nextafter(math.pi, 4.0), 0.0) == pytest.approx(math.pi)
+    # Just above pi (the float after pi is above the real pi): the result is in (-pi, pi],
+    # at the -pi end; congruent to the input.
+    r = m.angle_error(np.nextafter(math.pi, 4.0), 0.0)
+    assert -math.pi < r <= math.pi and abs(abs(r) - math.pi) < 1e-12
     out = m.angle_error(np.array([0.0, 3 * math.pi, -7.0]), 0.0)
     assert out == pytest.approx([0.0, math.pi, -7.0 + 2 * math.pi])
 

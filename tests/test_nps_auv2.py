@@ -28,7 +28,7 @@ from hybridauv.actuators.models import (
     effort_to_command,
 )
 from hybridauv.analysis.maneuvers import turning_circle_metrics
-from hybridauv.core.config import validate_mapping
+from hybridauv.core.config import toml_document, validate_mapping
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import (
@@ -494,38 +494,9 @@ def test_name_grammar(name, factors, order):
 
 # --------------------------------------------------------------------------- bad tables
 def _write(tmp_path, data) -> str:
-    def dump(obj, prefix=""):
-        lines, tables = [], []
-        for k, v in obj.items():
-            key = k if k.replace("_", "").isalnum() else f'"{k}"'
-            if isinstance(v, dict):
-                tables.append((f"{prefix}{key}", v))
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
-                continue
-            else:
-                lines.append(f"{key} = {_toml_value(v)}")
-        out = "\n".join(lines) + "\n"
-        for name, sub in tables:
-            out += f"\n[{name}]\n" + dump(sub, f"{name}.")
-        for k, v in obj.items():
-            if isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    out += f"\n[[{prefix}{k}]]\n" + dump(item, f"{prefix}{k}.")
-        return out
-
     path = tmp_path / "bad.toml"
-    path.write_text(dump(data))
+    path.write_text(toml_document(data))
     return str(path)
-
-
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else repr(v)
 
 
 def test_file_round_trip(tmp_path):

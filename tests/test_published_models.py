@@ -63,6 +63,30 @@ def test_nps_auv2_mss_reproduces_mss_npsauv_turn():
     assert c.error_share < 1e-4
 
 
+DEG = math.pi / 180.0
+
+
+@pytest.mark.parametrize("csv, name, commands, u0, duration", [
+    ("mss_remus100_dive.csv", "remus100", {"stern_plane": 5 * DEG, "propeller": 1300.0}, 1.5, 40),
+    ("mss_remus100_c3.csv", "remus100", {"rudder": -15 * DEG, "stern_plane": -5 * DEG, "propeller": 1500.0}, 1.0, 30),
+    ("mss_remus100_c4.csv", "remus100", {"rudder": 20 * DEG, "stern_plane": 10 * DEG, "propeller": 800.0}, 0.5, 30),
+    # Beyond MSS's limits (20 deg, 1525 rpm): both saturate the same way.
+    ("mss_remus100_c5.csv", "remus100", {"rudder": 25 * DEG, "stern_plane": -3 * DEG, "propeller": 1600.0}, 2.0, 30),
+    ("mss_npsauv_dive.csv", "nps_auv2_mss", {"stern_plane": 5 * DEG, "propeller_rpm": 1500.0}, 2.0, 60),
+    # MSS's delta_r is -rudder here.
+    ("mss_npsauv_c3.csv", "nps_auv2_mss", {"rudder": 15 * DEG, "stern_plane": 5 * DEG, "bow_plane_port": 3 * DEG,
+                                           "bow_plane_starboard": -3 * DEG, "propeller_rpm": 1200.0}, 1.5, 40),
+    ("mss_npsauv_c5.csv", "nps_auv2_mss", {"rudder": -20 * DEG, "stern_plane": -8 * DEG, "propeller_rpm": 1500.0}, 2.0,
+     40),
+])
+def test_other_inputs_agree_with_the_published_models(csv, name, commands, u0, duration):
+    """Other rudder, plane and rpm settings and speeds (tests/data/README.md: MSS at h = 0.02 s)."""
+    log = run_open_loop(load_vehicle(name), commands, duration, speed=u0, h=0.02, sample_dt=0.1)
+    c = _compare(log, REFERENCE / csv)
+    assert c.duration == pytest.approx(duration)
+    assert c.error_share < 1e-7
+
+
 def _last_line(args):
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output

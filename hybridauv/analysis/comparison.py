@@ -26,6 +26,8 @@ from .maneuvers import fitted_circle_radius
 TRAJECTORY_COLUMNS = {"t": "s", "x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad",
                       "u": "m/s", "v": "m/s", "w": "m/s", "p": "rad/s", "q": "rad/s", "r": "rad/s"}
 REQUIRED_COLUMNS = ("t", "x", "y")
+#: A fitted radius beyond this many path lengths is reported as a straight track.
+STRAIGHT_RADIUS_FACTOR = 100.0
 #: Columns that change sign in the mirror image about the x-z plane.
 MIRRORED_COLUMNS = ("y", "phi", "psi", "v", "p", "r")
 
@@ -48,11 +50,16 @@ class TrajectoryComparison:
         """The largest position error as a fraction of the path length (NaN for no path)."""
         return self.max_position_error / self.path_length if self.path_length > 0 else float("nan")
 
+    def radius_label(self, radius: float) -> str:
+        """A fitted radius as text: "straight" beyond STRAIGHT_RADIUS_FACTOR path lengths."""
+        return "straight" if not radius < STRAIGHT_RADIUS_FACTOR * self.path_length else f"{radius:.2f} m"
+
     def summary(self) -> str:
         """One line: error, share of the path, both radii."""
+        radius = self.radius_label
         return (f"compare: max position error {self.max_position_error:.4g} m = {100 * self.error_share:.4g} % "
-                f"of the {self.path_length:.2f} m path run; turn radius {self.turn_radius_run:.2f} m (run) vs "
-                f"{self.turn_radius_reference:.2f} m (reference)")
+                f"of the {self.path_length:.2f} m path run; turn radius {radius(self.turn_radius_run)} (run) vs "
+                f"{radius(self.turn_radius_reference)} (reference)")
 
 
 def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:

@@ -27,6 +27,8 @@ from typing import Mapping
 
 import numpy as np
 
+from ..core.frames import wrap_to_pi
+
 __all__ = [
     "LagResult",
     "StepMetrics",
@@ -158,12 +160,8 @@ def angle_error(a, b):
         ``a - b`` reduced modulo 2*pi into (-pi, pi], rad. A difference of exactly
         +-pi maps to +pi.
     """
-    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-    two_pi = 2.0 * np.pi
-    w = np.pi - np.mod(np.pi - d, two_pi)
-    # np.mod may round up to exactly 2*pi, giving -pi; move that to +pi.
-    w = np.where(w <= -np.pi, w + two_pi, w)
-    if w.ndim == 0:
+    w = wrap_to_pi(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))
+    if np.ndim(w) == 0:
         return float(w)
     return w
 

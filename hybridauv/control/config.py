@@ -34,8 +34,6 @@ Pos = Annotated[float, Field(gt=0.0)]
 
 #: Controlled DOFs: section name -> index in the 6-DOF generalised force (X, Y, Z, K, M, N).
 CONTROLLED_DOFS = {"surge": 0, "heave": 2, "pitch": 4, "yaw": 5}
-#: DOFs whose demand is split by eps(u) between thrusters and surfaces.
-SPLIT_DOFS = ("heave", "pitch", "yaw")
 
 
 class ControllerInfo(FrozenModel):

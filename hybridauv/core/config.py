@@ -7,6 +7,7 @@ path, the bad value and the rule.
 
 from __future__ import annotations
 
+import json
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -65,9 +66,56 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
 
 
-def load_model(model: type[ModelT], path: str | Path) -> ModelT:
-    """Read and validate one TOML file."""
-    return validate_mapping(model, read_toml(path), str(path))
+def toml_value(value: Any, indent: str = "") -> str:
+    """TOML text of a value: bool, int, float (shortest round-trip text, inf, nan), str,
+    list/tuple (arrays of arrays or of strings one element per line, after ``indent``),
+    dict (inline table, None entries left out)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)  # shortest text that parses back to the same float
+        return text + ".0" if text.lstrip("-").isdigit() else text
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, (list, tuple)):
+        if value and isinstance(value[0], (list, tuple, str)):
+            rows = [indent + "  " + toml_value(v) + "," for v in value]
+            return "[\n" + "\n".join(rows) + "\n" + indent + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value.items() if v is not None) + " }"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def _toml_key(key: str) -> str:
+    return key if key.replace("_", "").replace("-", "").isalnum() else json.dumps(key)
+
+
+def toml_document(data: dict[str, Any], header: tuple[str, ...] | list[str] = ()) -> str:
+    """A TOML document of a nested mapping: scalars and arrays first, then ``[tables]`` and
+    ``[[arrays of tables]]`` (a list of dicts); None values left out; ``header`` lines as
+    comments at the top. :func:`read_toml` reads it back to the same mapping."""
+    lines = [f"# {h}" for h in header]
+
+    def body(node: dict, prefix: str) -> None:
+        is_table_array = lambda v: isinstance(v, (list, tuple)) and v and isinstance(v[0], dict)  # noqa: E731
+        for k, v in node.items():
+            if v is not None and not isinstance(v, dict) and not is_table_array(v):
+                lines.append(f"{_toml_key(k)} = {toml_value(v)}")
+        for k, v in node.items():
+            name = f"{prefix}{_toml_key(k)}"
+            if isinstance(v, dict):
+                lines.extend(["", f"[{name}]"])
+                body(v, name + ".")
+            elif is_table_array(v):
+                for item in v:
+                    lines.extend(["", f"[[{name}]]"])
+                    body(item, name + ".")
+
+    body(data, "")
+    return "\n".join(lines) + "\n"
 
 
 def builtin_names(package: str) -> list[str]:

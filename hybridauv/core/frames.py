@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import vectorize
 
 from .kernels import hot_kernel
 
@@ -80,7 +81,14 @@ def attitude_transform(eta: np.ndarray) -> np.ndarray:
     return np.array([[1.0, sphi * tth, cphi * tth], [0.0, cphi, -sphi], [0.0, sphi / cth, cphi / cth]])
 
 
-def wrap_angle(angle):
-    """Wrap an angle (rad) or array of angles into (-pi, pi]."""
-    a = np.mod(np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(a == -np.pi, np.pi, a) if np.ndim(a) else (math.pi if a == -math.pi else float(a))
+@vectorize(["float64(float64)"], cache=True)
+def wrap_to_pi(angle):
+    """An angle (rad) reduced modulo 2 pi into (-pi, pi] (+-pi gives +pi).
+
+    A NumPy ufunc: takes a scalar or an array, and is callable from jitted code.
+    """
+    two_pi = 2.0 * math.pi
+    w = angle - two_pi * math.floor((angle + math.pi) / two_pi)
+    if w <= -math.pi:
+        w += two_pi
+    return w

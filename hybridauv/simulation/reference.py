@@ -20,16 +20,12 @@ import math
 import numpy as np
 
 from ..core.frames import attitude_transform, rotation
+from ..vehicle.rigid_body import skew
 from ..vehicle.params import ControlSurface, LinearFin, Propeller, TunnelThruster, Vehicle
 from ..vehicle.torpedo import TorpedoVehicle
 
 #: Oswald efficiency of a control surface's induced drag (the actuator model's constant).
 _OSWALD = 0.7
-
-
-def _cross_matrix(a) -> np.ndarray:
-    """The matrix of a x (.), column by column."""
-    return np.column_stack([np.cross(a, e) for e in np.eye(3)])
 
 
 def _rigid_body(mass, r_g, inertia_cg):
@@ -38,8 +34,8 @@ def _rigid_body(mass, r_g, inertia_cg):
     I_o = np.asarray(inertia_cg, dtype=float) + mass * (r @ r * np.eye(3) - np.outer(r, r))
     M = np.zeros((6, 6))
     M[:3, :3] = mass * np.eye(3)
-    M[:3, 3:] = -mass * _cross_matrix(r)
-    M[3:, :3] = mass * _cross_matrix(r)
+    M[:3, 3:] = -mass * skew(r)
+    M[3:, :3] = mass * skew(r)
     M[3:, 3:] = I_o
     return M, I_o
 
@@ -174,9 +170,9 @@ def _torpedo_model(v: TorpedoVehicle, nu, nu_r, R):
                    hull.roll_added_inertia_ratio * ixf, k_rot * iyf, k_rot * iyf])
     # C_A = m2c(M_A, nu_r), the listed entries zeroed, applied to nu_r.
     C_A = np.zeros((6, 6))
-    C_A[:3, 3:] = -_cross_matrix(M_A[:3] @ nu_r)
-    C_A[3:, :3] = -_cross_matrix(M_A[:3] @ nu_r)
-    C_A[3:, 3:] = -_cross_matrix(M_A[3:] @ nu_r)
+    C_A[:3, 3:] = -skew(M_A[:3] @ nu_r)
+    C_A[3:, :3] = -skew(M_A[:3] @ nu_r)
+    C_A[3:, 3:] = -skew(M_A[3:] @ nu_r)
     for i, j in hull.coriolis_zeroed:
         C_A[i - 1, j - 1] = 0.0
     M = M_RB + M_A

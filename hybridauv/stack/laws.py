@@ -40,7 +40,6 @@ from ..control.laws import (
 LAW_SPLANE = 0
 LAW_MSC = 1
 LAW_PID = 2
-LAW_NAMES = {LAW_SPLANE: "splane", LAW_MSC: "msc", LAW_PID: "pid"}
 
 #: Controlled DOF indices in the 6-DOF force vector (X, Z, M, N), surge first.
 CONTROLLED_INDEX = np.array(sorted(CONTROLLED_DOFS.values()), dtype=np.int64)

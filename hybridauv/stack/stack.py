@@ -44,9 +44,9 @@ from ..control.config import (
     check_against_vehicle,
 )
 from ..control.laws import depth_to_pitch_kernel
+from ..core.frames import wrap_to_pi
 from .laws import (
     LAW_MSC,
-    LAW_NAMES,
     LAW_PID,
     LAW_SPLANE,
     MscGains,
@@ -62,7 +62,7 @@ from .laws import (
 )
 
 __all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_step_kernel",
-           "LAW_MSC", "LAW_PID", "LAW_SPLANE", "LAW_NAMES"]
+           "LAW_MSC", "LAW_PID", "LAW_SPLANE"]
 
 # State vector layout.
 S_HAS_PREV = 0  # 1 after the first valid step
@@ -178,11 +178,6 @@ def _clip(x, lo, hi):
 
 
 @njit(cache=True)
-def _wrap(a):
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
-
-
-@njit(cache=True)
 def stack_reset_kernel(ctrl, state):
     """Zero the stack state (no history, zero memories, zero last command)."""
     for i in range(state.shape[0]):
@@ -247,7 +242,7 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     e[0], ed[0] = ref[0] - u, -u_dot
     e[2], ed[2] = depth_error, -z_dot
     e[4], ed[4] = theta_d - theta, -theta_dot
-    e[5], ed[5] = _wrap(ref[1] - psi), -psi_dot
+    e[5], ed[5] = wrap_to_pi(ref[1] - psi), -psi_dot
     return dt, eps, u_n, theta_d
 
 

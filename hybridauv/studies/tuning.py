@@ -40,7 +40,7 @@ import numpy as np
 
 from ..analysis.report import DOF_SIGNALS
 from ..control.config import ControllerConfig, controller_from_mapping
-from ..core.config import FrozenModel
+from ..core.config import FrozenModel, toml_document
 from ..core.errors import ConfigError
 from ..simulation.log import atomic_write
 from .montecarlo import COMPLETED, MonteCarloStudy, make_study, run_seeds, simulate_run
@@ -168,39 +168,10 @@ def with_gains(cfg: ControllerConfig, gains: dict[str, float], description: str 
 
 
 # --------------------------------------------------------------------------- TOML
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        if math.isnan(v):
-            return "nan"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items() if x is not None) + " }"
-    raise TypeError(f"cannot write {v!r} to TOML")
-
-
 def controller_to_toml(cfg: ControllerConfig, header: list[str] = ()) -> str:
     """A controller file (TOML) that :func:`~hybridauv.control.config.load_controller` reads back
     to an equal configuration."""
-    data = cfg.model_dump()
-    lines = [f"# {h}" for h in header]
-    lines.append(f"kind = {_toml_value(data.pop('kind'))}")
-    for section, body in data.items():
-        lines += ["", f"[{section}]"]
-        for k, v in body.items():
-            if v is None:
-                continue
-            lines.append(f"{k} = {_toml_value(v)}")
-    return "\n".join(lines) + "\n"
+    return toml_document(cfg.model_dump(), header)
 
 
 # --------------------------------------------------------------------------- evaluation

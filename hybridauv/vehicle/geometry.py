@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.config import toml_value
 from .rigid_body import inertia_about_co, rigid_body_mass_matrix
 
 # --------------------------------------------------------------------------------------
@@ -115,18 +116,6 @@ def _hull_integral(hull: HullShape, integrand) -> float:
             r2 = r2max * (1.0 - ((s - centre) / semi) ** 2)
         total += half * float(np.sum(weights * integrand(s, r2)))
     return total
-
-
-def hull_radius(hull: HullShape, s: float) -> float:
-    """Local hull radius (m) at hull coordinate ``s`` (m from the tail tip)."""
-    if s < 0.0 or s > hull.length:
-        return 0.0
-    for s0, s1, centre, semi in _segments(hull):
-        if s0 <= s <= s1:
-            if semi == 0.0:
-                return hull.radius
-            return hull.radius * math.sqrt(max(0.0, 1.0 - ((s - centre) / semi) ** 2))
-    return 0.0
 
 
 def hull_volume(hull: HullShape) -> float:
@@ -591,35 +580,6 @@ class VehicleDesign:
     notes: tuple[str, ...] = field(default=())
 
 
-def _fmt_float(x: float) -> str:
-    s = repr(float(x))  # shortest text that parses back to the same float
-    if s in ("inf", "-inf", "nan"):
-        return s
-    if "." not in s and "e" not in s:
-        s += ".0"
-    return s
-
-
-def _fmt_value(v: Any, indent: str = "") -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return _fmt_float(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (tuple, list)):
-        if v and isinstance(v[0], (tuple, list)):
-            rows = [indent + "  " + _fmt_value(r) + "," for r in v]
-            return "[\n" + "\n".join(rows) + "\n" + indent + "]"
-        if v and isinstance(v[0], str):
-            rows = [indent + "  " + _fmt_value(r) + "," for r in v]
-            return "[\n" + "\n".join(rows) + "\n" + indent + "]"
-        return "[" + ", ".join(_fmt_value(x) for x in v) + "]"
-    raise TypeError(f"cannot render {v!r}")
-
-
 def render_toml(design: VehicleDesign) -> str:
     """The vehicle file text (TOML with a comment per value) of a design."""
     out = [f"# {line}" if line else "#" for line in design.title.splitlines()]
@@ -634,7 +594,7 @@ def render_toml(design: VehicleDesign) -> str:
             out.extend(f"# {c}" for c in table.comment.splitlines())
         out.append(f"[[{table.header}]]" if table.array else f"[{table.header}]")
         for e in table.entries:
-            text = f"{e.key} = {_fmt_value(e.value)}"
+            text = f"{e.key} = {toml_value(e.value)}"
             if e.comment:
                 if "\n" in text:
                     out.append(f"# {e.comment}")
@@ -862,12 +822,6 @@ def remus100_design(p: RemusInputs = RemusInputs()) -> VehicleDesign:
             "and hull lift, cross-flow and propeller follow the matrix form's own models.",
         ),
     )
-
-
-def remus100_surge_model(p: RemusInputs = RemusInputs()) -> SurgeModel:
-    """Surge balance data of REMUS 100 computed from the design (for checks)."""
-    d = design_values(remus100_design(p))
-    return _surge_model_from_values(d, "propeller")
 
 
 # --------------------------------------------------------------------------- OID-I ----
