@@ -35,12 +35,12 @@ from hybridauv.simulation.reference import rk4_step_reference
 from hybridauv.vehicle.params import load_vehicle
 
 
-def best_of(fn, repeat=5):
+def best_of(fn, repeat=5, clock=time.perf_counter):
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
@@ -108,13 +108,14 @@ def main(name: str = "remus100") -> None:
 
 
 def plant_step_us(name: str, steps: int = 10_000, repeat: int = 5) -> float:
-    """Best microseconds per logged 50 Hz RK4 step of a 200 s constant-input run of ``name``.
+    """Best CPU microseconds per logged 50 Hz RK4 step of a 200 s constant-input run of ``name``.
 
     Uses only the API common to every installation compared (load_vehicle, build_plant,
     run_open_loop with plant=).
     """
     run = _constant_turn(name)[3]
-    return best_of(lambda: run(steps), repeat) / steps * 1e6
+    # CPU time of this process: on a shared machine, wall time mostly measures the others.
+    return best_of(lambda: run(steps), repeat, time.process_time) / steps * 1e6
 
 
 def compare_with_baseline(baseline_python: str, names: list[str], rounds: int = 5) -> None:
@@ -133,7 +134,7 @@ def compare_with_baseline(baseline_python: str, names: list[str], rounds: int = 
                 old = subprocess.run([baseline_python, here, "--measure", old_name], check=True,
                                      capture_output=True, text=True, cwd=tempfile.gettempdir(), env=env)
                 best_old[name] = min(best_old[name], float(old.stdout.split()[-1]))
-    print(f"plant step, us per logged 50 Hz RK4 step (best of {rounds} interleaved rounds; "
+    print(f"plant step, CPU us per logged 50 Hz RK4 step (best of {rounds} interleaved rounds; "
           f"baseline {baseline_python})")
     for name, old_name in specs:
         if old_name == "-":

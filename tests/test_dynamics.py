@@ -201,7 +201,7 @@ def test_missing_key_is_named(tmp_path):
 @given(st.lists(st.floats(-0.6, 0.6), min_size=6, max_size=6), st.lists(st.floats(-2, 2), min_size=6, max_size=6),
        st.lists(st.floats(-1, 1), min_size=4, max_size=4), st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3))
 def test_kernel_matches_numpy_reference(eta, nu, act, current):
-    from hybridauv.simulation.plant import make_workspace, plant_rhs
+    from hybridauv.simulation.plant import plant_derivative
     from hybridauv.simulation.reference import plant_rhs_reference
 
     vehicle = _vehicle()
@@ -209,9 +209,7 @@ def test_kernel_matches_numpy_reference(eta, nu, act, current):
     states = np.array([1500 * act[0], 20 * act[1], 0.6 * act[2], 0.6 * act[3]])
     x = np.concatenate([eta, nu, states])
     cmd = -states
-    ws = make_workspace(x.shape[0])
-    fast = np.zeros_like(x)
-    plant_rhs(plant, x, cmd, np.asarray(current, float), ws, fast)
+    fast = plant_derivative(plant, x, cmd, current)
     slow = plant_rhs_reference(vehicle, x, cmd, current)
     assert np.allclose(fast, slow, rtol=1e-9, atol=1e-9)
 
@@ -221,7 +219,7 @@ def test_kernel_matches_numpy_reference(eta, nu, act, current):
        st.lists(st.floats(-1, 1), min_size=3, max_size=3), st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3))
 def test_torpedo_kernel_matches_numpy_reference(eta, nu, act, current):
     """The torpedo form (remus100) against its numpy statement from the validated vehicle."""
-    from hybridauv.simulation.plant import make_workspace, plant_rhs
+    from hybridauv.simulation.plant import plant_derivative
     from hybridauv.simulation.reference import plant_rhs_reference
     from hybridauv.vehicle.params import load_vehicle
 
@@ -230,7 +228,22 @@ def test_torpedo_kernel_matches_numpy_reference(eta, nu, act, current):
     nu = [1.5 + nu[0], 0.3 * nu[1], 0.3 * nu[2], 0.3 * nu[3], 0.3 * nu[4], 0.3 * nu[5]]
     states = np.array([0.3 * act[0], 0.3 * act[1], 1500 * act[2]])
     x = np.concatenate([eta, nu, states])
-    fast = np.zeros_like(x)
-    plant_rhs(plant, x, states, np.asarray(current, float), make_workspace(x.shape[0]), fast)
+    fast = plant_derivative(plant, x, states, current)
     slow = plant_rhs_reference(vehicle, x, states, current)
     assert np.allclose(fast, slow, rtol=1e-9, atol=1e-9)
+
+
+def test_checked_doors_refuse_wrong_shapes(test_vehicle):
+    """The kernels read arrays unchecked; the public doors check every shape first."""
+    from hybridauv.simulation.plant import plant_derivative, plant_step
+
+    plant = build_plant(test_vehicle)
+    x, cmd = initial_state(plant, nu=[1.0, 0, 0, 0, 0, 0]), np.zeros(plant.n_act)
+    with pytest.raises(ValueError, match=r"x \(state.*shape \(16,\), got \(15,\)"):
+        plant_derivative(plant, x[:-1], cmd)
+    with pytest.raises(ValueError, match=r"cmd .*shape \(4,\), got \(3,\)"):
+        plant_step(plant, x, cmd[:-1])
+    with pytest.raises(ValueError, match="current_ned"):
+        plant_step(plant, x, cmd, (0.0, 0.0))
+    stepped = plant_step(plant, x, cmd, h=0.02)
+    assert stepped[0] == pytest.approx(0.02, rel=0.01) and x[0] == 0.0  # moved on; input untouched

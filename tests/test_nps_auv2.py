@@ -34,8 +34,7 @@ from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import (
     TERM_ALL,
     build_plant,
-    make_workspace,
-    plant_rhs,
+    plant_derivative,
     rk4_step,
 )
 from hybridauv.vehicle.coefficients import (
@@ -174,10 +173,7 @@ def healey_lienard_nu_dot(data: dict, eta, nu, delta_r, delta_s, delta_bp, delta
 
 
 def _plant_nu_dot(plant, eta, nu, states):
-    x = np.concatenate([eta, nu, states])
-    out = np.zeros_like(x)
-    plant_rhs(plant, x, np.asarray(states, float), np.zeros(3), make_workspace(x.shape[0]), out)
-    return out[6:12]
+    return plant_derivative(plant, np.concatenate([eta, nu, states]), states)[6:12]
 
 
 state = st.tuples(
@@ -457,9 +453,7 @@ def test_coefficient_form_reproduces_matrix_form(nu, angles, current):
     cmd = np.array([1000.0, 0.0, 0.2, 0.0])
     outs = []
     for plant in (pm, pc):
-        out = np.zeros_like(x)
-        plant_rhs(plant, x, cmd, np.asarray(current, float), make_workspace(x.shape[0]), out)
-        outs.append(out)
+        outs.append(plant_derivative(plant, x, cmd, current))
     assert np.allclose(outs[1], outs[0], rtol=1e-11, atol=1e-11 * (1 + np.abs(outs[0]).max()))
 
 

@@ -10,7 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import ConfigError, SimulationDiverged
-from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
+from ..core.state import N_POSE_VELOCITY
+from .plant import (STATUS_MESSAGES, STATUS_OK, build_plant, check_state, checked_inputs, initial_state,
+                    make_workspace, rk4_step)
 
 
 class SimulatedVehicle:
@@ -21,19 +23,19 @@ class SimulatedVehicle:
         self.vehicle = vehicle
         self.plant = build_plant(vehicle)
         self.h = float(h)
-        self.x = initial_state(self.plant, eta=eta0, nu=nu0)
+        # The kernel steps below take these arrays as they are: shapes checked once here.
+        self.x, self.cmd, self.current = checked_inputs(self.plant, initial_state(self.plant, eta=eta0, nu=nu0),
+                                                        np.zeros(self.plant.n_act), current_ned)
         self.t = 0.0
-        self.current = np.asarray(current_ned, dtype=float)
-        self.cmd = np.zeros(self.plant.n_act)
         self._names = [a.name for a in vehicle.actuators]
         self._ws = make_workspace(self.x.shape[0])
         self._noise = None if noise_std is None else np.asarray(noise_std, dtype=float)
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
 
     def read_measurement(self) -> np.ndarray:
-        m = self.x[:12].copy()
+        m = self.x[:N_POSE_VELOCITY].copy()
         if self._noise is not None:
-            m += self._rng.standard_normal(12) * self._noise
+            m += self._rng.standard_normal(N_POSE_VELOCITY) * self._noise
         return m
 
     def send_commands(self, commands: dict[str, float]) -> None:

@@ -7,6 +7,7 @@ from numba import njit
 
 from ..core.errors import ConfigError, SimulationDiverged
 from ..vehicle.params import Vehicle
+from ..core.state import ACTUATORS_START, N_POSE_VELOCITY
 from .log import STATE_COLUMNS, STATE_UNITS, SimulationLog
 from .plant import (
     STATUS_MESSAGES,
@@ -109,7 +110,7 @@ def finish_open_loop(vehicle: Vehicle, out: np.ndarray, rows: int, sample_dt: fl
         raise SimulationDiverged(
             f"{vehicle.name}: {what} stopped near t = {t_bad:.2f} s: {STATUS_MESSAGES[status]} "
             f"(last logged state at t = {log.t[-1]:.2f} s: "
-            + ", ".join(f"{c}={v:.4g}" for c, v in zip(STATE_COLUMNS, out[rows - 1, :12])) + ")",
+            + ", ".join(f"{c}={v:.4g}" for c, v in zip(STATE_COLUMNS, out[rows - 1, :N_POSE_VELOCITY])) + ")",
             t_bad, out[rows - 1].copy(), log)
     return log
 
@@ -122,6 +123,6 @@ def _make_log(vehicle: Vehicle, out: np.ndarray, rows: int, sample_dt: float) ->
 
     kinds = build_actuators(vehicle).kind
     for j, a in enumerate(vehicle.actuators):
-        signals[a.name] = out[:rows, 12 + j].copy()
+        signals[a.name] = out[:rows, ACTUATORS_START + j].copy()
         units[a.name] = unit_of[int(kinds[j])]
     return SimulationLog(t, signals, units, {"vehicle": vehicle.name})

@@ -17,15 +17,11 @@ from numba import njit
 from ..actuators.models import ActuatorArrays, actuator_forces, actuator_rates, build_actuators
 from ..core.frames import PITCH_SINGULARITY_MARGIN, eta_dot_trig
 from ..core.kernels import hot_kernel
+from ..core.state import ACTUATORS_START, ETA_START, NU_START  # noqa: F401 (the state layout, re-exported)
 from ..vehicle.coefficients import MAX_TABLE_VARIABLES
 from ..vehicle.forms import build_form, hydrodynamic_forces
 from ..vehicle.rigid_body import RigidBodyArrays, coriolis_rigid_body_times_nu, restoring_forces
 from ..vehicle.terms import TERM_ACTUATORS, TERM_ALL, TERM_DAMPING, TERM_RESTORING  # noqa: F401 (TERM_ALL, TERM_DAMPING re-exported)
-
-#: The state layout x = [eta (6), nu (6), actuator states (n_act)]: where each part starts.
-ETA_START = 0  # NED position (m), ZYX Euler angles (rad)
-NU_START = 6  # body velocity (m/s, rad/s)
-ACTUATORS_START = 12  # actuator states (rpm, N, rad)
 
 # Divergence status codes returned by kernels.
 STATUS_OK = 0
@@ -198,6 +194,51 @@ def check_state(plant, x):
     if abs(x[ETA_START + 4]) > 0.5 * math.pi - PITCH_SINGULARITY_MARGIN:
         return STATUS_PITCH
     return STATUS_OK
+
+
+def _checked(name: str, value, length: int) -> np.ndarray:
+    a = np.ascontiguousarray(value, dtype=np.float64)
+    if a.shape != (length,):
+        raise ValueError(f"{name} must have shape ({length},), got {a.shape}")
+    return a
+
+
+def checked_inputs(plant: PlantArrays, x, cmd, current_ned=(0.0, 0.0, 0.0)):
+    """(x, cmd, current_ned) as contiguous float64 arrays of the plant's shapes.
+
+    The kernels do not check bounds: a wrong-length array would be read past its end.
+    Raises ValueError naming the argument and both shapes.
+    """
+    return (_checked("x (state: eta, nu, actuator states)", x, ACTUATORS_START + plant.n_act),
+            _checked("cmd (one command per actuator)", cmd, plant.n_act),
+            _checked("current_ned", current_ned, 3))
+
+
+def plant_derivative(plant: PlantArrays, x, cmd, current_ned=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """x_dot (ACTUATORS_START + n_act,) of the plant at state ``x`` with commands ``cmd`` (checked door of
+    :func:`plant_rhs`).
+
+    Parameters
+    ----------
+    plant : PlantArrays
+    x : (12 + n_act,) float64, [eta (m, rad), nu (m/s, rad/s), actuator states (rpm, N, rad)]
+    cmd : (n_act,) float64, actuator commands (clamped to the limits by the lags)
+    current_ned : (3,) float64, ocean current in NED, m/s
+    """
+    x, cmd, current_ned = checked_inputs(plant, x, cmd, current_ned)
+    out = np.empty_like(x)
+    plant_rhs(plant, x, cmd, current_ned, make_workspace(x.shape[0]), out)
+    return out
+
+
+def plant_step(plant: PlantArrays, x, cmd, current_ned=(0.0, 0.0, 0.0), h: float = 0.02) -> np.ndarray:
+    """The state after one RK4 step of ``h`` s (checked door of :func:`rk4_step`); ``x`` unchanged."""
+    x, cmd, current_ned = checked_inputs(plant, x, cmd, current_ned)
+    if not h > 0.0:
+        raise ValueError(f"h must be > 0, got {h}")
+    out = np.empty_like(x)
+    rk4_step(plant, x, cmd, current_ned, float(h), make_workspace(x.shape[0]), out)
+    return out
 
 
 def initial_state(plant: PlantArrays, eta=None, nu=None, actuators=None) -> np.ndarray:
