@@ -49,10 +49,10 @@ from ..control.config import (
     check_against_vehicle,
 )
 from ..control.laws import depth_to_pitch_kernel
+from ..core.frames import wrap_to_pi
 from .laws import (
     CONTROLLED_INDEX,
     LAW_MSC,
-    LAW_NAMES,
     LAW_PID,
     LAW_SPLANE,
     MscGains,
@@ -69,7 +69,7 @@ from .laws import (
 )
 
 __all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_step_kernel",
-           "LAW_MSC", "LAW_PID", "LAW_SPLANE", "LAW_NAMES"]
+           "LAW_MSC", "LAW_PID", "LAW_SPLANE"]
 
 # State vector layout.
 S_HAS_PREV = 0  # 1 after the first valid step
@@ -185,11 +185,6 @@ def _clip(x, lo, hi):
 
 
 @njit(cache=True)
-def _wrap(a):
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
-
-
-@njit(cache=True)
 def stack_reset_kernel(ctrl, state):
     """Zero the stack state (no history, zero memories, zero last command)."""
     for i in range(state.shape[0]):
@@ -260,11 +255,11 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     if has_prev:
         for i in range(6):
             ref_rate[i] = (dof_ref[i] - state[S_REF_PREV + i]) / dt
-        ref_rate[5] = _wrap(dof_ref[5] - state[S_REF_PREV + 5]) / dt
+        ref_rate[5] = wrap_to_pi(dof_ref[5] - state[S_REF_PREV + 5]) / dt
     e[0], ed[0] = ref[0] - u, ref_rate[0] - u_dot
     e[2], ed[2] = depth_error, ref_rate[2] - z_dot
     e[4], ed[4] = theta_d - theta, ref_rate[4] - theta_dot
-    e[5], ed[5] = _wrap(ref[1] - psi), ref_rate[5] - psi_dot
+    e[5], ed[5] = wrap_to_pi(ref[1] - psi), ref_rate[5] - psi_dot
     return dt, eps, u_n, theta_d
 
 
