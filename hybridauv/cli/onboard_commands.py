@@ -5,6 +5,7 @@ Registered on the main group by :func:`register`; see ``docs/onboard.md``.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -25,6 +26,15 @@ def _stop_on_signals() -> threading.Event:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     return stop
+
+
+def _exit_now(code: int) -> None:
+    """Exit at once, files closed and streams flushed: the interpreter's teardown (numba,
+    matplotlib, Zenoh threads) takes over a second on a loaded machine, and a stopped node
+    or an interrupted run should be gone within 1-2 s of the signal."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _scenario_and_vehicle(scenario_name, vehicle_name):
@@ -124,6 +134,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     s = stats.summary()
     click.echo(f"onboard {node_id}: stopped after {s['ticks']} periods, {s['misses']} deadline misses; "
                f"safe command sent", err=True)
+    _exit_now(0)
 
 
 @click.command("vehicle-sim")
@@ -181,6 +192,8 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
     link.close()
     click.echo(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
                f"{sum(sim.malformed.values())} refused", err=True)
+    if stop.is_set():
+        _exit_now(0)
 
 
 @click.command("sil")
@@ -206,13 +219,15 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     stop = _stop_on_signals()
     result = run_sil(sc, scenario, controller, rate, Path(out), stop, foxglove=foxglove_port if foxglove else None,
                      formats=tuple(formats.split(",")), progress=lambda text: click.echo(text, err=True))
+    if result.error:  # the recording (and the processes' logs) are kept
+        click.echo(f"error: {result.error}; kept {', '.join(p.name for p in result.files)} in {out}", err=True)
+        if stop.is_set():
+            _exit_now(result.exit_code)
+        sys.exit(result.exit_code)
     t = result.timing
     click.echo(f"sil {sc.name}: depth differs from the in-process run by {result.max_depth_diff:.4f} m; "
                f"latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms; "
                f"{t['deadline_misses']} deadline misses; wrote {len(result.files)} files to {out}")
-    if result.error:
-        click.echo(f"error: {result.error}", err=True)
-        sys.exit(result.exit_code)
 
 
 def register(group: click.Group) -> None:

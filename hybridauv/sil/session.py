@@ -69,15 +69,19 @@ def _node_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "hybridauv.cli.main", *args]
 
 
-def _stop_process(proc: subprocess.Popen, allowance: float) -> int:
-    if proc.poll() is None:
-        proc.terminate()
+def _stop_processes(procs: dict[str, subprocess.Popen], allowance: float) -> dict[str, int]:
+    """SIGTERM to every process still running, then wait for all (SIGKILL after ``allowance`` s)."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.terminate()
+    end = time.monotonic() + allowance
+    for proc in procs.values():
         try:
-            proc.wait(allowance)
+            proc.wait(max(0.0, end - time.monotonic()))
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    return proc.returncode
+    return {name: proc.returncode for name, proc in procs.items()}
 
 
 def _last_line(path: Path) -> str:
@@ -138,7 +142,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
                 error = f"vehicle-sim failed: {_last_line(logs['vehicle-sim'])}"
                 code = sim.returncode if sim.returncode > 0 else 1
     finally:
-        rc = {name: _stop_process(p, STOP_ALLOWANCE) for name, p in procs.items()}
+        rc = _stop_processes(procs, STOP_ALLOWANCE)
         time.sleep(0.2)  # the onboard node's last messages (the safe command) are on their way
         link.close()
         files = [recorder.close()]
