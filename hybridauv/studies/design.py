@@ -180,7 +180,7 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
     act = build_actuators(vehicle)
     u1, u2 = PAPER["u1"], PAPER["u2"]
     plant = build_plant(vehicle)
-    M = np.linalg.inv(plant.hull.M_inv)
+    M = np.linalg.inv(plant.body.M_inv)
     ws = make_workspace(12 + plant.n_act)
     xdot = np.zeros(12 + plant.n_act)
     cmd0 = np.zeros(plant.n_act)
@@ -246,8 +246,10 @@ def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) ->
     p = PAPER
     yaw, heave = p["yaw"], p["heave"]
     ks5 = yaw["ks"]
-    k15 = factors.pitch_stiffness * 2.0 * STIFFNESS_RATIO * abs(facts.pitch_slope) / (
-        ks5 / 100.0 * facts.authority_design["pitch"])
+    # At least yaw's printed k16 (the same weight on an attitude error): a hull without a
+    # pitch-moment slope at u* (REMUS 100 in its MSS form) still gets a pitch loop.
+    k15 = factors.pitch_stiffness * max(2.0 * STIFFNESS_RATIO * abs(facts.pitch_slope) / (
+        ks5 / 100.0 * facts.authority_design["pitch"]), yaw["k1"])
     k25 = factors.pitch_rate * k15 * yaw["k2"] / yaw["k1"]
     g_hat = {}
     for d in ("heave", "pitch", "yaw"):
