@@ -110,3 +110,19 @@ def test_heading_counts_exclude_the_propellers():
     speed, heading = dof_metrics(sc, run, "speed"), dof_metrics(sc, run, "heading")
     # Constant heading while the speed varies: the propellers' work is not the heading's.
     assert speed["command_variation"] > 0.5 and heading["command_variation"] < 0.01 * speed["command_variation"]
+
+
+def test_a_difference_within_the_tolerance_confirms_nothing():
+    from hybridauv.analysis.report import COMPARISON_TOLERANCE
+
+    sc = load_scenario("fig7_depth_sine")
+    claim = next(c for c in sc.claims if c.dof == "depth" and c.metric == "rms_error")
+    sc = sc.model_copy(update={"claims": (claim,)})
+    close = 0.3 * (1 - 0.5 * COMPARISON_TOLERANCE)
+    rows = [MetricRow(sc.name, "msc", "msc", "depth", "rms_error", close, "m"),
+            MetricRow(sc.name, "splane", "splane", "depth", "rms_error", 0.3, "m")]
+    (out,) = evaluate_claims(sc, rows)
+    assert out.verdict == "not confirmed" and "≈" in out.evidence
+    rows[0] = MetricRow(sc.name, "msc", "msc", "depth", "rms_error", 0.2, "m")
+    (out,) = evaluate_claims(sc, rows)
+    assert out.verdict == "confirmed"

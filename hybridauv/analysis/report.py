@@ -26,6 +26,9 @@ DOF_SIGNALS = {
     "heading": ("psi", "psi_d", True, "rad"),
     "depth": ("z", "z_d", False, "m"),
 }
+#: Relative difference below which two runs' metrics count as equal in a claim (model and
+#: metric uncertainty are larger than that; a 0.02 % "win" is no evidence either way).
+COMPARISON_TOLERANCE = 0.05
 #: Command reversals smaller than this fraction of an actuator's range are ignored.
 REVERSAL_DEADBAND = 0.01
 
@@ -182,12 +185,15 @@ def evaluate_claims(scenario: Scenario, rows: list[MetricRow], diverged: dict[st
                 verdicts.append(None)
                 continue
             ok = va < vb if c.relation == "less" else va > vb
-            verdicts.append(ok)
             rel = "<" if c.relation == "less" else ">"
+            # Two runs that differ by less than COMPARISON_TOLERANCE are not told apart: a
+            # claim that one is better is then not confirmed (a threshold `value` is exact).
+            tie = b is not None and abs(va - vb) <= COMPARISON_TOLERANCE * max(abs(va), abs(vb))
+            verdicts.append(ok and not tie)
             unit = metric_unit(c.metric, c.dof)
             unit = "" if unit in ("1", "count") else f" {unit}"
-            evidence.append(f"{name_a} {va:.4g} {rel if ok else 'not ' + rel} {name_b} {vb:.4g}{unit}"
-                            .replace("  ", " "))
+            shown = f"≈ (within {COMPARISON_TOLERANCE:.0%})" if tie else (rel if ok else "not " + rel)
+            evidence.append(f"{name_a} {va:.4g} {shown} {name_b} {vb:.4g}{unit}".replace("  ", " "))
         if any(v is None for v in verdicts) and not any(v is False for v in verdicts):
             verdict = "not evaluated"
         elif all(v is True for v in verdicts):
