@@ -28,24 +28,23 @@ from hybridauv.actuators.models import (
     effort_to_command,
 )
 from hybridauv.analysis.maneuvers import turning_circle_metrics
-from hybridauv.core.config import validate_mapping
+from hybridauv.core.config import toml_document, validate_mapping
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import (
-    FORM_COEFFICIENTS,
-    FORM_MATRIX,
     TERM_ALL,
     build_plant,
-    make_workspace,
-    plant_rhs,
+    plant_derivative,
     rk4_step,
 )
 from hybridauv.vehicle.coefficients import (
+    CoefficientArrays,
     CoefficientVehicle,
     coefficient_forces,
     parse_coefficient_name,
     propeller_u_epsilon,
 )
+from hybridauv.vehicle.dynamics import MatrixHydro
 from hybridauv.vehicle.params import Vehicle, load_vehicle
 
 RUDDER, STERN, BOW_P, BOW_S, PROP = range(5)
@@ -174,10 +173,7 @@ def healey_lienard_nu_dot(data: dict, eta, nu, delta_r, delta_s, delta_bp, delta
 
 
 def _plant_nu_dot(plant, eta, nu, states):
-    x = np.concatenate([eta, nu, states])
-    out = np.zeros_like(x)
-    plant_rhs(plant, x, np.asarray(states, float), np.zeros(3), make_workspace(x.shape[0]), out)
-    return out[6:12]
+    return plant_derivative(plant, np.concatenate([eta, nu, states]), states)[6:12]
 
 
 state = st.tuples(
@@ -221,11 +217,11 @@ def test_u_epsilon_is_the_published_epsilon_times_u(nps_plant, u, rpm):
     prop = pm["advance_gain"] * n / u
     ct, ct1 = pm["ct_gain"] * L**2 * prop * prop / 2, pm["ct_gain"] * L**2 / 2
     eps = -1 + (math.sqrt(ct + 1) - 1) / (math.sqrt(ct1 + 1) - 1)
-    assert propeller_u_epsilon(nps_plant.coef, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
+    assert propeller_u_epsilon(nps_plant.hydro, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
 
 
 def test_epsilon_vanishes_at_the_self_propelled_point_and_is_finite_at_rest(nps_plant):
-    coef = nps_plant.coef
+    coef = nps_plant.hydro
     rpm = 1200.0
     u_sp = 0.012 * rpm * 2 * math.pi / 60  # prop = 1
     assert propeller_u_epsilon(coef, u_sp, rpm) == pytest.approx(0.0, abs=1e-12)
@@ -332,7 +328,7 @@ def test_dive_at_5deg_stern_plane(nps):
     c, L, rho = data["hydrodynamics"]["coefficients"], 5.3, 1025.0
     u, w = log["u"][-1], log["w"][-1]
     r3 = 0.5 * rho * L**3
-    eps = propeller_u_epsilon(build_plant(nps).coef, u, 1500.0) / u
+    eps = propeller_u_epsilon(build_plant(nps).hydro, u, 1500.0) / u
     d = math.radians(5.0)
     plane_and_munk = r3 * u * u * d * (c["Mds"] + eps * c["Mdsn"]) + r3 * u * w * (c["Muw"] + eps * c["Mwn"])
     restoring = -0.061 * 53400.0 * math.sin(theta)
@@ -342,7 +338,7 @@ def test_dive_at_5deg_stern_plane(nps):
 # --------------------------------------------------------------------------- allocation API
 def test_surface_effectiveness_matches_the_table(nps, nps_plant):
     """dtau/d(delta) from actuator_effectiveness = finite difference of the table at straight flight."""
-    act, coef = nps_plant.act, nps_plant.coef
+    act, coef = nps_plant.act, nps_plant.hydro
     u = 1.8
     nu_r = np.array([u, 0, 0, 0, 0, 0.0])
     rpm_sp = u / 0.012 * 60 / (2 * math.pi)  # self-propelled: epsilon = 0
@@ -448,8 +444,8 @@ def _both_forms():
 def test_coefficient_form_reproduces_matrix_form(nu, angles, current):
     matrix, coeff = _both_forms()
     pm, pc = build_plant(matrix), build_plant(coeff)
-    assert (pm.form, pc.form) == (FORM_MATRIX, FORM_COEFFICIENTS)
-    assert np.allclose(pc.hull.M_RB + pc.hull.M_A, pm.hull.M_RB + pm.hull.M_A, rtol=1e-13, atol=1e-12)
+    assert isinstance(pm.hydro, MatrixHydro) and isinstance(pc.hydro, CoefficientArrays)
+    assert np.allclose(pc.body.M_RB + pc.body.M_A, pm.body.M_RB + pm.body.M_A, rtol=1e-13, atol=1e-12)
     x = np.zeros(12 + pm.n_act)
     x[3:6] = angles
     x[6:12] = nu
@@ -457,9 +453,7 @@ def test_coefficient_form_reproduces_matrix_form(nu, angles, current):
     cmd = np.array([1000.0, 0.0, 0.2, 0.0])
     outs = []
     for plant in (pm, pc):
-        out = np.zeros_like(x)
-        plant_rhs(plant, x, cmd, np.asarray(current, float), make_workspace(x.shape[0]), out)
-        outs.append(out)
+        outs.append(plant_derivative(plant, x, cmd, current))
     assert np.allclose(outs[1], outs[0], rtol=1e-11, atol=1e-11 * (1 + np.abs(outs[0]).max()))
 
 
@@ -494,38 +488,9 @@ def test_name_grammar(name, factors, order):
 
 # --------------------------------------------------------------------------- bad tables
 def _write(tmp_path, data) -> str:
-    def dump(obj, prefix=""):
-        lines, tables = [], []
-        for k, v in obj.items():
-            key = k if k.replace("_", "").isalnum() else f'"{k}"'
-            if isinstance(v, dict):
-                tables.append((f"{prefix}{key}", v))
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
-                continue
-            else:
-                lines.append(f"{key} = {_toml_value(v)}")
-        out = "\n".join(lines) + "\n"
-        for name, sub in tables:
-            out += f"\n[{name}]\n" + dump(sub, f"{name}.")
-        for k, v in obj.items():
-            if isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    out += f"\n[[{prefix}{k}]]\n" + dump(item, f"{prefix}{k}.")
-        return out
-
     path = tmp_path / "bad.toml"
-    path.write_text(dump(data))
+    path.write_text(toml_document(data))
     return str(path)
-
-
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else repr(v)
 
 
 def test_file_round_trip(tmp_path):
