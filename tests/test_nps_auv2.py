@@ -28,24 +28,23 @@ from hybridauv.actuators.models import (
     effort_to_command,
 )
 from hybridauv.analysis.maneuvers import turning_circle_metrics
-from hybridauv.core.config import validate_mapping
+from hybridauv.core.config import toml_document, validate_mapping
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import (
-    FORM_COEFFICIENTS,
-    FORM_MATRIX,
     TERM_ALL,
     build_plant,
-    make_workspace,
-    plant_rhs,
+    plant_derivative,
     rk4_step,
 )
 from hybridauv.vehicle.coefficients import (
+    CoefficientArrays,
     CoefficientVehicle,
     coefficient_forces,
     parse_coefficient_name,
     propeller_u_epsilon,
 )
+from hybridauv.vehicle.dynamics import MatrixHydro
 from hybridauv.vehicle.params import Vehicle, load_vehicle
 
 RUDDER, STERN, BOW_P, BOW_S, PROP = range(5)
@@ -174,10 +173,7 @@ def healey_lienard_nu_dot(data: dict, eta, nu, delta_r, delta_s, delta_bp, delta
 
 
 def _plant_nu_dot(plant, eta, nu, states):
-    x = np.concatenate([eta, nu, states])
-    out = np.zeros_like(x)
-    plant_rhs(plant, x, np.asarray(states, float), np.zeros(3), make_workspace(x.shape[0]), out)
-    return out[6:12]
+    return plant_derivative(plant, np.concatenate([eta, nu, states]), states)[6:12]
 
 
 state = st.tuples(
@@ -221,11 +217,11 @@ def test_u_epsilon_is_the_published_epsilon_times_u(nps_plant, u, rpm):
     prop = pm["advance_gain"] * n / u
     ct, ct1 = pm["ct_gain"] * L**2 * prop * prop / 2, pm["ct_gain"] * L**2 / 2
     eps = -1 + (math.sqrt(ct + 1) - 1) / (math.sqrt(ct1 + 1) - 1)
-    assert propeller_u_epsilon(nps_plant.coef, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
+    assert propeller_u_epsilon(nps_plant.hydro, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
 
 
 def test_epsilon_vanishes_at_the_self_propelled_point_and_is_finite_at_rest(nps_plant):
-    coef = nps_plant.coef
+    coef = nps_plant.hydro
     rpm = 1200.0
     u_sp = 0.012 * rpm * 2 * math.pi / 60  # prop = 1
     assert propeller_u_epsilon(coef, u_sp, rpm) == pytest.approx(0.0, abs=1e-12)
@@ -332,7 +328,7 @@ def test_dive_at_5deg_stern_plane(nps):
     c, L, rho = data["hydrodynamics"]["coefficients"], 5.3, 1025.0
     u, w = log["u"][-1], log["w"][-1]
     r3 = 0.5 * rho * L**3
-    eps = propeller_u_epsilon(build_plant(nps).coef, u, 1500.0) / u
+    eps = propeller_u_epsilon(build_plant(nps).hydro, u, 1500.0) / u
     d = math.radians(5.0)
     plane_and_munk = r3 * u * u * d * (c["Mds"] + eps * c["Mdsn"]) + r3 * u * w * (c["Muw"] + eps * c["Mwn"])
     restoring = -0.061 * 53400.0 * math.sin(theta)
@@ -342,7 +338,7 @@ def test_dive_at_5deg_stern_plane(nps):
 # --------------------------------------------------------------------------- allocation API
 def test_surface_effectiveness_matches_the_table(nps, nps_plant):
     """dtau/d(delta) from actuator_effectiveness = finite difference of the table at straight flight."""
-    act, coef = nps_plant.act, nps_plant.coef
+    act, coef = nps_plant.act, nps_plant.hydro
     u = 1.8
     nu_r = np.array([u, 0, 0, 0, 0, 0.0])
     rpm_sp = u / 0.012 * 60 / (2 * math.pi)  # self-propelled: epsilon = 0
@@ -448,8 +444,8 @@ def _both_forms():
 def test_coefficient_form_reproduces_matrix_form(nu, angles, current):
     matrix, coeff = _both_forms()
     pm, pc = build_plant(matrix), build_plant(coeff)
-    assert (pm.form, pc.form) == (FORM_MATRIX, FORM_COEFFICIENTS)
-    assert np.allclose(pc.hull.M_RB + pc.hull.M_A, pm.hull.M_RB + pm.hull.M_A, rtol=1e-13, atol=1e-12)
+    assert isinstance(pm.hydro, MatrixHydro) and isinstance(pc.hydro, CoefficientArrays)
+    assert np.allclose(pc.body.M_RB + pc.body.M_A, pm.body.M_RB + pm.body.M_A, rtol=1e-13, atol=1e-12)
     x = np.zeros(12 + pm.n_act)
     x[3:6] = angles
     x[6:12] = nu
@@ -457,9 +453,7 @@ def test_coefficient_form_reproduces_matrix_form(nu, angles, current):
     cmd = np.array([1000.0, 0.0, 0.2, 0.0])
     outs = []
     for plant in (pm, pc):
-        out = np.zeros_like(x)
-        plant_rhs(plant, x, cmd, np.asarray(current, float), make_workspace(x.shape[0]), out)
-        outs.append(out)
+        outs.append(plant_derivative(plant, x, cmd, current))
     assert np.allclose(outs[1], outs[0], rtol=1e-11, atol=1e-11 * (1 + np.abs(outs[0]).max()))
 
 
@@ -494,38 +488,9 @@ def test_name_grammar(name, factors, order):
 
 # --------------------------------------------------------------------------- bad tables
 def _write(tmp_path, data) -> str:
-    def dump(obj, prefix=""):
-        lines, tables = [], []
-        for k, v in obj.items():
-            key = k if k.replace("_", "").isalnum() else f'"{k}"'
-            if isinstance(v, dict):
-                tables.append((f"{prefix}{key}", v))
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
-                continue
-            else:
-                lines.append(f"{key} = {_toml_value(v)}")
-        out = "\n".join(lines) + "\n"
-        for name, sub in tables:
-            out += f"\n[{name}]\n" + dump(sub, f"{name}.")
-        for k, v in obj.items():
-            if isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    out += f"\n[[{prefix}{k}]]\n" + dump(item, f"{prefix}{k}.")
-        return out
-
     path = tmp_path / "bad.toml"
-    path.write_text(dump(data))
+    path.write_text(toml_document(data))
     return str(path)
-
-
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else repr(v)
 
 
 def test_file_round_trip(tmp_path):
@@ -640,8 +605,8 @@ def test_cli_maneuver(tmp_path):
 
 # --------------------------------------------------------------------------- control stack
 # Controller files for NPS AUV II (built-ins; see docs/vehicles.md, "NPS AUV II under the
-# control stack"): MSC by the gains procedure of docs/control.md, S-plane and PID derived
-# from it by hybridauv.control.gains at the design speed.
+# control stack"): the output of the gain procedure (hybridauv design nps_auv2; the test
+# that the shipped files are its output is in tests/test_design.py).
 NPS_CONTROLLERS = ("msc_nps_auv2", "splane_nps_auv2", "pid_nps_auv2")
 DESIGN_SPEED = 1.8  # m/s, u*: NPS AUV II's cruise speed
 PLANES = ("bow_plane_port", "bow_plane_starboard", "stern_plane")
@@ -652,48 +617,6 @@ def nps_configs(nps):
     from hybridauv.control.config import load_controller
 
     return {n: load_controller(n, vehicle=nps) for n in NPS_CONTROLLERS}
-
-
-def test_msc_gains_follow_the_procedure(nps, nps_plant, nps_configs):
-    """Paper gains where given; force scales = the DOF's actuators at their limits, surfaces
-    at u2 (where they take a DOF over alone); pitch by step 2 with the table's Munk
-    coefficient rho/2 L^3 M'uw; u_ref = the maximum (self-propelled) speed."""
-    from hybridauv.control.gains import pitch_gains_from_yaw
-
-    c = nps_configs["msc_nps_auv2"]
-    act, names = nps_plant.act, [a.name for a in nps.actuators]
-    assert (c.surge.ks, c.surge.k1, c.surge.k2) == (100.0, 7.0, 8.0)
-    assert (c.heave.ks, c.heave.k1, c.heave.k2, c.heave.alpha, c.heave.g_hat) == (100.0, 0.5, 2.2, 0.8, 0.0)
-    assert (c.yaw.ks, c.yaw.k1, c.yaw.k2, c.yaw.alpha, c.yaw.g_hat) == (95.0, 3.0, 2.0, 5.0, 0.0)
-    assert c.controller.reference_speed == pytest.approx(nps.vehicle.max_speed, rel=1e-3)
-
-    def authority(dof, actuators, speed):
-        b, total = np.zeros(6), 0.0
-        for n in actuators:
-            lo, hi = actuator_effectiveness(act, names.index(n), np.array([speed, 0, 0, 0, 0, 0.0]), b)
-            total += abs(b[dof]) * max(abs(lo), abs(hi))
-        return total
-
-    u2 = c.switching.u2
-    assert c.surge.force_scale == pytest.approx(authority(0, ["propeller_rpm"], DESIGN_SPEED), rel=1e-5)
-    assert c.heave.force_scale == pytest.approx(authority(2, PLANES, u2), rel=1e-5)
-    assert c.pitch.force_scale == pytest.approx(authority(4, PLANES, u2), rel=1e-5)
-    assert c.yaw.force_scale == pytest.approx(authority(5, ["rudder"], u2), rel=1e-5)
-    muw = nps.hydrodynamics.coefficients["Muw"] * 0.5 * 1025.0 * 5.3**3
-    pg = pitch_gains_from_yaw(95.0, 3.0, 2.0, 5.0, c.yaw.force_scale, c.pitch.force_scale, muw,
-                              c.controller.reference_speed, DESIGN_SPEED)
-    for key in ("ks", "k1", "k2", "alpha"):
-        assert getattr(c.pitch, key) == pytest.approx(pg[key], rel=1e-5), key
-
-
-@pytest.mark.parametrize("kind", ["splane", "pid"])
-def test_baselines_are_derived_from_the_msc(kind):
-    from hybridauv.control.gains import derived_controller_toml
-
-    from hybridauv.control.config import controller_path
-
-    text = derived_controller_toml(controller_path("msc_nps_auv2"), kind, DESIGN_SPEED)
-    assert controller_path(f"{kind}_nps_auv2").read_text() == text
 
 
 def _in_band_from(t, err, band):
@@ -712,6 +635,26 @@ def test_closed_loop_depth_step(nps, nps_configs, name):
     assert z.max() <= 5.25 and abs(z[-1] - 5.0) <= 0.05
     assert np.all(np.abs(log["u"][log.t >= 100.0] - DESIGN_SPEED) <= 0.1)
     assert np.all(np.abs(log["psi"]) <= math.radians(1.0))
+
+
+def test_msc_pitch_with_the_yaw_exponent_limit_cycles(nps, nps_configs):
+    """Why the procedure gives pitch the vertical plane's alpha3 = 0.8, not yaw's alpha6 = 5:
+    with alpha5 = 5 the MSC's pitch feedback is exp(5 u_n^2) = 95 x the S-plane's at 1.8 m/s
+    (u_ref = the 1.885 m/s maximum), and the planes limit-cycle over their +-20 deg at the
+    control period; the drag costs speed and the depth step settles short. The shipped MSC
+    (alpha5 = 0.8) holds the planes still."""
+    from hybridauv.control.config import controller_from_mapping
+    from hybridauv.simulation.closed_loop import run_closed_loop
+
+    data = nps_configs["msc_nps_auv2"].model_dump()
+    data["pitch"]["alpha"] = 5.0
+    stiff = controller_from_mapping(data)
+    logs = {k: run_closed_loop(nps, c, (DESIGN_SPEED, 0.0, 5.0), 400.0, nu0=[DESIGN_SPEED, 0, 0, 0, 0, 0])
+            for k, c in (("alpha5", stiff), ("shipped", nps_configs["msc_nps_auv2"]))}
+    late = logs["alpha5"].t >= 300.0
+    assert np.ptp(logs["alpha5"]["cmd_stern_plane"][late]) >= math.radians(35.0)
+    assert np.ptp(logs["shipped"]["cmd_stern_plane"][late]) <= math.radians(1.0)
+    assert logs["alpha5"]["u"][late].mean() < logs["shipped"]["u"][late].mean() - 0.05
 
 
 @pytest.mark.parametrize("name", NPS_CONTROLLERS)
@@ -741,9 +684,9 @@ def test_closed_loop_speed_step(nps, nps_configs, name):
 
 
 @pytest.mark.parametrize("speed", [0.0, 0.3])
-def test_without_speed_the_stack_says_the_surfaces_cannot(nps, nps_configs, speed):
-    """No tunnel thrusters: below the speed where the planes have authority the stack
-    reports the unmet demand (residual flag, residual ~ demand) instead of pretending."""
+def test_without_speed_the_stack_knows_what_the_surfaces_can_give(nps, nps_configs, speed):
+    """No tunnel thrusters: 100 % of a feedback term is the authority the surfaces have at
+    the measured speed (0 at rest), so the demand never pretends more than they can give."""
     from hybridauv.stack.stack import ControlStack
 
     stack = ControlStack(nps, nps_configs["msc_nps_auv2"])
@@ -752,7 +695,6 @@ def test_without_speed_the_stack_says_the_surfaces_cannot(nps, nps_configs, spee
     meas[6] = speed
     for k in range(3):
         cmd, state, d = stack.step(state, 0.5 * k, meas, (speed, math.radians(30.0), 5.0))
-    assert d["residual_flag"]
     # What the planes and the rudder can give at this speed, at full deflection.
     act, names, b = build_plant(nps).act, [a.name for a in nps.actuators], np.zeros(6)
     full = {"Z": 0.0, "N": 0.0}
@@ -761,9 +703,9 @@ def test_without_speed_the_stack_says_the_surfaces_cannot(nps, nps_configs, spee
             lo, hi = actuator_effectiveness(act, names.index(n), np.array([speed, 0, 0, 0, 0, 0.0]), b)
             full[label] += abs(b[dof]) * hi
     for label in ("Z", "N"):
-        demand, residual, achieved = d[f"demand_{label}"], d[f"residual_{label}"], d[f"achieved_{label}"]
-        assert abs(demand) > 2.0 * full[label]
-        assert abs(achieved) <= full[label] * (1 + 1e-6) + 1e-9
-        assert residual == pytest.approx(demand - achieved, abs=1e-9 * abs(demand))
+        assert d[f"authority_{label}"] == pytest.approx(full[label], rel=1e-9, abs=1e-12)
+        limit = stack.arrays.output_limit[2 if label == "Z" else 5] / 100.0
+        assert abs(d[f"demand_{label}"]) <= limit * full[label] + 1e-9
+        assert abs(d[f"achieved_{label}"]) <= full[label] * (1 + 1e-6) + 1e-9
     if speed == 0.0:
-        assert d["achieved_Z"] == 0.0 and d["achieved_N"] == 0.0
+        assert d["achieved_Z"] == 0.0 and d["achieved_N"] == 0.0 and d["demand_N"] == 0.0

@@ -26,6 +26,9 @@ DOF_SIGNALS = {
     "heading": ("psi", "psi_d", True, "rad"),
     "depth": ("z", "z_d", False, "m"),
 }
+#: Relative difference below which two runs' metrics count as equal in a claim (model and
+#: metric uncertainty are larger than that; a 0.02 % "win" is no evidence either way).
+COMPARISON_TOLERANCE = 0.05
 #: Command reversals smaller than this fraction of an actuator's range are ignored.
 REVERSAL_DEADBAND = 0.01
 
@@ -45,6 +48,13 @@ def _initial_value(scenario: Scenario, dof: str) -> float:
     idx = {"speed": 6, "heading": 5, "depth": 2}[dof]
     state = (*scenario.initial.eta, *scenario.initial.nu)
     return float(state[idx])
+
+
+def _excitation_period(scenario: Scenario) -> float | None:
+    """The period of the scenario's sinusoidal reference (the slowest if several), s."""
+    periods = [r.period for r in (scenario.references.speed, scenario.references.heading,
+                                  scenario.references.depth) if isinstance(r, Sinusoid)]
+    return max(periods) if periods else None
 
 
 def dof_metrics(scenario: Scenario, result, dof: str) -> dict[str, float]:
@@ -80,7 +90,15 @@ def dof_metrics(scenario: Scenario, result, dof: str) -> dict[str, float]:
         cutoff = scenario.scenario.oscillation_cutoff_hz
         enough_samples = sel.sum() > 8
         out["oscillation_fraction"] = m.oscillation_power(t[sel], err[sel], cutoff) if enough_samples else math.nan
-        out["oscillation_rms"] = m.oscillation_rms(t[sel], err[sel], cutoff) if enough_samples else math.nan
+        excitation = _excitation_period(scenario)
+        if not enough_samples:
+            out["oscillation_rms"] = math.nan
+        elif excitation is not None and t[sel][-1] - t[sel][0] >= excitation:
+            # Held while another DOF follows a sinusoid: the oscillation the coupling forces is
+            # at that sinusoid's frequency and harmonics, below any cut-off that would pass it.
+            out["oscillation_rms"] = m.periodic_rms(t[sel], err[sel], excitation)
+        else:
+            out["oscillation_rms"] = m.oscillation_rms(t[sel], err[sel], cutoff)
     values = np.unwrap(resp) if angle else resp
     out["response_min"] = float(np.min(values[t >= (start or 0.0)]))
     out["response_max"] = float(np.max(values[t >= (start or 0.0)]))
@@ -167,12 +185,15 @@ def evaluate_claims(scenario: Scenario, rows: list[MetricRow], diverged: dict[st
                 verdicts.append(None)
                 continue
             ok = va < vb if c.relation == "less" else va > vb
-            verdicts.append(ok)
             rel = "<" if c.relation == "less" else ">"
+            # Two runs that differ by less than COMPARISON_TOLERANCE are not told apart: a
+            # claim that one is better is then not confirmed (a threshold `value` is exact).
+            tie = b is not None and abs(va - vb) <= COMPARISON_TOLERANCE * max(abs(va), abs(vb))
+            verdicts.append(ok and not tie)
             unit = metric_unit(c.metric, c.dof)
             unit = "" if unit in ("1", "count") else f" {unit}"
-            evidence.append(f"{name_a} {va:.4g} {rel if ok else 'not ' + rel} {name_b} {vb:.4g}{unit}"
-                            .replace("  ", " "))
+            shown = f"≈ (within {COMPARISON_TOLERANCE:.0%})" if tie else (rel if ok else "not " + rel)
+            evidence.append(f"{name_a} {va:.4g} {shown} {name_b} {vb:.4g}{unit}".replace("  ", " "))
         if any(v is None for v in verdicts) and not any(v is False for v in verdicts):
             verdict = "not evaluated"
         elif all(v is True for v in verdicts):
