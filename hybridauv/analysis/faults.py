@@ -14,7 +14,9 @@ For a scenario that injects faults or compares fault tolerance (``<law>_aware`` 
   each actuator's effort from its true state, times its injected efficiency). The stack's
   own ``residual_*`` is what it believes; an unaware stack believes a stuck plane obeys.
 - ``wrong_sign_pitch_steps`` (count): control steps whose true pitch moment has the
-  opposite sign of the demand (both beyond 0.1 % of the pitch force scale).
+  opposite sign of the demand (both beyond 0.1 % of the pitch force scale; the actuators'
+  lag counts here too); ``wrong_sign_pitch_allocated``: the same for the moment the
+  stack's distribution itself allotted (its ``achieved_M``: the Z/M weakness shows here).
 - ``max_abs_pitch`` (rad) after the first fault: what holding depth cost in attitude;
   ``force_scale_<DOF>`` (N, N m): the controller's, to judge the residuals by.
 
@@ -40,6 +42,8 @@ DOF_LABELS = ("X", "Y", "Z", "K", "M", "N")
 VERDICT_MARGIN = 0.1
 #: Share of a DOF's force scale above which a true residual counts as demand nobody gave.
 RESIDUAL_SHARE = 0.1
+#: RMS errors below which a DOF counts as unaffected (both runs): m/s, rad, m.
+UNAFFECTED = {"speed": 0.01, "heading": 0.005, "depth": 0.02}
 
 
 def compares_faults(scenario) -> bool:
@@ -110,12 +114,16 @@ def run_fault_metrics(scenario, result, vehicle) -> dict[str, float]:
     tol = 1e-3 * scale_m
     wrong = (demand[:, 4] * forces[:, 4] < 0) & (np.abs(demand[:, 4]) > tol) & (np.abs(forces[:, 4]) > tol)
     out["wrong_sign_pitch_steps"] = float(np.sum(wrong))
+    allocated = log["achieved_M"][rows]
+    wrong = (demand[:, 4] * allocated < 0) & (np.abs(demand[:, 4]) > tol) & (np.abs(allocated) > tol)
+    out["wrong_sign_pitch_allocated"] = float(np.sum(wrong))
     theta = log["theta"][log.t >= start]
     out["max_abs_pitch"] = float(np.max(np.abs(theta))) if theta.size else math.nan
     return out
 
 
 FAULT_UNITS = {"false_alarms": "count", "detection_time": "s", "wrong_sign_pitch_steps": "count",
+               "wrong_sign_pitch_allocated": "count",
                "max_abs_pitch": "rad", "force_scale_X": "N", "force_scale_Z": "N"}
 
 
@@ -158,7 +166,7 @@ def fault_section(scenario, rows: list[MetricRow], diverged: dict[str, str]) -> 
              ""]
     err_heads = " | ".join(f"{d} RMS error aware / unaware" for d in dofs)
     head = (f"| law | detection time | false alarms | {err_heads} | true residual RMS Z, M, N aware | unaware | "
-            "wrong-sign pitch steps aware / unaware | max pitch aware / unaware | verdict |")
+            "wrong-sign pitch steps, allotted (true) aware / unaware | max pitch aware / unaware | verdict |")
     parts += [head, "|---|---|---|" + "---|" * len(dofs) + "---|---|---|---|---|"]
     for law, a, u in pairs:
         errs = " | ".join(f"{_fmt(_value(rows, a, d, 'rms_error'), DOF_SIGNALS[d][3])} / "
@@ -170,8 +178,10 @@ def fault_section(scenario, rows: list[MetricRow], diverged: dict[str, str]) -> 
             f"| {law} | {_fmt(_value(rows, a, 'faults', 'detection_time'), 's')} | "
             f"{_fmt(_value(rows, a, 'faults', 'false_alarms'))} | {errs} | "
             f"{', '.join(_fmt(x) for x in res[a])} | {', '.join(_fmt(x) for x in res[u])} | "
-            f"{_fmt(_value(rows, a, 'faults', 'wrong_sign_pitch_steps'))} / "
-            f"{_fmt(_value(rows, u, 'faults', 'wrong_sign_pitch_steps'))} | "
+            f"{_fmt(_value(rows, a, 'faults', 'wrong_sign_pitch_allocated'))} "
+            f"({_fmt(_value(rows, a, 'faults', 'wrong_sign_pitch_steps'))}) / "
+            f"{_fmt(_value(rows, u, 'faults', 'wrong_sign_pitch_allocated'))} "
+            f"({_fmt(_value(rows, u, 'faults', 'wrong_sign_pitch_steps'))}) | "
             f"{' / '.join(_fmt(math.degrees(p) if p is not None and math.isfinite(p) else None, 'deg') for p in pitch)} | "
             f"{verdict} |")
     if t_fault is None:
@@ -194,6 +204,8 @@ def _verdict(rows, aware, unaware, dofs, diverged) -> str:
         ea, eu = _value(rows, aware, dof, "rms_error"), _value(rows, unaware, dof, "rms_error")
         if ea is None or eu is None or not (math.isfinite(ea) and math.isfinite(eu)):
             out.append(f"{dof}: not measurable")
+        elif max(ea, eu) < UNAFFECTED[dof]:
+            out.append(f"{dof}: unaffected (both below {UNAFFECTED[dof]:g} {DOF_SIGNALS[dof][3]})")
         elif ea < (1.0 - VERDICT_MARGIN) * eu:
             out.append(f"{dof}: helps, error x{eu / max(ea, 1e-300):.2g} smaller")
         elif ea > (1.0 + VERDICT_MARGIN) * eu:
