@@ -40,6 +40,8 @@ class Timings:
     figures: float = 0.0
     files: float = 0.0
     metrics: float = 0.0
+    #: simulation and metrics of the second reading (e.g. reset start), in the writers
+    second_reading: float = 0.0
     extra: dict = field(default_factory=dict)
 
 
@@ -50,6 +52,8 @@ class ExperimentOutput:
     claims: list[ClaimResult]
     files: list[Path]
     section: str
+    #: the same claims under a second reading of the scenario (name, results in claim order)
+    second: tuple[str, list[ClaimResult]] | None = None
 
 
 def _rows_csv(rows: list[MetricRow]) -> str:
@@ -61,18 +65,41 @@ def _rows_csv(rows: list[MetricRow]) -> str:
     return buf.getvalue()
 
 
-def _claims_csv(claims: list[ClaimResult]) -> str:
+def _claims_csv(claims: list[ClaimResult], reading: str = "") -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["scenario", "panel", "claim", "dof", "metric", "verdict", "evidence"])
+    w.writerow(["scenario", "reading", "panel", "claim", "dof", "metric", "verdict", "evidence"])
     for c in claims:
-        w.writerow([c.scenario, c.claim.panel, c.claim.text, c.claim.dof, c.claim.metric, c.verdict, c.evidence])
+        w.writerow([c.scenario, reading, c.claim.panel, c.claim.text, c.claim.dof, c.claim.metric, c.verdict,
+                    c.evidence])
     return buf.getvalue()
 
 
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name.strip().lower())
+
+
+def evaluate_reading(scenario, timings: Timings) -> tuple[list[MetricRow], list[ClaimResult]]:
+    """Run every variant of ``scenario`` and check its claims (no figures, no logs kept)."""
+    from ..scenarios.runner import run_scenario
+
+    t0 = time.perf_counter()
+    results = run_scenario(scenario)
+    rows = run_metrics(scenario, results)
+    diverged = {r.label: r.diverged for r in results if r.diverged}
+    claims = evaluate_claims(scenario, rows, diverged)
+    timings.second_reading += time.perf_counter() - t0
+    return rows, claims
+
+
 def write_experiment(scenario, results, folder: Path, timings: Timings, formats=("png", "svg"),
-                     relative_to: Path | None = None) -> ExperimentOutput:
-    """Data (CSV + Parquet per variant), the figure, metrics and claims of one scenario."""
+                     relative_to: Path | None = None, second=None) -> ExperimentOutput:
+    """Data (CSV + Parquet per variant), the figure, metrics and claims of one scenario.
+
+    ``second``: optional (name, scenario), a second reading of the same experiment (e.g. the
+    reset start of a trim-start scenario): its runs are simulated here, its metrics and claims
+    written as ``metrics_<name>.csv`` / ``claims_<name>.csv`` and shown beside the first's.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     t0 = time.perf_counter()
@@ -103,18 +130,27 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
     scenario_for_claims = scenario.model_copy(update={"claims": claims_for_variants(scenario, {r.label for r in results})})
     claims = evaluate_claims(scenario_for_claims, rows, diverged)
     timings.metrics += time.perf_counter() - t0
+    second_claims = None
+    if second is not None:
+        name, other = second
+        other = other.model_copy(update={"claims": scenario_for_claims.claims})
+        other_rows, other_claims = evaluate_reading(other, timings)
+        second_claims = (name, other_claims)
+        written.append(atomic_write_text(folder / f"metrics_{_slug(name)}.csv", _rows_csv(other_rows)))
+        written.append(atomic_write_text(folder / f"claims_{_slug(name)}.csv", _claims_csv(other_claims, name)))
     t0 = time.perf_counter()
     written.append(atomic_write_text(folder / "metrics.csv", _rows_csv(rows)))
     written.append(atomic_write_text(folder / "metrics.md", markdown_metrics_table(rows) + "\n"))
     written.append(atomic_write_text(folder / "claims.csv", _claims_csv(claims)))
     pngs = [p for p in figs if p.suffix == ".png"]
-    local = scenario_section(scenario, rows, claims, [p.name for p in pngs], diverged)
+    local = scenario_section(scenario, rows, claims, [p.name for p in pngs], diverged, second_claims)
     written.append(atomic_write_text(folder / "report.md", local + "\n"))
     base = relative_to or folder
-    section = scenario_section(scenario, rows, claims, [str(p.relative_to(base)) for p in pngs], diverged)
+    section = scenario_section(scenario, rows, claims, [str(p.relative_to(base)) for p in pngs], diverged,
+                               second_claims)
     _replace_manifest(folder, written)
     timings.files += time.perf_counter() - t0
-    return ExperimentOutput(scenario.name, rows, claims, written, section)
+    return ExperimentOutput(scenario.name, rows, claims, written, section, second_claims)
 
 
 def stability_margins(scenario, results) -> dict[str, dict]:
@@ -142,20 +178,22 @@ def margin_rows(scenario: str, label: str, margin: dict) -> list[MetricRow]:
 
 
 def _write_one(args) -> tuple[ExperimentOutput, Timings]:
-    scenario, results, folder, formats, relative_to = args
+    scenario, results, folder, formats, relative_to, second = args
     t = Timings()
-    return write_experiment(scenario, results, folder, t, formats, relative_to), t
+    return write_experiment(scenario, results, folder, t, formats, relative_to, second), t
 
 
 def write_experiments(items, timings: Timings, formats=("png", "svg"), relative_to: Path | None = None,
                       workers: int = 1, progress=None) -> list[ExperimentOutput]:
-    """:func:`write_experiment` for each (scenario, results, folder), on ``workers`` processes.
+    """:func:`write_experiment` for each (scenario, results, folder[, second reading]), on
+    ``workers`` processes.
 
     Figures dominate a reproduction's wall time and matplotlib is single-threaded, so the
     experiments are written in parallel (fork); the order of the outputs is the input order.
     Timings add up the workers' time.
     """
-    jobs = [(sc, res, folder, formats, relative_to) for sc, res, folder in items]
+    jobs = [(item[0], item[1], item[2], formats, relative_to, item[3] if len(item) > 3 else None)
+            for item in items]
     if workers <= 1 or len(jobs) <= 1:
         done = [_write_one(j) for j in jobs]
     else:
@@ -172,6 +210,7 @@ def write_experiments(items, timings: Timings, formats=("png", "svg"), relative_
         timings.figures += t.figures
         timings.files += t.files
         timings.metrics += t.metrics
+        timings.second_reading += t.second_reading
     return [o for o, _ in done]
 
 
@@ -196,19 +235,27 @@ def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timi
     """The top-level report, metrics and claims of a whole reproduction."""
     claims = [c for o in outputs for c in o.claims]
     rows = [r for o in outputs for r in o.rows]
+    seconds = {o.scenario: o.second for o in outputs if o.second is not None}
+    # The second reading of each claim, aligned with ``claims`` (None where there is none).
+    second_of_claims = [(o.second[0], o.second[1][i]) if o.second is not None else None
+                        for o in outputs for i in range(len(o.claims))]
     t0 = time.perf_counter()
     timing_md = ("\n\n## Where the time went\n\n| work | time [s] |\n|---|---|\n"
                  + "".join(f"| {k} | {v:.2f} |\n" for k, v in
                            (("simulation (wall)", timings.simulation), ("figures", timings.figures),
-                            ("metrics", timings.metrics), ("files", timings.files)))
+                            ("metrics", timings.metrics), ("files", timings.files),
+                            ("second reading (simulation and metrics)", timings.second_reading)))
                  + "".join(f"| {k.replace('_', ' ')} (wall) | {v:.2f} |\n" for k, v in timings.extra.items())
                  + "\nFigures, metrics and files are written by parallel processes; their rows add up "
                    "those processes' time.\n")
-    text = report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE) + timing_md
+    text = report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE, second_of_claims) + timing_md
+    claims_csv = _claims_csv(claims, "as configured")
+    for name, second in seconds.values():
+        claims_csv += _claims_csv(second, name).split("\n", 1)[1]
     files = [
         atomic_write_text(out / "report.md", text),
         atomic_write_text(out / "metrics.csv", _rows_csv(rows)),
-        atomic_write_text(out / "claims.csv", _claims_csv(claims)),
+        atomic_write_text(out / "claims.csv", claims_csv),
         atomic_write_text(out / "timings.json", json.dumps(asdict(timings), indent=1) + "\n"),
     ]
     timings.files += time.perf_counter() - t0

@@ -251,9 +251,18 @@ SUMMARY_METRICS = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio"
                    "command_variation")
 
 
+def second_reading_cell(first: ClaimResult, second: ClaimResult | None) -> str:
+    """A claim's verdict under a second reading: "same" when it agrees, else verdict and numbers."""
+    if second is None:
+        return ""
+    if second.verdict == first.verdict:
+        return "same"
+    return f"**{second.verdict}**: {second.evidence}"
+
+
 def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[ClaimResult], figures: list[str],
-                     diverged: dict[str, str]) -> str:
-    """The Markdown section of one experiment."""
+                     diverged: dict[str, str], second: tuple[str, list[ClaimResult]] | None = None) -> str:
+    """The Markdown section of one experiment (``second``: the claims under a second reading)."""
     info = scenario.scenario
     parts = [f"## Fig. {info.figure}: {info.description}" if info.figure else f"## {info.description}",
              "", f"Scenario `{scenario.name}`, vehicle `{info.vehicle}`, {info.duration:g} s, plant step "
@@ -264,7 +273,13 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
         parts += [f"![{scenario.name}]({f})", ""]
     for label, msg in diverged.items():
         parts += [f"**{label} diverged**: {msg}", ""]
-    if claims:
+    if claims and second is not None:
+        name, others = second
+        parts += [f"| panel | the paper's claim | verdict | measured | {name} |", "|---|---|---|---|---|"]
+        parts += [f"| {c.claim.panel} | {c.claim.text} | **{c.verdict}** | {c.evidence} | "
+                  f"{second_reading_cell(c, o)} |" for c, o in zip(claims, others)]
+        parts.append("")
+    elif claims:
         parts += ["| panel | the paper's claim | verdict | measured |", "|---|---|---|---|"]
         parts += [f"| {c.claim.panel} | {c.claim.text} | **{c.verdict}** | {c.evidence} |" for c in claims]
         parts.append("")
@@ -295,18 +310,41 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
     return "\n".join(parts)
 
 
-def report_markdown(sections: list[str], claim_results: list[ClaimResult], header: str,
-                    preamble: str = "") -> str:
-    """The whole report: every claim with its verdict and measured evidence, ``preamble``
-    (e.g. what eq. 16 guarantees), then one section per experiment."""
+def _verdict_counts(claims) -> str:
     counts: dict[str, int] = {}
-    for c in claim_results:
+    for c in claims:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
-    summary = ", ".join(f"{n} {v}" for v, n in sorted(counts.items()))
-    lines = [header, "", f"**Claims checked: {len(claim_results)}** ({summary}).", "",
-             "| experiment | panel | the paper's claim | verdict | measured |", "|---|---|---|---|---|"]
-    for c in claim_results:
-        lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {c.verdict} | {c.evidence} |")
+    return ", ".join(f"{n} {v}" for v, n in sorted(counts.items()))
+
+
+def report_markdown(sections: list[str], claim_results: list[ClaimResult], header: str,
+                    preamble: str = "", seconds: list | None = None) -> str:
+    """The whole report: every claim with its verdict and measured evidence, ``preamble``
+    (e.g. what eq. 16 guarantees), then one section per experiment.
+
+    ``seconds``: per claim (aligned with ``claim_results``), ``(reading name, ClaimResult)``
+    under a second reading of its experiment, or None; shown where the verdicts differ.
+    """
+    seconds = seconds or [None] * len(claim_results)
+    lines = [header, "", f"**Claims checked: {len(claim_results)}** ({_verdict_counts(claim_results)})."]
+    names = sorted({s[0] for s in seconds if s is not None})
+    for name in names:
+        theirs = [s[1] for s in seconds if s is not None and s[0] == name]
+        differ = sum(1 for c, s in zip(claim_results, seconds) if s is not None and s[0] == name
+                     and s[1].verdict != c.verdict)
+        lines.append(f"Under the {name} reading of the same {len(theirs)} claims: {_verdict_counts(theirs)}; "
+                     f"{differ} verdicts differ (shown in the last column).")
+    lines.append("")
+    if names:
+        lines += [f"| experiment | panel | the paper's claim | verdict | measured | {' / '.join(names)} |",
+                  "|---|---|---|---|---|---|"]
+        for c, s in zip(claim_results, seconds):
+            cell = second_reading_cell(c, s[1]) if s is not None else ""
+            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {c.verdict} | {c.evidence} | {cell} |")
+    else:
+        lines += ["| experiment | panel | the paper's claim | verdict | measured |", "|---|---|---|---|---|"]
+        for c in claim_results:
+            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {c.verdict} | {c.evidence} |")
     if preamble:
         lines += ["", preamble]
     return "\n".join(lines + [""] + sections)

@@ -275,7 +275,7 @@ def reproduce_cmd(out, duration, formats):
 
         t0 = time.perf_counter()
         for sc in scenarios:
-            runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name))
+            runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name, sc.reset_reading()))
         timings.simulation += time.perf_counter() - t0
     t0 = time.perf_counter()
     with tqdm(total=len(runs), desc="figures, data, metrics", unit="experiment", file=sys.stderr) as bar:
