@@ -364,3 +364,16 @@ def test_labels_parse_back_to_the_same_perturbation(text):
     p = parse_vary(text)
     q = parse_vary(p.label())
     assert q.model_dump(exclude={"source"}) == pytest.approx(p.model_dump(exclude={"source"}))
+
+
+def test_a_run_that_loses_tracking_is_lost_not_ok():
+    """A bound the run exceeds marks it 'lost' (with the reason); the default bounds keep the
+    nominal run 'ok'; a bad bound is refused."""
+    tight = make_study(SCENARIO, 1, [], ["msc"], SHORT, lost_bounds={"depth": 1e-4})
+    rows, _ = simulate_run(tight, 0, int(run_seeds(1, 1)[0]))
+    assert rows[0]["status"] == "lost" and "depth" in rows[0]["message"]
+    plain = make_study(SCENARIO, 1, [], ["msc"], SHORT)
+    rows, _ = simulate_run(plain, 0, int(run_seeds(1, 1)[0]))
+    assert rows[0]["status"] == "ok"
+    with pytest.raises(ConfigError, match="lost bound"):
+        make_study(SCENARIO, 1, [], ["msc"], SHORT, lost_bounds={"roll": 1.0})

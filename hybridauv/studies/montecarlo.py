@@ -12,7 +12,9 @@ whatever the number of workers.
 
 Each (run, controller) gives one row: the realised parameter values (``vary.<name>``),
 the status (``ok``, ``saturated``: some actuator command at its limit for at least
-``saturation_threshold`` of the run, ``diverged``: the plant left the vehicle's
+``saturation_threshold`` of the run, ``lost``: the run completed but lost tracking, an
+error beyond the study's ``lost_bounds`` after ``metrics_start``, or left the water,
+``diverged``: the plant left the vehicle's
 envelope, ``error``: anything else that stopped it), the metrics of every DOF
 (``depth_iae``, ``speed_rms_error``, ... as defined in :mod:`hybridauv.analysis.report`,
 NaN for a diverged run), the actuator effort (``effort_variation``: total command travel
@@ -56,8 +58,11 @@ STATUS_OK = "ok"
 STATUS_SATURATED = "saturated"
 STATUS_DIVERGED = "diverged"
 STATUS_ERROR = "error"
+STATUS_LOST = "lost"
 #: Statuses of runs that flew the whole duration (their metrics are summarised).
-COMPLETED = (STATUS_OK, STATUS_SATURATED)
+COMPLETED = (STATUS_OK, STATUS_SATURATED, STATUS_LOST)  # ran to the end: their metrics count
+#: Tracking lost: |error| beyond these (SI: m, rad, m/s) after metrics_start.
+DEFAULT_LOST_BOUNDS = (("depth", 5.0), ("heading", math.radians(45.0)), ("speed", 1.0))
 #: Default fraction of the run with a command at its limit that marks it "saturated".
 DEFAULT_SATURATION_THRESHOLD = 0.2
 #: Most samples kept per trajectory (for the envelope figure).
@@ -98,6 +103,7 @@ class MonteCarloStudy:
     trajectory_signals: tuple[str, ...] = ("z", "u")
     trajectory_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     command_limits: dict = field(default_factory=dict)  # actuator -> (min, max)
+    lost_bounds: tuple = DEFAULT_LOST_BOUNDS  # ((dof, SI bound), ...)
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -119,6 +125,7 @@ class MonteCarloStudy:
             "seed": self.seed,
             "duration": self.duration,
             "saturation_threshold": self.saturation_threshold,
+            "lost_bounds": [list(b) for b in self.lost_bounds],
             "trajectory_signals": list(self.trajectory_signals),
             "trajectory_samples": int(self.trajectory_times.shape[0]),
         }
@@ -147,7 +154,7 @@ def _label(name: str) -> str:
 
 def make_study(scenario, seed: int, vary=(), controllers=None, duration: float | None = None,
                saturation_threshold: float = DEFAULT_SATURATION_THRESHOLD,
-               trajectory_signals=None) -> MonteCarloStudy:
+               trajectory_signals=None, lost_bounds=DEFAULT_LOST_BOUNDS) -> MonteCarloStudy:
     """Validate everything a study needs, before any run.
 
     Parameters
@@ -215,8 +222,15 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
 
     act = build_actuators(vehicle)
     limits = {a.name: (float(act.cmd_min[j]), float(act.cmd_max[j])) for j, a in enumerate(vehicle.actuators)}
+    bounds = dict(DEFAULT_LOST_BOUNDS)
+    for dof, bound in dict(lost_bounds).items():
+        if dof not in bounds or not bound > 0.0:
+            raise ConfigError(f"lost bound {dof}={bound}: give speed, heading or depth with a bound > 0 "
+                              f"(SI: m/s, rad, m)")
+        bounds[dof] = float(bound)
     return MonteCarloStudy(sc, vehicle, tuple(entries), perturbations, int(seed), duration,
-                           float(saturation_threshold), tuple(trajectory_signals), times, limits)
+                           float(saturation_threshold), tuple(trajectory_signals), times, limits,
+                           tuple(bounds.items()))
 
 
 def _log_every(sc: Scenario):
@@ -267,6 +281,22 @@ def run_metrics_row(study: MonteCarloStudy, entry: StudyController, log) -> dict
         for name, value in dof_metrics(study.scenario, result, dof).items():
             out[f"{dof}_{name}"] = float(value)
     return out
+
+
+def lost_tracking(study: MonteCarloStudy, log) -> str | None:
+    """Why a completed run lost tracking (None if it did not): the vehicle left the water
+    (z < -diameter), or a DOF's |error| exceeded its bound after ``metrics_start``."""
+    diameter = getattr(study.vehicle.vehicle, "diameter", 0.0)
+    if float(np.min(log["z"])) < -diameter:
+        return f"left the water (z = {float(np.min(log['z'])):.2f} m)"
+    late = log.t >= study.scenario.scenario.metrics_start
+    errors = {"depth": log["z_d"] - log["z"], "speed": log["u_d"] - log["u"],
+              "heading": np.angle(np.exp(1j * (log["psi_d"] - log["psi"])))}
+    for dof, bound in study.lost_bounds:
+        worst = float(np.max(np.abs(errors[dof][late]))) if late.any() else 0.0
+        if worst > bound:
+            return f"lost {dof} tracking: |error| up to {worst:.3g} > {bound:.3g} (SI)"
+    return None
 
 
 def sample_trajectory(log, signal: str, times: np.ndarray) -> np.ndarray:
@@ -345,6 +375,9 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
                 row.update(run_metrics_row(study, entry, log))
             except Exception as err:
                 row["status"], row["message"] = STATUS_ERROR, f"metrics: {type(err).__name__}: {err}"[:500]
+            lost = lost_tracking(study, log)
+            if row["status"] == STATUS_OK and lost:
+                row["status"], row["message"] = STATUS_LOST, lost
             if row["status"] == STATUS_OK and row.get("saturation_fraction", 0.0) >= study.saturation_threshold:
                 row["status"] = STATUS_SATURATED
                 row["message"] = (f"a command at its limit for {100 * row['saturation_fraction']:.0f} % of the run "
@@ -601,7 +634,7 @@ def nominal_rows(study: MonteCarloStudy):
     quiet = study.scenario.model_copy(update={"noise": type(study.scenario.noise)()})
     nominal = MonteCarloStudy(quiet, study.vehicle, study.controllers, PerturbationSet(()), study.seed,
                               study.duration, study.saturation_threshold, study.trajectory_signals,
-                              study.trajectory_times, study.command_limits)
+                              study.trajectory_times, study.command_limits, study.lost_bounds)
     rows, traj = simulate_run(nominal, -1, 0)
     return pd.DataFrame(rows), traj
 

@@ -2,7 +2,7 @@
 
 * ``runs.parquet`` / ``runs.csv``: every (run, controller) row, failed ones included;
 * ``summary.csv``: per controller and metric, over the runs that flew the whole duration
-  (status ``ok`` or ``saturated``): count, mean, std, min, 5/50/95 % quantiles, max, and
+  (status ``ok``, ``saturated`` or ``lost``): count, mean, std, min, 5/50/95 % quantiles, max, and
   the nominal (unperturbed, noise-free) run's value; ``summary.md`` the same for the main
   metrics, with the status counts;
 * ``metrics.png``: distribution of the main metrics per controller (histograms, nominal
@@ -54,7 +54,7 @@ def status_counts(table, labels) -> "object":
     """Runs per controller and status (rows: controllers in the study's order)."""
     import pandas as pd
 
-    statuses = ["ok", "saturated", "diverged", "error"]
+    statuses = ["ok", "saturated", "lost", "diverged", "error"]
     counts = pd.crosstab(table["controller"], table["status"]) if len(table) else pd.DataFrame()
     counts = counts.reindex(index=list(labels), columns=statuses, fill_value=0).fillna(0).astype(int)
     counts["runs"] = counts.sum(axis=1)
