@@ -221,7 +221,7 @@ def test_summary_statistics_exclude_failed_runs_but_count_them():
     assert s["n"] == 3 and s["mean"] == pytest.approx(7 / 3) and s["max"] == 4.0
     assert s["p50"] == pytest.approx(2.0) and s["std"] == pytest.approx(np.std([1, 2, 4], ddof=1))
     counts = status_counts(table, ["a"])
-    assert counts.loc["a"].to_dict() == {"ok": 2, "saturated": 1, "diverged": 1, "error": 0, "runs": 4}
+    assert counts.loc["a"].to_dict() == {"ok": 2, "saturated": 1, "lost": 0, "diverged": 1, "error": 0, "runs": 4}
 
 
 # --------------------------------------------------------------------------- store and resume
