@@ -276,7 +276,7 @@ def reproduce_cmd(out, duration, formats):
 
         t0 = time.perf_counter()
         for sc in scenarios:
-            runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name))
+            runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name, sc.reset_reading()))
         sweep_records = run_sweep()  # the paper's central argument: performance against speed
         timings.simulation += time.perf_counter() - t0
     t0 = time.perf_counter()
