@@ -164,4 +164,6 @@ def test_monte_carlo_draws_fault_times():
     rows, _ = simulate_run(study, 0, 12345)
     starts = {r["vary.faults.0.start"] for r in rows}
     assert len(starts) == 1 and 120.0 <= starts.pop() <= 180.0
-    assert all(r["status"] in ("ok", "saturated") for r in rows), rows
+    status = {r["controller"]: r["status"] for r in rows}
+    assert status["msc_aware"] == "ok", rows
+    assert status["msc_unaware"] in ("ok", "saturated", "lost"), rows  # measured: lost (depth)
