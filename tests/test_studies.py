@@ -306,14 +306,14 @@ def test_cli_bad_input_fails_before_any_run(tmp_path, monkeypatch):
     monkeypatch.setattr(execution, "DEFAULT_CONNECT_TIMEOUT", 0.5)
     res = CliRunner().invoke(main, ["montecarlo", SCENARIO, "--runs", "2", "--scheduler", "tcp://127.0.0.1:9",
                                     "--out", str(out), "--duration", str(SHORT)])
-    assert res.exit_code == 2 and "cannot reach a Dask scheduler" in res.output
+    assert res.exit_code == 4 and "no Dask scheduler answered" in res.output
     assert not (out / "parts").exists() or not list((out / "parts").iterdir())
     res = CliRunner().invoke(main, ["montecarlo", "--list-parameters"])
     assert res.exit_code == 0 and "current.direction" in res.output
 
 
 def test_unreachable_scheduler_is_a_config_error():
-    with pytest.raises(ConfigError, match="cannot reach a Dask scheduler within 0.5 s"):
+    with pytest.raises(ConfigError, match="no Dask scheduler answered within 0.5 s"):
         connect("tcp://127.0.0.1:9", timeout=0.5)
 
 

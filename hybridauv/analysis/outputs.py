@@ -11,6 +11,8 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
+import signal
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -71,9 +73,24 @@ def _claims_csv(claims: list[ClaimResult]) -> str:
 
 def write_experiment(scenario, results, folder: Path, timings: Timings, formats=("png", "svg"),
                      relative_to: Path | None = None) -> ExperimentOutput:
-    """Data (CSV + Parquet per variant), the figure, metrics and claims of one scenario."""
+    """Data (CSV + Parquet per variant), the figure, metrics and claims of one scenario.
+
+    No ``formats``: no figures (an interrupted run writes its data at once). If writing
+    fails, the files this call wrote are removed and the manifest lists what is left of
+    the earlier run (marked incomplete): the folder never holds files of a failed write
+    outside its manifest.
+    """
     folder.mkdir(parents=True, exist_ok=True)
+    before = {p.name for p in folder.iterdir()}
     written: list[Path] = []
+    try:
+        return _write_experiment(scenario, results, folder, timings, formats, relative_to, written)
+    except BaseException as err:
+        _discard_failed_write(folder, before, written, err)
+        raise
+
+
+def _write_experiment(scenario, results, folder, timings, formats, relative_to, written) -> ExperimentOutput:
     t0 = time.perf_counter()
     for r in results:
         written.append(r.log.write_csv(folder / f"{r.label}.csv"))
@@ -84,11 +101,11 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
                                      "signal,unit\n" + "".join(f"{k},{v}\n" for k, v in units.items())))
     timings.files += time.perf_counter() - t0
     t0 = time.perf_counter()
-    figs = plot_experiment(scenario, results, folder / "figure", formats)
+    figs = plot_experiment(scenario, results, folder / "figure", formats) if formats else []
     written += figs
     timings.figures += time.perf_counter() - t0
     margins = stability_margins(scenario, results)
-    if margins:
+    if margins and formats:
         t0 = time.perf_counter()
         figs += plot_stability_margin(margins, f"{scenario.name}: eq. 16 sufficient condition (positive = holds)",
                                       folder / "eq16_margin", formats)
@@ -98,7 +115,7 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
     rows = run_metrics(scenario, results)
     for label, mg in margins.items():
         rows += margin_rows(scenario.name, label, mg)
-    diverged = {r.label: r.diverged for r in results if r.diverged}
+    diverged = {r.label: r.stopped for r in results if r.stopped}
     scenario_for_claims = scenario.model_copy(update={"claims": claims_for_variants(scenario, {r.label for r in results})})
     claims = evaluate_claims(scenario_for_claims, rows, diverged)
     timings.metrics += time.perf_counter() - t0
@@ -124,7 +141,7 @@ def stability_margins(scenario, results) -> dict[str, dict]:
     from ..simulation.closed_loop import eq16_margin_of_log
     from ..vehicle.params import Vehicle, load_vehicle
 
-    msc_runs = [r for r in results if r.controller == "msc" and r.config is not None and not r.diverged]
+    msc_runs = [r for r in results if r.controller == "msc" and r.config is not None and not r.stopped]
     vehicle = load_vehicle(scenario.scenario.vehicle)
     if not msc_runs or not isinstance(vehicle, Vehicle):
         return {}
@@ -160,7 +177,8 @@ def write_experiments(items, timings: Timings, formats=("png", "svg"), relative_
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"),
+                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
             done = []
             for item in pool.map(_write_one, jobs):
                 done.append(item)
@@ -171,6 +189,24 @@ def write_experiments(items, timings: Timings, formats=("png", "svg"), relative_
         timings.files += t.files
         timings.metrics += t.metrics
     return [o for o, _ in done]
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: end this process when its parent dies (even by SIGKILL).
+
+    Linux delivers SIGKILL to the worker when the parent exits (``PR_SET_PDEATHSIG``);
+    if the parent is already gone, the worker exits at once. Elsewhere: no-op.
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        return
+    if os.getppid() != parent_pid:
+        os._exit(1)
 
 
 def _replace_manifest(folder: Path, written: list[Path]) -> None:
@@ -188,6 +224,27 @@ def _replace_manifest(folder: Path, written: list[Path]) -> None:
                 target.unlink()
     atomic_write_text(manifest, json.dumps({"files": names, "written": time.strftime("%Y-%m-%dT%H:%M:%S")},
                                            indent=1) + "\n")
+
+
+def _discard_failed_write(folder: Path, before: set[str], written: list[Path], err: BaseException) -> None:
+    """After a failed write: remove the files it created or replaced; list what is left."""
+    ours = {p.name for p in written} | ({p.name for p in folder.iterdir()} - before)
+    for name in ours - {MANIFEST}:
+        target = folder / name
+        if target.is_file() and not target.name.startswith("."):
+            target.unlink()
+    manifest = folder / MANIFEST
+    try:
+        old = json.loads(manifest.read_text()).get("files", []) if manifest.is_file() else []
+    except (OSError, json.JSONDecodeError, AttributeError):
+        old = []
+    left = sorted(n for n in old if (folder / n).is_file())
+    reason = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+    try:
+        atomic_write_text(manifest, json.dumps({"files": left, "incomplete": f"the last write failed ({reason})",
+                                                "written": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=1) + "\n")
+    except OSError:
+        pass  # the folder itself is failing; the original error says why
 
 
 def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timings, header: str) -> list[Path]:

@@ -107,6 +107,8 @@ def run_metrics(scenario: Scenario, results) -> list[MetricRow]:
     """Metric rows of every run of a scenario, every DOF."""
     rows = []
     for r in results:
+        if len(r.log) < 2:  # diverged in its first control period: nothing to measure
+            continue
         for dof in DOF_SIGNALS:
             for name, value in dof_metrics(scenario, r, dof).items():
                 rows.append(MetricRow(scenario.name, r.label, r.controller, dof, name, float(value),

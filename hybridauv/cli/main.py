@@ -1,30 +1,69 @@
-"""The ``hybridauv`` command line."""
+"""The ``hybridauv`` command line.
+
+Every error reaches the user as one line on stderr and an exit code of
+:class:`~hybridauv.core.errors.ExitCode` (``docs/errors.md``); never a traceback.
+"""
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
 import click
 
-from ..core.errors import ConfigError, SimulationDiverged
+from ..core.checks import (
+    check_formats,
+    check_output_file,
+    check_output_folder,
+    distinct,
+    finite_number,
+    positive_number,
+)
+from ..core.errors import ClusterUnreachable, ConfigError, ExitCode, RunInterrupted, SimulationDiverged
 
 
 def parse_value(text: str, what: str) -> float:
-    """A number in SI (rad, rpm, N), or in degrees with a ``deg`` suffix."""
+    """A finite number in SI (rad, rpm, N), or in degrees with a ``deg`` suffix."""
     s = text.strip().lower()
     try:
-        if s.endswith("deg"):
-            return math.radians(float(s[:-3]))
-        return float(s)
+        value = math.radians(float(s[:-3])) if s.endswith("deg") else float(s)
     except ValueError:
         raise click.BadParameter(f"{what}: '{text}' is not a number (SI, or degrees with a 'deg' suffix)") from None
+    if not math.isfinite(value):
+        raise click.BadParameter(f"{what}: '{text}' must be a finite number")
+    return value
+
+
+def _command_limits(vehicle) -> dict[str, tuple[float, float, str]]:
+    """Actuator name -> (command min, command max, unit) of ``vehicle``."""
+    from ..actuators.models import build_actuators
+
+    act = build_actuators(vehicle)
+    unit_of = {0: "rpm", 1: "N", 2: "rad"}
+    return {a.name: (float(act.cmd_min[j]), float(act.cmd_max[j]), unit_of[int(act.kind[j])])
+            for j, a in enumerate(vehicle.actuators)}
+
+
+def check_command(vehicle, name: str, value: float, what: str) -> float:
+    """``value`` for actuator ``name``, refused outside its command limits (never clamped silently)."""
+    lo, hi, unit = _command_limits(vehicle)[name]
+    if not lo <= value <= hi:
+        shown = (f"{value:g} rad ({math.degrees(value):g} deg); allowed {lo:g}..{hi:g} rad "
+                 f"({math.degrees(lo):g}..{math.degrees(hi):g} deg)") if unit == "rad" else \
+            f"{value:g} {unit}; allowed {lo:g}..{hi:g} {unit}"
+        raise click.BadParameter(f"{what}: {shown} (the limits of '{name}' in vehicle '{vehicle.name}')")
+    return value
 
 
 def parse_settings(vehicle, settings: tuple[str, ...]) -> dict[str, float]:
-    """NAME=VALUE pairs into actuator commands; ``propeller_rpm`` sets every propeller."""
+    """NAME=VALUE pairs into actuator commands; ``propeller_rpm`` sets every propeller.
+
+    Each value must be finite and inside its actuator's limits; an actuator set twice
+    (directly or through ``propeller_rpm``) is refused.
+    """
     from ..actuators.models import PROPELLER, build_actuators
 
     names = [a.name for a in vehicle.actuators]
@@ -36,29 +75,54 @@ def parse_settings(vehicle, settings: tuple[str, ...]) -> dict[str, float]:
         name, value = (p.strip() for p in item.split("=", 1))
         number = parse_value(value, f"--set {name}")
         if name in names:
-            out[name] = number
+            targets = [name]
         elif name == "propeller_rpm" and any(k == PROPELLER for k in kinds):
-            for n, k in zip(names, kinds):
-                if k == PROPELLER:
-                    out[n] = number
+            targets = [n for n, k in zip(names, kinds) if k == PROPELLER]
         else:
             raise click.BadParameter(f"--set {name}: vehicle '{vehicle.name}' has no actuator '{name}'; "
                                      f"actuators are {names} (or propeller_rpm for all propellers)")
+        for target in targets:
+            if target in out:
+                raise click.BadParameter(f"--set {name}: '{target}' is set more than once")
+            out[target] = check_command(vehicle, target, number, f"--set {item}")
     return out
 
 
+def _fail(message: str, code: ExitCode):
+    click.echo(f"error: {message}", err=True)
+    if code == ExitCode.INTERRUPTED and sys.stderr is sys.__stderr__:
+        # The user asked to stop: every file is already whole (fsynced, renamed), and the
+        # interpreter's teardown of numba/pyarrow can take seconds on a loaded machine.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(int(code))
+    sys.exit(int(code))
+
+
 class _Group(click.Group):
-    """Turn our errors into one clear line and exit code 2, not a traceback."""
+    """Turn every error into one clear line and its exit code (``docs/errors.md``), never a traceback."""
 
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
+        except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
+            raise
+        except ClusterUnreachable as err:
+            _fail(str(err), ExitCode.UNREACHABLE_CLUSTER)
         except ConfigError as err:
-            click.echo(f"error: {err}", err=True)
-            sys.exit(2)
+            _fail(str(err), ExitCode.BAD_INPUT)
         except SimulationDiverged as err:
-            click.echo(f"error: {err}", err=True)
-            sys.exit(3)
+            _fail(str(err), ExitCode.DIVERGED)
+        except KeyboardInterrupt as err:
+            _fail(f"interrupted{': ' + str(err) if str(err) else ''}", ExitCode.INTERRUPTED)
+        except OSError as err:
+            where = f" {err.filename}" if err.filename else ""
+            _fail(f"cannot read or write{where}: {err.strerror or err}", ExitCode.OUTPUT_FAILED)
+        except MemoryError:
+            _fail("out of memory (shorten the run or log less often)", ExitCode.BAD_INPUT)
+        except Exception as err:  # a bug: still one line, with what to report
+            _fail(f"internal error ({type(err).__name__}: {err}); please report it with the command line",
+                  ExitCode.INTERNAL)
 
 
 @click.group(cls=_Group)
@@ -100,23 +164,50 @@ def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_headin
     from ..simulation.open_loop import run_open_loop
     from ..vehicle.params import load_vehicle
 
+    duration = positive_number(duration, "--duration")
+    speed = finite_number(speed, "--speed")
+    plant_step = positive_number(plant_step, "--plant-step")
+    sample_dt = positive_number(sample_dt, "--sample-dt")
     veh = load_vehicle(vehicle)
     commands = parse_settings(veh, settings)
+    if out:
+        check_output_file(out)
     metrics: dict = {}
     if kind == "constant":
         log = run_open_loop(veh, commands, duration, speed=speed, h=plant_step, sample_dt=sample_dt)
     else:
         if rudder is None:
             raise click.BadParameter("--rudder is required for turning-circle and zigzag")
-        angle = parse_value(rudder, "--rudder")
+        if rudder_name not in [a.name for a in veh.actuators]:
+            raise click.BadParameter(f"--rudder-name {rudder_name}: vehicle '{veh.name}' has no such actuator; "
+                                     f"actuators are {[a.name for a in veh.actuators]}")
+        if rudder_name in commands:
+            raise click.BadParameter(f"--set {rudder_name}: the {kind} sets '{rudder_name}' from --rudder")
+        angle = check_command(veh, rudder_name, parse_value(rudder, "--rudder"), f"--rudder {rudder}")
+        if angle == 0.0:
+            raise click.BadParameter(f"--rudder {rudder}: a {kind} needs a non-zero rudder angle")
         if kind == "turning-circle":
             log = turning_circle(veh, angle, commands, speed, duration, rudder_name, plant_step, sample_dt)
             m = turning_circle_metrics(log.t, log["x"], log["y"], log["psi"], log["u"], log["v"], log["r"])
+            if math.isnan(m.tactical_diameter):
+                turned = math.degrees(abs(float(log["psi"][-1] - log["psi"][0])))
+                raise ConfigError(f"--duration {duration:g} s: too short for a turning circle: the heading "
+                                  f"changed {turned:.0f} deg, a tactical diameter needs 180 deg")
         else:
             sw = parse_value(switch_heading, "--switch")
+            if not 0.0 < sw < math.pi:
+                raise click.BadParameter(f"--switch {switch_heading}: the heading change that reverses the rudder "
+                                         f"must be in (0, 180) deg")
             log = zigzag(veh, angle, sw, commands, speed, duration, rudder_name, plant_step, sample_dt)
             m = zigzag_metrics(log.t, log["psi"], sw)
+            if math.isnan(m.period):
+                raise ConfigError(f"--duration {duration:g} s: the zig-zag reached fewer than 3 heading extrema "
+                                  f"beyond half the switch angle; give a longer --duration (or a larger --rudder)")
         metrics = {k: float(v) for k, v in m.__dict__.items()}
+        for k, v in metrics.items():
+            if math.isnan(v):  # JSON has no NaN: null, and the reason on stderr
+                click.echo(f"note: {k} not measurable in {duration:g} s (the run is too short for it)", err=True)
+        metrics = {k: (None if math.isnan(v) else v) for k, v in metrics.items()}
     final = {c: float(log[c][-1]) for c in ("u", "v", "w", "p", "q", "r", "z", "theta")}
     click.echo(json.dumps({"vehicle": veh.name, "kind": kind, "metrics": metrics, "final": final}, indent=2))
     if out:
@@ -144,17 +235,49 @@ def _with_variants(scenario, controllers: list[str] | None):
     return scenario.model_copy(update={"variants": variants})
 
 
-def _run_and_write(scenario, out: Path, formats):
-    """Run every variant of ``scenario`` and write its experiment folder."""
-    from ..analysis.outputs import Timings, write_experiment
-    from ..scenarios.runner import run_scenario
-
-    return write_experiment(scenario, run_scenario(scenario), out, Timings(), formats)
-
-
 def _echo_claims(output):
     for c in output.claims:
         click.echo(f"  [{c.verdict}] {c.claim.text}: {c.evidence}")
+
+
+def _prepare_output(sc, out, formats: str) -> tuple[Path, tuple[str, ...]]:
+    """Everything checked before the computation: the scenario's files, the formats, the folder."""
+    from ..scenarios.runner import prepare
+
+    fmt = check_formats(formats)
+    prepare(sc)
+    folder = check_output_folder(out or Path("results") / sc.name)
+    info = sc.scenario
+    if 0.0 < info.metrics_start and info.duration <= info.metrics_start:
+        click.echo(f"note: the run ({info.duration:g} s) ends before metrics_start ({info.metrics_start:g} s) of "
+                   f"{sc.name}: its metrics cover the whole run", err=True)
+    return folder, fmt
+
+
+def _run_and_write(scenario, folder: Path, formats):
+    """Run every variant of ``scenario``, write its experiment folder, and exit non-zero if a
+    run diverged (exit 3, logs kept) or was interrupted (exit 130, its log so far kept)."""
+    from ..analysis.outputs import Timings, write_experiment
+    from ..scenarios.runner import run_scenario
+
+    results = run_scenario(scenario)
+    interrupted = [r for r in results if r.interrupted]
+    if interrupted:  # said at once: writing a long log takes a while (Ctrl-C again skips it)
+        click.echo(f"{interrupted[0].interrupted}: writing the data so far to {folder} (no figures; "
+                   f"Ctrl-C again to skip)", err=True)
+    output = write_experiment(scenario, results, folder, Timings(), () if interrupted else formats)
+    if interrupted:
+        _fail(f"{interrupted[0].interrupted}; the data so far is in {folder} ({len(output.files)} files)",
+              ExitCode.INTERRUPTED)
+    _echo_claims(output)
+    click.echo(f"wrote {len(output.files)} files to {folder}")
+    diverged = [r for r in results if r.diverged]
+    for r in diverged[:-1]:
+        click.echo(f"error: {r.label}: {r.diverged} (log kept: {folder / r.label}.csv)", err=True)
+    if diverged:
+        r = diverged[-1]
+        _fail(f"{r.label}: {r.diverged} (log kept: {folder / r.label}.csv)", ExitCode.DIVERGED)
+    return output
 
 
 @main.command("scenarios")
@@ -178,10 +301,8 @@ def run_cmd(scenario, controller, out, duration, formats):
     from ..scenarios.schema import load_scenario
 
     sc = _with_variants(load_scenario(scenario), [controller] if controller else None).with_duration(duration)
-    folder = Path(out or Path("results") / sc.name)
-    output = _run_and_write(sc, folder, tuple(formats.split(",")))
-    _echo_claims(output)
-    click.echo(f"wrote {len(output.files)} files to {folder}")
+    folder, fmt = _prepare_output(sc, out, formats)
+    _run_and_write(sc, folder, fmt)
 
 
 @main.command("compare")
@@ -195,14 +316,12 @@ def compare_cmd(scenario, controllers, out, duration, formats):
     """The same SCENARIO under each controller, overlaid in one figure."""
     from ..scenarios.schema import load_scenario
 
-    names = [c.strip() for c in controllers.split(",") if c.strip()]
+    names = distinct([c.strip() for c in controllers.split(",") if c.strip()], "--controllers")
     if not names:
         raise click.BadParameter("--controllers: give at least one controller")
     sc = _with_variants(load_scenario(scenario), names).with_duration(duration)
-    folder = Path(out or Path("results") / sc.name)
-    output = _run_and_write(sc, folder, tuple(formats.split(",")))
-    _echo_claims(output)
-    click.echo(f"wrote {len(output.files)} files to {folder}")
+    folder, fmt = _prepare_output(sc, out, formats)
+    _run_and_write(sc, folder, fmt)
 
 
 @main.command("reproduce")
@@ -223,16 +342,16 @@ def reproduce_cmd(out, duration, formats):
     from ..simulation.warmup import warmup
 
     start = time.perf_counter()
+    fmt = check_formats(formats)
     scenarios = [load_scenario(n).with_duration(duration) for n in builtin_scenarios() if n.startswith("fig")]
     for sc in scenarios:  # every file checked before anything runs
         prepare(sc)
+    out_dir = check_output_folder(out)
     timings = Timings()
     t0 = time.perf_counter()
     warmup()
     timings.extra["compile_or_cache_load"] = time.perf_counter() - t0
-    out_dir = Path(out)
     total = sum(len(sc.variants) for sc in scenarios)
-    fmt = tuple(formats.split(","))
     runs = []
     with tqdm(total=total, desc="simulate", unit="run", file=sys.stderr) as bar:
         def step(name, label):
@@ -242,6 +361,9 @@ def reproduce_cmd(out, duration, formats):
         t0 = time.perf_counter()
         for sc in scenarios:
             runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name))
+            stopped = [r.interrupted for r in runs[-1][1] if r.interrupted]
+            if stopped:
+                raise KeyboardInterrupt(f"{stopped[0]}; nothing written")
         timings.simulation += time.perf_counter() - t0
     t0 = time.perf_counter()
     with tqdm(total=len(runs), desc="figures, data, metrics", unit="experiment", file=sys.stderr) as bar:
@@ -263,6 +385,11 @@ def reproduce_cmd(out, duration, formats):
                f"simulation {timings.simulation:.1f}, writing {timings.extra['writing_wall']:.1f} on 2 processes "
                f"(their time: figures {timings.figures:.1f}, metrics {timings.metrics:.1f}, files "
                f"{timings.files:.1f}); report: {out_dir / 'report.md'}")
+    diverged = [(sc.name, r) for sc, results, _ in runs for r in results if r.diverged]
+    for name, r in diverged:
+        click.echo(f"error: {name}/{r.label}: {r.diverged} (log kept in {out_dir / name})", err=True)
+    if diverged:
+        sys.exit(int(ExitCode.DIVERGED))
 
 
 @main.command("montecarlo")
@@ -304,11 +431,13 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
         raise ConfigError(f"--runs {runs}: must be >= 1")
     if batch_size is not None and batch_size < 1:
         raise ConfigError(f"--batch-size {batch_size}: must be >= 1")
-    names = [c.strip() for c in controllers.split(",") if c.strip()] if controllers else None
+    names = distinct([c.strip() for c in controllers.split(",") if c.strip()], "--controllers") if controllers else None
+    fmt = check_formats(formats)
     # everything is checked before the cluster starts or any run
     study = make_study(scenario, seed, vary, names, duration, saturation_threshold)
     folder = Path(out or Path("results") / "montecarlo" / study.scenario.name)
     StudyStore(folder).check(study, resume, overwrite)
+    check_output_folder(folder)
     with open_executor(workers, scheduler) as executor:
         click.echo(f"{study.scenario.name}: {runs} runs x {len(study.labels)} controllers "
                    f"({', '.join(study.labels)}) on {executor.description}", err=True)
@@ -317,8 +446,7 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
     store = StudyStore(folder)
     nominal, nominal_traj = nominal_rows(study)
     trajectories = store.read_trajectories(study, result.table)
-    files = write_study_outputs(study, folder, result.table, trajectories, nominal, nominal_traj,
-                                tuple(formats.split(",")))
+    files = write_study_outputs(study, folder, result.table, trajectories, nominal, nominal_traj, fmt)
     counts = status_counts(result.table, study.labels)
     for lab, row in counts.iterrows():
         click.echo(f"  {lab}: " + ", ".join(f"{k} {int(v)}" for k, v in row.items()))
@@ -329,7 +457,7 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
         n = sum(len(b) for b, _ in result.failed_batches)
         click.echo(f"error: {n} runs did not finish ({result.failed_batches[0][1]}); run again with --resume",
                    err=True)
-        sys.exit(1)
+        sys.exit(int(ExitCode.INCOMPLETE))
 
 
 @main.command("tune")
@@ -363,29 +491,26 @@ def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, du
     from ..studies.execution import open_executor
     from ..studies.tuning import TuneCost, make_tuning, run_tuning, write_tuning_outputs
 
+    effort_weight = finite_number(effort_weight, "--effort-weight")
+    factor = finite_number(factor, "--range")
+    fmt = check_formats(formats)
     cost = {"effort_weight": effort_weight}
     for item in scales:
         dof, sep, value = item.partition("=")
         if not sep or dof.strip() not in ("speed", "heading", "depth"):
             raise ConfigError(f"--scale '{item}': expected speed=VALUE, heading=VALUE or depth=VALUE")
-        try:
-            number = float(value)
-        except ValueError:
-            raise ConfigError(f"--scale '{item}': '{value}' is not a number") from None
-        if not number > 0:
-            raise ConfigError(f"--scale '{item}': must be > 0")
-        cost[f"{dof.strip()}_scale"] = number
+        cost[f"{dof.strip()}_scale"] = positive_number(value.strip(), f"--scale {item}")
     if effort_weight < 0:
         raise ConfigError(f"--effort-weight {effort_weight}: must be >= 0")
     setup = make_tuning(list(scenarios), controller, budget, seed, gains, factor, draws, vary, duration,
                         validate_mapping(TuneCost, cost, "tune options"), batch)
-    folder = Path(out or Path("results") / "tune" / Path(controller).stem)
+    folder = check_output_folder(out or Path("results") / "tune" / Path(controller).stem)
     with open_executor(workers, scheduler) as executor:
         click.echo(f"tuning {len(setup.task.gains)} gains of {controller} on {', '.join(setup.scenarios)}: "
                    f"{budget} trials x {len(setup.scenarios) * len(setup.task.draws)} runs on "
                    f"{executor.description}", err=True)
         result = run_tuning(setup, executor, progress)
-    files = write_tuning_outputs(result, folder, tuple(formats.split(",")))
+    files = write_tuning_outputs(result, folder, fmt)
     click.echo(f"cost: start {result.start.cost:.5g}, tuned {result.best.cost:.5g} (trial {result.best.trial}); "
                f"{result.wall_time:.1f} s")
     click.echo(f"wrote {len(files)} files to {folder}; use: hybridauv run {setup.scenarios[0]} "

@@ -156,7 +156,7 @@ class PidDof(DofBase):
     ki: NonNeg = 0.0
     kd: NonNeg = 0.0
     integral_limit: NonNeg = 100.0  # %, bound on |ki int e|
-    integral_band: Pos = math.inf  # error units (after error_scale): integrate only while |e| <= band
+    integral_band: Annotated[float, Field(gt=0.0, allow_inf_nan=True)] = math.inf  # error units (after error_scale): integrate only while |e| <= band
 
 
 class ControllerBase(FrozenModel):
@@ -279,3 +279,24 @@ def check_against_vehicle(cfg: ControllerConfig, vehicle, check_speed: float | N
                         f"{cfg.source}: {key} = {name!r}: actuator cannot act on {dof} "
                         f"(effectiveness {b[idx]:.3g} at u = {speed} m/s; rule: every "
                         f"listed actuator must produce force in its DOF)")
+    if isinstance(cfg, MscConfig):
+        _check_speed_gain(cfg, vehicle.envelope.max_speed)
+
+
+#: Largest exponent alpha u_n^2 of the MSC's speed gain exp(alpha u_n^2) (eq. 4) within the
+#: vehicle's speed envelope: beyond ~709 the gain overflows to infinity, the law's output
+#: becomes NaN where h(s) = 0, and every command would be held (invalid) for the run.
+MAX_SPEED_GAIN_EXPONENT = 600.0
+
+
+def _check_speed_gain(cfg: "MscConfig", max_speed: float) -> None:
+    """exp(alpha (u / u_ref)^2) of eq. 4 stays finite up to the envelope speed ``max_speed``."""
+    u_n = max_speed / cfg.controller.reference_speed
+    for dof in ("heave", "pitch", "yaw"):
+        alpha = cfg.dof(dof).alpha
+        if alpha * u_n * u_n > MAX_SPEED_GAIN_EXPONENT:
+            raise ConfigError(
+                f"{cfg.source}: {dof}.alpha = {alpha:g}: the speed gain exp(alpha (u/u_ref)^2) overflows within "
+                f"the vehicle's speed envelope (u <= {max_speed:g} m/s, u_ref = controller.reference_speed "
+                f"{cfg.controller.reference_speed:g} m/s); rule: alpha <= "
+                f"{MAX_SPEED_GAIN_EXPONENT / (u_n * u_n):.4g}")

@@ -22,7 +22,10 @@ ModelT = TypeVar("ModelT", bound=BaseModel)
 class FrozenModel(BaseModel):
     """Base of every configuration model: immutable, no unknown keys."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=False)
+    # allow_inf_nan=False: a NaN or an infinity in a data file is named at its key, not
+    # discovered later as a misleading failure elsewhere (a field that means "no bound"
+    # by infinity opts back in with ``Field(allow_inf_nan=True)``).
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=False, allow_inf_nan=False)
 
 
 def format_validation_error(source: str, err: ValidationError) -> str:
@@ -37,8 +40,11 @@ def format_validation_error(source: str, err: ValidationError) -> str:
             rule = "required key is missing"
         else:
             rule = e["msg"]
+        if kind == "value_error" and rule.startswith("Value error, "):
+            rule = rule[len("Value error, "):]
         value = e.get("input")
-        shown = "" if kind == "missing" else f" = {value!r}"
+        # a rule over the whole file (or a table) names its keys itself: the table is not repeated
+        shown = "" if kind == "missing" or isinstance(value, dict) else f" = {value!r}"
         if len(shown) > 120:
             shown = shown[:117] + "..."
         lines.append(f"{source}: {loc}{shown}: {rule}")
@@ -63,6 +69,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text (UTF-8 TOML) file: byte {err.start} cannot be decoded") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot be read ({err.strerror or err})") from None
 
 
 def load_model(model: type[ModelT], path: str | Path) -> ModelT:

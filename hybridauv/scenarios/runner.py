@@ -7,8 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.config import ControllerConfig, builtin_controllers, check_against_vehicle, load_controller
-from ..core.errors import ConfigError, SimulationDiverged
-from ..simulation.closed_loop import run_closed_loop
+from ..core.checks import whole_steps
+from ..core.errors import ConfigError, RunInterrupted, SimulationDiverged
+from ..simulation.closed_loop import check_run_memory, run_closed_loop
 from ..simulation.log import SimulationLog
 from ..simulation.plant import build_plant
 from ..vehicle.params import Vehicle, load_vehicle
@@ -30,6 +31,13 @@ class RunResult:
     command_limits: dict | None = None
     #: the controller configuration that ran (with the scenario's overrides)
     config: ControllerConfig | None = None
+    #: the interruption message if Ctrl-C stopped the run (its log is kept up to there)
+    interrupted: str | None = None
+
+    @property
+    def stopped(self) -> str | None:
+        """Why the run did not complete (divergence or interruption), None if it did."""
+        return self.diverged or self.interrupted
 
 
 def resolve_controller(name: str, vehicle: Vehicle) -> ControllerConfig:
@@ -64,7 +72,9 @@ def control_timing(scenario: Scenario, cfg: ControllerConfig) -> tuple[float, in
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ConfigError(f"scenario '{scenario.name}': control period {period} s is not a multiple of "
                           f"plant_step {h} s")
-    return period, int(round(scenario.scenario.duration / period))
+    n_control = whole_steps(scenario.scenario.duration, period, f"scenario '{scenario.name}': duration",
+                            f"controller.control_period of {cfg.source}")
+    return period, n_control
 
 
 def sensor_noise(scenario: Scenario, n_control: int) -> np.ndarray:
@@ -82,14 +92,19 @@ def prepare(scenario: Scenario, duration: float | None = None):
 
     Returns (vehicle, [(variant, controller config)], duration).
     """
+    scenario = scenario.with_duration(duration)
     vehicle = load_vehicle(scenario.scenario.vehicle)
     configs = []
     for v in scenario.variants:
         cfg = variant_controller(scenario, v, vehicle)
         check_against_vehicle(cfg, vehicle)
-        control_timing(scenario, cfg)
+        period, n_control = control_timing(scenario, cfg)
+        every = _log_every(scenario, cfg)
+        spc = int(round(period / scenario.scenario.plant_step))
+        check_run_memory(f"scenario '{scenario.name}', {v.label}, {scenario.scenario.duration:g} s", n_control, spc,
+                         spc if every == "control" else every, len(vehicle.actuators))
         configs.append((v, cfg))
-    return vehicle, configs, duration or scenario.scenario.duration
+    return vehicle, configs, scenario.scenario.duration
 
 
 def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerConfig,
@@ -105,12 +120,14 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
             noise=sensor_noise(scenario, n_control), current_ned=scenario.current.values(t_control),
             eta0=scenario.initial.eta, nu0=scenario.initial.nu,
             log_every=_log_every(scenario, cfg), plant=plant)
-        diverged = None
+        diverged = interrupted = None
     except SimulationDiverged as err:
-        log, diverged = err.log, str(err)
+        log, diverged, interrupted = err.log, str(err), None
+    except RunInterrupted as err:
+        log, diverged, interrupted = err.log, None, str(err)
     log.meta.update({"scenario": scenario.name, "variant": variant.label})
     return RunResult(scenario.name, variant.label, cfg.kind, log, diverged,
-                     _dof_actuators(cfg), _command_limits(vehicle), cfg)
+                     _dof_actuators(cfg), _command_limits(vehicle), cfg, interrupted)
 
 
 def _dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
@@ -142,7 +159,11 @@ def _log_every(scenario: Scenario, cfg: ControllerConfig) -> int | str:
 
 def run_scenario(scenario: Scenario, duration: float | None = None,
                  labels: list[str] | None = None, progress=None) -> list[RunResult]:
-    """Every variant of ``scenario`` (or those in ``labels``); validated before any run."""
+    """Every variant of ``scenario`` (or those in ``labels``); validated before any run.
+
+    Ctrl-C during a run ends the scenario there: the interrupted run is the last result
+    (``interrupted`` set, its log up to the interruption); later variants are not run.
+    """
     vehicle, configs, duration = prepare(scenario, duration)
     if labels:
         unknown = sorted(set(labels) - {v.label for v, _ in configs})
@@ -154,6 +175,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None,
     results = []
     for v, cfg in configs:
         results.append(run_variant(scenario, vehicle, v, cfg, duration, plant))
+        if results[-1].interrupted:
+            break
         if progress is not None:
             progress(scenario.name, v.label)
     return results

@@ -242,17 +242,46 @@ class Scenario(FrozenModel):
             if abs(r - round(r)) > 1e-6 or round(r) < 1:
                 raise ValueError(f"control_period {info.control_period} s is not a multiple of "
                                  f"plant_step {info.plant_step} s")
+        if info.metrics_start >= info.duration:
+            raise ValueError(f"scenario.metrics_start ({info.metrics_start} s) must be before the end of the run "
+                             f"(duration {info.duration} s)")
+        self._check_depth_below_surface()
         return self
+
+    def _check_depth_below_surface(self) -> None:
+        """A depth reference above the surface (z_d < 0, NED) would fly the vehicle out of the water."""
+        depth = self.references.depth
+        t = np.linspace(0.0, self.scenario.duration, 2001)
+        if isinstance(depth, Step):
+            t = np.append(t, depth.time)
+        lowest = float(np.min(depth.values(t)))
+        if lowest < 0.0:
+            raise ValueError(f"references.depth: the depth reference reaches {lowest:g} m, above the surface "
+                             f"(NED: depth z >= 0 m, down positive)")
 
     @property
     def name(self) -> str:
         return self.scenario.name
 
     def with_duration(self, duration: float | None) -> "Scenario":
-        """The same scenario run for ``duration`` s (None: unchanged), e.g. a quick look."""
+        """The same scenario run for ``duration`` s (None: unchanged), e.g. a quick look.
+
+        A NaN, infinite, non-positive duration or one that is not a whole number of plant
+        steps is a :class:`ConfigError` naming ``--duration``. A duration that ends before
+        ``metrics_start`` is allowed (a quick look): its metrics cover the whole run
+        (:func:`hybridauv.analysis.report.dof_metrics`), and the CLI says so.
+        """
         if duration is None:
             return self
-        return self.model_copy(update={"scenario": self.scenario.model_copy(update={"duration": duration})})
+        from ..core.checks import positive_number
+
+        duration = positive_number(duration, "--duration")
+        info = self.scenario
+        steps = duration / info.plant_step
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ConfigError(f"--duration {duration:g} s: not a whole number of plant steps "
+                              f"(scenario '{self.name}': plant_step {info.plant_step:g} s)")
+        return self.model_copy(update={"scenario": info.model_copy(update={"duration": duration})})
 
     def reference_table(self, t: np.ndarray) -> np.ndarray:
         """(n, 3) references (u_d m/s, psi_d rad, z_d m) at times ``t``."""

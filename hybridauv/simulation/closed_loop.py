@@ -19,10 +19,14 @@ from numba import njit
 
 from ..allocation.stack import (
     DOF_LABELS,
+    N_INFO_FIXED,
+    N_STATE_FIXED,
     ControlStack,
     stack_step_kernel,
 )
-from ..core.errors import ConfigError, SimulationDiverged
+from ..core.checks import check_log_memory, positive_number, whole_steps
+from ..core.errors import ConfigError, RunInterrupted, SimulationDiverged
+from ..core.interrupts import CHUNK_PLANT_STEPS, sigint_flag
 from .log import STATE_COLUMNS, STATE_UNITS, SimulationLog
 from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
 
@@ -31,17 +35,18 @@ DEFAULT_PLANT_STEP = 0.02
 
 
 @njit(cache=True)
-def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_ned, h,
-                       steps_per_control, log_every, states_log, commands_log, info_log,
-                       stack_log):
-    """Run the closed loop (module doc) and log into the preallocated arrays.
+def closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, h,
+                      steps_per_control, log_every, states_log, commands_log, info_log,
+                      stack_log, k_start, k_end, row):
+    """Control steps ``k_start .. k_end - 1`` of the closed loop (module doc), logged into the
+    preallocated arrays; ``x`` and ``stack_state`` carry the run from one chunk to the next.
 
     Parameters
     ----------
     plant : PlantArrays (the true vehicle)
     ctrl : ControlArrays (the stack, built on the nominal vehicle)
-    x0 : (n_x,) initial plant state
-    stack_state : (n_s,) initial stack state (modified: ends as the final state)
+    x : (n_x,) plant state at t = k_start T (modified: ends as the state at the chunk's end)
+    stack_state : (n_s,) stack state (modified: ends as the state after the chunk)
     references : (n_control, 3) (u_d, psi_d, z_d) per control step
     noise : (n_control, 12) measurement noise per control step (added to [eta, nu])
     current_ned : (n_control, 3) m/s, NED, held over each control period
@@ -51,24 +56,23 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
     states_log : (n_control * steps_per_control // log_every + 1, n_x); row 0 = x0
     commands_log : (n_control, n_act); info_log : (n_control, n_info);
     stack_log : (n_control, n_s) stack state after each control step
+    k_start, k_end : int, the control steps of this chunk
+    row : int, the next state-log row to write
 
     Returns
     -------
     (status, bad_step, n_control_done, n_rows)
         status STATUS_OK or a plant divergence code; bad_step the plant-step index of the
-        first bad state (-1 if none); the number of control steps and state rows written.
+        first bad state (-1 if none); the number of control steps and state rows written
+        since the start of the run.
     """
-    n_control = references.shape[0]
-    ws = make_workspace(x0.shape[0])
-    x = x0.copy()
+    ws = make_workspace(x.shape[0])
     meas = np.empty(12)
     cmd = np.zeros(ctrl.n_act)
     info = np.empty(info_log.shape[1])
-    states_log[0, :] = x
-    row = 1
-    step = 0
+    step = k_start * steps_per_control
     period = steps_per_control * h
-    for k in range(n_control):
+    for k in range(k_start, k_end):
         for i in range(12):
             meas[i] = x[i] + noise[k, i]
         stack_step_kernel(ctrl, stack_state, k * period, meas, references[k], cmd, info)
@@ -84,7 +88,45 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
             if step % log_every == 0:
                 states_log[row, :] = x
                 row += 1
-    return STATUS_OK, -1, n_control, row
+    return STATUS_OK, -1, k_end, row
+
+
+@njit(cache=True)
+def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_ned, h,
+                       steps_per_control, log_every, states_log, commands_log, info_log,
+                       stack_log):
+    """The whole closed loop in one call (:func:`closed_loop_chunk` over every control step).
+
+    ``x0`` is not modified; ``states_log[0]`` is set to it. Returns as the chunk does.
+    Used where nothing needs to interrupt the run (benchmarks of the kernel alone);
+    :func:`run_closed_loop` runs chunks so that Ctrl-C acts between them.
+    """
+    x = x0.copy()
+    states_log[0, :] = x
+    return closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, h,
+                             steps_per_control, log_every, states_log, commands_log, info_log,
+                             stack_log, 0, references.shape[0], 1)
+
+
+def closed_loop_log_bytes(n_control: int, steps_per_control: int, log_every: int, n_act: int) -> int:
+    """Bytes a run needs: its input tables, the kernel's log arrays and the named log (float64).
+
+    Inputs: references, noise and current, (3 + 12 + 3) per control step. The named log
+    (:func:`_make_log`) holds one (n_rows,) array per state column, actuator, command,
+    reference and stack internal, built while the kernel's arrays still exist.
+    """
+    n_x, info_size, state_size = 12 + n_act, N_INFO_FIXED + n_act, N_STATE_FIXED + n_act
+    n_rows = n_control * steps_per_control // log_every + 1
+    inputs = n_control * (3 + 12 + 3)
+    kernel = n_rows * n_x + n_control * (n_act + info_size + state_size)
+    signals = n_rows * (n_x + n_act + 3 + info_size)
+    return 8 * (inputs + kernel + signals)
+
+
+def check_run_memory(what: str, n_control: int, steps_per_control: int, log_every: int, n_act: int) -> None:
+    """Refuse (ConfigError) a run whose arrays exceed the log memory limit, before any is made."""
+    check_log_memory(closed_loop_log_bytes(n_control, steps_per_control, log_every, n_act),
+                     f"{what}: {n_control} control steps, a log row every {log_every} plant steps")
 
 
 def reference_table(references, n_control: int) -> np.ndarray:
@@ -130,7 +172,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         (u_d m/s, psi_d rad, z_d m), constant or one row per control step (row k applies
         from t = k T; n >= duration / T).
     duration : float
-        s; rounded to a whole number of control periods.
+        s; a whole number of control periods.
     h : float
         Plant step, s (the control period must be a multiple of it).
     noise : (n_control, 12) array_like, optional
@@ -161,17 +203,21 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     ------
     SimulationDiverged
         With the log truncated at the last good sample.
+    RunInterrupted
+        SIGINT arrived (checked between chunks of ~0.1 s): with the log up to there.
+    ConfigError
+        A duration that is not a whole number (>= 1) of control periods, a control period
+        that is not a whole number of plant steps, or a log larger than
+        :data:`hybridauv.core.checks.LOG_MEMORY_LIMIT` (refused before allocating it).
     """
     plant = plant or build_plant(vehicle)
     stack = stack or ControlStack(nominal_vehicle or vehicle, controller_config)
     if stack.n_act != plant.n_act:
         raise ConfigError(f"nominal vehicle has {stack.n_act} actuators, plant has {plant.n_act}")
     period = stack.period
-    if h <= 0 or duration <= 0:
-        raise ConfigError(f"duration ({duration}) and plant step h ({h}) must be > 0")
-    spc = int(round(period / h))
-    if spc < 1 or abs(spc * h - period) > 1e-9 * period:
-        raise ConfigError(f"control period {period} s must be a multiple of the plant step {h} s")
+    h = positive_number(h, "plant step h")
+    spc = whole_steps(period, h, f"controller.control_period of {stack.config.source}",
+                      "plant step")
     if log_every == "control":
         every = spc
     elif log_every == "plant":
@@ -180,9 +226,10 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         every = int(log_every)
     if every < 1 or spc % every != 0:
         raise ConfigError(f"log_every ({log_every}) must divide the {spc} plant steps of a control period")
-    n_control = int(round(duration / period))
-    if n_control < 1:
-        raise ConfigError(f"duration {duration} s is shorter than one control period ({period} s)")
+    n_control = whole_steps(duration, period, "duration",
+                            f"controller.control_period of {stack.config.source}")
+    check_run_memory(f"{vehicle.name} under {stack.config.kind}, {n_control * period:g} s", n_control, spc, every,
+                     plant.n_act)
     refs = reference_table(references, n_control)
     if noise is None:
         noise_tab = np.zeros((n_control, 12))
@@ -191,8 +238,8 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         if noise_tab.ndim != 2 or noise_tab.shape[1] != 12 or noise_tab.shape[0] < n_control:
             raise ConfigError(f"noise: need shape (>= {n_control}, 12); got {noise_tab.shape}")
         noise_tab = np.ascontiguousarray(noise_tab[:n_control])
-    x0 = initial_state(plant, eta=eta0, nu=nu0, actuators=actuators0)
-    n_x = x0.shape[0]
+    x = initial_state(plant, eta=eta0, nu=nu0, actuators=actuators0)
+    n_x = x.shape[0]
     state = stack.reset() if stack_state is None else np.array(stack_state, dtype=np.float64)
     n_rows = n_control * spc // every + 1
     states_log = np.zeros((n_rows, n_x))
@@ -200,11 +247,21 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     info_log = np.zeros((n_control, stack.info_size))
     stack_log = np.zeros((n_control, stack.state_size))
     current_tab = current_table(current_ned, n_control)
-    status, bad_step, n_done, rows = closed_loop_kernel(
-        plant, stack.arrays, x0, state, refs, noise_tab, current_tab,
-        float(h), spc, every, states_log, commands_log, info_log, stack_log)
+    states_log[0, :] = x
+    chunk = max(1, CHUNK_PLANT_STEPS // spc)
+    status, bad_step, n_done, rows = STATUS_OK, -1, 0, 1
+    with sigint_flag() as interrupted:
+        while n_done < n_control and status == STATUS_OK and not interrupted:
+            status, bad_step, n_done, rows = closed_loop_chunk(
+                plant, stack.arrays, x, state, refs, noise_tab, current_tab, float(h), spc, every,
+                states_log, commands_log, info_log, stack_log, n_done, min(n_control, n_done + chunk), rows)
     log = _make_log(vehicle, stack, states_log[:rows], commands_log[:n_done], info_log[:n_done],
                     refs[:n_done], h * every, period, state, stack_log[:n_done])
+    del states_log, commands_log, info_log, stack_log
+    if interrupted and status == STATUS_OK and n_done < n_control:
+        t_stop = n_done * period
+        raise RunInterrupted(f"{vehicle.name} under {stack.config.kind}: run interrupted at t = {t_stop:.2f} s "
+                             f"of {n_control * period:g} s", t_stop, log)
     if status != STATUS_OK:
         t_bad = bad_step * h
         raise SimulationDiverged(

@@ -54,39 +54,86 @@ class SimulationLog:
     def write_csv(self, path: str | Path) -> Path:
         """Write the log as CSV (header ``t,x,y,z,...``; 9 significant digits), atomically.
 
-        Written with numpy alone: the CLI's start-up should not pay for importing pandas.
+        Written with numpy alone (the CLI's start-up should not pay for importing pandas),
+        in blocks of rows, so a long log is not copied whole into one table.
         """
         names = ["t", *self.signals]
-        table = np.column_stack([self.t, *self.signals.values()]) if len(self) else np.zeros((0, len(names)))
-        return atomic_write(path, lambda tmp: np.savetxt(tmp, table, fmt="%.9g", delimiter=",",
-                                                         header=",".join(names), comments=""))
+        columns = [self.t, *self.signals.values()]
+
+        def write(tmp):
+            with open(tmp, "w") as fh:
+                fh.write(",".join(names) + "\n")
+                for start in range(0, len(self), CSV_BLOCK_ROWS):
+                    block = np.column_stack([c[start:start + CSV_BLOCK_ROWS] for c in columns])
+                    np.savetxt(fh, block, fmt="%.9g", delimiter=",")
+
+        return atomic_write(path, write)
 
     def write_parquet(self, path: str | Path) -> Path:
-        """Write the log as Parquet with the units in the schema metadata, atomically."""
+        """Write the log as Parquet with the units in the schema metadata, atomically.
+
+        Built from the signal arrays directly (no DataFrame copy of the whole log).
+        """
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        table = pa.Table.from_pandas(self.to_frame(), preserve_index=False)
+        data = {"t": self.t, **self.signals}
         units = {"t": "s", **self.units}
-        meta = dict(table.schema.metadata or {})
-        meta[b"hybridauv.units"] = repr(units).encode()
-        table = table.replace_schema_metadata(meta)
+        table = pa.table({k: pa.array(np.asarray(v)) for k, v in data.items()},
+                         metadata={b"hybridauv.units": repr(units).encode()})
         return atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
 
+#: Rows per block of a CSV log (a block is one small table in memory).
+CSV_BLOCK_ROWS = 20_000
+
+
+def _current_umask() -> int:
+    """The process umask, read without changing it where the system allows (Linux)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore (briefly process-wide)
+    os.umask(mask)
+    return mask
+
+
+def _fsync_path(path: str | Path, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def atomic_write(path: str | Path, writer) -> Path:
-    """Call ``writer(tmp_path)`` then rename onto ``path``: never a half-written file."""
+    """Call ``writer(tmp_path)`` then rename onto ``path``: never a half-written file.
+
+    The temporary file is fsynced before the rename and the folder after it, so a crash
+    leaves the old file or the new one, whole. The file gets the mode a plain ``open``
+    would give (0666 minus the umask), not ``mkstemp``'s 0600.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         writer(tmp)
+        os.chmod(tmp, 0o666 & ~_current_umask())
+        _fsync_path(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    try:
+        _fsync_path(path.parent, directory=True)
+    except OSError:  # pragma: no cover - a file system without directory fsync
+        pass
     return path
 
 

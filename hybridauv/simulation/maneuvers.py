@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from ..vehicle.params import Vehicle
-from .open_loop import DEFAULT_PLANT_STEP, finish_open_loop, prepare_open_loop, run_open_loop
+from .open_loop import DEFAULT_PLANT_STEP, finish_open_loop, prepare_open_loop, run_chunked, run_open_loop
 from .plant import STATUS_OK, build_plant, check_state, make_workspace, rk4_step
 
 
@@ -22,33 +22,30 @@ def turning_circle(vehicle: Vehicle, rudder: float, commands: dict[str, float], 
 
 
 @njit(cache=True)
-def _zigzag_kernel(plant, x0, cmd, rudder_index, rudder_angle, switch_heading, h, n_steps, every, out):
-    ws = make_workspace(x0.shape[0])
-    x = x0.copy()
-    c = cmd.copy()
-    c[rudder_index] = rudder_angle
-    direction = 1.0
-    out[0, :] = x
-    row = 1
-    psi0 = x0[5]
+def _zigzag_chunk(x, k_start, k_end, out, row, plant, c, rudder_index, rudder_angle, switch_heading, psi0,
+                  direction, h, every):
+    """Plant steps ``k_start .. k_end - 1`` of a zig-zag; ``x``, the commands ``c`` and the
+    rudder ``direction`` (1,) carry the manoeuvre between chunks (c starts with the rudder at
+    +rudder_angle, direction at +1). Returns (status, steps done, rows written)."""
+    ws = make_workspace(x.shape[0])
     # Heading change counted positive in the sense the first rudder turns the vehicle.
     sense = math.copysign(1.0, rudder_angle) * turn_sign(plant, rudder_index)
-    for k in range(1, n_steps + 1):
+    for k in range(k_start, k_end):
         rk4_step(plant, x, c, np.zeros(3), h, ws, x)
         status = check_state(plant, x)
         if status != STATUS_OK:
-            return status, row
+            return status, k, row
         turned = (x[5] - psi0) * sense
-        if direction > 0.0 and turned >= switch_heading:
-            direction = -1.0
+        if direction[0] > 0.0 and turned >= switch_heading:
+            direction[0] = -1.0
             c[rudder_index] = -rudder_angle
-        elif direction < 0.0 and turned <= -switch_heading:
-            direction = 1.0
+        elif direction[0] < 0.0 and turned <= -switch_heading:
+            direction[0] = 1.0
             c[rudder_index] = rudder_angle
         if k % every == 0:
             out[row, :] = x
             row += 1
-    return STATUS_OK, row
+    return STATUS_OK, k_end - 1, row
 
 
 @njit(cache=True)
@@ -68,5 +65,13 @@ def zigzag(vehicle: Vehicle, rudder: float, switch_heading: float, commands: dic
     plant = build_plant(vehicle)
     j = vehicle.actuator_index(rudder_name)
     cmd, x0, out, n_steps, every = prepare_open_loop(vehicle, plant, commands, duration, speed, h, sample_dt)
-    status, rows = _zigzag_kernel(plant, x0, cmd, j, rudder, switch_heading, h, n_steps, every, out)
-    return finish_open_loop(vehicle, out, rows, sample_dt, status, "zig-zag")
+    c = cmd.copy()
+    c[j] = rudder
+    direction = np.ones(1)
+
+    def chunk(x, k0, k1, out, row):
+        return _zigzag_chunk(x, k0, k1, out, row, plant, c, j, rudder, switch_heading, float(x0[5]), direction,
+                             h, every)
+
+    status, rows, interrupted = run_chunked(chunk, x0, n_steps, out)
+    return finish_open_loop(vehicle, out, rows, sample_dt, status, "zig-zag", interrupted)

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..core.errors import ConfigError, SimulationDiverged
+from ..core.checks import check_log_memory, positive_number, whole_steps
+from ..core.errors import RunInterrupted, SimulationDiverged
+from ..core.interrupts import CHUNK_PLANT_STEPS, sigint_flag
 from ..vehicle.params import Vehicle
 from .log import STATE_COLUMNS, STATE_UNITS, SimulationLog
 from .plant import (
@@ -29,28 +31,48 @@ def simulate_constant_input(plant, x0, cmd, current_ned, h, n_steps, sample_ever
 
     ``out`` (n_samples, n_state) is preallocated; row 0 is x0. Returns (status, rows written).
     """
-    ws = make_workspace(x0.shape[0])
     x = x0.copy()
     out[0, :] = x
-    row = 1
-    for k in range(1, n_steps + 1):
+    status, _, row = constant_input_chunk(plant, x, cmd, current_ned, h, 1, n_steps + 1, sample_every, out, 1)
+    return status, row
+
+
+@njit(cache=True)
+def constant_input_chunk(plant, x, cmd, current_ned, h, k_start, k_end, sample_every, out, row):
+    """Plant steps ``k_start .. k_end - 1`` (1-based) of :func:`simulate_constant_input`;
+    ``x`` carries the state between chunks. Returns (status, steps done, rows written)."""
+    ws = make_workspace(x.shape[0])
+    for k in range(k_start, k_end):
         rk4_step(plant, x, cmd, current_ned, h, ws, x)
         status = check_state(plant, x)
         if status != STATUS_OK:
-            return status, row
+            return status, k, row
         if k % sample_every == 0:
             out[row, :] = x
             row += 1
-    return STATUS_OK, row
+    return STATUS_OK, k_end - 1, row
 
 
-def _steps(duration: float, h: float, sample_dt: float) -> tuple[int, int]:
-    if h <= 0 or duration <= 0:
-        raise ConfigError(f"duration ({duration}) and plant step ({h}) must be > 0")
-    n_steps = int(round(duration / h))
-    every = int(round(sample_dt / h))
-    if every < 1 or abs(every * h - sample_dt) > 1e-9 * max(1.0, sample_dt):
-        raise ConfigError(f"sample interval {sample_dt} s must be a multiple of the plant step {h} s")
+def run_chunked(chunk_kernel, x0, n_steps: int, out, *args):
+    """Run ``chunk_kernel(x, k_start, k_end, out, row, *args)`` over plant steps 1..n_steps
+    in chunks, stopping between chunks on Ctrl-C (:mod:`hybridauv.core.interrupts`).
+
+    Returns (status, rows written, interrupted).
+    """
+    x = x0.copy()
+    out[0, :] = x
+    status, done, row = STATUS_OK, 0, 1
+    with sigint_flag() as interrupted:
+        while done < n_steps and status == STATUS_OK and not interrupted:
+            status, done, row = chunk_kernel(x, done + 1, min(n_steps, done + CHUNK_PLANT_STEPS) + 1, out, row, *args)
+    return status, row, bool(interrupted) and status == STATUS_OK and done < n_steps
+
+
+def _steps(duration: float, h: float, sample_dt: float, n_x: int = 0) -> tuple[int, int]:
+    h = positive_number(h, "plant step")
+    n_steps = whole_steps(duration, h, "duration", "plant step")
+    every = whole_steps(sample_dt, h, "sample interval", "plant step")
+    check_log_memory(8.0 * (n_steps // every + 1) * n_x * 2, f"{duration:g} s logged every {sample_dt:g} s")
     return n_steps, every
 
 
@@ -79,9 +101,13 @@ def run_open_loop(
     """
     plant = plant or build_plant(vehicle)
     cmd, x0, out, n_steps, every = prepare_open_loop(vehicle, plant, commands, duration, speed, h, sample_dt, eta0)
-    status, rows = simulate_constant_input(plant, x0, cmd, np.asarray(current_ned, dtype=float),
-                                           h, n_steps, every, out)
-    return finish_open_loop(vehicle, out, rows, sample_dt, status, "run")
+    current = np.asarray(current_ned, dtype=float)
+
+    def chunk(x, k0, k1, out, row):
+        return constant_input_chunk(plant, x, cmd, current, h, k0, k1, every, out, row)
+
+    status, rows, interrupted = run_chunked(chunk, x0, n_steps, out)
+    return finish_open_loop(vehicle, out, rows, sample_dt, status, "run", interrupted)
 
 
 def prepare_open_loop(vehicle: Vehicle, plant: PlantArrays, commands: dict[str, float], duration: float,
@@ -94,16 +120,19 @@ def prepare_open_loop(vehicle: Vehicle, plant: PlantArrays, commands: dict[str, 
     for name, value in commands.items():
         cmd[vehicle.actuator_index(name)] = value
     cmd = np.clip(cmd, plant.act.cmd_min, plant.act.cmd_max)
-    n_steps, every = _steps(duration, h, sample_dt)
+    n_steps, every = _steps(duration, h, sample_dt, 12 + plant.n_act)
     x0 = initial_state(plant, eta=eta0, nu=[speed, 0.0, 0.0, 0.0, 0.0, 0.0], actuators=cmd)
     out = np.empty((n_steps // every + 1, x0.shape[0]))
     return cmd, x0, out, n_steps, every
 
 
 def finish_open_loop(vehicle: Vehicle, out: np.ndarray, rows: int, sample_dt: float, status: int,
-                     what: str) -> SimulationLog:
-    """The log of ``rows`` samples; a diverged run raises with the time, the state and the log."""
+                     what: str, interrupted: bool = False) -> SimulationLog:
+    """The log of ``rows`` samples; a diverged run raises with the time, the state and the log;
+    an interrupted one raises :class:`RunInterrupted` with the log so far."""
     log = _make_log(vehicle, out, rows, sample_dt)
+    if interrupted:
+        raise RunInterrupted(f"{vehicle.name}: {what} interrupted at t = {log.t[-1]:.2f} s", float(log.t[-1]), log)
     if status != STATUS_OK:
         t_bad = rows * sample_dt
         raise SimulationDiverged(

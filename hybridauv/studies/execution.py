@@ -11,8 +11,9 @@ worker once.
   :func:`open_executor` starts an embedded ``LocalCluster`` sized to the machine (one
   worker process per core, one thread each: the kernels are single-threaded and hold
   the GIL); with ``scheduler=ADDRESS`` it connects to an existing cluster, and an
-  unreachable address (or a cluster without workers) is a
-  :class:`~hybridauv.core.errors.ConfigError` after a short timeout, before any run.
+  unreachable address, a server that is not a Dask scheduler, or a cluster without
+  workers is a :class:`~hybridauv.core.errors.ClusterUnreachable` after a short timeout
+  (5 s), before any run.
 
 Every Dask worker compiles (or loads from Numba's cache) the kernels once, when it
 joins, through the :class:`WarmupPlugin` worker plugin.
@@ -24,7 +25,7 @@ import logging
 import warnings
 from contextlib import contextmanager
 
-from ..core.errors import ConfigError
+from ..core.errors import ClusterUnreachable, ConfigError
 
 #: Seconds to wait for a scheduler (and for its first worker) before giving up.
 DEFAULT_CONNECT_TIMEOUT = 5.0
@@ -107,24 +108,68 @@ class DaskExecutor:
             shared_future.release()
 
 
+def _identify(address: str, timeout: float) -> dict:
+    """The ``identity`` reply of the server at ``address``, within ``timeout`` s in all.
+
+    ``distributed.Client`` bounds the TCP connect but not the handshake that follows: a
+    server that accepts the connection and never answers (an HTTP server, the dashboard
+    port) would hang it. Every step here is bounded by the remaining time.
+    """
+    import asyncio
+    import time
+
+    from distributed.comm import connect as comm_connect
+
+    async def ask():
+        deadline = time.monotonic() + timeout
+        left = lambda: max(0.01, deadline - time.monotonic())  # noqa: E731
+        comm = await asyncio.wait_for(comm_connect(address, timeout=left()), left())
+        try:
+            await asyncio.wait_for(comm.write({"op": "identity"}), left())
+            return await asyncio.wait_for(comm.read(), left())
+        finally:
+            comm.abort()
+
+    return asyncio.run(ask())
+
+
 def connect(scheduler: str, timeout: float | None = None):
-    """A client of the cluster at ``scheduler``; ConfigError if it cannot be reached."""
+    """A client of the cluster at ``scheduler``, or :class:`ClusterUnreachable` within ``timeout``.
+
+    The address is first asked who it is (bounded in time): a server that is not a Dask
+    scheduler is named as such instead of hanging the client.
+    """
+    import time
+
     from distributed import Client
 
     timeout = DEFAULT_CONNECT_TIMEOUT if timeout is None else timeout
-
+    start = time.monotonic()
+    hint = "check the address (e.g. tcp://host:8786) and that the scheduler is running"
     try:
-        client = Client(scheduler, timeout=timeout)
+        identity = _identify(scheduler, timeout)
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        what = "it did not complete the Dask handshake" if isinstance(err, TimeoutError) else f"{type(err).__name__}: {err}"
+        raise ClusterUnreachable(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s "
+                                 f"({what}); {hint}") from None
+    except Exception as err:  # a server speaking another protocol makes the decoder fail
+        raise ClusterUnreachable(f"--scheduler {scheduler}: not a Dask scheduler (its reply could not be read: "
+                                 f"{type(err).__name__}); {hint}") from None
+    if not isinstance(identity, dict) or identity.get("type") != "Scheduler":
+        kind = identity.get("type") if isinstance(identity, dict) else type(identity).__name__
+        raise ClusterUnreachable(f"--scheduler {scheduler}: answers as {kind!r}, not as a Dask scheduler; {hint}")
+    left = max(1.0, timeout - (time.monotonic() - start))
+    try:
+        client = Client(scheduler, timeout=left)
     except (OSError, TimeoutError, ValueError) as err:
-        raise ConfigError(f"--scheduler {scheduler}: cannot reach a Dask scheduler within {timeout:g} s "
-                          f"({type(err).__name__}: {err}); check the address (e.g. tcp://host:8786) "
-                          f"and that the scheduler is running") from None
+        raise ClusterUnreachable(f"--scheduler {scheduler}: cannot reach a Dask scheduler within {timeout:g} s "
+                                 f"({type(err).__name__}: {err}); {hint}") from None
     try:
         client.wait_for_workers(1, timeout=timeout)
     except (TimeoutError, OSError) as err:
         client.close()
-        raise ConfigError(f"--scheduler {scheduler}: the scheduler has no worker after {timeout:g} s "
-                          f"({type(err).__name__}); start workers with `dask worker {scheduler}`") from None
+        raise ClusterUnreachable(f"--scheduler {scheduler}: the scheduler has no worker after {timeout:g} s "
+                                 f"({type(err).__name__}); start workers with `dask worker {scheduler}`") from None
     return client
 
 

@@ -33,6 +33,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,11 +43,10 @@ import numpy as np
 from ..allocation.stack import ControlStack
 from ..analysis.report import DOF_SIGNALS, dof_metrics
 from ..control.config import ControllerConfig, check_against_vehicle
-from ..core.config import validate_mapping
 from ..core.errors import ConfigError, SimulationDiverged
 from ..scenarios.runner import RunResult, control_timing, variant_controller
 from ..scenarios.schema import Scenario, Variant, load_scenario
-from ..simulation.closed_loop import run_closed_loop
+from ..simulation.closed_loop import check_run_memory, run_closed_loop
 from ..simulation.log import atomic_write
 from ..simulation.plant import build_plant
 from ..vehicle.params import load_vehicle
@@ -178,13 +178,8 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
     if not (0.0 < saturation_threshold <= 1.0):
         raise ConfigError(f"saturation threshold {saturation_threshold}: must be in (0, 1]")
     vehicle = load_vehicle(sc.scenario.vehicle)
-    duration = float(duration or sc.scenario.duration)
-    if duration <= 0:
-        raise ConfigError(f"--duration {duration}: must be > 0")
-    if duration != sc.scenario.duration:
-        data = sc.model_dump()
-        data["scenario"]["duration"] = duration
-        sc = validate_mapping(Scenario, data, f"scenario '{sc.name}' with --duration {duration}")
+    sc = sc.with_duration(duration)
+    duration = float(sc.scenario.duration)
     entries = []
     for v in sc.variants:
         cfg = variant_controller(sc, v, vehicle)
@@ -193,6 +188,10 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
         n_control = int(round(duration / period))
         if n_control < 2:
             raise ConfigError(f"--duration {duration} s: shorter than two control periods ({period} s)")
+        every = _log_every(sc)
+        spc = int(round(period / sc.scenario.plant_step))
+        check_run_memory(f"scenario '{sc.name}', {v.label}, {duration:g} s", n_control, spc,
+                         spc if every == "control" else every, len(vehicle.actuators))
         refs = sc.reference_table(np.arange(n_control) * period)
         every = _log_every(sc)
         current = None
@@ -409,7 +408,11 @@ class StudyStore:
             raise ConfigError(f"{self.folder}: already holds a study ({STUDY_FILE}); use --resume to continue "
                               f"it, --overwrite to start again, or another --out")
         if meta.exists() and resume:
-            old = json.loads(meta.read_text())
+            try:
+                old = json.loads(meta.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+                raise ConfigError(f"{meta}: damaged ({type(err).__name__}); the study cannot be resumed: use "
+                                  f"--overwrite to start again, or another --out") from None
             old_fp = old.get("fingerprint", {})
             if old_fp != json.loads(json.dumps(fp)):
                 diff = sorted(k for k in set(old_fp) | set(fp) if old_fp.get(k) != json.loads(json.dumps(fp.get(k))))
@@ -433,6 +436,39 @@ class StudyStore:
         text = json.dumps({"fingerprint": fp, "perturbations": study.perturbations.describe(),
                            "controllers": list(study.labels)}, indent=1, sort_keys=True)
         atomic_write(meta, lambda tmp: Path(tmp).write_text(text))
+
+    def discard_damaged_parts(self) -> list[str]:
+        """Remove parts whose rows or trajectories cannot be read (a truncated or corrupt file),
+        with their pair, and trajectories without rows; their runs are then computed again.
+
+        Returns one message per discarded part, naming the file and what was wrong.
+        """
+        import pyarrow.parquet as pq
+
+        messages = []
+        for p in sorted(self.parts.glob("part-*.parquet")):
+            npz = p.with_name(p.name[:-len(".parquet")] + ".traj.npz")
+            try:
+                runs = pq.read_table(p).column("run").to_numpy()
+                bad = None
+            except Exception as err:  # pyarrow raises ArrowInvalid, OSError, KeyError...
+                bad, runs = f"{p.name}: {type(err).__name__}", None
+            if bad is None:
+                try:
+                    with np.load(npz) as data:
+                        stored = {k: data[k] for k in data.files}  # reads (and checks) every array
+                    if not np.array_equal(np.sort(stored["run"]), np.sort(runs)):
+                        bad = f"{npz.name}: its runs differ from {p.name}"
+                except Exception as err:  # BadZipFile, EOFError, ValueError, KeyError, missing file...
+                    bad = f"{npz.name}: {type(err).__name__}"
+            if bad is not None:
+                p.unlink(missing_ok=True)
+                npz.unlink(missing_ok=True)
+                messages.append(f"damaged part {bad}; removed, its runs are computed again")
+        for npz in sorted(self.parts.glob("part-*.traj.npz")):
+            if not npz.with_name(npz.name[:-len(".traj.npz")] + ".parquet").exists():
+                npz.unlink()
+        return messages
 
     def completed_runs(self) -> set[int]:
         """Runs with a written part (a part counts once its row file exists)."""
@@ -562,6 +598,9 @@ def run_study(study: MonteCarloStudy, runs: int, executor, out: str | Path, *, r
     store = StudyStore(out)
     store.prepare(study, resume, overwrite)
     t0 = time.perf_counter()
+    if resume:
+        for message in store.discard_damaged_parts():
+            sys.stderr.write(f"{out}: {message}\n")
     done = {r for r in store.completed_runs() if r < runs} if resume else set()
     missing = [r for r in range(runs) if r not in done]
     seeds = run_seeds(study.seed, runs)

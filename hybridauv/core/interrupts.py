@@ -1,0 +1,51 @@
+"""Ctrl-C between the chunks of a jitted loop.
+
+A Numba kernel never returns to the interpreter while it runs, so Python's SIGINT handler
+(which raises ``KeyboardInterrupt``) cannot act inside it. Long loops therefore run in
+chunks of bounded wall time; :func:`sigint_flag` replaces the handler during the loop by
+one that only records the signal, and the loop checks the flag between chunks and stops
+with its log so far. Recording (rather than raising) means the interrupt can never land
+between a kernel's return and the bookkeeping of what it wrote.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+
+#: Plant steps per chunk of a jitted loop: ~0.1 s of wall time at ~500k steps/s, so a
+#: Ctrl-C is acted on within a fraction of a second.
+CHUNK_PLANT_STEPS = 50_000
+
+
+class InterruptFlag:
+    """Set when SIGINT arrived during a :func:`sigint_flag` block."""
+
+    def __init__(self) -> None:
+        self.raised = False
+
+    def __bool__(self) -> bool:
+        return self.raised
+
+
+@contextmanager
+def sigint_flag():
+    """Record SIGINT in the yielded :class:`InterruptFlag` instead of raising.
+
+    Only the main thread can own signal handlers: elsewhere (a Dask worker thread) the
+    flag stays unset and the block runs as it is. The previous handler is restored on exit.
+    """
+    flag = InterruptFlag()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def record(signum, frame):
+        flag.raised = True
+
+    previous = signal.signal(signal.SIGINT, record)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)

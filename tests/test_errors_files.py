@@ -1,0 +1,109 @@
+"""Files: atomic writes honour the umask, a failed write leaves nothing outside the
+manifest, and damaged study parts on --resume are found and recomputed (issue 9, items 3, 6)."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hybridauv.analysis import outputs
+from hybridauv.analysis.outputs import Timings, write_experiment
+from hybridauv.scenarios.runner import run_scenario
+from hybridauv.scenarios.schema import load_scenario
+from hybridauv.simulation.log import atomic_write, atomic_write_text
+from hybridauv.studies.execution import SerialExecutor
+from hybridauv.studies.montecarlo import make_study, run_study
+
+SHORT = 10.0
+
+
+@pytest.fixture
+def umask():
+    def set_mask(mask):
+        old = os.umask(mask)
+        masks.append(old)
+        return mask
+
+    masks = []
+    yield set_mask
+    for m in reversed(masks):
+        os.umask(m)
+
+
+@pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o002, 0o664), (0o077, 0o600)])
+def test_atomic_write_gives_the_mode_of_the_umask(tmp_path, umask, mask, mode):
+    umask(mask)
+    path = atomic_write_text(tmp_path / "a.txt", "x\n")
+    assert stat.S_IMODE(path.stat().st_mode) == mode
+    assert path.read_text() == "x\n"
+
+
+def test_a_failing_writer_leaves_the_old_file_and_no_temporary(tmp_path):
+    target = atomic_write_text(tmp_path / "a.txt", "old\n")
+
+    def fail(tmp):
+        with open(tmp, "w") as fh:
+            fh.write("half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError):
+        atomic_write(target, fail)
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    sc = load_scenario("fig7_depth_sine").with_duration(SHORT)
+    sc = sc.model_copy(update={"variants": sc.variants[:2], "claims": ()})
+    return sc, run_scenario(sc)
+
+
+def test_a_failed_experiment_write_leaves_no_file_outside_the_manifest(tmp_path, short_run, monkeypatch):
+    sc, results = short_run
+    folder = tmp_path / "exp"
+    first = write_experiment(sc, results, folder, Timings(), ("png",))
+    assert first.files
+
+    def full_disk(*args, **kwargs):  # the figure writer fails after the data files were written
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(outputs, "plot_experiment", full_disk)
+    with pytest.raises(OSError):
+        write_experiment(sc, results, folder, Timings(), ("png",))
+    manifest = json.loads((folder / "manifest.json").read_text())
+    on_disk = {p.name for p in folder.iterdir()} - {"manifest.json"}
+    assert on_disk == set(manifest["files"])
+    assert "incomplete" in manifest and "No space left" in manifest["incomplete"]
+    assert not any(n.endswith(".csv") and n[:-4] in {r.label for r in results} for n in on_disk)
+
+
+def _study(tmp_path):
+    study = make_study("fig7_depth_sine", 3, ["mass=normal(0, 2%)"], ["msc"], SHORT)
+    full = run_study(study, 4, SerialExecutor(), tmp_path / "full", progress=False, batch_size=2).table
+    out = tmp_path / "part"
+    run_study(study, 4, SerialExecutor(), out, progress=False, batch_size=2)
+    return study, full, out
+
+
+@pytest.mark.parametrize("damage", ["truncate parquet", "garbage parquet", "truncate npz", "garbage npz"])
+def test_damaged_part_on_resume_is_named_and_recomputed(tmp_path, capsys, damage):
+    study, full, out = _study(tmp_path)
+    parts = sorted((out / "parts").glob("part-*.parquet"))
+    target = parts[0] if "parquet" in damage else parts[0].with_name(parts[0].name[:-8] + ".traj.npz")
+    data = target.read_bytes()
+    target.write_bytes(data[: len(data) // 2] if damage.startswith("truncate") else b"\x00garbage" * 50)
+    again = run_study(study, 4, SerialExecutor(), out, resume=True, progress=False, batch_size=2)
+    err = capsys.readouterr().err
+    assert "damaged part" in err and target.name in err
+    assert again.runs_done_before == 2 and again.runs_run == 2
+    pd.testing.assert_frame_equal(again.table, full, check_exact=True)
+    from hybridauv.studies.montecarlo import StudyStore
+
+    traj = StudyStore(out).read_trajectories(study, again.table)
+    assert all(np.all(np.isfinite(v)) for v in traj.values())

@@ -1,0 +1,100 @@
+"""Ctrl-C and SIGKILL, on real processes (issue 9, items 2 and 3).
+
+* SIGINT during a long ``run`` stops its loop within 2 s (the jitted loop runs in
+  chunks; the CLI says so at once), then the log so far is written whole; exit 130.
+* SIGKILL of ``reproduce`` leaves none of its writer processes alive.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from hybridauv.core.errors import ExitCode
+from hybridauv.simulation.warmup import warmup
+
+CLI = [sys.executable, "-m", "hybridauv.cli.main"]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def warm_cache():
+    """Compile (or load) the kernels into the shared Numba cache, so the child only loads them."""
+    warmup()
+
+
+def wait_for(predicate, timeout: float, what: str):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigint_stops_a_24h_run_within_2_s_and_keeps_the_log(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(CLI + ["run", "fig7_depth_sine", "--controller", "msc", "--duration", "86400",
+                                   "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(out.exists, 60, "the output folder (checked before the run starts)")
+        time.sleep(2.0)  # into the loop
+        assert proc.poll() is None, proc.communicate()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        first = proc.stderr.readline()  # said when the loop has stopped, before the log is written
+        elapsed = time.monotonic() - t0
+        _, rest = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = first + rest
+    assert proc.returncode == ExitCode.INTERRUPTED, err
+    assert "interrupted at t =" in first and "writing the data so far" in first, err
+    assert elapsed < 2.0, f"took {elapsed:.2f} s to stop the loop"
+    assert "Traceback" not in err
+    log = pd.read_csv(out / "msc.csv")
+    assert 0.0 < log["t"].iloc[-1] < 86400.0
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_sigkill_of_reproduce_takes_its_writer_processes_with_it(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(CLI + ["reproduce", "--duration", "60", "--out", str(out), "--formats", "png,svg"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        wait_for(lambda: len(children(proc.pid)) >= 2, 120, "the 2 writer processes")
+        workers = children(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        wait_for(lambda: not any(alive(w) for w in workers), 5, "the writers to die with their parent")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
