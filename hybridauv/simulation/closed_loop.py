@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..allocation.stack import (
+from ..stack.stack import (
     DOF_LABELS,
     N_INFO_FIXED,
     N_STATE_FIXED,
