@@ -121,6 +121,8 @@ class _Group(click.Group):
         except MemoryError:
             _fail("out of memory (shorten the run or log less often)", ExitCode.BAD_INPUT)
         except Exception as err:  # a bug: still one line, with what to report
+            if os.environ.get("HYBRIDAUV_DEBUG"):
+                raise
             _fail(f"internal error ({type(err).__name__}: {err}); please report it with the command line",
                   ExitCode.INTERNAL)
 

@@ -101,6 +101,17 @@ FLAG_REFERENCE_INVALID = 2
 FLAG_RESIDUAL = 4  # a DOF's demand was not met (|residual| > 1 % of its force_scale)
 FLAG_OUTPUT_LIMITED = 8  # a law output hit its output_limit
 FLAG_COMMAND_INVALID = 16  # the allocation produced a non-finite command (held instead)
+FLAG_TIME_INVALID = 32  # t is not finite (held)
+FLAG_DT_TOO_SHORT = 64  # t is not later than the last valid step by MIN_DT_FRACTION periods (held)
+FLAG_DT_FALLBACK = 128  # t jumped by 10 periods or more: the nominal period was used as dt
+
+#: A measurement less than this fraction of a control period after the last valid one
+#: (or earlier) carries no new information and would turn noise into huge rates (a 1 ns
+#: step gives a 1e7 rate error): the last command is held instead.
+MIN_DT_FRACTION = 0.1
+#: A time jump of this many control periods or more (a navigation dropout) is not
+#: integrated as it is: dt falls back to the nominal period, flagged FLAG_DT_FALLBACK.
+MAX_DT_PERIODS = 10.0
 
 DOF_LABELS = ("X", "Y", "Z", "K", "M", "N")
 
@@ -191,8 +202,15 @@ def stack_reset_kernel(ctrl, state):
 
 @njit(cache=True)
 def _hold(ctrl, state, info, cmd_out, flag):
+    """Hold the last command: finite and inside the limits whatever the state holds (a
+    non-finite last command becomes 0, clipped into the limits)."""
     for j in range(ctrl.n_act):
-        cmd_out[j] = state[S_CMD + j]
+        c = state[S_CMD + j]
+        if not math.isfinite(c):
+            c = 0.0
+        c = _clip(c, ctrl.act.cmd_min[j], ctrl.act.cmd_max[j])
+        cmd_out[j] = c
+        state[S_CMD + j] = c
     state[S_HOLDS] += 1.0
     info[I_FLAGS] = float(flag)
 
@@ -222,7 +240,7 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     dt = ctrl.period
     if state[S_HAS_PREV] > 0.0:
         elapsed = t - state[S_T_PREV]
-        if elapsed > 0.0 and elapsed < 10.0 * ctrl.period:
+        if elapsed > 0.0 and elapsed < MAX_DT_PERIODS * ctrl.period:
             dt = elapsed
     u_dot = (u - state[S_U_PREV]) / dt if state[S_HAS_PREV] > 0.0 else 0.0
     cphi, sphi = math.cos(phi), math.sin(phi)
@@ -268,6 +286,15 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
     for i in range(info.shape[0]):
         info[i] = 0.0
     bad_input = _invalid_input(meas, ref)
+    if bad_input == 0 and not math.isfinite(t):
+        bad_input = FLAG_TIME_INVALID
+    dt_flag = 0
+    if bad_input == 0 and state[S_HAS_PREV] > 0.0:
+        elapsed = t - state[S_T_PREV]
+        if elapsed < MIN_DT_FRACTION * ctrl.period:
+            bad_input = FLAG_DT_TOO_SHORT
+        elif elapsed >= MAX_DT_PERIODS * ctrl.period:
+            dt_flag = FLAG_DT_FALLBACK
     if bad_input != 0:
         _hold(ctrl, state, info, cmd_out, bad_input)
         return
@@ -283,7 +310,7 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info):
     p_term, i_term, d_term = np.zeros(6), np.zeros(6), np.zeros(6)
     law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, e_n, ed_n, u_n, dt, ctrl.output_limit,
                     mem, f, mem_new, s_val, h_val, p_term, i_term, d_term)
-    flags = 0
+    flags = dt_flag
     demand = np.zeros(6)
     for i in range(6):
         lim = ctrl.output_limit[i]
@@ -365,6 +392,21 @@ def info_units(actuator_units) -> list[str]:
     return units
 
 
+def _real_vector(value, what: str, shape: tuple[int, ...], meaning: str = "") -> np.ndarray:
+    """A new contiguous float64 copy of ``value``, refused (ValueError) unless it is real and
+    exactly ``shape``: a (3, 4) array is not flattened into 12 values, and a complex one does
+    not silently lose its imaginary part."""
+    arr = np.asarray(value)
+    if np.iscomplexobj(arr):
+        raise ValueError(f"{what} is complex ({arr.dtype}); expected real values")
+    if arr.shape != shape:
+        raise ValueError(f"{what} has shape {arr.shape}, expected {shape}{meaning}")
+    try:
+        return np.array(arr, dtype=np.float64, order="C", copy=True)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} of dtype {arr.dtype}: expected numbers") from None
+
+
 class ControlStack:
     """The onboard control stack for one vehicle and one controller configuration.
 
@@ -426,13 +468,21 @@ class ControlStack:
         state : (state_size,) float64
             Stack state from :meth:`reset` or the previous step (not modified).
         t : float
-            Time of the measurement, s.
+            Time of the measurement, s. Non-finite: the last command is held
+            (``info["time_invalid"]``). Less than ``MIN_DT_FRACTION`` periods after the last
+            valid step (or earlier): held (``info["dt_too_short"]``). ``MAX_DT_PERIODS``
+            periods or more after it: the step runs with dt = the nominal period,
+            flagged ``info["dt_fallback"]``.
         measurement : (12,) array_like or None
             ``[x, y, z, phi, theta, psi, u, v, w, p, q, r]`` (m, rad, m/s, rad/s; NED and
-            body). ``None`` or any non-finite entry: the last command is held and
-            ``info["measurement_invalid"]`` is True (the state only counts the hold).
+            body), real, exactly of shape (12,) (ValueError otherwise). ``None`` or any
+            non-finite entry: the last command is held and ``info["measurement_invalid"]``
+            is True (the state only counts the hold).
         reference : (3,) array_like or mapping
             ``(u_d, psi_d, z_d)`` in m/s, rad, m, or a mapping with those keys.
+
+        A held command is the last valid one, made finite and clipped into the limits
+        whatever ``state`` holds.
 
         Returns
         -------
@@ -445,25 +495,19 @@ class ControlStack:
             Internals by name (``eps``, ``theta_d``, ``s_Z``, ``h_N``, ``memory_X``,
             ``demand_M``, ``residual_Z``, ...) plus the decoded flags.
         """
-        new_state = np.array(state, dtype=np.float64, copy=True)
-        if new_state.shape != (self.state_size,):
-            raise ValueError(f"state has shape {new_state.shape}, expected ({self.state_size},)")
+        new_state = _real_vector(state, "state", (self.state_size,))
         if measurement is None:
             meas = np.full(12, np.nan)
         else:
-            meas = np.asarray(measurement, dtype=np.float64).reshape(-1)
-            if meas.shape != (12,):
-                raise ValueError(f"measurement has shape {meas.shape}, expected (12,)")
+            meas = _real_vector(measurement, "measurement", (12,))
         if isinstance(reference, dict):
-            ref = np.array([reference["u_d"], reference["psi_d"], reference["z_d"]], dtype=np.float64)
-        else:
-            ref = np.asarray(reference, dtype=np.float64).reshape(-1)
-            if ref.shape != (3,):
-                raise ValueError(f"reference has shape {ref.shape}, expected (3,) = (u_d, psi_d, z_d)")
+            reference = [reference["u_d"], reference["psi_d"], reference["z_d"]]
+        ref = _real_vector(reference, "reference", (3,), " = (u_d, psi_d, z_d)")
+        if isinstance(t, (complex, np.complexfloating)) or isinstance(t, (str, bytes)):
+            raise TypeError(f"t = {t!r}: must be a real number, s")
         cmd = np.zeros(self.n_act)
         info = np.zeros(self.info_size)
-        stack_step_kernel(self.arrays, new_state, float(t), np.ascontiguousarray(meas),
-                          np.ascontiguousarray(ref), cmd, info)
+        stack_step_kernel(self.arrays, new_state, float(t), meas, ref, cmd, info)
         return cmd, new_state, self.decode_info(info)
 
     def decode_info(self, info: np.ndarray) -> dict:
@@ -473,8 +517,11 @@ class ControlStack:
         d["measurement_invalid"] = bool(flags & FLAG_MEASUREMENT_INVALID)
         d["reference_invalid"] = bool(flags & FLAG_REFERENCE_INVALID)
         d["command_invalid"] = bool(flags & FLAG_COMMAND_INVALID)
+        d["time_invalid"] = bool(flags & FLAG_TIME_INVALID)
+        d["dt_too_short"] = bool(flags & FLAG_DT_TOO_SHORT)
+        d["dt_fallback"] = bool(flags & FLAG_DT_FALLBACK)
         d["held"] = bool(flags & (FLAG_MEASUREMENT_INVALID | FLAG_REFERENCE_INVALID
-                                  | FLAG_COMMAND_INVALID))
+                                  | FLAG_COMMAND_INVALID | FLAG_TIME_INVALID | FLAG_DT_TOO_SHORT))
         d["residual_flag"] = bool(flags & FLAG_RESIDUAL)
         d["output_limited"] = bool(flags & FLAG_OUTPUT_LIMITED)
         d["demand"] = info[I_DEMAND:I_DEMAND + 6].copy()
