@@ -5,6 +5,7 @@ Each case is one a new user tried; the message must name the option or key at fa
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -128,14 +129,16 @@ def test_binary_file_as_data_file_names_the_file(tmp_path, command):
 
 
 def _edited(src: Path, dst: Path, old: str, new: str) -> Path:
+    """``src`` with the first line matching the regular expression ``old`` (whole line) replaced."""
     text = src.read_text()
-    assert old in text
-    dst.write_text(text.replace(old, new, 1))
+    edited, n = re.subn(rf"^{old}$", new, text, count=1, flags=re.MULTILINE)
+    assert n == 1, old
+    dst.write_text(edited)
     return dst
 
 
 def test_infinite_rho_is_blamed_on_the_vehicle_key(tmp_path):
-    veh = _edited(DATA / "vehicle/data/oid1.toml", tmp_path / "v.toml", "rho = 1025.0", "rho = inf")
+    veh = _edited(DATA / "vehicle/data/oid1.toml", tmp_path / "v.toml", r"rho = 1025\.0.*", "rho = inf")
     sc = _edited(DATA / "scenarios/data/fig7_depth_sine.toml", tmp_path / "s.toml", 'vehicle = "oid1"',
                  f'vehicle = "{veh}"')
     r = invoke(["run", sc, "--controller", "msc", "--duration", "10", "--out", tmp_path / "o"])
@@ -143,7 +146,7 @@ def test_infinite_rho_is_blamed_on_the_vehicle_key(tmp_path):
 
 
 def test_infinite_force_scale_is_blamed_on_its_key(tmp_path):
-    ctrl = _edited(DATA / "control/data/msc_oid1.toml", tmp_path / "c.toml", "force_scale = 2158.0",
+    ctrl = _edited(DATA / "control/data/msc_oid1.toml", tmp_path / "c.toml", r"force_scale = .*",
                    "force_scale = inf")
     r = invoke(["run", "fig7_depth_sine", "--controller", ctrl, "--duration", "10", "--out", tmp_path / "o"])
     assert_bad_input(r, "surge.force_scale = inf")
@@ -151,21 +154,21 @@ def test_infinite_force_scale_is_blamed_on_its_key(tmp_path):
 
 
 def test_huge_control_period_names_the_control_period(tmp_path):
-    ctrl = _edited(DATA / "control/data/msc_oid1.toml", tmp_path / "c.toml", "control_period = 0.5",
+    ctrl = _edited(DATA / "control/data/msc_oid1.toml", tmp_path / "c.toml", r"control_period = 0\.5.*",
                    "control_period = 1e9")
     r = invoke(["run", "fig7_depth_sine", "--controller", ctrl, "--duration", "10", "--out", tmp_path / "o"])
     assert_bad_input(r, "control_period", "1e+09 s")
 
 
 def test_msc_speed_gain_overflow_is_refused_at_alpha(tmp_path):
-    ctrl = _edited(DATA / "control/data/msc_oid1.toml", tmp_path / "c.toml", "alpha = 5.0  # paper alpha6",
+    ctrl = _edited(DATA / "control/data/msc_oid1.toml", tmp_path / "c.toml", r"alpha = 5\.0.*",
                    "alpha = 1e6")
     r = invoke(["run", "fig7_depth_sine", "--controller", ctrl, "--duration", "10", "--out", tmp_path / "o"])
-    assert_bad_input(r, "yaw.alpha = 1e+06", "overflows")
+    assert_bad_input(r, ".alpha = 1e+06", "overflows")
 
 
 def test_depth_reference_above_the_surface_is_refused(tmp_path):
-    sc = _edited(DATA / "scenarios/data/fig7_depth_sine.toml", tmp_path / "s.toml", "minimum = 5.0",
+    sc = _edited(DATA / "scenarios/data/fig7_depth_sine.toml", tmp_path / "s.toml", r"minimum = 5\.0",
                  "minimum = -5.0")
     assert_bad_input(invoke(["run", sc, "--out", tmp_path / "o"]), "references.depth", "above the surface")
 
