@@ -396,7 +396,7 @@ def reproduce_cmd(out, duration, formats):
 
         t0 = time.perf_counter()
         for sc in scenarios:
-            runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name))
+            runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name, sc.reset_reading()))
             stopped = [r.interrupted for r in runs[-1][1] if r.interrupted]
             if stopped:
                 raise KeyboardInterrupt(f"{stopped[0]}; nothing written")
@@ -421,7 +421,7 @@ def reproduce_cmd(out, duration, formats):
                f"simulation {timings.simulation:.1f}, writing {timings.extra['writing_wall']:.1f} on 2 processes "
                f"(their time: figures {timings.figures:.1f}, metrics {timings.metrics:.1f}, files "
                f"{timings.files:.1f}); report: {out_dir / 'report.md'}")
-    diverged = [(sc.name, r) for sc, results, _ in runs for r in results if r.diverged]
+    diverged = [(sc.name, r) for sc, results, *_ in runs for r in results if r.diverged]
     for name, r in diverged:
         click.echo(f"error: {name}/{r.label}: {r.diverged} (log kept in {out_dir / name})", err=True)
     if diverged:
