@@ -199,3 +199,23 @@ def test_without_a_reference_the_node_holds_the_safe_action(oid1):
     node.receive("measurement", _measurement(1, 0.5), 0.5)
     assert node.tick(0.5)["mode"] == "resuming"
     assert node.status_message(0.5, {})["reference"] == [2.0, 0.0, 5.0]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["sil", "fig7_depth_sine", "--controller", "msc", "--rate", "inf", "--out", "{tmp}"], "--rate inf"),
+    (["sil", "fig7_depth_sine", "--controller", "msc", "--duration", "0.3", "--out", "{tmp}"], "whole number"),
+    (["sil", "fig7_depth_sine", "--controller", "msc", "--duration", "nan", "--out", "{tmp}"], "--duration nan"),
+    (["onboard", "--vehicle", "oid1", "--controller", "msc", "--id", "a/b"], "letters, digits"),
+    (["onboard", "--vehicle", "oid1", "--controller", "msc", "--timeout-periods", "0"], "timeout_periods 0"),
+    (["onboard", "--vehicle", "oid1", "--controller", "msc", "--listen", "127.0.0.1:7447"], "PROTOCOL/ADDRESS"),
+    (["vehicle-sim", "--vehicle", "oid1", "--rate", "0"], "--rate 0"),
+    (["vehicle-sim", "--scenario", "fig2_switching", "--vehicle", "remus100"], "is for vehicle"),
+])
+def test_bad_node_options_are_refused_before_anything_starts(tmp_path, args, words):
+    from click.testing import CliRunner
+
+    from hybridauv.cli.main import main
+
+    result = CliRunner().invoke(main, [a.replace("{tmp}", str(tmp_path / "out")) for a in args])
+    assert result.exit_code == 2 and words in result.output, result.output
+    assert "Traceback" not in result.output and not (tmp_path / "out").exists()

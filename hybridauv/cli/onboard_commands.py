@@ -5,7 +5,10 @@ Registered on the main group by :func:`register`; see ``docs/onboard.md``.
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -20,12 +23,17 @@ from ..core.errors import ConfigError
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
-def _stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM (the loops check it at least every 50 ms)."""
+@contextlib.contextmanager
+def _stop_on_signals():
+    """An event set by SIGINT or SIGTERM (the loops check it at least every 50 ms); the
+    previous handlers are restored on leaving."""
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _exit_now(code: int) -> None:
@@ -67,8 +75,14 @@ def _endpoints(listen, connect, default_listen: bool):
     return tuple(listen), tuple(connect)
 
 
+def _check_id(ctx, param, value: str) -> str:
+    if not re.fullmatch(r"[A-Za-z0-9_\-]+", value):
+        raise click.BadParameter(f"'{value}': letters, digits, '_' and '-' only (it is part of the Zenoh keys)")
+    return value
+
+
 def _id_option(f):
-    return click.option("--id", "node_id", default="oid1", show_default=True,
+    return click.option("--id", "node_id", default="oid1", show_default=True, callback=_check_id,
                         help="vehicle id: the <id> of the topics hybridauv/<id>/...")(f)
 
 
@@ -120,17 +134,17 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     warm_up(node)
     if not 0.0 <= phase < stack.period:
         raise ConfigError(f"--phase {phase}: must be in [0, {stack.period}) s")
-    stop = _stop_on_signals()
     listen, connect = _endpoints(listen, connect, default_listen=True)
-    link = Link(open_session(listen, connect), node_id)
     node_clock = SimClock(grace=0.75 * stack.period) if clock == "sim" else WallClock()
-    click.echo(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
-               f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
-               f"connect {list(connect)}", err=True)
-    try:
-        stats = run_onboard(node, link, node_clock, stop, phase=phase)
-    finally:
-        link.close()
+    with _stop_on_signals() as stop:
+        link = Link(open_session(listen, connect), node_id)
+        click.echo(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
+                   f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
+                   f"connect {list(connect)}", err=True)
+        try:
+            stats = run_onboard(node, link, node_clock, stop, phase=phase)
+        finally:
+            link.close()
     s = stats.summary()
     click.echo(f"onboard {node_id}: stopped after {s['ticks']} periods, {s['misses']} deadline misses; "
                f"safe command sent", err=True)
@@ -165,9 +179,11 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
     from ..simulation.vehicle_node import VehicleSimulator, run_vehicle_sim
 
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
-    for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate)):
-        if not value > 0:
-            raise ConfigError(f"{name} {value}: must be > 0")
+    for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate), ("--rate", rate)):
+        if not (value > 0 and math.isfinite(value)):
+            raise ConfigError(f"{name} {value}: must be a finite number > 0")
+    if plant_step is not None and not (plant_step > 0 and math.isfinite(plant_step)):
+        raise ConfigError(f"--plant-step {plant_step}: must be a finite number > 0 s")
     h = plant_step or (sc.scenario.plant_step if sc is not None else 0.02)
     if sc is not None:
         current = lambda t: sc.current.values(np.array([t]))[0]  # noqa: E731
@@ -178,22 +194,22 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
     probe = VehicleSimulator(veh, h)  # compile (or load) the plant, encode once: before the clock starts
     probe.step()
     encode("measurement", probe.measurement_message())
-    stop = _stop_on_signals()
     listen, connect = _endpoints(listen, connect, default_listen=False)
-    link = Link(open_session(listen, connect), node_id)
-    click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s; listen "
-               f"{list(listen)} connect {list(connect)}", err=True)
-    try:
-        t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
-                                wait_for_controller if wait_for_controller > 0 else None)
-    except SimulationDiverged as err:
-        link.close()
-        raise SimulationDiverged(f"vehicle-sim {node_id}: {err}", err.time, err.state) from None
-    link.close()
-    click.echo(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
-               f"{sum(sim.malformed.values())} refused", err=True)
-    if stop.is_set():
-        _exit_now(0)
+    with _stop_on_signals() as stop:
+        link = Link(open_session(listen, connect), node_id)
+        click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s; listen "
+                   f"{list(listen)} connect {list(connect)}", err=True)
+        try:
+            t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
+                                    wait_for_controller if wait_for_controller > 0 else None)
+        except SimulationDiverged as err:
+            raise SimulationDiverged(f"vehicle-sim {node_id}: {err}", err.time, err.state) from None
+        finally:
+            link.close()
+        click.echo(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
+                   f"{sum(sim.malformed.values())} refused", err=True)
+        if stop.is_set():
+            _exit_now(0)
 
 
 @click.command("sil")
@@ -212,18 +228,20 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json.
     """
     from ..scenarios.schema import load_scenario
-    from ..sil.session import run_sil
+    from ..sil.session import run_sil, sil_plan
     from .main import _with_variants
 
     sc = _with_variants(load_scenario(scenario), [controller]).with_duration(duration)
-    stop = _stop_on_signals()
-    result = run_sil(sc, scenario, controller, rate, Path(out), stop, foxglove=foxglove_port if foxglove else None,
-                     formats=tuple(formats.split(",")), progress=lambda text: click.echo(text, err=True))
-    if result.error:  # the recording (and the processes' logs) are kept
-        click.echo(f"error: {result.error}; kept {', '.join(p.name for p in result.files)} in {out}", err=True)
-        if stop.is_set():
-            _exit_now(result.exit_code)
-        sys.exit(result.exit_code)
+    sil_plan(sc, rate)  # everything checked before a process starts
+    with _stop_on_signals() as stop:
+        result = run_sil(sc, scenario, controller, rate, Path(out), stop,
+                         foxglove=foxglove_port if foxglove else None, formats=tuple(formats.split(",")),
+                         progress=lambda text: click.echo(text, err=True))
+        if result.error:  # the recording (and the processes' logs) are kept
+            click.echo(f"error: {result.error}; kept {', '.join(p.name for p in result.files)} in {out}", err=True)
+            if stop.is_set():
+                _exit_now(result.exit_code)
+            sys.exit(result.exit_code)
     t = result.timing
     click.echo(f"sil {sc.name}: depth differs from the in-process run by {result.max_depth_diff:.4f} m; "
                f"latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms; "

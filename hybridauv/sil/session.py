@@ -25,6 +25,7 @@ SIGTERM (and sends its safe command); then the run is analysed:
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -92,6 +93,23 @@ def _last_line(path: Path) -> str:
     return lines[-1] if lines else ""
 
 
+def sil_plan(scenario, rate: float):
+    """Check a SIL run before anything starts: (vehicle, variant, controller config, duration)."""
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ConfigError(f"--rate {rate}: must be a finite number > 0 (simulated s per wall s)")
+    duration = scenario.scenario.duration
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ConfigError(f"--duration {duration}: must be a finite number > 0 s")
+    vehicle, configs, duration = prepare(scenario)
+    variant, cfg = configs[0]
+    period = cfg.controller.control_period
+    periods = duration / period if math.isfinite(duration) else math.nan
+    if not (duration > 0 and abs(periods - round(periods)) < 1e-9 * max(1.0, periods) and round(periods) >= 1):
+        raise ConfigError(f"--duration {duration}: must be a whole number (>= 1) of control periods of "
+                          f"{period:g} s, so that the SIL and in-process runs cover the same periods")
+    return vehicle, variant, cfg, duration
+
+
 def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path, stop: threading.Event,
             foxglove: int | None = None, formats=("png",), progress=None) -> SilResult:
     """Run ``scenario`` (one variant: ``controller``) in the loop and write ``out`` (module doc).
@@ -100,11 +118,9 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
     port for the live view on 127.0.0.1 (None: no live view).
     """
     say = progress or (lambda text: None)
-    if not rate > 0:
-        raise ConfigError(f"--rate {rate}: must be > 0")
-    vehicle, configs, duration = prepare(scenario)
-    variant, cfg = configs[0]
+    vehicle, variant, cfg, duration = sil_plan(scenario, rate)
     out.mkdir(parents=True, exist_ok=True)
+
     p_rec, p_onboard = free_tcp_port(), free_tcp_port()
     recorder = Recorder(out / "sil.mcap", SIL_ID, live_port=foxglove)
     link = Link(open_session(listen=[_endpoint(p_rec)]), SIL_ID)

@@ -16,6 +16,7 @@ time on the monotonic clock and talks over a link:
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -121,6 +122,8 @@ class VehicleSimulator:
 
 
 def _steps(period: float, h: float, what: str) -> int:
+    if not (period > 0 and math.isfinite(period)):
+        raise ConfigError(f"{what} {period} s: must be a finite number > 0")
     n = int(round(period / h))
     if n < 1 or abs(n * h - period) > 1e-9 * max(1.0, period):
         raise ConfigError(f"{what} {period} s must be a multiple of the plant step {h} s")
@@ -136,10 +139,11 @@ def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Ev
     node (so that it is subscribed before the simulated clock starts); None: start at once.
     Returns the simulated time reached.
     """
-    if not rate > 0:
-        raise ConfigError(f"--rate {rate}: must be > 0")
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ConfigError(f"--rate {rate}: must be a finite number > 0 (simulated s per wall s)")
     sensor_every = _steps(sensor_period, sim.h, "sensor period")
     clock_every = _steps(clock_period, sim.h, "clock period")
+    n_steps = None if duration is None else _steps(duration, sim.h, "duration")
     link.subscribe("command", sim.receive_command)
     if wait_for_controller is not None:
         heard = threading.Event()
@@ -156,7 +160,6 @@ def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Ev
         link.publish("clock", {"seq": sim.step_index // clock_every, "stamp": sim.t, "rate": float(rate),
                                "epoch": epoch})
 
-    n_steps = None if duration is None else _steps(duration, sim.h, "duration")
     link.publish("measurement", sim.measurement_message())
     publish_clock()
     wall0 = time.monotonic()
