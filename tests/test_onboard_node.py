@@ -219,3 +219,41 @@ def test_bad_node_options_are_refused_before_anything_starts(tmp_path, args, wor
     result = CliRunner().invoke(main, [a.replace("{tmp}", str(tmp_path / "out")) for a in args])
     assert result.exit_code == 2 and words in result.output, result.output
     assert "Traceback" not in result.output and not (tmp_path / "out").exists()
+
+
+class _LoopbackLink:
+    """A link that keeps what the node publishes, with the monotonic time it was sent."""
+
+    def __init__(self):
+        self.sent = []
+
+    def publish(self, kind, message):
+        self.sent.append((kind, message, __import__("time").monotonic()))
+
+    def subscribe(self, kind, callback):
+        pass
+
+
+def test_the_main_loop_keeps_an_absolute_schedule_and_sends_the_safe_command_on_stop(oid1):
+    import threading
+
+    from hybridauv.runtime.clock import WallClock
+    from hybridauv.runtime.node import run_onboard, warm_up
+
+    vehicle, cfg = oid1
+    period = 0.05
+    fast = cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"control_period": period})})
+    node = OnboardNode("t", vehicle, ControlStack(vehicle, fast), reference=lambda t: REF)
+    warm_up(node)
+    link, stop = _LoopbackLink(), threading.Event()
+    stats = run_onboard(node, link, WallClock(), stop, max_periods=40)
+    commands = [(m, at) for kind, m, at in link.sent if kind == "command"]
+    k_float = np.array([m["stamp"] for m, _ in commands[:-1]]) / period
+    k = np.round(k_float)
+    assert np.allclose(k_float, k) and np.all(np.diff(k) >= 1)  # period k starts at k T
+    assert stats.misses >= int(np.sum(np.diff(k) - 1))  # a skipped period is a miss
+    # no drift: a command leaves at (its period's start + a delay) and the delay does not grow
+    # with the periods, as it would with sleep(T) after the work
+    delay = np.array([at for _, at in commands[:-1]]) - k * period
+    assert abs(np.median(delay[-10:]) - np.median(delay[:10])) < 0.005
+    assert commands[-1][0]["mode"] == "shutdown" and stats.ticks == 40
