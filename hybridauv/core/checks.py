@@ -25,9 +25,15 @@ LOG_MEMORY_LIMIT = 1 << 30
 #: (durations read from decimal text are not exact multiples in binary).
 WHOLE_STEPS_TOLERANCE = 1e-6
 WHOLE_STEPS_RELATIVE_TOLERANCE = 1e-9
+#: More steps than this is no run (and beyond 2**53 a float no longer counts them exactly).
+MAX_STEPS = 1e15
 
 #: Figure formats accepted by ``--formats`` (matplotlib writers that need no extra package).
 FIGURE_FORMATS = ("png", "svg", "pdf", "eps", "ps")
+
+
+def _shown(value) -> str:
+    return f"{value:g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else repr(value)
 
 
 def finite_number(value, what: str) -> float:
@@ -35,9 +41,9 @@ def finite_number(value, what: str) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{what} = {value!r}: not a number") from None
+        raise ConfigError(f"{what} {_shown(value)}: not a number") from None
     if not math.isfinite(number):
-        raise ConfigError(f"{what} = {value!r}: must be a finite number")
+        raise ConfigError(f"{what} {_shown(value)}: must be a finite number")
     return number
 
 
@@ -45,9 +51,9 @@ def positive_number(value, what: str, maximum: float | None = None) -> float:
     """A finite number > 0 (and <= ``maximum`` if given)."""
     number = finite_number(value, what)
     if not number > 0.0:
-        raise ConfigError(f"{what} = {value!r}: must be > 0")
+        raise ConfigError(f"{what} {_shown(value)}: must be > 0")
     if maximum is not None and number > maximum:
-        raise ConfigError(f"{what} = {value!r}: must be <= {maximum:g}")
+        raise ConfigError(f"{what} {_shown(value)}: must be <= {maximum:g}")
     return number
 
 
@@ -59,6 +65,9 @@ def whole_steps(duration: float, step: float, what: str, step_what: str) -> int:
     """
     duration = positive_number(duration, what)
     ratio = duration / step
+    if not ratio <= MAX_STEPS:
+        raise ConfigError(f"{what} = {duration:g} s: too long ({ratio:.3g} steps of {step:g} s, more than "
+                          f"{MAX_STEPS:g})")
     n = round(ratio)
     if n < 1:
         raise ConfigError(f"{what} = {duration:g} s: shorter than one {step:g} s step ({step_what})")

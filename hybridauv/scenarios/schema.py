@@ -314,14 +314,11 @@ class Scenario(FrozenModel):
         """
         if duration is None:
             return self
-        from ..core.checks import positive_number
+        from ..core.checks import positive_number, whole_steps
 
         duration = positive_number(duration, "--duration")
         info = self.scenario
-        steps = duration / info.plant_step
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            raise ConfigError(f"--duration {duration:g} s: not a whole number of plant steps "
-                              f"(scenario '{self.name}': plant_step {info.plant_step:g} s)")
+        whole_steps(duration, info.plant_step, "--duration", f"scenario.plant_step of '{self.name}'")
         return self.model_copy(update={"scenario": info.model_copy(update={"duration": duration})})
 
     def reset_reading(self) -> tuple[str, "Scenario"] | None:
