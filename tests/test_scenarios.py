@@ -17,7 +17,7 @@ from hybridauv.core.errors import ConfigError
 from hybridauv.scenarios.runner import prepare, run_scenario, sensor_noise
 from hybridauv.scenarios.schema import builtin_scenarios, load_scenario
 
-PAPER = ["fig1_switching_energy", "fig2_switching", "fig2b_single_crossing", "fig4_speed_sine_heading",
+PAPER = ["fig1_switching_energy", "fig1b_switching_energy_hold", "fig2_switching", "fig2b_single_crossing", "fig4_speed_sine_heading",
          "fig4b_speed_sine_literal", "fig5_heading_sine", "fig6_speed_sine_depth", "fig6b_speed_sine_literal",
          "fig7_depth_sine"]
 
