@@ -7,8 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.config import ControllerConfig, builtin_controllers, check_against_vehicle, load_controller
-from ..core.errors import ConfigError, SimulationDiverged
-from ..simulation.closed_loop import run_closed_loop
+from ..core.checks import whole_steps
+from ..core.errors import ConfigError, RunInterrupted, SimulationDiverged
+from ..simulation.closed_loop import check_run_memory, run_closed_loop
 from ..simulation.log import SimulationLog
 from ..simulation.plant import build_plant
 from ..simulation.trim import trimmed_start
@@ -32,6 +33,13 @@ class RunResult:
     command_limits: dict | None = None
     #: the controller configuration that ran (with the scenario's overrides)
     config: ControllerConfig | None = None
+    #: the interruption message if Ctrl-C stopped the run (its log is kept up to there)
+    interrupted: str | None = None
+
+    @property
+    def stopped(self) -> str | None:
+        """Why the run did not complete (divergence or interruption), None if it did."""
+        return self.diverged or self.interrupted
 
 
 def resolve_controller(name: str, vehicle: Vehicle) -> ControllerConfig:
@@ -69,7 +77,9 @@ def control_timing(scenario: Scenario, cfg: ControllerConfig) -> tuple[float, in
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ConfigError(f"scenario '{scenario.name}': control period {period} s is not a multiple of "
                           f"plant_step {h} s")
-    return period, int(round(scenario.scenario.duration / period))
+    n_control = whole_steps(scenario.scenario.duration, period, f"scenario '{scenario.name}': duration",
+                            f"controller.control_period of {cfg.source}")
+    return period, n_control
 
 
 def sensor_noise(scenario: Scenario, n_control: int) -> np.ndarray:
@@ -89,15 +99,20 @@ def prepare(scenario: Scenario, duration: float | None = None):
     """
     from ..simulation.faults import check_faults
 
+    scenario = scenario.with_duration(duration)
     vehicle = load_vehicle(scenario.scenario.vehicle)
     check_faults(scenario.faults, vehicle, f"scenario '{scenario.name}': faults")
     configs = []
     for v in scenario.variants:
         cfg = variant_controller(scenario, v, vehicle)
         check_against_vehicle(cfg, vehicle)
-        control_timing(scenario, cfg)
+        period, n_control = control_timing(scenario, cfg)
+        every = _log_every(scenario, cfg)
+        spc = int(round(period / scenario.scenario.plant_step))
+        check_run_memory(f"scenario '{scenario.name}', {v.label}, {scenario.scenario.duration:g} s", n_control, spc,
+                         spc if every == "control" else every, len(vehicle.actuators))
         configs.append((v, cfg))
-    return vehicle, configs, duration or scenario.scenario.duration
+    return vehicle, configs, scenario.scenario.duration
 
 
 def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerConfig,
@@ -116,12 +131,14 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
             eta0=scenario.initial.eta, nu0=scenario.initial.nu, actuators0=actuators0,
             log_every=_log_every(scenario, cfg), plant=plant, stack=stack, stack_state=stack_state,
             faults=scenario.faults, fault_seed=scenario.scenario.seed)
-        diverged = None
+        diverged = interrupted = None
     except SimulationDiverged as err:
-        log, diverged = err.log, str(err)
+        log, diverged, interrupted = err.log, str(err), None
+    except RunInterrupted as err:
+        log, diverged, interrupted = err.log, None, str(err)
     log.meta.update({"scenario": scenario.name, "variant": variant.label})
     return RunResult(scenario.name, variant.label, cfg.kind, log, diverged,
-                     dof_actuators(cfg), _command_limits(vehicle), cfg)
+                     dof_actuators(cfg), _command_limits(vehicle), cfg, interrupted)
 
 
 def start_state(scenario: Scenario, variant: Variant, stack: ControlStack, reference0, plant=None,
@@ -175,7 +192,11 @@ def _log_every(scenario: Scenario, cfg: ControllerConfig) -> int | str:
 
 def run_scenario(scenario: Scenario, duration: float | None = None,
                  labels: list[str] | None = None, progress=None) -> list[RunResult]:
-    """Every variant of ``scenario`` (or those in ``labels``); validated before any run."""
+    """Every variant of ``scenario`` (or those in ``labels``); validated before any run.
+
+    Ctrl-C during a run ends the scenario there: the interrupted run is the last result
+    (``interrupted`` set, its log up to the interruption); later variants are not run.
+    """
     vehicle, configs, duration = prepare(scenario, duration)
     if labels:
         unknown = sorted(set(labels) - {v.label for v, _ in configs})
@@ -187,6 +208,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None,
     results = []
     for v, cfg in configs:
         results.append(run_variant(scenario, vehicle, v, cfg, duration, plant))
+        if results[-1].interrupted:
+            break
         if progress is not None:
             progress(scenario.name, v.label)
     return results
