@@ -194,3 +194,20 @@ def test_monte_carlo_draws_fault_times(tmp_path, oid1):
         check_perturbations([parse_vary("faults.0.start=uniform(0, 150)")], oid1, sc)
     with pytest.raises(ConfigError, match="has no faults.1.start"):
         check_perturbations([parse_vary("faults.1.start=uniform(0, 1)")], oid1, sc)
+
+
+def test_faults_hold_across_the_closed_loops_chunks(oid1, msc):
+    """A stuck-where-it-is plane and a frozen channel keep their held values across the
+    chunk boundary of the interruptible loop (CHUNK_PLANT_STEPS plant steps)."""
+    from hybridauv.core.interrupts import CHUNK_PLANT_STEPS
+
+    boundary = CHUNK_PLANT_STEPS * 0.02  # s
+    faults = [StuckFault(kind="stuck", actuator="bow_plane", start=boundary - 100.0),
+              FreezeFault(kind="freeze", channel="theta", start=boundary - 100.0)]
+    ref = np.column_stack([np.full(2400, 2.0), np.zeros(2400),
+                           7.0 + 2.0 * np.sin(2 * np.pi * np.arange(2400) * 0.5 / 300.0)])
+    log = run_closed_loop(oid1, msc, ref, boundary + 100.0, eta0=[0, 0, 7.0, 0, 0, 0], nu0=[2.0, 0, 0, 0, 0, 0],
+                          faults=faults)
+    held = (log.t >= boundary - 99.0) & (log.t < log.t[-1])
+    assert np.ptp(log["bow_plane"][held]) < 1e-12 and np.ptp(log["meas_theta"][held]) == 0.0
+    assert np.ptp(log["theta"][held]) > 0.0

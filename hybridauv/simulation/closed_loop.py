@@ -144,6 +144,27 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
                              np.zeros(ctrl.n_act))
 
 
+def closed_loop_log_bytes(n_control: int, steps_per_control: int, log_every: int, n_act: int) -> int:
+    """Bytes a run needs: its input tables, the kernel's log arrays and the named log (float64).
+
+    Inputs: references, noise and current, (3 + 12 + 3) per control step. The named log
+    (:func:`_make_log`) holds one (n_rows,) array per state column, actuator, command,
+    reference and stack internal, built while the kernel's arrays still exist.
+    """
+    n_x, info_size, state_size = 12 + n_act, N_INFO_FIXED + n_act, N_STATE_FIXED + n_act
+    n_rows = n_control * steps_per_control // log_every + 1
+    inputs = n_control * (3 + 12 + 3)
+    kernel = n_rows * n_x + n_control * (n_act + info_size + state_size)
+    signals = n_rows * (n_x + n_act + 3 + info_size)
+    return 8 * (inputs + kernel + signals)
+
+
+def check_run_memory(what: str, n_control: int, steps_per_control: int, log_every: int, n_act: int) -> None:
+    """Refuse (ConfigError) a run whose arrays exceed the log memory limit, before any is made."""
+    check_log_memory(closed_loop_log_bytes(n_control, steps_per_control, log_every, n_act),
+                     f"{what}: {n_control} control steps, a log row every {log_every} plant steps")
+
+
 def reference_table(references, n_control: int) -> np.ndarray:
     """A (n_control, 3) float64 table from a (3,) constant or a (n, 3) table (n >= n_control)."""
     ref = np.asarray(references, dtype=np.float64)
