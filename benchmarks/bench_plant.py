@@ -2,7 +2,7 @@
 
 Usage:
     python benchmarks/bench_plant.py [VEHICLE]   (default remus100)
-    python benchmarks/bench_plant.py --baseline OTHER_PYTHON [VEHICLE ...]
+    python benchmarks/bench_plant.py --baseline OTHER_PYTHON [--rounds N] [VEHICLE ...]
 
 The second form compares the plant step of this tree with another installation of
 hybridauv (e.g. the commit before a change, installed in its own venv: OTHER_PYTHON is that
@@ -149,6 +149,10 @@ if __name__ == "__main__":
     if args[:1] == ["--measure"]:
         print(f"{plant_step_us(args[1]):.6f}")
     elif args[:1] == ["--baseline"]:
-        compare_with_baseline(args[1], args[2:] or ["oid1", "nps_auv2", "remus100_matrix=remus100", "remus100=-"])
+        rest = args[2:]
+        rounds = 5
+        if rest[:1] == ["--rounds"]:
+            rounds, rest = int(rest[1]), rest[2:]
+        compare_with_baseline(args[1], rest or ["oid1", "nps_auv2", "remus100_matrix=remus100", "remus100=-"], rounds)
     else:
         main(*args)

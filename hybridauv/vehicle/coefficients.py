@@ -760,11 +760,12 @@ def coriolis_statement_slip(coef, nu_r, out):
     each is added to the Newton-Euler C_RB nu of the plant. Zero for a correct statement.
     """
     m = coef.slip_mass
-    if m != 0.0:
-        u, v, p, q, r = nu_r[0], nu_r[1], nu_r[3], nu_r[4], nu_r[5]
-        rg = coef.slip_r_g
-        out[2] += 2.0 * m * (p * v - q * u + rg[0] * p * r + rg[1] * q * r - rg[2] * (p * p + q * q))
-    out[4] -= coef.slip_pitch_inertia * nu_r[3] * nu_r[5]
+    if m == 0.0:
+        return
+    u, v, p, q, r = nu_r[0], nu_r[1], nu_r[3], nu_r[4], nu_r[5]
+    rg = coef.slip_r_g
+    out[2] += 2.0 * m * (p * v - q * u + rg[0] * p * r + rg[1] * q * r - rg[2] * (p * p + q * q))
+    out[4] -= coef.slip_pitch_inertia * p * r
 
 
 @hot_kernel
@@ -799,6 +800,9 @@ def coefficient_forces(coef: CoefficientArrays, nu_r, states, hull: bool = True,
     """
     nu_r = np.ascontiguousarray(nu_r, dtype=np.float64)
     states = np.ascontiguousarray(states, dtype=np.float64)
+    n_act = coef.symbol_weights.shape[1]
+    if nu_r.shape != (6,) or states.shape != (n_act,):
+        raise ValueError(f"nu_r must have shape (6,) and states ({n_act},); got {nu_r.shape} and {states.shape}")
     z = np.zeros(MAX_TABLE_VARIABLES)
     out = np.zeros(6)
     table_variables(coef, nu_r, states, z)

@@ -90,7 +90,7 @@ def hydrodynamic_forces(hydro, nu, nu_r, states, terms, z, f, out):
     _BY_ARRAYS[type(hydro)].forces(hydro, nu, nu_r, states, terms, z, f, out)
 
 
-@overload(hydrodynamic_forces, jit_options={"_nrt": False})
+@overload(hydrodynamic_forces, jit_options={"_nrt": False}, inline="always")
 def _hydrodynamic_forces(hydro, nu, nu_r, states, terms, z, f, out):
     kernel = _BY_ARRAYS[hydro.instance_class].forces
     return lambda hydro, nu, nu_r, states, terms, z, f, out: kernel(hydro, nu, nu_r, states, terms, z, f, out)
