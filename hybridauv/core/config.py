@@ -66,10 +66,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
 
 
-def toml_value(value: Any, indent: str = "") -> str:
+def toml_value(value: Any, indent: str = "", multiline: bool = True) -> str:
     """TOML text of a value: bool, int, float (shortest round-trip text, inf, nan), str,
-    list/tuple (arrays of arrays or of strings one element per line, after ``indent``),
-    dict (inline table, None entries left out)."""
+    list/tuple (with ``multiline``, arrays of arrays or of strings one element per line
+    after ``indent``), dict (inline table on one line, None entries left out)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -80,12 +80,13 @@ def toml_value(value: Any, indent: str = "") -> str:
     if isinstance(value, str):
         return json.dumps(value, ensure_ascii=False)
     if isinstance(value, (list, tuple)):
-        if value and isinstance(value[0], (list, tuple, str)):
+        if multiline and value and isinstance(value[0], (list, tuple, str)):
             rows = [indent + "  " + toml_value(v) + "," for v in value]
             return "[\n" + "\n".join(rows) + "\n" + indent + "]"
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v, multiline=False) for v in value) + "]"
     if isinstance(value, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value.items() if v is not None) + " }"
+        items = (f"{_toml_key(k)} = {toml_value(v, multiline=False)}" for k, v in value.items() if v is not None)
+        return "{ " + ", ".join(items) + " }"
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
@@ -93,28 +94,36 @@ def _toml_key(key: str) -> str:
     return key if key.replace("_", "").replace("-", "").isalnum() else json.dumps(key)
 
 
-def toml_document(data: dict[str, Any], header: tuple[str, ...] | list[str] = ()) -> str:
+def toml_document(data: dict[str, Any], header: tuple[str, ...] | list[str] = (),
+                  table_depth: int | None = None) -> str:
     """A TOML document of a nested mapping: scalars and arrays first, then ``[tables]`` and
     ``[[arrays of tables]]`` (a list of dicts); None values left out; ``header`` lines as
-    comments at the top. :func:`read_toml` reads it back to the same mapping."""
+    comments at the top. Mappings nested deeper than ``table_depth`` levels of tables are
+    written as inline tables (None: every mapping is a table). :func:`read_toml` reads the
+    text back to the same mapping."""
     lines = [f"# {h}" for h in header]
 
-    def body(node: dict, prefix: str) -> None:
-        is_table_array = lambda v: isinstance(v, (list, tuple)) and v and isinstance(v[0], dict)  # noqa: E731
+    def is_table_array(v) -> bool:
+        return isinstance(v, (list, tuple)) and bool(v) and isinstance(v[0], dict)
+
+    def body(node: dict, prefix: str, depth: int) -> None:
+        inline = table_depth is not None and depth >= table_depth
         for k, v in node.items():
-            if v is not None and not isinstance(v, dict) and not is_table_array(v):
-                lines.append(f"{_toml_key(k)} = {toml_value(v)}")
+            if v is not None and (inline or not (isinstance(v, dict) or is_table_array(v))):
+                lines.append(f"{_toml_key(k)} = {toml_value(v, multiline=not inline)}")
+        if inline:
+            return
         for k, v in node.items():
             name = f"{prefix}{_toml_key(k)}"
             if isinstance(v, dict):
                 lines.extend(["", f"[{name}]"])
-                body(v, name + ".")
+                body(v, name + ".", depth + 1)
             elif is_table_array(v):
                 for item in v:
                     lines.extend(["", f"[[{name}]]"])
-                    body(item, name + ".")
+                    body(item, name + ".", depth + 1)
 
-    body(data, "")
+    body(data, "", 0)
     return "\n".join(lines) + "\n"
 
 

@@ -53,7 +53,7 @@ def trim_force(stack, eta, nu, *, plant=None, iterations: int = 60, tol: float =
     eta = np.asarray(eta, dtype=np.float64)
     nu = np.asarray(nu, dtype=np.float64)
     meas = np.concatenate([eta, nu])
-    M = np.linalg.inv(plant.hull.M_inv)
+    M = np.linalg.inv(plant.body.M_inv)
     ws = make_workspace(12 + plant.n_act)
     tau = np.zeros(6)
     xdot = np.zeros(12 + plant.n_act)

@@ -180,7 +180,7 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
     act = build_actuators(vehicle)
     u1, u2 = PAPER["u1"], PAPER["u2"]
     plant = build_plant(vehicle)
-    M = np.linalg.inv(plant.hull.M_inv)
+    M = np.linalg.inv(plant.body.M_inv)
     ws = make_workspace(12 + plant.n_act)
     xdot = np.zeros(12 + plant.n_act)
     cmd0 = np.zeros(plant.n_act)
@@ -197,6 +197,11 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
         raise ConfigError(f"{vehicle.name}: the hull has no surge damping at {u} m/s (dX/du = {slope_u:.3g})")
     dw = 1e-3 * u
     slope_w = (force([u, 0, dw, 0, 0, 0])[4] - force([u, 0, -dw, 0, 0, 0])[4]) / (2 * dw)
+    if not abs(slope_w) > 0.0:
+        # The pitch surface is sized on this slope (surfaces()): a hull without it (the MSS
+        # REMUS 100, whose Munk moment is zeroed) cannot be designed by this procedure.
+        raise ConfigError(f"{vehicle.name}: the hull has no pitch-moment slope dM/dw at {u} m/s (the gain "
+                          f"procedure sizes the pitch surface on it); design a vehicle with a Munk moment")
     at_rest = _authority(act, thr, srf, 0.0, u1, u2)
     at_u2 = _authority(act, thr, srf, u2, u1, u2)
     at_design = _authority(act, thr, srf, u, u1, u2)
