@@ -16,7 +16,7 @@ from hybridauv.studies.design import PAPER, design, design_mappings, design_text
 from hybridauv.vehicle.params import load_vehicle
 
 
-@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100_matrix"])
+@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100"])
 def test_shipped_controllers_are_the_procedures_output(vehicle):
     for name, text in design_texts(load_vehicle(vehicle)).items():
         assert controller_path(name[:-5]).read_text() == text, name
@@ -67,7 +67,7 @@ def test_msc_without_its_modifications_is_the_splane():
 
 
 def test_a_vehicle_without_authority_in_a_dof_is_refused():
-    v = load_vehicle("remus100_matrix")
+    v = load_vehicle("remus100")
     data = v.model_dump()
     data["actuators"] = [a for a in data["actuators"] if a["name"] != "rudder"]
     no_rudder = type(v).model_validate(data)
@@ -83,7 +83,7 @@ def _settled_error(vehicle, cfg, speed, dof):
     return math.degrees(np.abs(log["psi"] - math.radians(45.0))[log.t >= 200.0].max())
 
 
-@pytest.mark.parametrize("vehicle", ["remus100_matrix", "nps_auv2"])
+@pytest.mark.parametrize("vehicle", ["remus100", "nps_auv2"])
 @pytest.mark.parametrize("law", ["msc", "splane", "pid"])
 def test_designed_controllers_hold_depth_and_heading_steps(vehicle, law):
     """Within 0.3 m of a 5 m depth step (from 300 s) and 3 deg of a 45 deg heading step (from

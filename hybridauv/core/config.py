@@ -94,36 +94,30 @@ def _toml_key(key: str) -> str:
     return key if key.replace("_", "").replace("-", "").isalnum() else json.dumps(key)
 
 
-def toml_document(data: dict[str, Any], header: tuple[str, ...] | list[str] = (),
-                  table_depth: int | None = None) -> str:
+def toml_document(data: dict[str, Any], header: tuple[str, ...] | list[str] = ()) -> str:
     """A TOML document of a nested mapping: scalars and arrays first, then ``[tables]`` and
     ``[[arrays of tables]]`` (a list of dicts); None values left out; ``header`` lines as
-    comments at the top. Mappings nested deeper than ``table_depth`` levels of tables are
-    written as inline tables (None: every mapping is a table). :func:`read_toml` reads the
-    text back to the same mapping."""
+    comments at the top. :func:`read_toml` reads it back to the same mapping."""
     lines = [f"# {h}" for h in header]
 
     def is_table_array(v) -> bool:
         return isinstance(v, (list, tuple)) and bool(v) and isinstance(v[0], dict)
 
-    def body(node: dict, prefix: str, depth: int) -> None:
-        inline = table_depth is not None and depth >= table_depth
+    def body(node: dict, prefix: str) -> None:
         for k, v in node.items():
-            if v is not None and (inline or not (isinstance(v, dict) or is_table_array(v))):
-                lines.append(f"{_toml_key(k)} = {toml_value(v, multiline=not inline)}")
-        if inline:
-            return
+            if v is not None and not isinstance(v, dict) and not is_table_array(v):
+                lines.append(f"{_toml_key(k)} = {toml_value(v)}")
         for k, v in node.items():
             name = f"{prefix}{_toml_key(k)}"
             if isinstance(v, dict):
                 lines.extend(["", f"[{name}]"])
-                body(v, name + ".", depth + 1)
+                body(v, name + ".")
             elif is_table_array(v):
                 for item in v:
                     lines.extend(["", f"[[{name}]]"])
-                    body(item, name + ".", depth + 1)
+                    body(item, name + ".")
 
-    body(data, "", 0)
+    body(data, "")
     return "\n".join(lines) + "\n"
 
 

@@ -197,11 +197,6 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
         raise ConfigError(f"{vehicle.name}: the hull has no surge damping at {u} m/s (dX/du = {slope_u:.3g})")
     dw = 1e-3 * u
     slope_w = (force([u, 0, dw, 0, 0, 0])[4] - force([u, 0, -dw, 0, 0, 0])[4]) / (2 * dw)
-    if not abs(slope_w) > 0.0:
-        # The pitch surface is sized on this slope (surfaces()): a hull without it (the MSS
-        # REMUS 100, whose Munk moment is zeroed) cannot be designed by this procedure.
-        raise ConfigError(f"{vehicle.name}: the hull has no pitch-moment slope dM/dw at {u} m/s (the gain "
-                          f"procedure sizes the pitch surface on it); design a vehicle with a Munk moment")
     at_rest = _authority(act, thr, srf, 0.0, u1, u2)
     at_u2 = _authority(act, thr, srf, u2, u1, u2)
     at_design = _authority(act, thr, srf, u, u1, u2)

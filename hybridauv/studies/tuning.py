@@ -171,7 +171,7 @@ def with_gains(cfg: ControllerConfig, gains: dict[str, float], description: str 
 def controller_to_toml(cfg: ControllerConfig, header: list[str] = ()) -> str:
     """A controller file (TOML) that :func:`~hybridauv.control.config.load_controller` reads back
     to an equal configuration."""
-    return toml_document(cfg.model_dump(), header, table_depth=1)
+    return toml_document(cfg.model_dump(), header)
 
 
 # --------------------------------------------------------------------------- evaluation
