@@ -76,10 +76,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot be read ({err.strerror or err})") from None
 
 
-def toml_value(value: Any, indent: str = "") -> str:
+def toml_value(value: Any, indent: str = "", multiline: bool = True) -> str:
     """TOML text of a value: bool, int, float (shortest round-trip text, inf, nan), str,
-    list/tuple (arrays of arrays or of strings one element per line, after ``indent``),
-    dict (inline table, None entries left out)."""
+    list/tuple (with ``multiline``, arrays of arrays or of strings one element per line
+    after ``indent``), dict (inline table on one line, None entries left out)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -90,12 +90,13 @@ def toml_value(value: Any, indent: str = "") -> str:
     if isinstance(value, str):
         return json.dumps(value, ensure_ascii=False)
     if isinstance(value, (list, tuple)):
-        if value and isinstance(value[0], (list, tuple, str)):
+        if multiline and value and isinstance(value[0], (list, tuple, str)):
             rows = [indent + "  " + toml_value(v) + "," for v in value]
             return "[\n" + "\n".join(rows) + "\n" + indent + "]"
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v, multiline=False) for v in value) + "]"
     if isinstance(value, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value.items() if v is not None) + " }"
+        items = (f"{_toml_key(k)} = {toml_value(v, multiline=False)}" for k, v in value.items() if v is not None)
+        return "{ " + ", ".join(items) + " }"
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
@@ -109,8 +110,10 @@ def toml_document(data: dict[str, Any], header: tuple[str, ...] | list[str] = ()
     comments at the top. :func:`read_toml` reads it back to the same mapping."""
     lines = [f"# {h}" for h in header]
 
+    def is_table_array(v) -> bool:
+        return isinstance(v, (list, tuple)) and bool(v) and isinstance(v[0], dict)
+
     def body(node: dict, prefix: str) -> None:
-        is_table_array = lambda v: isinstance(v, (list, tuple)) and v and isinstance(v[0], dict)  # noqa: E731
         for k, v in node.items():
             if v is not None and not isinstance(v, dict) and not is_table_array(v):
                 lines.append(f"{_toml_key(k)} = {toml_value(v)}")
