@@ -93,3 +93,24 @@ def test_designed_controllers_hold_depth_and_heading_steps(vehicle, law):
     speed = vehicle_facts(v).design_speed
     assert _settled_error(v, cfg, speed, "depth") <= 0.3
     assert _settled_error(v, cfg, speed, "heading") <= 3.0
+
+
+def test_cli_design_writes_files_that_run_accepts(tmp_path):
+    from click.testing import CliRunner
+
+    from hybridauv.cli.main import main
+
+    res = CliRunner().invoke(main, ["design", "oid1", "--out", str(tmp_path / "ctl")])
+    assert res.exit_code == 0, res.output
+    names = sorted(p.name for p in (tmp_path / "ctl").iterdir())
+    assert names == ["msc_oid1.toml", "pid_oid1.toml", "splane_oid1.toml"]
+    res = CliRunner().invoke(main, ["run", "fig7_depth_sine", "--controller", str(tmp_path / "ctl" / "pid_oid1.toml"),
+                                    "--duration", "10", "--out", str(tmp_path / "run"), "--formats", "png"])
+    assert res.exit_code == 0, res.output
+    bad = tmp_path / "no_rudder.toml"
+    text = controller_path("msc_oid1").parent.parent.parent.joinpath("vehicle", "data", "remus100.toml").read_text()
+    start = text.index('[[actuators]]\nname = "rudder"')
+    end = text.index("[[actuators]]", start + 10)
+    bad.write_text(text[:start] + text[end:])
+    res = CliRunner().invoke(main, ["design", str(bad), "--out", str(tmp_path / "bad")])
+    assert res.exit_code == 2 and "yaw" in res.output and "Traceback" not in res.output

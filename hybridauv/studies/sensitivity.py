@@ -1,0 +1,102 @@
+"""How much each verdict owes to the derived constants of the gain procedure.
+
+For every derived constant of :class:`hybridauv.studies.design.DerivedFactors` and each
+factor in :data:`FACTORS` (x0.5, x2), the procedure designs all three controllers of the
+scenarios' vehicle with that one constant scaled, the paper's figure experiments are rerun
+with them (same overrides: switching mode, switch speed, control period), and every claim
+is judged again. :func:`sensitivity_table` gives, per claim, the nominal verdict and the
+verdicts that differ; :func:`sensitivity_section` the markdown the report and
+``docs/control.md`` include (``hybridauv sensitivity --out DIR`` writes it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ..analysis.report import claims_for_variants, evaluate_claims, run_metrics
+from ..control.config import controller_from_mapping
+from ..scenarios.runner import prepare, run_variant
+from ..scenarios.schema import builtin_scenarios, load_scenario
+from ..simulation.log import atomic_write_text
+from ..simulation.plant import build_plant
+from .design import DerivedFactors, design_mappings
+
+FACTORS = (0.5, 2.0)
+LAW_NAMES = ("msc", "splane", "pid")
+
+
+@dataclass(frozen=True)
+class SensitivityRow:
+    scenario: str
+    claim: str
+    nominal: str
+    verdicts: dict  # "constant x factor" -> verdict
+
+
+def _verdicts(scenarios, factors: DerivedFactors | None) -> dict[tuple[str, str], str]:
+    """(scenario, claim text) -> verdict, with the controllers designed under ``factors``
+    (None: the shipped controllers)."""
+    out = {}
+    designed = {}
+    for sc in scenarios:
+        vehicle, configs, duration = prepare(sc)
+        plant = build_plant(vehicle)
+        if factors is not None and vehicle.name not in designed:
+            designed[vehicle.name] = design_mappings(vehicle, None, factors)
+        results = []
+        for variant, cfg in configs:
+            if factors is not None and variant.controller in LAW_NAMES:
+                data = dict(designed[vehicle.name][cfg.kind])
+                data["switching"] = cfg.switching.model_dump()
+                data["controller"] = cfg.controller.model_dump()
+                cfg = controller_from_mapping(data, f"{cfg.kind} with {factors}")
+            results.append(run_variant(sc, vehicle, variant, cfg, duration, plant))
+        rows = run_metrics(sc, results)
+        diverged = {r.label: r.diverged for r in results if r.diverged}
+        scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in results})})
+        for c in evaluate_claims(scoped, rows, diverged):
+            out[(sc.name, c.claim.text)] = c.verdict
+    return out
+
+
+def sensitivity_table(scenario_names=None, duration: float | None = None, progress=None) -> list[SensitivityRow]:
+    """Every claim's verdict nominally and under x0.5, x2 of each derived constant."""
+    names = scenario_names or [n for n in builtin_scenarios() if n.startswith("fig")]
+    scenarios = [load_scenario(n).with_duration(duration) for n in names]
+    nominal = _verdicts(scenarios, None)
+    varied = {}
+    for name in DerivedFactors.names():
+        for f in FACTORS:
+            label = f"{name} x{f:g}"
+            if progress:
+                progress(label)
+            varied[label] = _verdicts(scenarios, replace(DerivedFactors(), **{name: f}))
+    return [SensitivityRow(sc, text, verdict, {k: v[(sc, text)] for k, v in varied.items() if (sc, text) in v})
+            for (sc, text), verdict in nominal.items()]
+
+
+def sensitivity_section(rows: list[SensitivityRow]) -> str:
+    """Markdown: one line per claim, its nominal verdict and every variation that changes it."""
+    labels = sorted({k for r in rows for k in r.verdicts})
+    stable = sum(1 for r in rows if all(v == r.nominal for v in r.verdicts.values()))
+    lines = ["## Sensitivity of the verdicts to the derived constants", "",
+             f"Each derived constant of the gain procedure x0.5 and x2 ({len(labels)} variations, "
+             f"`hybridauv sensitivity`); {stable} of {len(rows)} verdicts never change.", "",
+             "| experiment | claim | verdict | changed under |", "|---|---|---|---|"]
+    for r in rows:
+        changed = [f"{k}: {v}" for k, v in sorted(r.verdicts.items()) if v != r.nominal]
+        lines.append(f"| {r.scenario} | {r.claim} | {r.nominal} | {'; '.join(changed) or 'none'} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_sensitivity(out: Path, rows: list[SensitivityRow]) -> list[Path]:
+    """``sensitivity.md`` and ``sensitivity.csv`` (scenario, claim, variation, verdict) in ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_lines = ["scenario,claim,variation,verdict"]
+    for r in rows:
+        for k, v in [("nominal", r.nominal)] + sorted(r.verdicts.items()):
+            csv_lines.append(",".join(f'"{x}"' for x in (r.scenario, r.claim.replace('"', "'"), k, v)))
+    return [atomic_write_text(out / "sensitivity.md", sensitivity_section(rows)),
+            atomic_write_text(out / "sensitivity.csv", "\n".join(csv_lines) + "\n")]
