@@ -558,6 +558,12 @@ def oscillation_power(t, error, frequency: float, *, window: str = "rect") -> fl
 HIGH_PASS_POLYNOMIAL_DEGREE = 3
 
 
+#: Largest least-squares basis of :func:`high_pass` in one fit, entries (32 MB of float64).
+HIGH_PASS_MAX_BASIS = 4_000_000
+#: Fewest samples of a segment when a long record is fitted in segments.
+HIGH_PASS_MIN_SEGMENT = 2000
+
+
 def high_pass(t, signal, frequency: float) -> np.ndarray:
     """A signal's content above ``frequency``: the signal minus its least-squares slow part.
 
@@ -589,6 +595,14 @@ def high_pass(t, signal, frequency: float) -> np.ndarray:
     frequency = _as_finite_scalar(frequency, "frequency")
     if frequency < 0.0:
         raise ValueError(f"frequency must be >= 0 Hz, got {frequency!r}")
+    # The basis has (samples x Fourier terms) entries, both growing with the record: a long
+    # record (a 24 h mission) is fitted in consecutive segments, each with its own basis of
+    # at most HIGH_PASS_MAX_BASIS entries (segments stay many cut-off periods long).
+    n_terms = HIGH_PASS_POLYNOMIAL_DEGREE + 1 + 2 * int(frequency * (t[-1] - t[0]) * t.size / (t.size - 1))
+    if t.size * n_terms > HIGH_PASS_MAX_BASIS and t.size >= 4 * HIGH_PASS_MIN_SEGMENT:
+        pieces = int(min(t.size // HIGH_PASS_MIN_SEGMENT, math.ceil(math.sqrt(t.size * n_terms / HIGH_PASS_MAX_BASIS))))
+        bounds = np.linspace(0, t.size, pieces + 1).astype(int)
+        return np.concatenate([high_pass(t[a:b], x[a:b], frequency) for a, b in zip(bounds[:-1], bounds[1:])])
     span = (t[-1] - t[0]) * t.size / (t.size - 1)  # the record's period, s
     s = (t - t[0]) / span
     n_fourier = int(math.floor(frequency * span + 1e-9))
