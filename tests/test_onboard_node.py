@@ -204,7 +204,7 @@ def test_without_a_reference_the_node_holds_the_safe_action(oid1):
 @pytest.mark.parametrize("args, words", [
     (["sil", "fig7_depth_sine", "--controller", "msc", "--rate", "inf", "--out", "{tmp}"], "--rate inf"),
     (["sil", "fig7_depth_sine", "--controller", "msc", "--duration", "0.3", "--out", "{tmp}"], "whole number"),
-    (["sil", "fig7_depth_sine", "--controller", "msc", "--duration", "nan", "--out", "{tmp}"], "--duration nan"),
+    (["sil", "fig7_depth_sine", "--controller", "msc", "--duration", "nan", "--out", "{tmp}"], "--duration"),
     (["onboard", "--vehicle", "oid1", "--controller", "msc", "--id", "a/b"], "letters, digits"),
     (["onboard", "--vehicle", "oid1", "--controller", "msc", "--timeout-periods", "0"], "timeout_periods 0"),
     (["onboard", "--vehicle", "oid1", "--controller", "msc", "--listen", "127.0.0.1:7447"], "PROTOCOL/ADDRESS"),

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..stack.stack import DOF_LABELS
 from ..analysis.outputs import Timings, write_experiment
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, ExitCode
 from ..runtime.transport import Link, free_tcp_port, open_session
 from ..scenarios.runner import RunResult, prepare, run_variant
 from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog, atomic_write_text
@@ -146,24 +146,26 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
             sim = procs["vehicle-sim"]
             while sim.poll() is None and not stop.is_set():
                 if procs["onboard"].poll() is not None:
-                    error, code = f"the onboard node exited early: {_last_line(logs['onboard'])}", 1
+                    error = f"the onboard node exited early: {_last_line(logs['onboard'])}"
+                    code = ExitCode.INCOMPLETE
                     break
                 if time.monotonic() > limit:
-                    error, code = f"vehicle-sim did not finish within {limit:.0f} s", 1
+                    error, code = f"vehicle-sim did not finish within {limit:.0f} s", ExitCode.INCOMPLETE
                     break
                 stop.wait(0.1)
             if stop.is_set():
-                error, code = "interrupted", 130
+                error, code = "interrupted", ExitCode.INTERRUPTED
             elif not error and sim.returncode != 0:
                 error = f"vehicle-sim failed: {_last_line(logs['vehicle-sim'])}"
-                code = sim.returncode if sim.returncode > 0 else 1
+                code = sim.returncode if sim.returncode > 0 else ExitCode.INCOMPLETE
     finally:
         rc = _stop_processes(procs, STOP_ALLOWANCE)
         time.sleep(0.2)  # the onboard node's last messages (the safe command) are on their way
         link.close()
         files = [recorder.close()]
     if not error and rc.get("onboard") not in (0, None):
-        error, code = f"the onboard node exited with {rc['onboard']}: {_last_line(logs['onboard'])}", 1
+        error, code = (f"the onboard node exited with {rc['onboard']}: {_last_line(logs['onboard'])}",
+                       ExitCode.INCOMPLETE)
     if error:
         return SilResult(files + list(logs.values()), {}, float("nan"), error=error, exit_code=code)
     say(f"sil {scenario.name}: recorded {sum(len(v) for v in recorder.messages.values())} messages; comparing")
