@@ -1,4 +1,8 @@
-"""The MSC's sufficient stability condition (eq. 16), evaluated along a run.
+"""The MSC's force-balance condition (eq. 16), evaluated along a run.
+
+The paper calls eq. 16 sufficient for stability; with the bounded h(s) = tanh(s/2) the step
+from eq. 14 to eq. 15 (s^T h(s) >= ||s||) fails near s = 0, so a positive margin gives at
+best ultimate boundedness, not convergence (docs/control.md, "What eq. 16 guarantees").
 
 Eq. 16 asks lambda_min(Ks) >= || M y_dot + (C + D) y + G_tilde || / exp(alpha u^2) for
 V_dot < 0 (eq. 11-15). With the section-3 surface s = k1 e + k2 e_dot and constant
@@ -61,7 +65,7 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
     dict
         ``margin`` (n,) scalar margin; ``margin_heave``, ``margin_pitch``, ``margin_yaw``
         (n,); ``bound`` (n,) = || r_hat ||; ``ks_min`` = min Ks_i / 100.
-        Positive = the sufficient condition holds at that instant.
+        Positive = eq. 16's force balance holds at that instant.
     """
     if not has_matrices(vehicle):
         raise ValueError(f"vehicle '{vehicle.name}': eq. 16 is evaluated for matrix-form vehicles only "
