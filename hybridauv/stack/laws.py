@@ -15,7 +15,7 @@ the new memory, and the internals logged in ``info`` (s, h(s), and the P, I, D t
 
 :func:`law_step_kernel` is the one step interface: it picks the kernel by the integer law
 code of the configuration (no string dispatch in the loop). The MSC and the S-plane share
-:func:`surface_kernel` and :func:`accumulate_kernel`, so with the MSC's two modifications
+:func:`surface_kernel` and :func:`surge_law_kernel`, so with the MSC's two modifications
 off (alpha = 0, G_hat = 0) and the S-plane's offset off the two laws are the same
 arithmetic (a test checks it to 1e-12 over a run).
 
@@ -143,9 +143,12 @@ def surface_kernel(k1, k2, e_n, e_dot_n):
 
 
 @njit(cache=True)
-def accumulate_kernel(f_prev, ks, h, dt, accumulation_time, limit):
-    """Surge output accumulation (eq. 17, i = 1), bounded to +-limit percent."""
-    return surge_accumulate_kernel(f_prev, ks, h, dt, accumulation_time, -limit, limit)
+def surge_law_kernel(g, h, dt, limit, mem, fb, static, mem_out):
+    """Surge (eq. 17, i = 1), one law for the MSC and the S-plane: the output accumulates
+    Ks1 h(s1) dt / T_acc, bounded to +-limit percent; all of it is the static part."""
+    static[0] = surge_accumulate_kernel(mem[0], g.ks[0], h, dt, g.accumulation_time, -limit[0], limit[0])
+    fb[0] = 0.0
+    mem_out[0] = static[0]
 
 
 # --------------------------------------------------------------------------- the laws
@@ -164,9 +167,7 @@ def msc_law_kernel(g, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, s_out
         i = CONTROLLED_INDEX[a]
         s, h = surface_kernel(g.k1[i], g.k2[i], e_n[i], ed_n[i])
         if i == 0:
-            static[i] = accumulate_kernel(mem[i], g.ks[i], h, dt, g.accumulation_time, limit[i])
-            fb[i] = 0.0
-            mem_out[i] = static[i]
+            surge_law_kernel(g, h, dt, limit, mem, fb, static, mem_out)
         else:
             fb[i] = g.ks[i] * math.exp(g.alpha[i] * u_n * u_n) * h
             static[i] = g.g_hat[i]
@@ -187,9 +188,7 @@ def splane_law_kernel(g, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, s_
         i = CONTROLLED_INDEX[a]
         s, h = surface_kernel(g.k1[i], g.k2[i], e_n[i], ed_n[i])
         if i == 0:
-            static[i] = accumulate_kernel(mem[i], g.ks[i], h, dt, g.accumulation_time, limit[i])
-            fb[i] = 0.0
-            mem_out[i] = static[i]
+            surge_law_kernel(g, h, dt, limit, mem, fb, static, mem_out)
         else:
             fb[i] = g.ks[i] * h
             static[i] = g.ks[i] * mem[i]
