@@ -98,3 +98,28 @@ def test_sigkill_of_reproduce_takes_its_writer_processes_with_it(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_ctrl_c_stops_reproduce_and_its_workers_within_2_s(tmp_path):
+    """Ctrl-C reaches the whole foreground process group (parent and workers), as a terminal
+    sends it: exit 130 at once, one line, no worker traceback, no temporary file left."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(CLI + ["reproduce", "--duration", "120", "--out", str(out), "--formats", "png"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        wait_for(lambda: len(children(proc.pid)) >= 2, 120, "the 2 worker processes")
+        workers = children(proc.pid)
+        time.sleep(1.5)  # into the experiments
+        assert proc.poll() is None, proc.communicate()
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == ExitCode.INTERRUPTED, err
+    assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
+    assert "Traceback" not in err and "interrupted" in err, err
+    assert not any(alive(w) for w in workers)
+    assert not list(out.rglob(".*.tmp"))

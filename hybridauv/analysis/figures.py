@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 # The object-oriented API without pyplot: no GUI backend machinery, and half a second less
 # start-up for every CLI command that draws.
+from matplotlib import rc_context
 from matplotlib.figure import Figure
 
 from ..simulation.log import SimulationLog, atomic_write
@@ -15,13 +16,21 @@ from ..simulation.log import SimulationLog, atomic_write
 FIGURE_DPI = 100
 
 
+#: PNG compression level 1 of 9: the files are a fifth larger, the encoding several times faster.
+_SAVE_OPTIONS = {"png": {"pil_kwargs": {"compress_level": 1}}}
+#: SVG text as text, not as glyph outlines: editable in a drawing program, and half the drawing time.
+_SVG_STYLE = {"svg.fonttype": "none"}
+
+
 def save_figure(fig, path: str | Path, formats=("png",)) -> list[Path]:
     """Save ``fig`` under ``path`` (suffix replaced per format), atomically; closes it."""
     path = Path(path)
     written = []
-    for fmt in formats:
-        target = path.with_suffix("." + fmt)
-        written.append(atomic_write(target, lambda tmp, f=fmt: fig.savefig(tmp, format=f, dpi=FIGURE_DPI)))
+    with rc_context(_SVG_STYLE):
+        for fmt in formats:
+            target = path.with_suffix("." + fmt)
+            written.append(atomic_write(target, lambda tmp, f=fmt: fig.savefig(tmp, format=f, dpi=FIGURE_DPI,
+                                                                               **_SAVE_OPTIONS.get(f, {}))))
     return written
 
 
@@ -83,7 +92,8 @@ _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:
 
 def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg")) -> list[Path]:
     """The paper's layout: panels (a) and (b) with the reference and every variant, then one
-    actuator-activity panel per variant (propellers, tunnel thrusters, planes, rudder, eps)."""
+    actuator-activity panel per variant (propellers, tunnel thrusters, planes, rudder, eps),
+    each actuator as a fraction of its command limit (surfaces solid, thrusters dotted)."""
     panels = scenario.scenario.panels
     n_var = len(results)
     fig = Figure(figsize=(13, 4.2 + 2.4 * n_var))
@@ -102,35 +112,39 @@ def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"))
             ax.invert_yaxis()
         ax.set_xlabel("t [s]")
         ax.set_ylabel(label)
-        ax.set_title(f"({'ab'[k]}) {dof}")
+        ax.set_title(f"({'ab'[k]}) {dof}", y=1.0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    first_actuator_axes = None
     for i, r in enumerate(results):
-        ax = fig.add_subplot(grid[1 + i, :])
+        # Every actuator as a fraction of its limit on one axis (saturation reads as +-1, and one
+        # axis per panel instead of two halves the drawing). One time axis for the actuator
+        # panels, labelled once at the bottom; one legend, on the first panel (every variant
+        # drives the same actuators, drawn in the same order and style).
+        ax = fig.add_subplot(grid[1 + i, :], sharex=first_actuator_axes)
+        first_actuator_axes = first_actuator_axes or ax
         log = r.log
-        ax2 = ax.twinx()
         for name, unit in log.units.items():
             if not name.startswith("cmd_"):
                 continue
             actuator = name[4:]
             lo, hi = (r.command_limits or {}).get(actuator, (-1.0, 1.0))
-            if unit == "rad":
-                ax.plot(log.t, np.degrees(log[actuator]), lw=0.9, label=f"{actuator} [deg]")
-            else:
-                ax2.plot(log.t, log[actuator] / max(abs(lo), abs(hi)), lw=0.9, ls=":",
-                         label=f"{actuator} [/{max(abs(lo), abs(hi)):.4g} {unit}]")
+            limit = max(abs(lo), abs(hi)) or 1.0
+            shown = f"{np.degrees(limit):.3g} deg" if unit == "rad" else f"{limit:.4g} {unit}"
+            ax.plot(log.t, log[actuator] / limit, lw=0.9, ls="-" if unit == "rad" else ":",
+                    label=f"{actuator} [/{shown}]")
         if "eps" in log.signals:
-            ax2.plot(log.t, log["eps"], "k", lw=1.4, label="eps(u)")
-        ax.set_ylabel("surface angle [deg]")
-        ax2.set_ylabel("thrusters (fraction of limit), eps")
-        ax2.set_ylim(-1.1, 1.1)
-        ax.set_title(f"actuators: {r.label}", fontsize=9)
+            ax.plot(log.t, log["eps"], "k", lw=1.4, label="eps(u)")
+        ax.set_ylabel("fraction of limit")
+        ax.set_ylim(-1.1, 1.1)
+        ax.set_title(f"actuators: {r.label}", fontsize=9, y=1.0)
         ax.grid(alpha=0.3)
-        h1, l1 = ax.get_legend_handles_labels()
-        h2, l2 = ax2.get_legend_handles_labels()
-        ax.legend(h1 + h2, l1 + l2, fontsize=7, ncol=5, loc="upper right")
+        if i == 0:
+            ax.legend(fontsize=7, ncol=5, loc="upper right")
         if i == n_var - 1:
             ax.set_xlabel("t [s]")
+        else:
+            ax.tick_params(labelbottom=False)
     info = scenario.scenario
     fig.suptitle(f"Fig. {info.figure} reproduced: {info.description}" if info.figure else info.description)
     # Fixed margins in inches (tight_layout measures every label: a third of the figure's cost

@@ -202,44 +202,6 @@ def margin_rows(scenario: str, label: str, margin: dict) -> list[MetricRow]:
             MetricRow(scenario, label, "msc", "all", "eq16_final_margin", float(m[-1]), "1")]
 
 
-def _write_one(args) -> tuple[ExperimentOutput, Timings]:
-    scenario, results, folder, formats, relative_to, second = args
-    t = Timings()
-    return write_experiment(scenario, results, folder, t, formats, relative_to, second), t
-
-
-def write_experiments(items, timings: Timings, formats=("png", "svg"), relative_to: Path | None = None,
-                      workers: int = 1, progress=None) -> list[ExperimentOutput]:
-    """:func:`write_experiment` for each (scenario, results, folder[, second reading]), on
-    ``workers`` processes.
-
-    Figures dominate a reproduction's wall time and matplotlib is single-threaded, so the
-    experiments are written in parallel (fork); the order of the outputs is the input order.
-    Timings add up the workers' time.
-    """
-    jobs = [(item[0], item[1], item[2], formats, relative_to, item[3] if len(item) > 3 else None)
-            for item in items]
-    if workers <= 1 or len(jobs) <= 1:
-        done = [_write_one(j) for j in jobs]
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"),
-                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
-            done = []
-            for item in pool.map(_write_one, jobs):
-                done.append(item)
-                if progress is not None:
-                    progress(item[0].scenario)
-    for _, t in done:
-        timings.figures += t.figures
-        timings.files += t.files
-        timings.metrics += t.metrics
-        timings.second_reading += t.second_reading
-    return [o for o, _ in done]
-
-
 def die_with_parent(parent_pid: int) -> None:
     """Worker initializer: end this process when its parent dies (even by SIGKILL).
 
@@ -307,12 +269,12 @@ def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timi
     t0 = time.perf_counter()
     timing_md = ("\n\n## Where the time went\n\n| work | time [s] |\n|---|---|\n"
                  + "".join(f"| {k} | {v:.2f} |\n" for k, v in
-                           (("simulation (wall)", timings.simulation), ("figures", timings.figures),
+                           (("simulation", timings.simulation), ("figures", timings.figures),
                             ("metrics", timings.metrics), ("files", timings.files),
                             ("second reading (simulation and metrics)", timings.second_reading)))
                  + "".join(f"| {k.replace('_', ' ')} (wall) | {v:.2f} |\n" for k, v in timings.extra.items())
-                 + "\nFigures, metrics and files are written by parallel processes; their rows add up "
-                   "those processes' time.\n")
+                 + "\nThe experiments run on parallel processes: the rows without \"(wall)\" add up those "
+                   "processes' time.\n")
     text = report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE, second_of_claims) + timing_md
     claims_csv = _claims_csv(claims, "as configured")
     for name, second in seconds.values():

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..vehicle.dynamics import build_matrix, coriolis_matrix, damping_forces
+from ..vehicle.dynamics import build_matrix, damping_forces
 from ..vehicle.forms import has_matrices
 from ..vehicle.rigid_body import restoring_forces
 from .config import MscConfig
@@ -33,18 +33,40 @@ from .config import MscConfig
 _ROWS = {"heave": 2, "pitch": 4, "yaw": 5}
 
 
-def _damping_jacobian(hydro, nu: np.ndarray, step: float = 1e-5) -> np.ndarray:
-    """D(nu) = -d(viscous force)/d(nu), 6x6, by central differences."""
-    D = np.zeros((6, 6))
+def _damping_times(hydro, nu: np.ndarray, y: np.ndarray, step: float = 1e-5) -> np.ndarray:
+    """D(nu) y for every row (n, 6): the directional derivative of the viscous forces
+    (D(nu) = -d(viscous force)/d(nu)) along y, by a central difference of size ``step``
+    (in nu's units) along y's direction."""
+    out = np.zeros_like(y)
     fp, fm = np.zeros(6), np.zeros(6)
-    for j in range(6):
-        a, b = nu.copy(), nu.copy()
-        a[j] += step
-        b[j] -= step
-        damping_forces(hydro, a, fp)
-        damping_forces(hydro, b, fm)
-        D[:, j] = -(fp - fm) / (2.0 * step)
-    return D
+    for k in range(y.shape[0]):
+        size = np.abs(y[k]).max()
+        if size == 0.0:
+            continue
+        h = step / size
+        damping_forces(hydro, nu[k] + h * y[k], fp)
+        damping_forces(hydro, nu[k] - h * y[k], fm)
+        out[k] = -(fp - fm) / (2.0 * h)
+    return out
+
+
+def _coriolis_times(body, hydro, nu: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """C(nu) y = C_RB(nu) y + C_A(nu) y for every row (n, 6), the matrices of
+    :func:`~hybridauv.vehicle.dynamics.coriolis_matrix` applied without forming them."""
+    w, y1, y2 = nu[:, 3:], y[:, :3], y[:, 3:]
+    m, rg = body.mass, np.broadcast_to(body.r_g, y1.shape)
+    out = np.empty_like(y)
+    # C_RB (Fossen 2021, eq. 3.57): [m S(w), -m S(w) S(rg); m S(rg) S(w), -S(I w)]
+    out[:, :3] = m * np.cross(w, y1) - m * np.cross(w, np.cross(rg, y2))
+    out[:, 3:] = m * np.cross(rg, np.cross(w, y1)) - np.cross(w @ body.inertia_co.T, y2)
+    # C_A (eq. 6.43, Munk moment scaled): [0, -S(a); -S(a_m), -S(b)]
+    M_A = hydro.M_A
+    a = nu @ M_A[:3].T
+    b = nu @ M_A[3:].T
+    a_moment = a - (1.0 - hydro.munk_factor) * nu[:, :3] @ M_A[:3, :3].T
+    out[:, :3] -= np.cross(a, y2)
+    out[:, 3:] -= np.cross(a_moment, y1) + np.cross(b, y2)
+    return out
 
 
 def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.ndarray]:
@@ -88,23 +110,20 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
     for name, i in _ROWS.items():
         d = getattr(msc, name)
         g_hat[i] = d.g_hat / 100.0 * d.force_scale
-    out = {f"margin_{k}": np.zeros(n) for k in _ROWS}
-    bound = np.zeros(n)
-    g = np.zeros(6)
-    ks_min = min(getattr(msc, k).ks / 100.0 for k in _ROWS)
+    g = np.zeros((n, 6))
     for k in range(n):
-        C = coriolis_matrix(body, hydro, nu[k])
-        D = _damping_jacobian(hydro, nu[k].copy())
-        restoring_forces(body, eta[k], g)
-        r = M @ y_dot[k] + (C + D) @ y[k] + (g - g_hat)
-        un2 = (nu[k, 0] / u_ref) ** 2
-        sq = 0.0
-        for name, i in _ROWS.items():
-            d = getattr(msc, name)
-            r_hat = abs(r[i]) / (d.force_scale * np.exp(d.alpha * un2))
-            out[f"margin_{name}"][k] = d.ks / 100.0 - r_hat
-            sq += r_hat * r_hat
-        bound[k] = np.sqrt(sq)
+        restoring_forces(body, eta[k], g[k])
+    r = y_dot @ M.T + _coriolis_times(body, hydro, nu, y) + _damping_times(hydro, nu, y) + (g - g_hat)
+    un2 = (nu[:, 0] / u_ref) ** 2
+    ks_min = min(getattr(msc, k).ks / 100.0 for k in _ROWS)
+    out = {}
+    sq = np.zeros(n)
+    for name, i in _ROWS.items():
+        d = getattr(msc, name)
+        r_hat = np.abs(r[:, i]) / (d.force_scale * np.exp(d.alpha * un2))
+        out[f"margin_{name}"] = d.ks / 100.0 - r_hat
+        sq += r_hat * r_hat
+    bound = np.sqrt(sq)
     out["bound"] = bound
     out["margin"] = ks_min - bound
     out["ks_min"] = np.full(n, ks_min)

@@ -54,18 +54,25 @@ class SimulationLog:
     def write_csv(self, path: str | Path) -> Path:
         """Write the log as CSV (header ``t,x,y,z,...``; 9 significant digits), atomically.
 
-        Written with numpy alone (the CLI's start-up should not pay for importing pandas),
-        in blocks of rows, so a long log is not copied whole into one table.
+        The values are rounded to 9 significant digits (:func:`nine_significant_digits`) and
+        written by Arrow's CSV writer, which prints the shortest decimal that reads back to
+        the same double: the digits of ``%.9g``, several times faster than formatting each
+        number in Python. In blocks of rows, so a long log is not copied whole into one table.
         """
+        import pyarrow as pa
+        import pyarrow.csv as pa_csv
+
         names = ["t", *self.signals]
         columns = [self.t, *self.signals.values()]
+        options = pa_csv.WriteOptions(include_header=False)
 
         def write(tmp):
-            with open(tmp, "w") as fh:
-                fh.write(",".join(names) + "\n")
+            with open(tmp, "wb") as fh:
+                fh.write((",".join(names) + "\n").encode())
                 for start in range(0, len(self), CSV_BLOCK_ROWS):
-                    block = np.column_stack([c[start:start + CSV_BLOCK_ROWS] for c in columns])
-                    np.savetxt(fh, block, fmt="%.9g", delimiter=",")
+                    # One (signals, rows) array: rounded in a few array operations, not one per column.
+                    block = nine_significant_digits(np.stack([c[start:start + CSV_BLOCK_ROWS] for c in columns]))
+                    pa_csv.write_csv(pa.table(dict(zip(names, block))), fh, options)
 
         return atomic_write(path, write)
 
@@ -86,6 +93,24 @@ class SimulationLog:
 
 #: Rows per block of a CSV log (a block is one small table in memory).
 CSV_BLOCK_ROWS = 20_000
+
+
+def nine_significant_digits(values) -> np.ndarray:
+    """``values`` (float64) rounded to 9 significant digits, as the nearest doubles.
+
+    x = N 10^-k with N a 9-digit integer: N / 10^k (10^k exact for k <= 22) is the double
+    nearest the decimal, so its shortest repr has at most 9 digits. Zeros, non-finite values
+    and magnitudes beyond the exact powers of ten (|x| < 1e-14 or >= 1e31: round-off noise
+    of a zero, mostly) pass unchanged: still exact, printed with up to 17 digits.
+    """
+    x = np.asarray(values, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        exponent = np.floor(np.log10(np.abs(x)))
+        k = np.where(np.isfinite(exponent), 8.0 - exponent, 0.0)
+        exact = np.abs(k) <= 22.0
+        scale = 10.0 ** np.where(exact, np.abs(k), 0.0)
+        rounded = np.where(k >= 0.0, np.round(x * scale) / scale, np.round(x / scale) * scale)
+    return np.where(exact & np.isfinite(x), rounded, x)
 
 
 def _current_umask() -> int:

@@ -204,10 +204,9 @@ def plot_sweep(records, path: Path, formats=("png",)) -> list[Path]:
             ax.set_ylabel(f"{metric} [{UNITS[metric][dof]}]")
             ax.set_title(f"{dof} step: {metric}")
             ax.axvspan(0.5, 0.8, color="0.9", zorder=0)
-            if ax.lines:
-                if metric == "iae":
-                    ax.set_yscale("log")
-                ax.legend(fontsize=8)
+            if ax.lines and metric == "iae":
+                ax.set_yscale("log")
+    axes[0, 0].legend(fontsize=8)  # one legend: every panel draws the laws in the same order
     fig.suptitle("speed_sweep: gains designed at one speed (switching band shaded)")
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.92, wspace=0.3, hspace=0.35)
     return save_figure(fig, path, formats)

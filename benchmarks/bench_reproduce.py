@@ -1,0 +1,77 @@
+"""Wall time of a warm ``hybridauv reproduce`` (the main job), against its 15 s budget.
+
+Usage:
+    python benchmarks/bench_reproduce.py [--rounds N] [--formats png,svg] [--baseline OTHER_PYTHON]
+
+Each round runs the whole command in a fresh process into a fresh folder, after one
+untimed run that fills the compile cache (so every timed round is "warm"). Printed per
+round: the process's wall time (imports included) and the breakdown the command writes
+to ``timings.json`` (process time of the experiment workers, summed). The best round is
+compared with the 15 s budget of issue 13.
+
+``--baseline OTHER_PYTHON``: the same command of another installation of hybridauv (e.g.
+the commit before a change, in its own venv) is run in the same rounds, interleaved, and
+the ratio of the best rounds printed: this machine is noisy, so only a ratio measured in
+one run means anything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+BUDGET_S = 15.0
+
+
+def timed_run(python: str, formats: str | None, folder: Path) -> tuple[float, dict]:
+    cmd = [python, "-m", "hybridauv.cli.main", "reproduce", "--out", str(folder)]
+    if formats:
+        cmd += ["--formats", formats]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
+    timings = json.loads((folder / "timings.json").read_text())
+    return wall, timings
+
+
+def breakdown(t: dict) -> str:
+    parts = [f"{k} {t[k]:.1f}" for k in ("simulation", "second_reading", "figures", "metrics", "files") if k in t]
+    return ", ".join(parts)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--formats", default=None, help="passed to reproduce (default: its own default)")
+    ap.add_argument("--baseline", default=None, metavar="OTHER_PYTHON")
+    args = ap.parse_args()
+    installs = {"this tree": sys.executable}
+    if args.baseline:
+        installs["baseline"] = args.baseline
+    best = {name: float("inf") for name in installs}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, python in installs.items():
+            timed_run(python, args.formats, Path(tmp) / f"warm-{len(name)}")  # fill the compile cache
+        for k in range(args.rounds):
+            for name, python in installs.items():
+                folder = Path(tmp) / f"{name.replace(' ', '_')}-{k}"
+                wall, t = timed_run(python, args.formats, folder)
+                best[name] = min(best[name], wall)
+                print(f"round {k + 1} {name}: {wall:.1f} s wall ({breakdown(t)}; load {os.getloadavg()[0]:.2f})",
+                      flush=True)
+    print(f"\nbest of {args.rounds}: " + ", ".join(f"{n} {b:.1f} s" for n, b in best.items()))
+    print(f"this tree / budget ({BUDGET_S:g} s): {best['this tree'] / BUDGET_S:.2f}")
+    if args.baseline:
+        print(f"this tree / baseline: {best['this tree'] / best['baseline']:.2f}")
+
+
+if __name__ == "__main__":
+    main()

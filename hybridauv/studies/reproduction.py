@@ -1,0 +1,152 @@
+"""The reproduction's jobs: each built-in experiment simulated and written by one process.
+
+``reproduce`` is mostly CPU work that does not share state between experiments: simulate a
+scenario's variants (and its second reading), then draw and write its folder. Each
+experiment is therefore one job, and the jobs run on a pool of forked processes (the
+compiled kernels are loaded once in the parent, before the fork). Jobs are handed out
+longest first, so the last one to finish is a short one (a longest-processing-time
+schedule); the outputs come back in the order the experiments were listed.
+
+Ctrl-C: the parent stops the pool at once (its workers ignore SIGINT and end on SIGTERM,
+removing the temporary file of a write in progress), so nothing is half-written and no
+worker prints a traceback.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..analysis.outputs import ExperimentOutput, Timings, die_with_parent, write_experiment
+
+#: Rough costs used only to order the jobs (longest first): seconds per simulated plant step
+#: (the closed loop with logging, measured on this project's machines) and per variant's figure
+#: panel. A wrong constant makes the schedule less even, never the results different.
+SECONDS_PER_PLANT_STEP = 2.5e-6
+SECONDS_PER_FIGURE_PANEL = 0.25
+
+
+class JobInterrupted(Exception):
+    """A job's run was stopped by SIGINT (an ``Exception``, so the pool hands it back)."""
+
+
+@dataclass(frozen=True)
+class ExperimentJob:
+    """Simulate every variant of ``scenario`` (and its ``second`` reading) and write ``folder``."""
+
+    scenario: object
+    folder: Path
+    second: tuple | None = None
+
+    def estimated_seconds(self) -> float:
+        info = self.scenario.scenario
+        steps = len(self.scenario.variants) * info.duration / info.plant_step
+        readings = 2 if self.second is not None else 1
+        return (steps * readings * SECONDS_PER_PLANT_STEP
+                + len(self.scenario.variants) * SECONDS_PER_FIGURE_PANEL)
+
+    def run(self, formats, relative_to) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
+        from ..scenarios.runner import run_scenario
+
+        timings = Timings()
+        t0 = time.perf_counter()
+        results = run_scenario(self.scenario)
+        timings.simulation += time.perf_counter() - t0
+        stopped = [r.interrupted for r in results if r.interrupted]
+        if stopped:
+            raise JobInterrupted(f"{stopped[0]}; nothing written")
+        output = write_experiment(self.scenario, results, self.folder, timings, formats, relative_to, self.second)
+        diverged = [(r.label, r.diverged) for r in results if r.diverged]
+        return output, timings, diverged
+
+
+@dataclass(frozen=True)
+class SweepJob:
+    """Run and write the speed sweep (:mod:`hybridauv.studies.sweep`) into ``out``."""
+
+    out: Path
+
+    def estimated_seconds(self) -> float:
+        from .sweep import DURATION, LAWS, SPEEDS
+
+        steps = len(SPEEDS) * len(LAWS) * sum(DURATION.values()) / 0.02
+        return steps * SECONDS_PER_PLANT_STEP + SECONDS_PER_FIGURE_PANEL
+
+    def run(self, formats, relative_to) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
+        from .sweep import run_sweep, write_sweep
+
+        timings = Timings()
+        t0 = time.perf_counter()
+        records = run_sweep()
+        timings.simulation += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        output = write_sweep(self.out, records, formats, relative_to)
+        timings.figures += time.perf_counter() - t0
+        return output, timings, []
+
+
+def _run_job(args):
+    index, job, formats, relative_to = args
+    try:
+        return index, job.run(formats, relative_to)
+    except KeyboardInterrupt as err:  # a run's own SIGINT flag: hand it back, never a traceback
+        raise JobInterrupted(str(err)) from None
+
+
+def _worker_start(parent_pid: int) -> None:
+    die_with_parent(parent_pid)
+    # The parent owns Ctrl-C: it stops the pool, which ends the workers with SIGTERM.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+
+
+def _exit_on_sigterm(signum, frame):
+    raise SystemExit(128 + signum)  # unwinds through atomic_write, which removes its temporary
+
+
+def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path | None = None,
+             workers: int = 2, progress=None):
+    """Run ``jobs`` (longest first) on ``workers`` forked processes.
+
+    Returns ``(outputs, diverged)``: the outputs in the order of ``jobs``, and
+    ``(experiment, variant, message)`` for every run that diverged. ``timings`` adds up
+    the jobs' own timings (process time, summed over the workers). ``progress(name)`` is
+    called in the parent as each job finishes.
+    """
+    order = sorted(range(len(jobs)), key=lambda i: -jobs[i].estimated_seconds())
+    tasks = [(i, jobs[i], formats, relative_to) for i in order]
+    done: dict[int, tuple] = {}
+    if workers <= 1 or len(jobs) <= 1:
+        for task in tasks:
+            index, result = _run_job(task)
+            done[index] = result
+            if progress is not None:
+                progress(result[0].scenario)
+    else:
+        pool = mp.get_context("fork").Pool(workers, initializer=_worker_start, initargs=(os.getpid(),))
+        try:
+            for index, result in pool.imap_unordered(_run_job, tasks):
+                done[index] = result
+                if progress is not None:
+                    progress(result[0].scenario)
+            pool.close()
+        except JobInterrupted as err:
+            raise KeyboardInterrupt(str(err)) from None
+        finally:
+            pool.terminate()
+            pool.join()
+    outputs, diverged = [], []
+    for i in range(len(jobs)):
+        output, t, div = done[i]
+        outputs.append(output)
+        diverged += [(output.scenario, label, message) for label, message in div]
+        timings.simulation += t.simulation
+        timings.figures += t.figures
+        timings.files += t.files
+        timings.metrics += t.metrics
+        timings.second_reading += t.second_reading
+    return outputs, diverged

@@ -1,0 +1,83 @@
+"""The reproduction's job runner: same numbers on one process or two, outputs in order;
+CSV logs print the digits of %.9g."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hybridauv.analysis.outputs import Timings
+from hybridauv.scenarios.schema import load_scenario
+from hybridauv.simulation.log import SimulationLog, nine_significant_digits
+from hybridauv.simulation.warmup import warmup
+from hybridauv.studies.reproduction import ExperimentJob, run_jobs
+
+# Short versions of experiments of different sizes (6 and 3 variants, one with a second
+# reading): the longest-first schedule runs them out of the listed order.
+NAMES = ("fig7_depth_sine", "fig2_switching", "fig5_heading_sine")
+
+
+def _jobs(out):
+    jobs = []
+    for name in NAMES:
+        sc = load_scenario(name).with_duration(30.0)
+        jobs.append(ExperimentJob(sc, out / name, sc.reset_reading() if name == "fig7_depth_sine" else None))
+    return jobs
+
+
+def _numbers(outputs):
+    return [(o.scenario, [(r.variant, r.dof, r.metric, r.value) for r in o.rows],
+             [(c.claim.text, c.verdict) for c in o.claims]) for o in outputs]
+
+
+def test_two_processes_give_the_numbers_of_one_in_the_listed_order(tmp_path):
+    warmup()
+    serial, _ = run_jobs(_jobs(tmp_path / "one"), Timings(), ("png",), workers=1)
+    timings = Timings()
+    parallel, diverged = run_jobs(_jobs(tmp_path / "two"), timings, ("png",), workers=2)
+    assert [o.scenario for o in parallel] == list(NAMES)
+    assert diverged == []
+    a, b = _numbers(serial), _numbers(parallel)
+    for (name, rows_a, claims_a), (_, rows_b, claims_b) in zip(a, b):
+        assert claims_a == claims_b, name
+        assert len(rows_a) == len(rows_b) > 0
+        for ra, rb in zip(rows_a, rows_b):
+            assert ra[:3] == rb[:3]
+            assert ra[3] == rb[3] or (math.isnan(ra[3]) and math.isnan(rb[3])), (name, ra, rb)
+    assert parallel[0].second is not None and parallel[1].second is None
+    # The workers' own timings come back to the parent.
+    assert timings.simulation > 0 and timings.figures > 0 and timings.second_reading > 0
+    for name in NAMES:
+        assert (tmp_path / "two" / name / "figure.png").is_file()
+        assert not list((tmp_path / "two" / name).glob(".*.tmp"))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(allow_nan=False, allow_infinity=False))
+def test_rounding_gives_the_value_of_nine_significant_digits(x):
+    y = float(nine_significant_digits(np.array([x]))[0])
+    if x == 0.0 or not 1e-14 <= abs(x) < 1e31:
+        assert y == x  # passed unchanged (exact)
+    else:
+        assert y == float(f"{x:.9g}")
+        digits = repr(y).split("e")[0].replace("-", "").replace(".", "").strip("0")
+        assert len(digits) <= 9, repr(y)
+
+
+def test_csv_log_reads_back_to_nine_digits(tmp_path):
+    rng = np.random.default_rng(3)
+    t = np.arange(50) * 0.5
+    signals = {"x": rng.standard_normal(50) * 1e3, "v": rng.standard_normal(50) * 1e-17,
+               "flag": np.r_[np.nan, np.inf, -np.inf, np.zeros(47)]}
+    log = SimulationLog(t, signals, {"x": "m", "v": "m/s", "flag": "1"})
+    path = log.write_csv(tmp_path / "log.csv")
+    lines = path.read_text().splitlines()
+    assert lines[0] == "t,x,v,flag" and len(lines) == 51
+    back = np.genfromtxt(path, delimiter=",", names=True)
+    np.testing.assert_array_equal(back["t"], t)
+    np.testing.assert_array_equal(back["x"], [float(f"{v:.9g}") for v in signals["x"]])
+    np.testing.assert_array_equal(back["v"], signals["v"])  # round-off noise of a zero: kept exact
+    assert np.isnan(back["flag"][0]) and back["flag"][1] == np.inf and back["flag"][2] == -np.inf
