@@ -11,8 +11,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import signal
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -200,24 +198,6 @@ def margin_rows(scenario: str, label: str, margin: dict) -> list[MetricRow]:
     return [MetricRow(scenario, label, "msc", "all", "eq16_holds_fraction", float((m > 0).mean()), "1"),
             MetricRow(scenario, label, "msc", "all", "eq16_min_margin", float(m.min()), "1"),
             MetricRow(scenario, label, "msc", "all", "eq16_final_margin", float(m[-1]), "1")]
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """Worker initializer: end this process when its parent dies (even by SIGKILL).
-
-    Linux delivers SIGKILL to the worker when the parent exits (``PR_SET_PDEATHSIG``);
-    if the parent is already gone, the worker exits at once. Elsewhere: no-op.
-    """
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        pr_set_pdeathsig = 1
-        libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        return
-    if os.getppid() != parent_pid:
-        os._exit(1)
 
 
 def _replace_manifest(folder: Path, written: list[Path]) -> None:

@@ -7,21 +7,19 @@ compiled kernels are loaded once in the parent, before the fork). Jobs are hande
 longest first, so the last one to finish is a short one (a longest-processing-time
 schedule); the outputs come back in the order the experiments were listed.
 
-Ctrl-C: the parent stops the pool at once (its workers ignore SIGINT and end on SIGTERM,
-removing the temporary file of a write in progress), so nothing is half-written and no
-worker prints a traceback.
+Ctrl-C: the parent stops the workers at once (:mod:`hybridauv.studies.forked`: they ignore
+SIGINT and end on SIGTERM, removing the temporary file of a write in progress), so nothing
+is half-written and no worker prints a traceback.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..analysis.outputs import ExperimentOutput, Timings, die_with_parent, write_experiment
+from ..analysis.outputs import ExperimentOutput, Timings, write_experiment
+from .forked import ForkedWorkers
 
 #: Rough costs used only to order the jobs (longest first): seconds per simulated plant step
 #: (the closed loop with logging, measured on this project's machines) and per variant's figure
@@ -90,22 +88,11 @@ class SweepJob:
 
 
 def _run_job(args):
-    index, job, formats, relative_to = args
+    job, formats, relative_to = args
     try:
-        return index, job.run(formats, relative_to)
+        return job.run(formats, relative_to)
     except KeyboardInterrupt as err:  # a run's own SIGINT flag: hand it back, never a traceback
         raise JobInterrupted(str(err)) from None
-
-
-def _worker_start(parent_pid: int) -> None:
-    die_with_parent(parent_pid)
-    # The parent owns Ctrl-C: it stops the pool, which ends the workers with SIGTERM.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _exit_on_sigterm)
-
-
-def _exit_on_sigterm(signum, frame):
-    raise SystemExit(128 + signum)  # unwinds through atomic_write, which removes its temporary
 
 
 def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path | None = None,
@@ -118,27 +105,24 @@ def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path |
     called in the parent as each job finishes.
     """
     order = sorted(range(len(jobs)), key=lambda i: -jobs[i].estimated_seconds())
-    tasks = [(i, jobs[i], formats, relative_to) for i in order]
+    tasks = [(jobs[i], formats, relative_to) for i in order]
     done: dict[int, tuple] = {}
+
+    def finished(k, result):
+        done[order[k]] = result
+        if progress is not None:
+            progress(result[0].scenario)
+
     if workers <= 1 or len(jobs) <= 1:
-        for task in tasks:
-            index, result = _run_job(task)
-            done[index] = result
-            if progress is not None:
-                progress(result[0].scenario)
+        for k, task in enumerate(tasks):
+            finished(k, _run_job(task))
     else:
-        pool = mp.get_context("fork").Pool(workers, initializer=_worker_start, initargs=(os.getpid(),))
         try:
-            for index, result in pool.imap_unordered(_run_job, tasks):
-                done[index] = result
-                if progress is not None:
-                    progress(result[0].scenario)
-            pool.close()
+            with ForkedWorkers(_run_job, workers) as pool:
+                for k, result in pool.results(tasks):
+                    finished(k, result)
         except JobInterrupted as err:
             raise KeyboardInterrupt(str(err)) from None
-        finally:
-            pool.terminate()
-            pool.join()
     outputs, diverged = [], []
     for i in range(len(jobs)):
         output, t, div = done[i]

@@ -11,11 +11,14 @@ verdicts that differ; :func:`sensitivity_section` the markdown the report and
 
 from __future__ import annotations
 
+import json
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..analysis.report import claims_for_variants, evaluate_claims, run_metrics
 from ..control.config import controller_from_mapping
+from ..core.provenance import source_fingerprint
 from ..scenarios.runner import prepare, run_variant
 from ..scenarios.schema import builtin_scenarios, load_scenario
 from ..simulation.log import atomic_write_text
@@ -23,6 +26,10 @@ from ..simulation.plant import build_plant
 from .design import DerivedFactors, design_mappings
 
 FACTORS = (0.5, 2.0)
+PROVENANCE = "sensitivity.json"
+#: The study as last measured by the project (``hybridauv sensitivity --out`` this folder),
+#: shown by ``reproduce`` when its output folder holds no study of its own.
+SHIPPED = Path(__file__).resolve().parent / "data" / "sensitivity"
 LAW_NAMES = ("msc", "splane", "pid")
 
 
@@ -60,20 +67,38 @@ def _verdicts(scenarios, factors: DerivedFactors | None) -> dict[tuple[str, str]
     return out
 
 
-def sensitivity_table(scenario_names=None, duration: float | None = None, progress=None) -> list[SensitivityRow]:
-    """Every claim's verdict nominally and under x0.5, x2 of each derived constant."""
+def sensitivity_table(scenario_names=None, duration: float | None = None, progress=None,
+                      workers: int = 1) -> list[SensitivityRow]:
+    """Every claim's verdict nominally and under x0.5, x2 of each derived constant; the
+    variations run on ``workers`` forked processes (same verdicts on any number)."""
     names = scenario_names or [n for n in builtin_scenarios() if n.startswith("fig")]
     scenarios = [load_scenario(n).with_duration(duration) for n in names]
-    nominal = _verdicts(scenarios, None)
-    varied = {}
-    for name in DerivedFactors.names():
-        for f in FACTORS:
-            label = f"{name} x{f:g}"
+    settings = [("nominal", None)] + [(f"{name} x{f:g}", replace(DerivedFactors(), **{name: f}))
+                                      for name in DerivedFactors.names() for f in FACTORS]
+    tasks = [(scenarios, label, factors) for label, factors in settings]
+    verdicts = {}
+    if workers <= 1:
+        for task in tasks:
+            label, verdicts[label] = _judged(task)
             if progress:
                 progress(label)
-            varied[label] = _verdicts(scenarios, replace(DerivedFactors(), **{name: f}))
+    else:
+        from .forked import ForkedWorkers
+
+        with ForkedWorkers(_judged, workers) as pool:
+            for _, (label, result) in pool.results(tasks):
+                verdicts[label] = result
+                if progress:
+                    progress(label)
+    nominal = verdicts.pop("nominal")
+    varied = {label: verdicts[label] for label, _ in settings[1:]}
     return [SensitivityRow(sc, text, verdict, {k: v[(sc, text)] for k, v in varied.items() if (sc, text) in v})
             for (sc, text), verdict in nominal.items()]
+
+
+def _judged(task):
+    scenarios, label, factors = task
+    return label, _verdicts(scenarios, factors)
 
 
 def sensitivity_section(rows: list[SensitivityRow]) -> str:
@@ -90,13 +115,47 @@ def sensitivity_section(rows: list[SensitivityRow]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_sensitivity(out: Path, rows: list[SensitivityRow]) -> list[Path]:
-    """``sensitivity.md`` and ``sensitivity.csv`` (scenario, claim, variation, verdict) in ``out``."""
+def write_sensitivity(out: Path, rows: list[SensitivityRow], duration: float | None = None) -> list[Path]:
+    """``sensitivity.md``, ``sensitivity.csv`` (scenario, claim, variation, verdict) and
+    ``sensitivity.json`` (the source fingerprint it ran on, when, the duration) in ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     csv_lines = ["scenario,claim,variation,verdict"]
     for r in rows:
         for k, v in [("nominal", r.nominal)] + sorted(r.verdicts.items()):
             csv_lines.append(",".join(f'"{x}"' for x in (r.scenario, r.claim.replace('"', "'"), k, v)))
+    provenance = {"fingerprint": source_fingerprint(), "written": time.strftime("%Y-%m-%d", time.gmtime()),
+                  "duration": duration}
     return [atomic_write_text(out / "sensitivity.md", sensitivity_section(rows)),
-            atomic_write_text(out / "sensitivity.csv", "\n".join(csv_lines) + "\n")]
+            atomic_write_text(out / "sensitivity.csv", "\n".join(csv_lines) + "\n"),
+            atomic_write_text(out / PROVENANCE, json.dumps(provenance, indent=1) + "\n")]
+
+
+def stored_sensitivity_section(*folders: Path) -> str:
+    """The report's sensitivity section from the first of ``folders`` that holds a written
+    study (:func:`write_sensitivity`), with where and on which version it was measured; if
+    none does, a section that says so and how to run it."""
+    for folder in folders:
+        table, meta = Path(folder) / "sensitivity.md", Path(folder) / PROVENANCE
+        if table.is_file() and meta.is_file():
+            provenance = json.loads(meta.read_text())
+            return table.read_text() + "\n" + _provenance_note(Path(folder), provenance) + "\n"
+    return ("## Sensitivity of the verdicts to the derived constants\n\n"
+            "No stored study found. `hybridauv sensitivity --out OUT/sensitivity` (several minutes) re-judges "
+            "every claim with each derived constant of the gain procedure x0.5 and x2; a later `reproduce` into "
+            "the same folder includes its table here.\n")
+
+
+def _provenance_note(folder: Path, provenance: dict) -> str:
+    current = source_fingerprint()
+    when = provenance.get("written", "an unknown date")
+    span = ("full-length runs" if provenance.get("duration") is None
+            else f"runs shortened to {provenance['duration']:g} s")
+    if provenance.get("fingerprint") == current:
+        version = f"on this version of the code and data (source fingerprint {current})"
+    else:
+        version = (f"on an **earlier version** of the code or data (source fingerprint "
+                   f"{provenance.get('fingerprint')}, this version {current}): the verdicts above this section are "
+                   "this version's, the table may be out of date; `hybridauv sensitivity --out OUT/sensitivity` "
+                   "(several minutes) measures it again")
+    return f"Measured by `hybridauv sensitivity` on {when}, {span}, {version}. Table: `{folder}`."
