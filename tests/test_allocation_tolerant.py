@@ -152,3 +152,44 @@ def test_priority_never_reverses_a_higher_dofs_force(z, m, u, bow_ok, order):
     assert demand[top] * got >= -1e-9 * SCALE[top], (demand, r["achieved"])
     # never worse than nothing (up to the 1e-6 of a force scale the passes may trade)
     assert abs(demand[top] - got) <= abs(demand[top]) + 1e-6 * SCALE[top]
+
+
+@settings(max_examples=150, deadline=None)
+@given(demand=st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4), u=st.floats(0.0, 3.6),
+       faulty=st.one_of(st.none(), st.integers(0, N - 1)), stuck=st.booleans())
+def test_the_aware_stacks_plain_first_form_is_plain_while_enough_else_tolerant(demand, u, faulty, stuck):
+    """The fault-aware stack's distribution (``plain_first``) is the plain distribution,
+    exactly, when nothing is known faulty and the plain one meets the demand, and exactly the
+    fault-tolerant one otherwise (a fault known, or a group saturated). Demands span
+    feasible to several times the authority (in force scales)."""
+    d = np.zeros(6)
+    d[CONTROLLED] = np.array(demand) * SCALE[CONTROLLED]
+    eps = switching_weight(u)
+    health, stuck_eff = np.ones(N), np.full(N, np.nan)
+    if faulty is not None:
+        health[faulty] = 0.0
+        if stuck:
+            stuck_eff[faulty] = 0.5 * _B(u)[2][faulty]
+    aware = allocate_tolerant(ACT, THR, SRF, SCALE, _nu(u), d, eps, health=health, stuck=stuck_eff, plain_first=True)
+    tol = allocate_tolerant(ACT, THR, SRF, SCALE, _nu(u), d, eps, health=health, stuck=stuck_eff)
+    plain = allocate(ACT, THR, SRF, SCALE, _nu(u), d, eps=eps)
+    plain_met = bool(np.all(np.abs(plain["residual"][CONTROLLED]) <= 1e-9 * SCALE[CONTROLLED]))
+    expected = plain if (faulty is None and plain_met) else tol
+    assert np.array_equal(aware["efforts"], expected["efforts"])
+    assert np.array_equal(aware["residual"], expected["residual"])
+    if faulty is None and plain_met:  # and the tolerant form meets it too, to rounding
+        assert np.allclose(tol["efforts"], plain["efforts"], rtol=1e-9, atol=1e-9 * np.abs(_B(u)[2]).max())
+        assert not aware["uncontrollable"].any()
+    else:
+        assert np.array_equal(aware["uncontrollable"], tol["uncontrollable"])
+
+
+def test_plain_first_takes_both_branches():
+    """The property above is not vacuous: at 2 m/s a small demand is met by the plain
+    distribution and a large one saturates it."""
+    small, large = np.zeros(6), np.zeros(6)
+    small[[2, 4]] = 0.05 * SCALE[[2, 4]]
+    large[[2, 4]] = [3.0 * SCALE[2], -3.0 * SCALE[4]]
+    for d, met in ((small, True), (large, False)):
+        plain = allocate(ACT, THR, SRF, SCALE, _nu(2.0), d, eps=1.0)
+        assert bool(np.all(np.abs(plain["residual"][CONTROLLED]) <= 1e-9 * SCALE[CONTROLLED])) == met

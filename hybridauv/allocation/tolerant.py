@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from ..actuators.models import PROPELLER, FORCE_PHYSICAL, _local_velocity, propeller_thrust, table_propeller_thrust
-from .distribution import CONTROLLED, effectiveness_matrix, group_share, solve_group
+from .distribution import CONTROLLED, allocate_kernel, effectiveness_matrix, group_share, solve_group
 
 #: Weight ratio between consecutive priority levels (normalised units). Large enough that
 #: a pass is close to lexicographic, small enough that four levels keep the normal
@@ -167,6 +167,26 @@ def _solve_with_priority(B, lo, hi, rows, n_rows, members, n_mem, target, dof_sc
 
 
 @njit(cache=True)
+def _flag_uncontrollable(thr_mask, srf_mask, usable, uncontrollable_out):
+    """1.0 in ``uncontrollable_out`` (6,) for each controlled DOF with no ``usable`` actuator
+    ((n_act,) bool; None: every actuator) assigned to it in either group; True if there is any."""
+    some = False
+    for a in range(CONTROLLED.shape[0]):
+        i = CONTROLLED[a]
+        served = False
+        for j in range(thr_mask.shape[1]):
+            ok = True
+            if usable is not None:
+                ok = usable[j]
+            if ok and (thr_mask[i, j] > 0.0 or srf_mask[i, j] > 0.0):
+                served = True
+        if not served:
+            uncontrollable_out[i] = 1.0
+            some = True
+    return some
+
+
+@njit(cache=True)
 def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
                              stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
                              uncontrollable_out):
@@ -213,14 +233,7 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
     for i in range(6):
         net[i] = demand[i] - stuck_force[i]
         uncontrollable_out[i] = 0.0
-    for a in range(CONTROLLED.shape[0]):
-        i = CONTROLLED[a]
-        served = False
-        for j in range(n_act):
-            if usable[j] and (thr_mask[i, j] > 0.0 or srf_mask[i, j] > 0.0):
-                served = True
-        if not served:
-            uncontrollable_out[i] = 1.0
+    _flag_uncontrollable(thr_mask, srf_mask, usable, uncontrollable_out)
     rows = np.empty(4, dtype=np.int64)
     members = np.empty(n_act, dtype=np.int64)
     given = np.zeros(6)  # force of the thruster group's efforts (spilled to the surfaces)
@@ -282,9 +295,62 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
         residual_out[i] = demand[i] - achieved_out[i]
 
 
+@njit(cache=True)
+def nothing_known_faulty(health, stuck_effort):
+    """True when every actuator is known healthy (``health`` 1) and none is stuck."""
+    for j in range(health.shape[0]):
+        if health[j] != 1.0 or math.isfinite(stuck_effort[j]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def plain_is_enough(thr_mask, srf_mask, dof_scale, residual, uncontrollable_out):
+    """True when a plain distribution's ``residual`` (6,) meets every controlled row (below
+    ``MET_TOLERANCE`` of its force scale) and every controlled DOF has an actuator; writes
+    ``uncontrollable_out`` (6,) as the tolerant form would for a healthy vehicle."""
+    for i in range(6):
+        uncontrollable_out[i] = 0.0
+    if _flag_uncontrollable(thr_mask, srf_mask, None, uncontrollable_out):
+        return False
+    for a in range(CONTROLLED.shape[0]):
+        i = CONTROLLED[a]
+        if not abs(residual[i]) <= MET_TOLERANCE * dof_scale[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def allocate_fault_aware_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
+                                stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
+                                uncontrollable_out):
+    """The fault-aware stack's distribution: the plain one while it is enough, else the
+    fault-tolerant one (arguments and outputs as :func:`allocate_tolerant_kernel`).
+
+    With every actuator healthy (``health`` all 1), none stuck, every controlled DOF served
+    and the demand met by the plain distribution
+    (:func:`~hybridauv.allocation.distribution.allocate_kernel`; every controlled row's
+    residual below ``MET_TOLERANCE`` of its force scale), that result is used: nothing for
+    the health mask, the stuck forces or the priorities to change (the tolerant form then
+    meets the same demand). Otherwise, a fault known or a group saturated, the result is
+    :func:`allocate_tolerant_kernel`'s. The fault-free, unsaturated step (most of a run)
+    then costs what today's stack's distribution costs. The stack runs the same rule
+    (:func:`nothing_known_faulty`, then :func:`plain_is_enough`) around the plain
+    distribution it shares with today's stack.
+    """
+    if nothing_known_faulty(health, stuck_effort):
+        allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, efforts_out,
+                        residual_out, achieved_out)
+        if plain_is_enough(thr_mask, srf_mask, dof_scale, residual_out, uncontrollable_out):
+            return
+    allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
+                             stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
+                             uncontrollable_out)
+
+
 def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, health=None, stuck=None,
                       surface_priority=DEFAULT_SURFACE_PRIORITY, thruster_priority=DEFAULT_THRUSTER_PRIORITY,
-                      regularisation=1e-6, max_iterations=10):
+                      regularisation=1e-6, max_iterations=10, plain_first=False):
     """Fault-tolerant distribution (pure; module doc), checked arguments.
 
     Parameters
@@ -299,6 +365,9 @@ def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, hea
     stuck : (n_act,) stuck efforts, N or rad, NaN where not stuck (default none)
     surface_priority, thruster_priority : DOF indices, highest first, per group (defaults:
         pitch, heave, yaw; heave, pitch, yaw, surge)
+    plain_first : bool
+        The fault-aware stack's form (:func:`allocate_fault_aware_kernel`): the plain
+        distribution while nothing is known faulty and it meets the demand.
 
     Returns
     -------
@@ -326,8 +395,9 @@ def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, hea
             raise ValueError(f"{name} must list DOF indices 0..5, got {pr}")
         pris.append(a)
     efforts, residual, achieved, unc = np.zeros(n), np.zeros(6), np.zeros(6), np.zeros(6)
-    allocate_tolerant_kernel(act, thr, srf, scale, float(regularisation), int(max_iterations),
-                             vec(nu_r, (6,), 0.0, "nu_r"), vec(demand, (6,), 0.0, "demand"), float(eps),
-                             vec(health, (n,), 1.0, "health"), vec(stuck, (n,), np.nan, "stuck"), pris[0],
-                             pris[1], efforts, residual, achieved, unc)
+    kernel = allocate_fault_aware_kernel if plain_first else allocate_tolerant_kernel
+    kernel(act, thr, srf, scale, float(regularisation), int(max_iterations),
+           vec(nu_r, (6,), 0.0, "nu_r"), vec(demand, (6,), 0.0, "demand"), float(eps),
+           vec(health, (n,), 1.0, "health"), vec(stuck, (n,), np.nan, "stuck"), pris[0], pris[1], efforts, residual,
+           achieved, unc)
     return {"efforts": efforts, "residual": residual, "achieved": achieved, "uncontrollable": unc > 0.5}

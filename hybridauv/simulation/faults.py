@@ -142,7 +142,24 @@ class NoiseFault(_ChannelFault):
 Fault = Annotated[Union[StuckFault, LossFault, DegradedFault, BiasFault, FreezeFault, DropoutFault, NoiseFault],
                   Field(discriminator="kind")]
 ACTUATOR_FAULTS = (StuckFault, LossFault, DegradedFault)
-FAULT_KINDS = ("stuck", "loss", "degraded", "bias", "freeze", "dropout", "noise")
+#: The model of each fault kind (a lookup for building a fault of a drawn kind).
+FAULT_MODELS = {"stuck": StuckFault, "loss": LossFault, "degraded": DegradedFault, "bias": BiasFault,
+                "freeze": FreezeFault, "dropout": DropoutFault, "noise": NoiseFault}
+FAULT_KINDS = tuple(FAULT_MODELS)
+#: Keys every fault of a family has (the rest of a model's fields are its kind's magnitudes).
+COMMON_FAULT_KEYS = ("kind", "start", "end", "actuator", "channel")
+
+
+def kind_fields(kind: str) -> dict[str, bool]:
+    """The magnitude keys of fault ``kind`` (e.g. degraded: efficiency), each with whether it
+    is required."""
+    model = FAULT_MODELS[kind]
+    return {name: f.is_required() for name, f in model.model_fields.items() if name not in COMMON_FAULT_KEYS}
+
+
+def acts_on_actuator(kind: str) -> bool:
+    """True for the actuator kinds (stuck, loss, degraded), False for the channel kinds."""
+    return FAULT_MODELS[kind] in ACTUATOR_FAULTS
 
 
 class FaultTables(NamedTuple):

@@ -51,7 +51,7 @@ from ..allocation.distribution import (
     efforts_to_commands_kernel,
 )
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
-from ..allocation.tolerant import allocate_tolerant_kernel, command_to_effort
+from ..allocation.tolerant import allocate_tolerant_kernel, command_to_effort, nothing_known_faulty, plain_is_enough
 from ..detection.monitor import Detector, DetectorArrays, build_detector, detector_reset_kernel, detector_step_kernel
 from ..detection.monitor import CHANNELS as MEASURED_CHANNELS
 from ..detection.monitor import state_size as detector_state_size
@@ -308,34 +308,28 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
 
 @njit(cache=True)
 def _detect(ctrl, state, t, meas, feedback, info):
-    """The detector's step (fault-aware stack): health, stuck positions, channel bits -> info."""
+    """The detector's step (fault-aware stack): health, stuck positions, channel bits written
+    straight into their places in info (no temporary arrays: this runs every step)."""
     n = ctrl.n_act
-    health, stuck, channels = np.ones(n), np.full(n, np.nan), np.zeros(12)
-    detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback,
-                         meas, health, stuck, channels)
-    for j in range(n):
-        info[N_INFO_FIXED + n + j] = health[j]
-        info[N_INFO_FIXED + 2 * n + j] = stuck[j]
-    for i in range(12):
-        info[N_INFO_FIXED + 3 * n + i] = channels[i]
+    h0 = N_INFO_FIXED + n
+    detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback, meas,
+                         info[h0:h0 + n], info[h0 + n:h0 + 2 * n], info[h0 + 2 * n:h0 + 2 * n + 12])
 
 
 @njit(cache=True)
-def _allocate_fault_aware(ctrl, nu_r, demand, eps, info, efforts, residual, achieved):
-    """The fault-tolerant distribution with the detector's outputs (read back from info)."""
+def _allocate_fault_tolerant(ctrl, nu_r, demand, eps, info, efforts, residual, achieved):
+    """The fault-tolerant distribution with the detector's outputs (read from info)."""
     n = ctrl.n_act
-    health = info[N_INFO_FIXED + n:N_INFO_FIXED + 2 * n].copy()
+    h0 = N_INFO_FIXED + n
     stuck_effort = np.full(n, np.nan)
     for j in range(n):
-        stuck = info[N_INFO_FIXED + 2 * n + j]
+        stuck = info[h0 + n + j]
         if math.isfinite(stuck):
             stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck)
-    uncontrollable = np.zeros(6)
+    u0 = h0 + 2 * n + 12
     allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                             ctrl.max_iterations, nu_r, demand, eps, health, stuck_effort, ctrl.thr_priority,
-                             ctrl.srf_priority, efforts, residual, achieved, uncontrollable)
-    for i in range(6):
-        info[N_INFO_FIXED + 3 * n + 12 + i] = uncontrollable[i]
+                             ctrl.max_iterations, nu_r, demand, eps, info[h0:h0 + n], stuck_effort,
+                             ctrl.thr_priority, ctrl.srf_priority, efforts, residual, achieved, info[u0:u0 + 6])
 
 
 @njit(cache=True)
@@ -433,11 +427,16 @@ def _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out,
     efforts = np.zeros(n)
     residual = np.zeros(6)
     achieved = np.zeros(6)
-    if ctrl.tolerant != 0:
-        _allocate_fault_aware(ctrl, nu_r, demand, eps, info, efforts, residual, achieved)
-    else:
+    # The fault-aware stack's rule (allocation.tolerant.allocate_fault_aware_kernel): the plain
+    # distribution while nothing is known faulty and it meets the demand, else the tolerant one.
+    h0 = N_INFO_FIXED + n
+    plain = ctrl.tolerant == 0 or nothing_known_faulty(info[h0:h0 + n], info[h0 + n:h0 + 2 * n])
+    if plain:
         allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
                         ctrl.max_iterations, nu_r, demand, eps, efforts, residual, achieved)
+    if ctrl.tolerant != 0 and not (plain and plain_is_enough(ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, residual,
+                                                             info[h0 + 2 * n + 12:h0 + 2 * n + 18])):
+        _allocate_fault_tolerant(ctrl, nu_r, demand, eps, info, efforts, residual, achieved)
     efforts_to_commands_kernel(ctrl.act, nu_r, efforts, cmd_out)
     bad = False
     for j in range(n):

@@ -337,7 +337,7 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
         rows = [{**base, "controller": c.label, "status": STATUS_ERROR, "message": f"perturbation: {err}"[:500],
                  "t_end": 0.0, "plant_steps": 0} for c in study.controllers]
         return rows, traj
-    values = {f"vary.{k}": float(v) for k, v in cond.values.items()}
+    values = {f"vary.{k}": v if isinstance(v, str) else float(v) for k, v in cond.values.items()}  # choice: the option
     rows = []
     h = study.plant_step
     for i, (entry, stack) in enumerate(zip(study.controllers, workspace.stacks)):

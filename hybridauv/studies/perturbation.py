@@ -156,6 +156,7 @@ class ParameterInfo:
     angle: bool = False
     vehicle: bool = False
     block: str = ""
+    discrete: bool = False  # drawn by choice(...) among named options (get/set take the option text)
 
 
 def _vget(*path):
@@ -298,6 +299,63 @@ def _fault_field(i: int, key: str):
     return get, set_
 
 
+#: Fault keys drawn among named options: (key, description).
+FAULT_CHOICES = (("kind", "kind of the scenario's fault {i} ([[faults]] entry {n}): stuck, loss, degraded "
+                          "(an actuator fault) or bias, freeze, dropout, noise (a channel fault)"),
+                 ("actuator", "actuator of the scenario's fault {i} ([[faults]] entry {n}), by name"),
+                 ("channel", "measured channel of the scenario's fault {i} ([[faults]] entry {n}): x y z phi "
+                             "theta psi u v w p q r"))
+
+
+def parse_option(text: str) -> tuple[str, dict[str, float]]:
+    """A choice option ``NAME`` or ``NAME(KEY=NUMBER, ...)`` as (name, {key: value}) (ValueError
+    naming the text if it is neither)."""
+    m = _OPTION.match(text)
+    if not m:
+        raise ValueError(f"option '{text}' is not NAME or NAME(KEY=NUMBER, ...)")
+    fields = {}
+    if m.group(2) is not None and m.group(2).strip():
+        for item in m.group(2).split(","):
+            key, eq, number = item.partition("=")
+            key = key.strip()
+            if not eq or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key):
+                raise ValueError(f"option '{text}': '{item.strip()}' is not KEY=NUMBER")
+            if key in fields:
+                raise ValueError(f"option '{text}': '{key}' is given twice")
+            try:
+                fields[key] = float(number)
+            except ValueError:
+                raise ValueError(f"option '{text}': {key} = '{number.strip()}' is not a number (SI)") from None
+            if not math.isfinite(fields[key]):
+                raise ValueError(f"option '{text}': {key} = {number.strip()} is not finite")
+    return m.group(1), fields
+
+
+def _fault_choice(i: int, key: str):
+    def get(s: _State):
+        if i >= len(s.faults):
+            return None
+        value = s.faults[i].get(key)
+        return None if value is None else str(value)
+
+    def set_(s: _State, option: str):
+        name, fields = parse_option(option)
+        if key != "kind":
+            s.faults[i][key] = name
+            return
+        # A fault of the drawn kind: the entry's times and target, its magnitude from the
+        # option, else from the entry when the entry has that key.
+        from ..simulation.faults import COMMON_FAULT_KEYS, kind_fields
+
+        own = kind_fields(name)
+        old = s.faults[i]
+        new = {k: v for k, v in old.items() if k in COMMON_FAULT_KEYS or (k in own and v is not None)}
+        new.update(fields)
+        new["kind"] = name
+        s.faults[i] = new
+    return get, set_
+
+
 def _build_parameters() -> dict[str, ParameterInfo]:
     P: list[ParameterInfo] = []
     rb = "rigid_body"
@@ -363,6 +421,10 @@ def _build_parameters() -> dict[str, ParameterInfo]:
             g, s = _fault_field(i, key)
             P.append(ParameterInfo(f"faults.{i}.{key}", unit, f"{what} of the scenario's fault {i} ([[faults]] "
                                    f"entry {i + 1})", g, s, lower, block="faults"))
+        for key, what in FAULT_CHOICES:
+            g, s = _fault_choice(i, key)
+            P.append(ParameterInfo(f"faults.{i}.{key}", "-", what.format(i=i, n=i + 1), g, s, block="faults",
+                                   discrete=True))
     return {p.name: p for p in P}
 
 
@@ -375,6 +437,8 @@ def parameter_table() -> str:
     lines = []
     for p in PARAMETERS.values():
         bound = "" if p.lower is None else f" (must stay {'>' if p.strict else '>='} {p.lower:g})"
+        if p.discrete:
+            bound = " (choice(...) only)"
         lines.append(f"{p.name:28s} [{p.unit}]{bound}: {p.description}")
     return "\n".join(lines)
 
@@ -394,7 +458,8 @@ class Perturbation(FrozenModel):
     """One perturbed parameter (see module doc). Relative numbers are fractions."""
 
     parameter: str
-    distribution: Literal["normal", "uniform"]
+    distribution: Literal["normal", "uniform", "choice"]
+    options: tuple[str, ...] | None = None  # choice: the named options, each drawn with equal probability
     mean: float | None = None
     std: Pos | None = None
     truncate: Annotated[float, Field(ge=MIN_TRUNCATE)] = 3.0
@@ -405,6 +470,26 @@ class Perturbation(FrozenModel):
 
     @model_validator(mode="after")
     def _check(self) -> "Perturbation":
+        info = PARAMETERS.get(self.parameter)
+        if info is not None and info.discrete != (self.distribution == "choice"):
+            if info.discrete:
+                raise ValueError(f"{self.parameter} is drawn among named options: give "
+                                 f"{self.parameter}=choice(A, B, ...) (TOML: distribution = 'choice', options = [...])")
+            raise ValueError(f"choice(...) draws among named options; {self.parameter} is a number "
+                             f"({info.unit}): use normal or uniform")
+        if self.distribution == "choice":
+            if self.options is None or len(self.options) < 2:
+                raise ValueError("a choice needs at least two options (one option is not a draw: set it in "
+                                 "the scenario)")
+            if len(set(self.options)) != len(self.options):
+                raise ValueError(f"options {list(self.options)} repeat an option")
+            for option in self.options:
+                parse_option(option)
+            if (self.mean, self.std, self.low, self.high) != (None, None, None, None) or self.relative:
+                raise ValueError("a choice takes 'options' only (not mean/std/low/high/relative)")
+            return self
+        if self.options is not None:
+            raise ValueError(f"'options' belong to a choice, not to a {self.distribution} distribution")
         if self.distribution == "normal":
             if self.std is None:
                 raise ValueError("a normal distribution needs 'std' (> 0)")
@@ -424,14 +509,24 @@ class Perturbation(FrozenModel):
         return PARAMETERS[self.parameter]
 
     def support(self) -> tuple[float, float]:
-        """The interval every draw d falls in (a normal is truncated)."""
+        """The interval every draw d falls in (a normal is truncated; a choice: option indices)."""
+        if self.distribution == "choice":
+            return 0.0, float(len(self.options) - 1)
         if self.distribution == "normal":
             mean = self.mean or 0.0
             return mean - self.truncate * self.std, mean + self.truncate * self.std
         return float(self.low), float(self.high)
 
+    def corners(self) -> tuple[float, ...]:
+        """The draws at which the support is checked: its two ends, or every option of a choice."""
+        if self.distribution == "choice":
+            return tuple(float(k) for k in range(len(self.options)))
+        return self.support()
+
     def sample(self, rng: np.random.Generator) -> float:
-        """One draw d (fraction if relative, SI offset if absolute)."""
+        """One draw d (fraction if relative, SI offset if absolute; a choice: the option's index)."""
+        if self.distribution == "choice":
+            return float(rng.integers(len(self.options)))
         if self.distribution == "uniform":
             return float(rng.uniform(self.low, self.high))
         mean = self.mean or 0.0
@@ -444,8 +539,14 @@ class Perturbation(FrozenModel):
     def value(self, nominal: float, d: float) -> float:
         return nominal * (1.0 + d) if self.relative else nominal + d
 
+    def option(self, d: float) -> str:
+        """The option of a choice drawn as index ``d``."""
+        return self.options[int(d)]
+
     def label(self) -> str:
         """The perturbation in the short grammar (relative numbers as %)."""
+        if self.distribution == "choice":
+            return f"{self.parameter}=choice({', '.join(self.options)})"
         angle = PARAMETERS[self.parameter].angle
 
         def num(x):
@@ -461,7 +562,20 @@ class Perturbation(FrozenModel):
         return f"{self.parameter}={self.distribution}({args})"
 
 
-_SPEC = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_.]*)\s*=\s*(normal|uniform)\s*\((.*)\)\s*$")
+_SPEC = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_.]*)\s*=\s*(normal|uniform|choice)\s*\((.*)\)\s*$")
+_OPTION = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\((.*)\))?\s*$")
+
+
+def _split_top_level(text: str) -> list[str]:
+    """``text`` split at the commas outside parentheses."""
+    parts, depth, start = [], 0, 0
+    for k, c in enumerate(text):
+        depth += (c == "(") - (c == ")")
+        if c == "," and depth == 0:
+            parts.append(text[start:k].strip())
+            start = k + 1
+    parts.append(text[start:].strip())
+    return parts
 _NUMBER = re.compile(r"^([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(%|deg)?$")
 
 
@@ -470,12 +584,22 @@ def parse_vary(text: str) -> Perturbation:
     where = f"--vary '{text}'"
     m = _SPEC.match(text)
     if not m:
-        raise ConfigError(f"{where}: expected NAME=normal(MEAN, STD[, TRUNCATE]) or NAME=uniform(LOW, HIGH) "
-                          f"(e.g. mass=normal(0, 3%), current.speed=uniform(0, 0.4)) or a TOML file")
+        raise ConfigError(f"{where}: expected NAME=normal(MEAN, STD[, TRUNCATE]), NAME=uniform(LOW, HIGH) or "
+                          f"NAME=choice(A, B, ...) (e.g. mass=normal(0, 3%), current.speed=uniform(0, 0.4), "
+                          f"faults.0.kind=choice(stuck, loss)) or a TOML file")
     name, dist, args = m.group(1), m.group(2), [a.strip() for a in m.group(3).split(",")]
     if name not in PARAMETERS:
         raise _unknown(name, where)
     info = PARAMETERS[name]
+    if dist == "choice" or info.discrete:
+        options = tuple(_split_top_level(m.group(3))) if dist == "choice" else None
+        if options is not None and info.discrete:
+            for option in options:
+                if not _OPTION.match(option):
+                    raise ConfigError(f"{where}: option '{option}' is not NAME or NAME(KEY=NUMBER, ...) "
+                                      f"(e.g. faults.0.kind=choice(stuck, loss, degraded(efficiency=0.5)))")
+        return validate_mapping(Perturbation, {"parameter": name, "distribution": dist, "options": options,
+                                               "source": where}, where)
     nargs = (2, 3) if dist == "normal" else (2,)
     if len(args) not in nargs:
         want = "(MEAN, STD[, TRUNCATE])" if dist == "normal" else "(LOW, HIGH)"
@@ -565,6 +689,23 @@ def parse_vary_options(items) -> list[Perturbation]:
     return out
 
 
+def _draw_text(p: Perturbation, d: float) -> str:
+    return f"{p.parameter} = {p.option(d)}" if p.distribution == "choice" else f"{p.parameter} draw {d:+.4g}"
+
+
+def _check_faults_at(cond: Conditions, vehicle, group, corner) -> None:
+    """The vehicle's fault rules (actuators, ranges, overlaps) at one corner of the support."""
+    from ..simulation.faults import check_faults
+
+    try:
+        check_faults(cond.faults, vehicle, "faults")
+    except ConfigError as err:
+        where = ", ".join(p.source or p.label() for p in group)
+        at = ", ".join(_draw_text(p, d) for p, d in zip(group, corner))
+        raise ConfigError(f"{where}: at the edge of the distribution ({at}) a fault is not valid: {err}; "
+                          f"narrow the distribution or change the options") from None
+
+
 # --------------------------------------------------------------------------- the set
 @dataclass(frozen=True)
 class PerturbationSet:
@@ -596,12 +737,23 @@ class PerturbationSet:
         """
         state = _State(vehicle, scenario, self.needs_vehicle)
         values = {}
-        for p, d in zip(self.items, draws):
+        # Choices first (a fault's drawn kind decides which magnitudes it has), then the
+        # numbers; a magnitude the drawn kind does not have is not applied (value NaN).
+        pairs = sorted(zip(self.items, draws), key=lambda pd: pd[0].distribution != "choice")
+        for p, d in pairs:
             info = p.info
-            value = p.value(info.get(state), float(d))
-            info.set(state, value)
+            if p.distribution == "choice":
+                value = p.option(float(d))
+                info.set(state, value)
+            else:
+                nominal = info.get(state)
+                if nominal is None and info.block == "faults":
+                    values[p.parameter] = math.nan
+                    continue
+                value = p.value(nominal, float(d))
+                info.set(state, value)
             values[p.parameter] = value
-        return state.conditions(values)
+        return state.conditions({p.parameter: values[p.parameter] for p in self.items})
 
     def nominal(self, vehicle, scenario) -> Conditions:
         """The unperturbed conditions."""
@@ -632,9 +784,16 @@ def check_perturbations(items, vehicle, scenario) -> PerturbationSet:
                           f"current.* perturbations need a constant current (current.velocity_ned)")
     state = _State(vehicle, scenario, perturbable)
     for p in items:
+        if p.distribution == "choice":
+            _check_choice(p, state, vehicle, scenario)
+    for p in items:
         where = p.source or p.label()
         info = p.info
+        if p.distribution == "choice":
+            continue
         nominal = info.get(state)
+        if nominal is None and info.block == "faults" and _drawn_kind_has(items, info.name):
+            continue  # a drawn kind brings it (checked at every corner below)
         if nominal is None and info.block == "faults":
             raise ConfigError(f"{where}: scenario '{scenario.name}' has no {info.name} (its [[faults]] "
                               f"entry is missing or has no such key); remove this perturbation")
@@ -664,6 +823,75 @@ def check_perturbations(items, vehicle, scenario) -> PerturbationSet:
     return PerturbationSet(items)
 
 
+def _fault_index(name: str) -> tuple[int, str]:
+    """(i, key) of a ``faults.<i>.<key>`` parameter name."""
+    _, i, key = name.split(".")
+    return int(i), key
+
+
+def _drawn_kind_has(items, name: str) -> bool:
+    """True if a kind choice of the same fault has an option giving key ``name``'s field."""
+    i, key = _fault_index(name)
+    for p in items:
+        if p.distribution == "choice" and p.parameter == f"faults.{i}.kind":
+            if any(key in parse_option(o)[1] for o in p.options):
+                return True
+    return False
+
+
+def _check_choice(p: Perturbation, state: _State, vehicle, scenario) -> None:
+    """The options of a choice against the scenario's fault and the vehicle (ConfigError naming
+    the spec, the option and what is allowed)."""
+    from ..simulation.faults import CHANNELS, FAULT_KINDS, acts_on_actuator, kind_fields
+
+    where = p.source or p.label()
+    i, key = _fault_index(p.parameter)
+    if i >= len(state.faults):
+        raise ConfigError(f"{where}: scenario '{scenario.name}' has no fault {i} (its [[faults]] has "
+                          f"{len(state.faults)} entries); remove this perturbation")
+    entry = state.faults[i]
+    on_actuator = acts_on_actuator(entry["kind"])
+    kinds = [parse_option(o)[0] for o in p.options]
+    target = entry.get("actuator") if on_actuator else entry.get("channel")
+    family = ("actuator", ("stuck", "loss", "degraded")) if on_actuator else \
+        ("channel", ("bias", "freeze", "dropout", "noise"))
+    if key == "kind":
+        for option in p.options:
+            name, fields = parse_option(option)
+            if name not in FAULT_KINDS:
+                close = difflib.get_close_matches(name, FAULT_KINDS, n=1)
+                hint = f"; did you mean '{close[0]}'?" if close else ""
+                raise ConfigError(f"{where}: option '{option}': unknown fault kind '{name}'{hint} (kinds: "
+                                  f"{', '.join(FAULT_KINDS)})")
+            if acts_on_actuator(name) != on_actuator:
+                raise ConfigError(f"{where}: option '{option}': fault {i} acts on {family[0]} '{target}', so its "
+                                  f"kind must be one of {', '.join(family[1])} (a drawn kind acts on the entry's "
+                                  f"{family[0]})")
+            own = kind_fields(name)
+            for field in fields:
+                if field not in own:
+                    takes = ", ".join(own) if own else "no value"
+                    raise ConfigError(f"{where}: option '{option}': '{field}' is not a field of a {name} fault "
+                                      f"(a {name} fault takes {takes})")
+            for field, required in own.items():
+                if required and field not in fields and entry.get(field) is None:
+                    raise ConfigError(f"{where}: option '{option}': a {name} fault needs {field}, and fault {i} "
+                                      f"('{entry['kind']}') has none: give it in the option, e.g. "
+                                      f"{name}({field}=...)")
+        return
+    names = [a.name for a in vehicle.actuators] if key == "actuator" else list(CHANNELS)
+    want_actuator = key == "actuator"
+    if want_actuator != on_actuator:
+        raise ConfigError(f"{where}: fault {i} is a {entry['kind']} fault on {family[0]} '{target}': draw its "
+                          f"faults.{i}.{'actuator' if on_actuator else 'channel'}, not its {key}")
+    for option, kind in zip(p.options, kinds):
+        if parse_option(option)[1]:
+            raise ConfigError(f"{where}: option '{option}': {key} options are names only")
+        if kind not in names:
+            what = f"vehicle '{vehicle.name}' has no actuator" if want_actuator else "no measured channel"
+            raise ConfigError(f"{where}: option '{option}': {what} '{kind}' (allowed: {', '.join(names)})")
+
+
 def _check_blocks(items, vehicle, scenario) -> None:
     """Every corner of the joint support of each block, validated by the vehicle schema."""
     blocks: dict[str, list[int]] = {}
@@ -676,17 +904,19 @@ def _check_blocks(items, vehicle, scenario) -> None:
         else:
             groups = [idx]
         for group in groups:
-            for corner in itertools.product(*[items[i].support() for i in group]):
+            for corner in itertools.product(*[items[i].corners() for i in group]):
                 sub = PerturbationSet(tuple(items[i] for i in group))
                 try:
-                    sub.apply(vehicle, scenario, corner)
+                    cond = sub.apply(vehicle, scenario, corner)
+                    if block == "faults":
+                        _check_faults_at(cond, vehicle, [items[i] for i in group], corner)
                 except ValidationError as err:
                     if block == "faults":  # from the fault models (start < end, efficiency < 1, ...)
                         where = ", ".join(items[i].source or items[i].label() for i in group)
-                        at = ", ".join(f"{items[i].parameter} draw {c:+.4g}" for i, c in zip(group, corner))
+                        at = ", ".join(_draw_text(items[i], c) for i, c in zip(group, corner))
                         reason = "; ".join(format_validation_error("fault", err).splitlines())
                         raise ConfigError(f"{where}: at the edge of the distribution ({at}) a fault is not "
-                                          f"valid: {reason}; narrow the distribution") from None
+                                          f"valid: {reason}; narrow the distribution or change the options") from None
                     # from the vehicle schema
                     where = ", ".join(items[i].source or items[i].label() for i in group)
                     reason = "; ".join(format_validation_error("vehicle", err).splitlines())
