@@ -251,6 +251,17 @@ def allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, dem
     lo = np.zeros(n_act)
     hi = np.zeros(n_act)
     effectiveness_matrix(act, nu_r, B, lo, hi)
+    distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
+                      residual_out, achieved_out)
+
+
+@njit(cache=True)
+def distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
+                      residual_out, achieved_out):
+    """:func:`allocate_kernel` given the effectiveness ``B`` (6, n_act) and the effort limits
+    ``lo``, ``hi`` (n_act,) at the measured velocity (:func:`effectiveness_matrix`): for a
+    caller that needs them for something else too (the stack's authority)."""
+    n_act = B.shape[1]
     for j in range(n_act):
         efforts_out[j] = 0.0
     for g in range(2):
@@ -305,21 +316,31 @@ def dof_authority_kernel(act, thr_mask, srf_mask, nu_r, eps, out):
     for every law (docs/control.md, "Authority").
     """
     n_act = act.kind.shape[0]
-    b = np.zeros(6)
+    B = np.zeros((6, n_act))
+    lo = np.zeros(n_act)
+    hi = np.zeros(n_act)
+    effectiveness_matrix(act, nu_r, B, lo, hi)
+    authority_kernel(B, lo, hi, thr_mask, srf_mask, eps, out)
+
+
+@njit(cache=True)
+def authority_kernel(B, lo, hi, thr_mask, srf_mask, eps, out):
+    """:func:`dof_authority_kernel` given the effectiveness ``B`` (6, n_act) and the effort
+    limits ``lo``, ``hi`` (n_act,) at the measured velocity (:func:`effectiveness_matrix`)."""
+    n_act = B.shape[1]
     thr = np.zeros(6)
     srf = np.zeros(6)
     has_thr = np.zeros(6, dtype=np.bool_)
     has_srf = np.zeros(6, dtype=np.bool_)
     for j in range(n_act):
-        lo, hi = actuator_effectiveness(act, j, nu_r, b)
-        reach = max(abs(lo), abs(hi))
+        reach = max(abs(lo[j]), abs(hi[j]))
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
             if thr_mask[i, j] > 0.0:
-                thr[i] += abs(b[i]) * reach
+                thr[i] += abs(B[i, j]) * reach
                 has_thr[i] = True
             if srf_mask[i, j] > 0.0:
-                srf[i] += abs(b[i]) * reach
+                srf[i] += abs(B[i, j]) * reach
                 has_srf[i] = True
     for i in range(6):
         out[i] = 0.0

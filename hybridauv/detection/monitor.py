@@ -98,17 +98,27 @@ class DetectorArrays(NamedTuple):
     freeze_steps: int
     jump: np.ndarray  # (12,) SI
     n_act: int
+    period: float  # s, the control period ``decay`` is for (0: none)
+    decay: np.ndarray  # (n_act,) exp(-period / time_constant) (NaN where time_constant <= 0 or no period)
 
 
-def build_detector(vehicle, config: DetectionConfig = DetectionConfig()) -> DetectorArrays:
-    """Detector arrays for the nominal ``vehicle``'s actuators."""
+def build_detector(vehicle, config: DetectionConfig = DetectionConfig(), period: float = 0.0) -> DetectorArrays:
+    """Detector arrays for the nominal ``vehicle``'s actuators.
+
+    ``period`` (s, optional): the control period the detector will mostly run at; the
+    nominal lag model's decay over one such period is computed once here (the same number
+    ``math.exp`` gives in the step, which then only computes it for other intervals).
+    """
     act: ActuatorArrays = build_actuators(vehicle)
     span = act.cmd_max - act.cmd_min
     jump = np.array([config.jump_position] * 3 + [math.radians(config.jump_attitude_deg)] * 3
                     + [config.jump_velocity] * 3 + [math.radians(config.jump_rate_deg)] * 3)
+    period = float(period)
+    decay = np.array([math.exp(-period / tc) if (tc > 0.0 and period > 0.0) else math.nan
+                      for tc in act.time_constant])
     return DetectorArrays(config.actuator_threshold * span, float(config.actuator_persistence),
                           act.time_constant.copy(), act.rate_limit.copy(), act.cmd_min.copy(),
-                          act.cmd_max.copy(), int(config.freeze_steps), jump, int(span.shape[0]))
+                          act.cmd_max.copy(), int(config.freeze_steps), jump, int(span.shape[0]), period, decay)
 
 
 def state_size(n_act: int) -> int:
@@ -116,10 +126,11 @@ def state_size(n_act: int) -> int:
 
 
 @njit(cache=True)
-def lag_advance(a, command, time_constant, rate_limit, dt):
+def lag_advance(a, command, time_constant, rate_limit, dt, decay_dt=math.nan):
     """Position after ``dt`` s of a_dot = clip((command - a) / T, -rate, rate) (exact).
 
     Linear at the rate limit while |command - a| > rate T, then exponential.
+    ``decay_dt``: exp(-dt / T) if the caller has it (NaN: computed here).
     """
     if time_constant <= 0.0:
         return command
@@ -133,7 +144,10 @@ def lag_advance(a, command, time_constant, rate_limit, dt):
         a = a + step * t_lin
         dt -= t_lin
         e = command - a
-    return command - e * math.exp(-dt / time_constant)
+        decay_dt = math.nan  # the exponential part is shorter than dt
+    if not math.isfinite(decay_dt):
+        decay_dt = math.exp(-dt / time_constant)
+    return command - e * decay_dt
 
 
 @njit(cache=True)
@@ -213,7 +227,8 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
             model = fb  # the model starts at the first feedback
         elif dt > 0.0:
             c = min(max(commands_sent[j], det.cmd_min[j]), det.cmd_max[j])
-            model = lag_advance(model, c, det.time_constant[j], det.rate_limit[j], dt)
+            model = lag_advance(model, c, det.time_constant[j], det.rate_limit[j], dt,
+                                det.decay[j] if dt == det.period else math.nan)
         state[b + D_MODEL] = model
         if math.isfinite(fb) and math.isfinite(model) and state[b + D_FLAG] == 0.0:
             if abs(fb - model) > det.threshold[j]:
@@ -240,12 +255,14 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
             if declared != DECLARED_STUCK:
                 stuck_out[j] = last  # where the feedback says it is
     c0 = N_HEADER + N_ACT_STATE * n
-    expected = np.zeros(12)
+    # The predicted changes go into channel_out first (no temporary array: this runs every
+    # control step); channel i's prediction is read before its bits overwrite it.
     predict = state[H_HAS_PREV] > 0.0 and dt > 0.0
     if predict:
-        _predicted_changes(meas, state[H_PREV_NU:H_PREV_NU + 6], dt, expected)
+        _predicted_changes(meas, state[H_PREV_NU:H_PREV_NU + 6], dt, channel_out)
     for i in range(12):
         b = c0 + N_CH_STATE * i
+        expected_change = channel_out[i]
         flags = int(state[b + C_FLAGS])
         x = meas[i]
         prev = state[b + C_PREV]
@@ -265,7 +282,7 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
             change = x - prev
             if i == 5 or i == 3:  # heading and roll wrap
                 change = change - 2.0 * math.pi * math.floor((change + math.pi) / (2.0 * math.pi))
-            if predict and abs(change - expected[i]) > det.jump[i]:
+            if predict and abs(change - expected_change) > det.jump[i]:
                 flags |= CHANNEL_JUMP
         if flags != 0 and not math.isfinite(state[b + C_T_DETECT]):
             state[b + C_T_DETECT] = t

@@ -47,7 +47,10 @@ from ..actuators.models import COMMAND_UNITS, ActuatorArrays, build_actuators
 from ..allocation.distribution import (
     allocate_kernel,
     allocation_masks,
+    authority_kernel,
+    distribute_kernel,
     dof_authority_kernel,
+    effectiveness_matrix,
     efforts_to_commands_kernel,
 )
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
@@ -210,7 +213,7 @@ def build_control_arrays(vehicle, cfg: ControllerConfig, fault_tolerant: bool = 
         tolerant=int(bool(fault_tolerant)),
         thr_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.thruster_priority], dtype=np.int64),
         srf_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.surface_priority], dtype=np.int64),
-        det=build_detector(vehicle, cfg.detection))
+        det=build_detector(vehicle, cfg.detection, cfg.controller.control_period))
 
 
 @njit(cache=True)
@@ -380,8 +383,11 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, e_n, ed_n, u_n, dt, ctrl.output_limit,
                     mem, fb, static, mem_new, s_val, h_val, p_term, i_term, d_term)
     nu_r = meas[6:12].copy()
+    # The actuators' effectiveness once, for the authority and the distribution.
+    B, lo, hi = np.zeros((6, n)), np.zeros(n), np.zeros(n)
+    effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
     authority = np.zeros(6)
-    dof_authority_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, nu_r, eps, authority)
+    authority_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, eps, authority)
     flags = dt_flag
     demand = np.zeros(6)
     f_pct = np.zeros(6)
@@ -393,7 +399,7 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
             fb[i] = _clip(fb[i], -lim, lim)
         demand[i] = fb[i] / 100.0 * authority[i] + static[i] / 100.0 * ctrl.force_scale[i]
         f_pct[i] = 100.0 * demand[i] / ctrl.force_scale[i]
-    _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out, info, flags)
+    _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags)
     if info[I_FLAGS] == float(FLAG_COMMAND_INVALID):
         return
     for i in range(6):
@@ -417,8 +423,11 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
 
 
 @njit(cache=True)
-def _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out, info, flags):
+def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags):
     """Thrust distribution of ``demand``, commands, and the state/info that go with them.
+
+    ``B``, ``lo``, ``hi``: the actuators' effectiveness (6, n_act) and effort limits at
+    ``nu_r`` (:func:`~hybridauv.allocation.distribution.effectiveness_matrix`).
 
     A non-finite intermediate (absurd but finite inputs can overflow) holds the last command
     and keeps the previous memories, as for an invalid measurement (flag COMMAND_INVALID).
@@ -432,8 +441,8 @@ def _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out,
     h0 = N_INFO_FIXED + n
     plain = ctrl.tolerant == 0 or nothing_known_faulty(info[h0:h0 + n], info[h0 + n:h0 + 2 * n])
     if plain:
-        allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                        ctrl.max_iterations, nu_r, demand, eps, efforts, residual, achieved)
+        distribute_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
+                          ctrl.max_iterations, demand, eps, efforts, residual, achieved)
     if ctrl.tolerant != 0 and not (plain and plain_is_enough(ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, residual,
                                                              info[h0 + 2 * n + 12:h0 + 2 * n + 18])):
         _allocate_fault_tolerant(ctrl, nu_r, demand, eps, info, efforts, residual, achieved)
@@ -499,7 +508,9 @@ def stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
         for j in range(n):
             info[N_INFO_FIXED + n + j] = 1.0
             info[N_INFO_FIXED + 2 * n + j] = np.nan
-    _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem, cmd_out, info, 0)
+    B, lo, hi = np.zeros((6, n)), np.zeros(n), np.zeros(n)
+    effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
+    _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem, cmd_out, info, 0)
     e, ed, dof_ref = np.zeros(6), np.zeros(6), np.zeros(6)
     errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
     for i in range(6):

@@ -287,16 +287,20 @@ FAULT_FIELDS = (("start", "s", "start time", 0.0), ("end", "s", "end time", 0.0)
                 ("std", "SI", "standard deviation of a noise burst", 0.0))
 
 
-def _fault_field(i: int, key: str):
+def _fault_getter(i: int, key: str, convert):
+    """Getter of key ``key`` of the scenario's fault ``i`` (None if there is no such fault or key)."""
     def get(s: _State):
         if i >= len(s.faults):
             return None
         value = s.faults[i].get(key)
-        return None if value is None else float(value)
+        return None if value is None else convert(value)
+    return get
 
+
+def _fault_field(i: int, key: str):
     def set_(s: _State, value: float):
         s.faults[i][key] = float(value)
-    return get, set_
+    return _fault_getter(i, key, float), set_
 
 
 #: Fault keys drawn among named options: (key, description).
@@ -332,12 +336,6 @@ def parse_option(text: str) -> tuple[str, dict[str, float]]:
 
 
 def _fault_choice(i: int, key: str):
-    def get(s: _State):
-        if i >= len(s.faults):
-            return None
-        value = s.faults[i].get(key)
-        return None if value is None else str(value)
-
     def set_(s: _State, option: str):
         name, fields = parse_option(option)
         if key != "kind":
@@ -353,7 +351,7 @@ def _fault_choice(i: int, key: str):
         new.update(fields)
         new["kind"] = name
         s.faults[i] = new
-    return get, set_
+    return _fault_getter(i, key, str), set_
 
 
 def _build_parameters() -> dict[str, ParameterInfo]:
