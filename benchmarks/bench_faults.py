@@ -8,9 +8,9 @@ Prints, on oid1 (plant 50 Hz, control 2 Hz), each a best-of over interleaved rep
   step, on the same measurements, unsaturated (fig. 7) and with a stuck plane (ratio);
 - the fault-tolerant distribution alone vs the plain one on the same demands (ratio).
 
-Today's plant and stack (before faults existed) are compared with
-``benchmarks/bench_plant.py`` and ``benchmarks/bench_closed_loop.py`` run on both commits
-(each against its own in-process baseline); see docs/faults.md for the figures.
+The plant and stack of the code before the fault work (another installation) are compared
+by ``benchmarks/bench_fault_cost.py --baseline OTHER_PYTHON``; see docs/faults.md ("Cost")
+for the figures.
 
 Run: ``.venv/bin/python benchmarks/bench_faults.py``
 """

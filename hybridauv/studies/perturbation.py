@@ -562,6 +562,7 @@ class Perturbation(FrozenModel):
 
 _SPEC = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_.]*)\s*=\s*(normal|uniform|choice)\s*\((.*)\)\s*$")
 _OPTION = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\((.*)\))?\s*$")
+_NUMBER = re.compile(r"^([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(%|deg)?$")
 
 
 def _split_top_level(text: str) -> list[str]:
@@ -574,7 +575,6 @@ def _split_top_level(text: str) -> list[str]:
             start = k + 1
     parts.append(text[start:].strip())
     return parts
-_NUMBER = re.compile(r"^([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(%|deg)?$")
 
 
 def parse_vary(text: str) -> Perturbation:
@@ -849,10 +849,9 @@ def _check_choice(p: Perturbation, state: _State, vehicle, scenario) -> None:
                           f"{len(state.faults)} entries); remove this perturbation")
     entry = state.faults[i]
     on_actuator = acts_on_actuator(entry["kind"])
-    kinds = [parse_option(o)[0] for o in p.options]
     target = entry.get("actuator") if on_actuator else entry.get("channel")
-    family = ("actuator", ("stuck", "loss", "degraded")) if on_actuator else \
-        ("channel", ("bias", "freeze", "dropout", "noise"))
+    family = ("actuator" if on_actuator else "channel",
+              tuple(k for k in FAULT_KINDS if acts_on_actuator(k) == on_actuator))
     if key == "kind":
         for option in p.options:
             name, fields = parse_option(option)
@@ -882,12 +881,13 @@ def _check_choice(p: Perturbation, state: _State, vehicle, scenario) -> None:
     if want_actuator != on_actuator:
         raise ConfigError(f"{where}: fault {i} is a {entry['kind']} fault on {family[0]} '{target}': draw its "
                           f"faults.{i}.{'actuator' if on_actuator else 'channel'}, not its {key}")
-    for option, kind in zip(p.options, kinds):
-        if parse_option(option)[1]:
+    for option in p.options:
+        name, fields = parse_option(option)
+        if fields:
             raise ConfigError(f"{where}: option '{option}': {key} options are names only")
-        if kind not in names:
+        if name not in names:
             what = f"vehicle '{vehicle.name}' has no actuator" if want_actuator else "no measured channel"
-            raise ConfigError(f"{where}: option '{option}': {what} '{kind}' (allowed: {', '.join(names)})")
+            raise ConfigError(f"{where}: option '{option}': {what} '{name}' (allowed: {', '.join(names)})")
 
 
 def _check_blocks(items, vehicle, scenario) -> None:
