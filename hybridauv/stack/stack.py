@@ -47,11 +47,14 @@ from ..actuators.models import COMMAND_UNITS, ActuatorArrays, build_actuators
 from ..allocation.distribution import (
     allocate_kernel,
     allocation_masks,
+    authority_kernel,
+    distribute_kernel,
     dof_authority_kernel,
+    effectiveness_matrix,
     efforts_to_commands_kernel,
 )
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
-from ..allocation.tolerant import allocate_tolerant_kernel, command_to_effort
+from ..allocation.tolerant import allocate_tolerant_kernel, command_to_effort, nothing_known_faulty, plain_is_enough
 from ..detection.monitor import Detector, DetectorArrays, build_detector, detector_reset_kernel, detector_step_kernel
 from ..detection.monitor import CHANNELS as MEASURED_CHANNELS
 from ..detection.monitor import state_size as detector_state_size
@@ -210,7 +213,7 @@ def build_control_arrays(vehicle, cfg: ControllerConfig, fault_tolerant: bool = 
         tolerant=int(bool(fault_tolerant)),
         thr_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.thruster_priority], dtype=np.int64),
         srf_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.surface_priority], dtype=np.int64),
-        det=build_detector(vehicle, cfg.detection))
+        det=build_detector(vehicle, cfg.detection, cfg.controller.control_period))
 
 
 @njit(cache=True)
@@ -308,34 +311,28 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
 
 @njit(cache=True)
 def _detect(ctrl, state, t, meas, feedback, info):
-    """The detector's step (fault-aware stack): health, stuck positions, channel bits -> info."""
+    """The detector's step (fault-aware stack): health, stuck positions, channel bits written
+    straight into their places in info (no temporary arrays: this runs every step)."""
     n = ctrl.n_act
-    health, stuck, channels = np.ones(n), np.full(n, np.nan), np.zeros(12)
-    detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback,
-                         meas, health, stuck, channels)
-    for j in range(n):
-        info[N_INFO_FIXED + n + j] = health[j]
-        info[N_INFO_FIXED + 2 * n + j] = stuck[j]
-    for i in range(12):
-        info[N_INFO_FIXED + 3 * n + i] = channels[i]
+    h0 = N_INFO_FIXED + n
+    detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback, meas,
+                         info[h0:h0 + n], info[h0 + n:h0 + 2 * n], info[h0 + 2 * n:h0 + 2 * n + 12])
 
 
 @njit(cache=True)
-def _allocate_fault_aware(ctrl, nu_r, demand, eps, info, efforts, residual, achieved):
-    """The fault-tolerant distribution with the detector's outputs (read back from info)."""
+def _allocate_fault_tolerant(ctrl, nu_r, demand, eps, info, efforts, residual, achieved):
+    """The fault-tolerant distribution with the detector's outputs (read from info)."""
     n = ctrl.n_act
-    health = info[N_INFO_FIXED + n:N_INFO_FIXED + 2 * n].copy()
+    h0 = N_INFO_FIXED + n
     stuck_effort = np.full(n, np.nan)
     for j in range(n):
-        stuck = info[N_INFO_FIXED + 2 * n + j]
+        stuck = info[h0 + n + j]
         if math.isfinite(stuck):
             stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck)
-    uncontrollable = np.zeros(6)
+    u0 = h0 + 2 * n + 12
     allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                             ctrl.max_iterations, nu_r, demand, eps, health, stuck_effort, ctrl.thr_priority,
-                             ctrl.srf_priority, efforts, residual, achieved, uncontrollable)
-    for i in range(6):
-        info[N_INFO_FIXED + 3 * n + 12 + i] = uncontrollable[i]
+                             ctrl.max_iterations, nu_r, demand, eps, info[h0:h0 + n], stuck_effort,
+                             ctrl.thr_priority, ctrl.srf_priority, efforts, residual, achieved, info[u0:u0 + 6])
 
 
 @njit(cache=True)
@@ -386,8 +383,11 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, e_n, ed_n, u_n, dt, ctrl.output_limit,
                     mem, fb, static, mem_new, s_val, h_val, p_term, i_term, d_term)
     nu_r = meas[6:12].copy()
+    # The actuators' effectiveness once, for the authority and the distribution.
+    B, lo, hi = np.zeros((6, n)), np.zeros(n), np.zeros(n)
+    effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
     authority = np.zeros(6)
-    dof_authority_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, nu_r, eps, authority)
+    authority_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, eps, authority)
     flags = dt_flag
     demand = np.zeros(6)
     f_pct = np.zeros(6)
@@ -399,7 +399,7 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
             fb[i] = _clip(fb[i], -lim, lim)
         demand[i] = fb[i] / 100.0 * authority[i] + static[i] / 100.0 * ctrl.force_scale[i]
         f_pct[i] = 100.0 * demand[i] / ctrl.force_scale[i]
-    _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out, info, flags)
+    _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags)
     if info[I_FLAGS] == float(FLAG_COMMAND_INVALID):
         return
     for i in range(6):
@@ -423,8 +423,11 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
 
 
 @njit(cache=True)
-def _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out, info, flags):
+def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags):
     """Thrust distribution of ``demand``, commands, and the state/info that go with them.
+
+    ``B``, ``lo``, ``hi``: the actuators' effectiveness (6, n_act) and effort limits at
+    ``nu_r`` (:func:`~hybridauv.allocation.distribution.effectiveness_matrix`).
 
     A non-finite intermediate (absurd but finite inputs can overflow) holds the last command
     and keeps the previous memories, as for an invalid measurement (flag COMMAND_INVALID).
@@ -433,11 +436,16 @@ def _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem_new, cmd_out,
     efforts = np.zeros(n)
     residual = np.zeros(6)
     achieved = np.zeros(6)
-    if ctrl.tolerant != 0:
-        _allocate_fault_aware(ctrl, nu_r, demand, eps, info, efforts, residual, achieved)
-    else:
-        allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                        ctrl.max_iterations, nu_r, demand, eps, efforts, residual, achieved)
+    # The fault-aware stack's rule (allocation.tolerant.allocate_fault_aware_kernel): the plain
+    # distribution while nothing is known faulty and it meets the demand, else the tolerant one.
+    h0 = N_INFO_FIXED + n
+    plain = ctrl.tolerant == 0 or nothing_known_faulty(info[h0:h0 + n], info[h0 + n:h0 + 2 * n])
+    if plain:
+        distribute_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
+                          ctrl.max_iterations, demand, eps, efforts, residual, achieved)
+    if ctrl.tolerant != 0 and not (plain and plain_is_enough(ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, residual,
+                                                             info[h0 + 2 * n + 12:h0 + 2 * n + 18])):
+        _allocate_fault_tolerant(ctrl, nu_r, demand, eps, info, efforts, residual, achieved)
     efforts_to_commands_kernel(ctrl.act, nu_r, efforts, cmd_out)
     bad = False
     for j in range(n):
@@ -500,7 +508,9 @@ def stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
         for j in range(n):
             info[N_INFO_FIXED + n + j] = 1.0
             info[N_INFO_FIXED + 2 * n + j] = np.nan
-    _allocate_and_finish(ctrl, state, meas, nu_r, eps, demand, mem, cmd_out, info, 0)
+    B, lo, hi = np.zeros((6, n)), np.zeros(n), np.zeros(n)
+    effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
+    _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem, cmd_out, info, 0)
     e, ed, dof_ref = np.zeros(6), np.zeros(6), np.zeros(6)
     errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
     for i in range(6):
