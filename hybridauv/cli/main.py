@@ -421,7 +421,7 @@ def reproduce_cmd(out, duration, formats):
             bar.update(1)
 
         outputs, diverged = run_jobs(jobs, timings, fmt, out_dir, workers=workers, progress=done)
-    timings.extra["experiments_wall"] = time.perf_counter() - t0
+    timings.extra["experiments"] = time.perf_counter() - t0
     # Too long for reproduce's budget (minutes): the study in this folder if there is one,
     # else the one the project last measured, each said to be current or not.
     outputs.append(ExperimentOutput("sensitivity", [], [], [],
