@@ -81,3 +81,25 @@ def test_csv_log_reads_back_to_nine_digits(tmp_path):
     np.testing.assert_array_equal(back["x"], [float(f"{v:.9g}") for v in signals["x"]])
     np.testing.assert_array_equal(back["v"], signals["v"])  # round-off noise of a zero: kept exact
     assert np.isnan(back["flag"][0]) and back["flag"][1] == np.inf and back["flag"][2] == -np.inf
+
+
+def test_reproduce_command_writes_the_whole_report(tmp_path):
+    """The main job end to end on short runs: exit 0, every experiment's folder, the sweep, the
+    sensitivity section with its provenance, and the timings."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "results"
+    proc = subprocess.run([sys.executable, "-m", "hybridauv.cli.main", "reproduce", "--duration", "30",
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = (out / "report.md").read_text()
+    for name in ("fig2_switching", "fig7_depth_sine", "fault_bow_plane_stuck", "speed_sweep"):
+        assert (out / name / ("sweep.png" if name == "speed_sweep" else "figure.png")).is_file(), name
+    assert "## Sensitivity of the verdicts to the derived constants" in report
+    assert "Measured by `hybridauv sensitivity`" in report
+    assert "## Where the time went" in report and "Traceback" not in proc.stderr
+    timings = json.loads((out / "timings.json").read_text())
+    assert timings["simulation"] > 0 and timings["extra"]["experiments"] > 0
+    assert not list(out.rglob("*.svg"))  # PNG unless asked for

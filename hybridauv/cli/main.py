@@ -438,7 +438,7 @@ def reproduce_cmd(out, duration, formats):
             click.echo(f"[{c.verdict}] {o.scenario}: {c.claim.text}")
     click.echo(f"claims: {counts}")
     click.echo(f"wall time {wall:.1f} s: compile/cache load {timings.extra['compile_or_cache_load']:.1f}, "
-               f"experiments {timings.extra['experiments_wall']:.1f} on {workers} processes (their time: simulation "
+               f"experiments {timings.extra['experiments']:.1f} on {workers} processes (their time: simulation "
                f"{timings.simulation:.1f}, second reading {timings.second_reading:.1f}, figures {timings.figures:.1f}, "
                f"metrics {timings.metrics:.1f}, files {timings.files:.1f}); report: {out_dir / 'report.md'}")
     for name, label, message in diverged:
