@@ -6,6 +6,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 export MPLBACKEND ?= Agg
+# One BLAS thread per process: our parallelism is processes (see hybridauv/cli/__init__.py).
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: reproduce test bench clean cache-check
 
