@@ -110,34 +110,36 @@ def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
     """
     if n_mem == 0:
         return
-    rng = np.empty(n_mem)
+    m, r_ = n_mem, n_rows
+    # Scratch carved from two buffers (this runs twice per control step, more under
+    # priority passes: one allocation instead of fourteen).
+    buf = np.empty(2 * m * m + r_ * m + 7 * m + 2 * r_)
+    rng, A = buf[0:m], buf[m:m + r_ * m].reshape((r_, m))
+    o = m + r_ * m
+    y, yr = buf[o:o + r_], buf[o + r_:o + 2 * r_]
+    o += 2 * r_
+    x, rhs, sol, rhs0, corr_rhs, corr = (buf[o:o + m], buf[o + m:o + 2 * m], buf[o + 2 * m:o + 3 * m],
+                                         buf[o + 3 * m:o + 4 * m], buf[o + 4 * m:o + 5 * m],
+                                         buf[o + 5 * m:o + 6 * m])
+    o += 6 * m
+    N, Nc = buf[o:o + m * m].reshape((m, m)), buf[o + m * m:o + 2 * m * m].reshape((m, m))
+    ints = np.zeros(2 * m, dtype=np.int64)
+    free_idx, fixed = ints[:m], ints[m:]  # fixed: 1 once an effort is clamped
     for k in range(n_mem):
         j = members[k]
         r = max(abs(lo[j]), abs(hi[j]))
         rng[k] = r if r > 0.0 else 1.0
-    A = np.empty((n_rows, n_mem))
+        x[k] = 0.0
     for a in range(n_rows):
         i = rows[a]
         for k in range(n_mem):
             A[a, k] = B[i, members[k]] * rng[k] / dof_scale[i]
-    y = np.empty(n_rows)
     for a in range(n_rows):
         y[a] = target[rows[a]] / dof_scale[rows[a]]
-    fixed = np.zeros(n_mem, dtype=np.bool_)
-    x = np.zeros(n_mem)
-    N = np.empty((n_mem, n_mem))
-    rhs = np.empty(n_mem)
-    sol = np.empty(n_mem)
-    free_idx = np.empty(n_mem, dtype=np.int64)
-    yr = np.empty(n_rows)
-    Nc = np.empty((n_mem, n_mem))
-    rhs0 = np.empty(n_mem)
-    corr_rhs = np.empty(n_mem)
-    corr = np.empty(n_mem)
     for _ in range(max_iter):
         nf = 0
         for k in range(n_mem):
-            if not fixed[k]:
+            if fixed[k] == 0:
                 free_idx[nf] = k
                 nf += 1
         if nf == 0:
@@ -145,7 +147,7 @@ def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
         for a in range(n_rows):
             acc = y[a]
             for k in range(n_mem):
-                if fixed[k]:
+                if fixed[k] != 0:
                     acc -= A[a, k] * x[k]
             yr[a] = acc
         for p in range(nf):
@@ -187,11 +189,11 @@ def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
             x[k] = v
             if v * rng[k] > hi[j]:
                 x[k] = hi[j] / rng[k]
-                fixed[k] = True
+                fixed[k] = 1
                 violated = True
             elif v * rng[k] < lo[j]:
                 x[k] = lo[j] / rng[k]
-                fixed[k] = True
+                fixed[k] = 1
                 violated = True
         if not violated:
             break
@@ -264,12 +266,16 @@ def distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, d
     n_act = B.shape[1]
     for j in range(n_act):
         efforts_out[j] = 0.0
+    target = np.empty(6)
+    share_pos = np.empty(6, dtype=np.bool_)
+    rows = np.empty(4, dtype=np.int64)
+    members = np.empty(n_act, dtype=np.int64)
     for g in range(2):
         mask = thr_mask if g == 0 else srf_mask
         other = srf_mask if g == 0 else thr_mask
-        target = np.zeros(6)
-        share_pos = np.zeros(6, dtype=np.bool_)
-        rows = np.empty(4, dtype=np.int64)
+        for i in range(6):
+            target[i] = 0.0
+            share_pos[i] = False
         n_rows = 0
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
@@ -280,7 +286,6 @@ def distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, d
             share_pos[i] = share > 0.0
             rows[n_rows] = i
             n_rows += 1
-        members = np.empty(n_act, dtype=np.int64)
         n_mem = 0
         for j in range(n_act):
             take = False
