@@ -20,7 +20,10 @@ variants of the fault experiments) also runs the onboard detector
 measurement, before step 1 (the feedback is independent of the navigation), and
 distributes with the fault-tolerant form (:mod:`hybridauv.allocation.tolerant`): the
 detector's health mask, its stuck positions as known disturbances, the controller file's
-priority orders when saturated. Its state carries the detector's state after the
+priority orders when saturated. While nothing is known faulty it runs the plain
+distribution first and keeps it when it meets the demand (the rule of
+:func:`~hybridauv.allocation.tolerant.allocate_fault_aware_kernel`), so a fault-free,
+unsaturated step costs today's distribution plus the detector. Its state carries the detector's state after the
 fixed part; its info adds ``health_<actuator>``, ``stuck_position_<actuator>`` (command
 units, NaN when not stuck), ``channel_<x..r>`` (the detector's channel bits) and
 ``uncontrollable_<DOF>``. The unaware stack ignores the feedback.
