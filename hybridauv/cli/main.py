@@ -320,11 +320,16 @@ def design_cmd(vehicle, out, speed):
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s")
 def sensitivity_cmd(out, duration):
     """Every claim of the figure experiments judged again with each derived constant of the
-    gain procedure x0.5 and x2: sensitivity.md, sensitivity.csv."""
+    gain procedure x0.5 and x2: sensitivity.md, sensitivity.csv, and sensitivity.json (the
+    version of the code and data it ran on; `reproduce --out DIR` shows DIR/sensitivity)."""
     from ..studies.sensitivity import sensitivity_table, write_sensitivity
 
-    rows = sensitivity_table(duration=duration, progress=lambda label: click.echo(f"design with {label}", err=True))
-    for path in write_sensitivity(Path(out), rows):
+    from ..simulation.warmup import warmup
+
+    warmup()  # before the fork: the workers inherit the loaded kernels
+    rows = sensitivity_table(duration=duration, progress=lambda label: click.echo(f"judged with {label}", err=True),
+                             workers=min(2, os.cpu_count() or 1))
+    for path in write_sensitivity(Path(out), rows, duration):
         click.echo(f"wrote {path}")
 
 
@@ -375,22 +380,24 @@ def compare_cmd(scenario, controllers, out, duration, formats):
 @main.command("reproduce")
 @click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s (for a quick look)")
-@click.option("--formats", default="png,svg", show_default=True)
+@click.option("--formats", default="png", show_default=True,
+              help="figure formats, e.g. png,svg for vector figures too (about a fifth more time)")
 def reproduce_cmd(out, duration, formats):
     """Reproduce the paper's experiments (figures 2 and 4-7), the speed sweep and the fault experiments."""
     import time
 
-    from tqdm import tqdm
-
+    start = time.perf_counter()  # the wall time reported includes the imports below
     import os
 
-    from ..analysis.outputs import ExperimentOutput, Timings, write_experiments, write_reproduction
-    from ..scenarios.runner import prepare, run_scenario
+    from tqdm import tqdm
+
+    from ..analysis.outputs import ExperimentOutput, Timings, write_reproduction
+    from ..scenarios.runner import prepare
     from ..scenarios.schema import builtin_scenarios, load_scenario
     from ..simulation.warmup import warmup
-    from ..studies.sweep import run_sweep, write_sweep
+    from ..studies.reproduction import ExperimentJob, SweepJob, run_jobs
+    from ..studies.sensitivity import SHIPPED, stored_sensitivity_section
 
-    start = time.perf_counter()
     fmt = check_formats(formats)
     # The paper's figures, then the fault-tolerance experiments (not in the paper).
     reproduced = [n for n in builtin_scenarios() if n.startswith("fig")]
@@ -401,39 +408,24 @@ def reproduce_cmd(out, duration, formats):
     out_dir = check_output_folder(out)
     timings = Timings()
     t0 = time.perf_counter()
-    warmup()
+    warmup()  # in this process, before the fork: the workers inherit the loaded kernels
     timings.extra["compile_or_cache_load"] = time.perf_counter() - t0
-    total = sum(len(sc.variants) for sc in scenarios)
-    runs = []
-    with tqdm(total=total, desc="simulate", unit="run", file=sys.stderr) as bar:
-        def step(name, label):
-            bar.set_postfix_str(f"{name}:{label}")
+    # The reset-start reading only matters where it can change a verdict: scenarios with claims.
+    jobs = [ExperimentJob(sc, out_dir / sc.name, sc.reset_reading() if sc.claims else None) for sc in scenarios]
+    jobs.append(SweepJob(out_dir))  # the paper's central argument: performance against speed
+    t0 = time.perf_counter()
+    workers = min(2, os.cpu_count() or 1)
+    with tqdm(total=len(jobs), desc="simulate and write", unit="experiment", file=sys.stderr) as bar:
+        def done(name):
+            bar.set_postfix_str(name)
             bar.update(1)
 
-        t0 = time.perf_counter()
-        for sc in scenarios:
-            runs.append((sc, run_scenario(sc, progress=step), out_dir / sc.name, sc.reset_reading()))
-            stopped = [r.interrupted for r in runs[-1][1] if r.interrupted]
-            if stopped:
-                raise KeyboardInterrupt(f"{stopped[0]}; nothing written")
-        sweep_records = run_sweep()  # the paper's central argument: performance against speed
-        timings.simulation += time.perf_counter() - t0
-    t0 = time.perf_counter()
-    with tqdm(total=len(runs), desc="figures, data, metrics", unit="experiment", file=sys.stderr) as bar:
-        outputs = write_experiments(runs, timings, fmt, out_dir, workers=min(2, os.cpu_count() or 1),
-                                    progress=lambda name: bar.update(1))
-    outputs.append(write_sweep(out_dir, sweep_records, fmt, out_dir))
-    sensitivity = out_dir / "sensitivity" / "sensitivity.md"  # from `hybridauv sensitivity --out OUT/sensitivity`
-    if sensitivity.exists():
-        outputs.append(ExperimentOutput("sensitivity", [], [], [], sensitivity.read_text()))
-    else:  # too long for reproduce's budget (minutes): say so instead of leaving it out silently
-        outputs.append(ExperimentOutput("sensitivity", [], [], [], (
-            "## Sensitivity of the verdicts to the derived constants\n\n"
-            f"Not run for this folder. `hybridauv sensitivity --out {out_dir / 'sensitivity'}` "
-            "(several minutes) re-judges every claim with each derived constant of the gain procedure "
-            "x0.5 and x2; a later `reproduce` into the same folder includes its table here. The last "
-            "measured table is in docs/control.md (\"Sensitivity of the verdicts\").\n")))
-    timings.extra["writing_wall"] = time.perf_counter() - t0
+        outputs, diverged = run_jobs(jobs, timings, fmt, out_dir, workers=workers, progress=done)
+    timings.extra["experiments_wall"] = time.perf_counter() - t0
+    # Too long for reproduce's budget (minutes): the study in this folder if there is one,
+    # else the one the project last measured, each said to be current or not.
+    outputs.append(ExperimentOutput("sensitivity", [], [], [],
+                                    stored_sensitivity_section(out_dir / "sensitivity", SHIPPED)))
     header = ("# Reproduction of \"Research on Motion Control of AUV with Hybrid Actuators\"\n\n"
               "Generated by `hybridauv reproduce` from the runs in this folder; every number below is "
               "measured from the logged data (see metrics.csv).")
@@ -446,12 +438,11 @@ def reproduce_cmd(out, duration, formats):
             click.echo(f"[{c.verdict}] {o.scenario}: {c.claim.text}")
     click.echo(f"claims: {counts}")
     click.echo(f"wall time {wall:.1f} s: compile/cache load {timings.extra['compile_or_cache_load']:.1f}, "
-               f"simulation {timings.simulation:.1f}, writing {timings.extra['writing_wall']:.1f} on 2 processes "
-               f"(their time: figures {timings.figures:.1f}, metrics {timings.metrics:.1f}, files "
-               f"{timings.files:.1f}); report: {out_dir / 'report.md'}")
-    diverged = [(sc.name, r) for sc, results, *_ in runs for r in results if r.diverged]
-    for name, r in diverged:
-        click.echo(f"error: {name}/{r.label}: {r.diverged} (log kept in {out_dir / name})", err=True)
+               f"experiments {timings.extra['experiments_wall']:.1f} on {workers} processes (their time: simulation "
+               f"{timings.simulation:.1f}, second reading {timings.second_reading:.1f}, figures {timings.figures:.1f}, "
+               f"metrics {timings.metrics:.1f}, files {timings.files:.1f}); report: {out_dir / 'report.md'}")
+    for name, label, message in diverged:
+        click.echo(f"error: {name}/{label}: {message} (log kept in {out_dir / name})", err=True)
     if diverged:
         sys.exit(int(ExitCode.DIVERGED))
 
