@@ -41,7 +41,10 @@ REPEATS = 7
 
 
 @njit(cache=True)
-def _stack_loop(ctrl, state, meas_table, fb_table, refs, cmd, info, n):
+def _stack_loop(ctrl, start, meas_table, fb_table, refs, cmd, info, n):
+    """n stack steps from the state ``start`` (copied: every call replays the same steps; a
+    state carried over would see time run backwards and hold every step)."""
+    state = start.copy()
     acc = 0.0
     for k in range(n):
         m = k % meas_table.shape[0]
