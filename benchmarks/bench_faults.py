@@ -5,7 +5,8 @@ Prints, on oid1 (plant 50 Hz, control 2 Hz), each a best-of over interleaved rep
 - the plant step with fault injection active (an actuator at efficiency 0.5, another held)
   vs the fault-free plant step of the same closed-loop kernel (ratio);
 - the fault-aware stack step (detector + fault-tolerant distribution) vs today's stack
-  step, on the same measurements, unsaturated (fig. 7) and with a stuck plane (ratio);
+  step, on the same measurements, unsaturated (fig. 7) and with a stuck plane (ratio), and
+  the detector's step alone;
 - the fault-tolerant distribution alone vs the plain one on the same demands (ratio).
 
 The plant and stack of the code before the fault work (another installation) are compared
@@ -29,6 +30,7 @@ from numba import njit
 from hybridauv.allocation.distribution import allocate_kernel
 from hybridauv.allocation.tolerant import allocate_tolerant_kernel
 from hybridauv.control.config import load_controller
+from hybridauv.detection.monitor import detector_step_kernel
 from hybridauv.simulation.closed_loop import closed_loop_kernel
 from hybridauv.simulation.faults import ACT_HOLD_VALUE, no_faults
 from hybridauv.simulation.plant import build_plant
@@ -51,6 +53,17 @@ def _stack_loop(ctrl, start, meas_table, fb_table, refs, cmd, info, n):
         stack_step_kernel(ctrl, state, 0.5 * k, meas_table[m], refs[m], cmd, info, fb_table[m])
         acc += cmd[0]
     return acc
+
+
+@njit(cache=True)
+def _detector_loop(det, start, meas_table, fb_table, period, n_act):
+    """The detector alone over a run's measurements and feedback (commands = feedback)."""
+    state = start.copy()
+    health, stuck, channels = np.ones(n_act), np.full(n_act, np.nan), np.zeros(12)
+    for k in range(meas_table.shape[0]):
+        detector_step_kernel(det, state, period * k, fb_table[k], fb_table[k], meas_table[k], health, stuck,
+                             channels)
+    return health[0]
 
 
 @njit(cache=True)
@@ -143,6 +156,11 @@ def main() -> None:
         t_today, t_aware = interleaved([runs["today"], runs["aware"]])
         print(f"  stack step ({what:28s}): today {t_today / n_control * 1e6:6.2f} us, aware "
               f"{t_aware / n_control * 1e6:6.2f} us (x{t_aware / t_today:4.2f})")
+        if what == "fault-free":
+            det_start = aware.detector.reset()
+            _detector_loop(aware.arrays.det, det_start, meas, fb, aware.period, n)
+            (t_det,) = interleaved([lambda: _detector_loop(aware.arrays.det, det_start, meas, fb, aware.period, n)])
+            print(f"  detector step alone (fault-free)          : {t_det / n_control * 1e6:6.2f} us")
 
     # The distributions alone, on random demands across the speed range.
     rng = np.random.default_rng(0)
