@@ -34,7 +34,9 @@ def timed_run(python: str, formats: str | None, folder: Path) -> tuple[float, di
     if formats:
         cmd += ["--formats", formats]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # Run outside any source tree: "-m" puts the working folder first on sys.path, which would
+    # make every installation run the tree the benchmark was started from.
+    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=folder.parent)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
