@@ -114,7 +114,9 @@ def main() -> None:
         fb = np.full(plant.n_act, np.nan)
         _stack_loop(stack.arrays, st, meas, ref, c, inf, 10, fb)
         n_stack = 20000
-        t_stack = best_of(lambda: _stack_loop(stack.arrays, st, meas, ref, c, inf, n_stack, fb))
+        # A fresh state per pass: the loop's clock restarts at 0, and a stack whose last step is
+        # later than the new one holds its command (a held step costs a fraction of a real one).
+        t_stack = best_of(lambda: _stack_loop(stack.arrays, stack.reset(), meas, ref, c, inf, n_stack, fb))
         us_stack = t_stack / n_stack * 1e6
         # End to end through the public wrapper (validation, stack build, log assembly).
         def wrapper():
