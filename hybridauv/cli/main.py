@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from ..core.checks import (
     positive_number,
 )
 from ..core.errors import ClusterUnreachable, ConfigError, ExitCode, RunInterrupted, SimulationDiverged
+from ..core.interrupts import stop_on_sigterm
 
 
 def parse_value(text: str, what: str) -> float:
@@ -103,6 +105,8 @@ class _Group(click.Group):
     """Turn every error into one clear line and its exit code (``docs/errors.md``), never a traceback."""
 
     def invoke(self, ctx):
+        # SIGTERM stops a command as Ctrl-C does (exit 130, what was computed so far kept).
+        signal.signal(signal.SIGTERM, stop_on_sigterm)
         try:
             return super().invoke(ctx)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):

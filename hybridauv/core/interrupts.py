@@ -20,7 +20,7 @@ CHUNK_PLANT_STEPS = 50_000
 
 
 class InterruptFlag:
-    """Set when SIGINT arrived during a :func:`sigint_flag` block."""
+    """Set when SIGINT (or the CLI's SIGTERM) arrived during a :func:`sigint_flag` block."""
 
     def __init__(self) -> None:
         self.raised = False
@@ -29,12 +29,22 @@ class InterruptFlag:
         return self.raised
 
 
+def stop_on_sigterm(signum, frame):
+    """The command line's SIGTERM handler: stop as Ctrl-C does. SIGTERM is what a job
+    scheduler or a process manager sends; without this it would kill the process with
+    nothing kept. Inside a :func:`sigint_flag` block it is recorded like SIGINT."""
+    raise KeyboardInterrupt("terminated (SIGTERM)")
+
+
 @contextmanager
 def sigint_flag():
     """Record SIGINT in the yielded :class:`InterruptFlag` instead of raising.
 
-    Only the main thread can own signal handlers: elsewhere (a Dask worker thread) the
-    flag stays unset and the block runs as it is. The previous handler is restored on exit.
+    SIGTERM is recorded too where the process stops on it as on Ctrl-C
+    (:func:`stop_on_sigterm`, the CLI); elsewhere (a library user, a worker that ends on
+    SIGTERM) its handler is left alone. Only the main thread can own signal handlers:
+    elsewhere (a Dask worker thread) the flag stays unset and the block runs as it is. The
+    previous handlers are restored on exit.
     """
     flag = InterruptFlag()
     if threading.current_thread() is not threading.main_thread():
@@ -44,8 +54,12 @@ def sigint_flag():
     def record(signum, frame):
         flag.raised = True
 
-    previous = signal.signal(signal.SIGINT, record)
+    signals = [signal.SIGINT]
+    if signal.getsignal(signal.SIGTERM) is stop_on_sigterm:
+        signals.append(signal.SIGTERM)
+    previous = {sig: signal.signal(sig, record) for sig in signals}
     try:
         yield flag
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
