@@ -25,8 +25,13 @@ CLI = [sys.executable, "-m", "hybridauv.cli.main"]
 
 @pytest.fixture(scope="module", autouse=True)
 def warm_cache():
-    """Compile (or load) the kernels into the shared Numba cache, so the child only loads them."""
+    """Compile (or load) the kernels into the shared Numba cache, so the child only loads them
+    (a child still compiling when the signal comes would stop before its loop: nothing to keep)."""
+    from hybridauv.scenarios.runner import run_scenario
+    from hybridauv.scenarios.schema import load_scenario
+
     warmup()
+    run_scenario(load_scenario("fig7_depth_sine").with_duration(2.0), labels=["msc"])
 
 
 def wait_for(predicate, timeout: float, what: str):
