@@ -64,7 +64,10 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
-def test_sigint_stops_a_24h_run_within_2_s_and_keeps_the_log(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_signal_stops_a_24h_run_within_2_s_and_keeps_the_log(tmp_path, sig):
+    """Ctrl-C, and SIGTERM (what a job scheduler or a process manager sends) the same way:
+    exit 130, the log so far written whole, not a kill that keeps nothing."""
     out = tmp_path / "out"
     proc = subprocess.Popen(CLI + ["run", "fig7_depth_sine", "--controller", "msc", "--duration", "86400",
                                    "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -73,7 +76,7 @@ def test_sigint_stops_a_24h_run_within_2_s_and_keeps_the_log(tmp_path):
         time.sleep(2.0)  # into the loop
         assert proc.poll() is None, proc.communicate()
         t0 = time.monotonic()
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         first = proc.stderr.readline()  # said when the loop has stopped, before the log is written
         elapsed = time.monotonic() - t0
         _, rest = proc.communicate(timeout=60)
@@ -128,28 +131,6 @@ def test_ctrl_c_stops_reproduce_and_its_workers_within_2_s(tmp_path):
     assert "Traceback" not in err and "interrupted" in err, err
     assert not any(alive(w) for w in workers)
     assert not list(out.rglob(".*.tmp"))
-
-
-def test_sigterm_stops_a_run_like_ctrl_c_and_keeps_the_log(tmp_path):
-    """What a job scheduler or a process manager sends: the same stop as Ctrl-C (exit 130,
-    the log so far written whole), not a kill that keeps nothing."""
-    out = tmp_path / "out"
-    proc = subprocess.Popen(CLI + ["run", "fig7_depth_sine", "--controller", "msc", "--duration", "86400",
-                                   "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for(out.exists, 60, "the output folder (checked before the run starts)")
-        time.sleep(2.0)  # into the loop
-        assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == ExitCode.INTERRUPTED, err
-    assert "interrupted at t =" in err and "Traceback" not in err, err
-    log = pd.read_csv(out / "msc.csv")
-    assert 0.0 < log["t"].iloc[-1] < 86400.0
-    assert not list(out.glob(".*.tmp"))
 
 
 def test_sigterm_stops_reproduce_and_its_workers(tmp_path):

@@ -303,10 +303,17 @@ def distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, d
         for j in range(n_act):
             acc += B[i, j] * efforts_out[j]
         achieved_out[i] = acc
+    controlled_residual(demand, achieved_out, residual_out)
+
+
+@njit(cache=True)
+def controlled_residual(demand, achieved, residual_out):
+    """Unmet demand per DOF: demand - achieved in the controlled rows, 0 elsewhere (N, N m)."""
+    for i in range(6):
         residual_out[i] = 0.0
     for a in range(CONTROLLED.shape[0]):
         i = CONTROLLED[a]
-        residual_out[i] = demand[i] - achieved_out[i]
+        residual_out[i] = demand[i] - achieved[i]
 
 
 @njit(cache=True)

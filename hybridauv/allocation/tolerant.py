@@ -44,7 +44,8 @@ import numpy as np
 from numba import njit
 
 from ..actuators.models import PROPELLER, FORCE_PHYSICAL, _local_velocity, propeller_thrust, table_propeller_thrust
-from .distribution import CONTROLLED, allocate_kernel, effectiveness_matrix, group_share, solve_group
+from .distribution import (CONTROLLED, allocate_kernel, controlled_residual, effectiveness_matrix, group_share,
+                           solve_group)
 
 #: Weight ratio between consecutive priority levels (normalised units). Large enough that
 #: a pass is close to lexicographic, small enough that four levels keep the normal
@@ -289,10 +290,7 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
             elif math.isfinite(stuck_effort[j]):
                 acc += B[i, j] * efforts_out[j]
         achieved_out[i] = acc
-        residual_out[i] = 0.0
-    for a in range(CONTROLLED.shape[0]):
-        i = CONTROLLED[a]
-        residual_out[i] = demand[i] - achieved_out[i]
+    controlled_residual(demand, achieved_out, residual_out)
 
 
 @njit(cache=True)
