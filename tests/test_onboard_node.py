@@ -97,6 +97,7 @@ def test_schedule_is_absolute_and_the_sim_clock_freewheels():
     assert not clock.due(0.5)  # extrapolated to 0.5 but no message yet: wait the grace
     mono[0] += 0.25 / 20.0 + 1e-9
     assert clock.due(0.5)  # the simulator is silent: the node keeps time
+    mono[0] += 0.5
     assert clock.update(0.0, 20.0, "b") and clock.first_stamp() == 0.0  # a restart
     stats = DeadlineStats(deadline=0.5)
     assert not stats.record(0.0, 0.01, 0.02, 1.0, 0.0, 0.01)
@@ -149,7 +150,7 @@ def test_stale_and_repeated_measurements_are_not_used(oid1):
     assert node.tick(0.5)["mode"] == "hold"  # the same message again: not used twice
     node.receive("measurement", _measurement(1, 0.7), 0.7)
     assert node.tick(1.5)["mode"] == "hold"  # arrived 0.8 s before the period: older than one period
-    node.receive("measurement", _measurement(2, -1.0), 1.9)
+    node.receive("measurement", _measurement(2, 0.0), 1.9)
     assert node.tick(2.0)["mode"] == "hold"  # not newer than the last used
     assert node.counters["stale"] == 2
 
@@ -230,7 +231,7 @@ class _LoopbackLink:
     def publish(self, kind, message):
         self.sent.append((kind, message, __import__("time").monotonic()))
 
-    def subscribe(self, kind, callback):
+    def subscribe(self, kind, callback, **_):
         pass
 
 

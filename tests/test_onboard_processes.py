@@ -224,3 +224,30 @@ def test_another_schema_version_is_refused_with_a_clear_status(wall_node):
     assert status["malformed"]["schema_version"] == 1
     assert "schema_version 2" in status["last_error"] and "speaks 1" in status["last_error"]
     assert proc.poll() is None
+
+
+def test_hostile_numbers_and_a_flood_cost_no_control_period(wall_node):
+    """A 400-digit integer (exit 70 before), values far outside the envelope, a 10 MB
+    payload and 10 000 good measurements at once: the node keeps its periods."""
+    proc, obs = wall_node
+    raw = '{"schema_version":1,"seq":0,"stamp":0,"eta":[0,0,%s,0,0,0],"nu":[0,0,0,0,0,0]}'
+    before = obs.of("status")[-1]
+    obs.link.publish_raw("measurement", (raw % ("9" * 400)).encode())
+    obs.link.publish_raw("measurement", (raw % "1e300").encode())
+    obs.link.publish_raw("measurement", (raw % "5e5").encode())  # deeper than the 300 m envelope
+    obs.link.publish_raw("measurement", b"[" * 10_000_000)
+    refused = obs.wait_for("status", lambda m: m["malformed"]["too_large"] >= 1, timeout=10)
+    assert refused["malformed"]["out_of_range"] - before["malformed"]["out_of_range"] == 2
+    assert refused["malformed"]["envelope"] - before["malformed"]["envelope"] == 1  # the latest is checked
+    assert refused["flags"]["implausible"] or any(m["flags"]["implausible"] for m in obs.of("status"))
+    flood_start = time.monotonic()
+    for k in range(10_000):
+        obs.link.publish("measurement", {"seq": k, "stamp": 1e-4 * k, "eta": [0.0] * 6, "nu": [0.0] * 6})
+    flood_end = time.monotonic()
+    obs.wait_for("status", lambda m: m["counters"]["measurements"] + m["counters"]["stale"] >= 10_000, timeout=10)
+    time.sleep(1.0)
+    statuses = [m for m in obs.of("status") if m["seq"] > before["seq"]]
+    stamps = [m["stamp"] for m in statuses]
+    assert max(b - a for a, b in zip(stamps, stamps[1:])) <= PERIOD + 1e-9  # no period lost
+    assert statuses[-1]["deadline"]["misses"] == before["deadline"]["misses"]
+    assert proc.poll() is None and flood_end - flood_start < 30

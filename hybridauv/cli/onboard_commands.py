@@ -16,7 +16,7 @@ from pathlib import Path
 
 import click
 
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, ExitCode
 
 #: The default endpoint of the two-terminal bench: the onboard node listens, the
 #: simulator connects.
@@ -25,15 +25,24 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 @contextlib.contextmanager
 def _stop_on_signals():
-    """An event set by SIGINT or SIGTERM (the loops check it at least every 50 ms); the
-    previous handlers are restored on leaving."""
+    """An event set by SIGINT, SIGTERM or SIGHUP (a closed terminal: handled as SIGTERM; the
+    loops check it at least every 50 ms); the previous handlers are restored on leaving."""
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         yield stop
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _watch_peers(session, connect, name: str, stop) -> None:
+    """Log an unreachable --connect endpoint while Zenoh retries it (a daemon thread)."""
+    from ..runtime.transport import report_unreachable
+
+    threading.Thread(target=report_unreachable, daemon=True,
+                     args=(session, connect, lambda line: click.echo(f"{name}: {line}", err=True), stop)).start()
 
 
 def _exit_now(code: int) -> None:
@@ -59,6 +68,10 @@ def _scenario_and_vehicle(scenario_name, vehicle_name):
     if sc is not None and load_vehicle(sc.scenario.vehicle).name != vehicle.name:
         raise ConfigError(f"--vehicle {vehicle_name}: the scenario '{sc.name}' is for vehicle "
                           f"'{sc.scenario.vehicle}'")
+    if sc is not None:
+        from ..scenarios.runner import check_references_in_envelope
+
+        check_references_in_envelope(sc, vehicle)
     return sc, vehicle
 
 
@@ -131,6 +144,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     stack = ControlStack(veh, cfg)
     safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
     node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None)
+    node.log = lambda line: click.echo(line, err=True)
     warm_up(node)
     if not 0.0 <= phase < stack.period:
         raise ConfigError(f"--phase {phase}: must be in [0, {stack.period}) s")
@@ -138,6 +152,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     node_clock = SimClock(grace=0.75 * stack.period) if clock == "sim" else WallClock()
     with _stop_on_signals() as stop:
         link = Link(open_session(listen, connect), node_id)
+        _watch_peers(link.session, connect, f"onboard {node_id}", stop)
         click.echo(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
                    f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
                    f"connect {list(connect)}", err=True)
@@ -165,11 +180,14 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
 @click.option("--seed", type=int, default=None, help="noise seed (default: the scenario's)")
 @click.option("--wait-for-controller", type=float, default=30.0, show_default=True,
               help="s to wait for the onboard node's status before starting (0: start at once)")
+@click.option("--watchdog", type=float, default=2.0, show_default=True,
+              help="s of simulated time without a command before the vehicle's safe action")
 def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
-                    plant_step, seed, wait_for_controller):
+                    plant_step, seed, wait_for_controller, watchdog):
     """The plant as a node: command in, measurement + simulated clock out, at RATE x real time.
 
-    Without --listen/--connect it connects to tcp/127.0.0.1:7447.
+    Without --listen/--connect it connects to tcp/127.0.0.1:7447. With no command for
+    --watchdog s it applies the vehicle's safe action; a run that ends so exits 1.
     """
     import numpy as np
 
@@ -178,36 +196,52 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
     from ..runtime.transport import Link, open_session
     from ..simulation.vehicle_node import VehicleSimulator, run_vehicle_sim
 
+    from ..simulation.vehicle_node import check_rate
+
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
-    for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate), ("--rate", rate)):
+    check_rate(rate)
+    for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate), ("--watchdog", watchdog)):
         if not (value > 0 and math.isfinite(value)):
             raise ConfigError(f"{name} {value}: must be a finite number > 0")
+    if not (wait_for_controller >= 0 and math.isfinite(wait_for_controller)):
+        raise ConfigError(f"--wait-for-controller {wait_for_controller}: must be a finite number >= 0 s "
+                          f"(0: start at once)")
+    if seed is not None and seed < 0:
+        raise ConfigError(f"--seed {seed}: must be >= 0")
     if plant_step is not None and not (plant_step > 0 and math.isfinite(plant_step)):
         raise ConfigError(f"--plant-step {plant_step}: must be a finite number > 0 s")
     h = plant_step or (sc.scenario.plant_step if sc is not None else 0.02)
+    say = lambda line: click.echo(line, err=True)  # noqa: E731
     if sc is not None:
         current = lambda t: sc.current.values(np.array([t]))[0]  # noqa: E731
         sim = VehicleSimulator(veh, h, sc.initial.eta, sc.initial.nu, current, sc.noise.std_vector(),
-                               sc.scenario.seed if seed is None else seed)
+                               sc.scenario.seed if seed is None else seed, log=say)
     else:
-        sim = VehicleSimulator(veh, h, seed=seed)
+        sim = VehicleSimulator(veh, h, seed=seed, log=say)
     probe = VehicleSimulator(veh, h)  # compile (or load) the plant, encode once: before the clock starts
     probe.step()
     encode("measurement", probe.measurement_message())
     listen, connect = _endpoints(listen, connect, default_listen=False)
     with _stop_on_signals() as stop:
         link = Link(open_session(listen, connect), node_id)
-        click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s; listen "
-                   f"{list(listen)} connect {list(connect)}", err=True)
+        _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop)
+        click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, watchdog "
+                   f"{watchdog:g} s ('{veh.safe_action.name}'); listen {list(listen)} connect {list(connect)}",
+                   err=True)
         try:
             t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
-                                    wait_for_controller if wait_for_controller > 0 else None)
+                                    wait_for_controller if wait_for_controller > 0 else None, watchdog)
         except SimulationDiverged as err:
             raise SimulationDiverged(f"vehicle-sim {node_id}: {err}", err.time, err.state) from None
         finally:
             link.close()
+        refused = {k: v for k, v in sim.malformed.items() if v}
         click.echo(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
-                   f"{sum(sim.malformed.values())} refused", err=True)
+                   f"{sum(refused.values())} refused {refused or ''}".rstrip(), err=True)
+        if sim.watchdog_on:
+            click.echo(f"error: vehicle-sim {node_id}: the run ended under the watchdog: no command for "
+                       f"{t_end - sim.last_command_t:.2f} s (the safe action was applied)", err=True)
+            _exit_now(ExitCode.INCOMPLETE)
         if stop.is_set():
             _exit_now(0)
 

@@ -9,6 +9,13 @@ so sleeping late in one period never shifts the next (no drift). A node's clock 
   timeouts still run if the simulator dies (the clock "freewheels"); a new ``epoch`` (a
   restarted simulator) re-bases it.
 
+A clock message is believed only if a simulator could have sent it: within an epoch the
+time never goes back and never jumps further than ``rate x`` (wall time since the last
+message + :data:`CLOCK_SLACK`); a new epoch is taken only after the current one has been
+silent for :data:`EPOCH_SILENCE` s of wall time, and an epoch once left is never taken
+again (a forged or second simulator cannot shift, stop or rewind the node's time). The
+rate itself is bounded by the schema (:data:`hybridauv.runtime.messages.MAX_RATE`).
+
 Every clock takes its monotonic source as an argument, so tests drive it by hand.
 """
 
@@ -20,6 +27,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .messages import MessageError
+
+#: s of wall time added to the elapsed time when judging a clock jump (messages bunch up
+#: on a loaded machine or after a simulator's catch-up).
+CLOCK_SLACK = 1.0
+#: s of wall time the current epoch must have been silent before another one is taken.
+EPOCH_SILENCE = 0.5
 
 
 class WallClock:
@@ -79,6 +94,7 @@ class SimClock:
         self._rate = 1.0
         self.epoch = ""
         self._first = 0.0
+        self._retired: set[str] = set()  # epochs left: never taken again
         self.wake = threading.Event()  # set on every clock message
 
     @property
@@ -106,13 +122,34 @@ class SimClock:
             return self._stamp if self.started else 0.0
 
     def update(self, stamp: float, rate: float, epoch: str) -> bool:
-        """A clock message arrived; returns True if it starts a new epoch."""
+        """A clock message arrived; returns True if it starts a new epoch.
+
+        Raises MessageError (reason ``clock``) for a message the module doc refuses; the
+        clock is then unchanged.
+        """
+        stamp, rate = float(stamp), float(rate)
         with self._lock:
+            now = self._monotonic()
             new_epoch = epoch != self.epoch
+            if new_epoch and self.started:
+                silent = now - self._at
+                if epoch in self._retired:
+                    raise MessageError("clock", f"clock refused: epoch '{epoch}' was left before")
+                if silent < EPOCH_SILENCE:
+                    raise MessageError("clock", f"clock refused: epoch '{epoch}' while epoch '{self.epoch}' is "
+                                                f"running (silent {silent:.2f} s < {EPOCH_SILENCE:g} s): "
+                                                f"a second simulator?")
+                self._retired.add(self.epoch)
+            elif not new_epoch:
+                if stamp < self._stamp:
+                    raise MessageError("clock", f"clock refused: stamp {stamp:g} s before the last {self._stamp:g} s")
+                allowed = max(self._rate, rate) * (now - self._at + CLOCK_SLACK)
+                if stamp - self._stamp > allowed:
+                    raise MessageError("clock", f"clock refused: a jump of {stamp - self._stamp:g} s, more than "
+                                                f"rate x elapsed allows ({allowed:g} s)")
             if new_epoch:
-                self._first = float(stamp)
-            if new_epoch or stamp >= self._stamp:
-                self._stamp, self._at, self._rate, self.epoch = float(stamp), self._monotonic(), float(rate), epoch
+                self._first = stamp
+            self._stamp, self._at, self._rate, self.epoch = stamp, now, rate, epoch
         self.wake.set()
         return new_epoch
 

@@ -14,6 +14,15 @@ Every message carries ``schema_version``; a node refuses a message of another ve
 (:class:`MessageError` with ``reason == "schema_version"``). Numbers must be finite: JSON
 has no NaN or infinity, and a literal that overflows a float (``1e400``) is refused too.
 
+Hostile input is bounded before it costs anything: a payload longer than
+:data:`MAX_MESSAGE_BYTES` is refused unparsed (``too_large``); an integer literal of more
+than :data:`MAX_INTEGER_DIGITS` digits is refused while parsing (a 400-digit number is
+not converted), and any number beyond +-:data:`MAX_NUMBER` is refused (``out_of_range``); a
+``stamp`` must lie in [0, :data:`MAX_STAMP`] s and a clock's ``rate`` in [0,
+:data:`MAX_RATE`] (``out_of_range``); arrays have at most :data:`MAX_ACTUATORS` entries.
+Whether the values can describe the vehicle is the receiver's check
+(:mod:`hybridauv.vehicle.envelope`, reason ``envelope``).
+
 Units are SI with the SNAME/NED conventions of the package: ``eta`` = [x, y, z, phi,
 theta, psi] (m, rad; earth frame NED, ZYX Euler angles), ``nu`` = [u, v, w, p, q, r]
 (m/s, rad/s; body frame). Times (``stamp``) are seconds on the sender's clock: the
@@ -31,13 +40,28 @@ from typing import Any
 SCHEMA_VERSION = 1
 
 #: Why a received message was refused (the keys of the node's ``malformed`` counters).
-MALFORMED_REASONS = ("bad_json", "schema_version", "shape", "non_finite", "unknown_actuator")
+MALFORMED_REASONS = ("bad_json", "schema_version", "shape", "non_finite", "unknown_actuator", "too_large",
+                     "out_of_range", "envelope", "clock")
+
+#: Longest payload parsed, bytes (a measurement of 8 actuators is ~700 bytes, a status ~1.5 k).
+MAX_MESSAGE_BYTES = 65536
+#: Most digits of a JSON integer literal (a seq counter at 1 kHz needs 13 in 300 years).
+MAX_INTEGER_DIGITS = 15
+#: Largest magnitude of any number in a message.
+MAX_NUMBER = 1.0e12
+#: s, latest stamp (31 years of a sender's clock; keeps MCAP's ns timestamps in 64 bits).
+MAX_STAMP = 1.0e9
+#: Largest simulated-time rate of a clock message (simulated s per wall s).
+MAX_RATE = 100.0
+#: Most entries of an actuator list.
+MAX_ACTUATORS = 64
 
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
 
 
-def _number(description: str) -> dict:
-    return {"type": "number", "description": description}
+def _number(description: str, minimum: float | None = None, maximum: float | None = None) -> dict:
+    bounds = {k: v for k, v in (("minimum", minimum), ("maximum", maximum)) if v is not None}
+    return {"type": "number", **bounds, "description": description}
 
 
 def _vector(n: int, description: str) -> dict:
@@ -49,7 +73,7 @@ def _message(kind: str, description: str, properties: dict, required: tuple[str,
     head = {
         "schema_version": {"const": SCHEMA_VERSION, "description": "version of this schema"},
         "seq": {"type": "integer", "minimum": 0, "description": "sender's message counter"},
-        "stamp": _number("s, sender's clock (simulated time under a clock topic)"),
+        "stamp": _number("s, sender's clock (simulated time under a clock topic)", 0.0, MAX_STAMP),
     }
     return {
         "$schema": _DRAFT,
@@ -82,7 +106,7 @@ SCHEMAS: dict[str, dict] = {
         {
             "eta": _vector(6, "[x, y, z, phi, theta, psi]: m, rad; earth frame NED, ZYX Euler angles"),
             "nu": _vector(6, "[u, v, w, p, q, r]: m/s, rad/s; body frame"),
-            "actuator_feedback": {"type": "array", "items": _ACTUATOR_VALUE,
+            "actuator_feedback": {"type": "array", "items": _ACTUATOR_VALUE, "maxItems": MAX_ACTUATORS,
                                   "description": "measured actuator states (optional)"},
         },
         ("eta", "nu")),
@@ -104,10 +128,12 @@ SCHEMAS: dict[str, dict] = {
                                                               "(empty unless mode is safe or shutdown)"},
             "measurement_seq": {"type": "integer", "minimum": -1,
                                 "description": "seq of the measurement used (-1: none)"},
-            "actuators": {"type": "array", "items": _ACTUATOR_VALUE,
+            "actuators": {"type": "array", "items": _ACTUATOR_VALUE, "maxItems": MAX_ACTUATORS,
                           "description": "one entry per actuator of the vehicle"},
+            "instance": {"type": "string", "description": "id of this run of the node (changes on restart): "
+                                                          "two instances on one vehicle are two nodes"},
         },
-        ("node", "mode", "safe_action", "measurement_seq", "actuators")),
+        ("node", "mode", "safe_action", "measurement_seq", "actuators", "instance")),
     "status": _message(
         "status", "Health and internals of the onboard node, every control period.",
         {
@@ -125,9 +151,15 @@ SCHEMAS: dict[str, dict] = {
                     ("residual", "a demand was not met by the actuators"),
                     ("output_limited", "a control law hit its output limit"),
                     ("schema_mismatch", "a message of another schema_version was refused"),
+                    ("implausible", "an input outside the vehicle's envelope or the schema's range was "
+                                    "refused this period"),
+                    ("clock_refused", "a clock message was refused this period (a jump, an old or "
+                                      "competing epoch)"),
+                    ("duplicate_node", "another node with this id commands the vehicle"),
                 )},
                 "required": ["measurement_timeout", "measurement_missing", "reference_missing",
-                             "residual", "output_limited", "schema_mismatch"],
+                             "residual", "output_limited", "schema_mismatch", "implausible", "clock_refused",
+                             "duplicate_node"],
                 "additionalProperties": False,
                 "description": "condition flags",
             },
@@ -142,7 +174,8 @@ SCHEMAS: dict[str, dict] = {
                 "properties": {k: {"type": "integer", "minimum": 0, "description": d} for k, d in (
                     ("measurements", "valid measurements received"),
                     ("references", "valid references received"),
-                    ("stale", "valid messages not used: too old, or not newer than the last"),
+                    ("stale", "valid messages not used: too old, not newer than the last, or replaced "
+                              "by a newer one before a period started"),
                     ("malformed", "messages refused (sum of the malformed counters)"),
                 )},
                 "required": ["measurements", "references", "stale", "malformed"],
@@ -181,7 +214,7 @@ SCHEMAS: dict[str, dict] = {
     "clock": _message(
         "clock", "Simulated time of a vehicle simulator (stamp = simulated time).",
         {
-            "rate": {"type": "number", "minimum": 0, "description": "simulated seconds per wall-clock second"},
+            "rate": _number("simulated seconds per wall-clock second", 0.0, MAX_RATE),
             "epoch": {"type": "string", "description": "id of this run of the simulator (changes on restart)"},
         },
         ("rate", "epoch")),
@@ -214,8 +247,11 @@ _TYPES = {
 }
 
 
-def schema_errors(value: Any, schema: dict, path: str = "") -> list[str]:
-    """Where ``value`` breaks ``schema`` (empty if it conforms); the subset in the module doc."""
+def schema_errors(value: Any, schema: dict, path: str = "", ranges: bool = True) -> list[str]:
+    """Where ``value`` breaks ``schema`` (empty if it conforms); the subset in the module doc.
+
+    ``ranges=False`` skips ``minimum`` and ``maximum`` (the shape alone).
+    """
     where = path or "message"
     if "const" in schema and value != schema["const"]:
         return [f"{where} = {value!r}: must be {schema['const']!r}"]
@@ -224,8 +260,12 @@ def schema_errors(value: Any, schema: dict, path: str = "") -> list[str]:
     kind = schema.get("type")
     if kind is not None and not _TYPES[kind](value):
         return [f"{where}: must be {'an' if kind[0] in 'aeiou' else 'a'} {kind}, got {type(value).__name__}"]
-    if "minimum" in schema and value < schema["minimum"]:
+    if ranges and "minimum" in schema and value < schema["minimum"]:
         return [f"{where} = {value!r}: must be >= {schema['minimum']}"]
+    if ranges and "maximum" in schema and value > schema["maximum"]:
+        return [f"{where} = {value!r}: must be <= {schema['maximum']:g}"]
+    if ranges and kind in ("number", "integer") and abs(value) > MAX_NUMBER:
+        return [f"{where} = {value:g}: beyond +-{MAX_NUMBER:g}"]
     errors: list[str] = []
     if kind == "object":
         props = schema.get("properties", {})
@@ -234,7 +274,7 @@ def schema_errors(value: Any, schema: dict, path: str = "") -> list[str]:
             errors += [f"{where}: unknown field '{k}'" for k in value if k not in props]
         for k, v in value.items():
             if k in props:
-                errors += schema_errors(v, props[k], f"{path}.{k}" if path else k)
+                errors += schema_errors(v, props[k], f"{path}.{k}" if path else k, ranges)
     elif kind == "array":
         n = len(value)
         if n < schema.get("minItems", 0) or n > schema.get("maxItems", n):
@@ -243,12 +283,29 @@ def schema_errors(value: Any, schema: dict, path: str = "") -> list[str]:
             errors.append(f"{where}: {n} items, expected {size}")
         elif "items" in schema:
             for i, v in enumerate(value):
-                errors += schema_errors(v, schema["items"], f"{where}[{i}]")
+                errors += schema_errors(v, schema["items"], f"{where}[{i}]", ranges)
     return errors
 
 
 def _refuse_constant(name: str):
     raise MessageError("non_finite", f"non-finite number {name} (JSON has none)")
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INTEGER_DIGITS:
+        raise MessageError("out_of_range", f"an integer of {len(text.lstrip('-'))} digits (at most "
+                                           f"{MAX_INTEGER_DIGITS}; numbers are within +-{MAX_NUMBER:g})")
+    value = int(text)
+    if abs(value) > MAX_NUMBER:
+        raise MessageError("out_of_range", f"number {value} beyond +-{MAX_NUMBER:g}")
+    return value
+
+
+def _bounded_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise MessageError("non_finite", f"number {text[:40]} overflows a float")
+    return value
 
 
 def _all_finite(value: Any) -> bool:
@@ -268,12 +325,17 @@ def decode(kind: str, payload: bytes | str) -> dict:
     ------
     MessageError
         ``bad_json`` (not JSON, not an object), ``schema_version`` (another version),
-        ``shape`` (missing/unknown fields, wrong types or sizes), ``non_finite``.
+        ``shape`` (missing/unknown fields, wrong types or sizes), ``non_finite``,
+        ``too_large`` (more than MAX_MESSAGE_BYTES, not parsed), ``out_of_range`` (a
+        number beyond the schema's range).
     """
+    if len(payload) > MAX_MESSAGE_BYTES:
+        raise MessageError("too_large", f"{kind} refused: {len(payload)} bytes, at most {MAX_MESSAGE_BYTES}")
     try:
-        data = json.loads(payload, parse_constant=_refuse_constant)
-    except MessageError:
-        raise
+        data = json.loads(payload, parse_constant=_refuse_constant, parse_int=_bounded_int,
+                          parse_float=_bounded_float)
+    except MessageError as err:
+        raise MessageError(err.reason, f"{kind} refused: {err}") from None
     except (ValueError, TypeError, RecursionError) as err:
         raise MessageError("bad_json", f"{kind}: not JSON ({err})") from None
     if not isinstance(data, dict):
@@ -282,10 +344,11 @@ def decode(kind: str, payload: bytes | str) -> dict:
     if version != SCHEMA_VERSION:
         raise MessageError("schema_version", f"{kind} refused: schema_version {version!r}, this node "
                                              f"speaks {SCHEMA_VERSION}")
-    errors = schema_errors(data, SCHEMAS[kind])
-    if errors:
-        more = f" (+{len(errors) - 3} more)" if len(errors) > 3 else ""
-        raise MessageError("shape", f"{kind} refused: " + "; ".join(errors[:3]) + more)
+    for reason, ranges in (("shape", False), ("out_of_range", True)):
+        errors = schema_errors(data, SCHEMAS[kind], ranges=ranges)
+        if errors:
+            more = f" (+{len(errors) - 3} more)" if len(errors) > 3 else ""
+            raise MessageError(reason, f"{kind} refused: " + "; ".join(errors[:3]) + more)
     if not _all_finite(data):
         raise MessageError("non_finite", f"{kind} refused: a number is not finite")
     return data

@@ -3,8 +3,11 @@
 :func:`run_onboard` is the node's main loop: it waits for each period's start on the
 node's clock (absolute schedule, see :mod:`hybridauv.runtime.clock`), hands the node what
 arrived since the last period, publishes the command and then the status, and keeps the
-deadline statistics. Received payloads are queued by the transport's threads and handed
-over on the loop's thread, so the node itself is single-threaded.
+deadline statistics. Received payloads are decoded on the transport's threads into an
+:class:`Inbox` and handed over on the loop's thread, so the node itself is
+single-threaded. The inbox keeps only the latest valid measurement and reference (the
+ones replaced are counted as stale) and counts refusals by reason, so a flood of any size
+costs a period one message: it never delays a command.
 
 When ``stop`` is set (the CLI sets it on SIGINT/SIGTERM) the loop ends within 50 ms and
 the node's safe command is published once.
@@ -12,12 +15,11 @@ the node's safe command is published once.
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 
 from .clock import DeadlineStats, PeriodicSchedule, SimClock
-from .messages import MessageError, decode, encode
+from .messages import MAX_MESSAGE_BYTES, MessageError, decode, encode
 from .onboard import OnboardNode
 
 #: Longest wait between checks of ``stop`` (s, wall clock).
@@ -36,6 +38,54 @@ def warm_up(node: OnboardNode) -> None:
     encode("status", twin.status_message(0.0, DeadlineStats(deadline=node.period).summary()))
 
 
+class Inbox:
+    """What arrived since the last period (module doc); ``put`` from any thread, ``hand_over``
+    on the loop's thread."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._latest: dict[str, tuple[dict, float]] = {}
+        self._superseded = 0
+        self._refused: dict[str, list] = {}  # reason -> [count, last error]
+        self._commands: list[dict] = []
+
+    def put(self, kind: str, payload: bytes, arrived: float) -> None:
+        try:
+            msg = decode(kind, payload)
+        except MessageError as err:
+            self.refused(err)
+            return
+        with self._lock:
+            if kind == "command":
+                if len(self._commands) < 16:
+                    self._commands.append(msg)
+                return
+            self._superseded += kind in self._latest
+            self._latest[kind] = (msg, arrived)
+
+    def refused(self, err: MessageError) -> None:
+        with self._lock:
+            entry = self._refused.setdefault(err.reason, [0, err])
+            entry[0] += 1
+            entry[1] = err
+
+    def hand_over(self, node: OnboardNode) -> None:
+        """Give ``node`` what arrived: refusals counted, the latest messages accepted."""
+        with self._lock:
+            latest, self._latest = self._latest, {}
+            superseded, self._superseded = self._superseded, 0
+            refused, self._refused = self._refused, {}
+            commands, self._commands = self._commands, []
+        for count, err in refused.values():
+            node.refuse(err, count)
+        node.superseded(superseded)
+        for msg in commands:
+            node.heard_command(msg)
+        for kind in ("reference", "measurement"):
+            if kind in latest:
+                node.accept(kind, *latest[kind])
+
+
 def run_onboard(node: OnboardNode, link, clock, stop: threading.Event, phase: float = 0.0,
                 max_periods: int | None = None) -> DeadlineStats:
     """Run ``node`` until ``stop`` is set (or ``max_periods`` periods); returns the statistics.
@@ -52,34 +102,29 @@ def run_onboard(node: OnboardNode, link, clock, stop: threading.Event, phase: fl
     """
     schedule = PeriodicSchedule(node.period, phase)
     stats = DeadlineStats(deadline=node.period)
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    inbox = Inbox()
 
     def enqueue(kind):
-        return lambda payload: inbox.put((kind, payload, clock.now()))
+        return lambda payload: inbox.put(kind, payload, clock.now())
 
-    link.subscribe("measurement", enqueue("measurement"))
-    link.subscribe("reference", enqueue("reference"))
+    def too_large(kind):
+        return lambda size: inbox.refused(MessageError("too_large", f"{kind} refused: {size} bytes, at most "
+                                                                    f"{MAX_MESSAGE_BYTES}"))
+
+    for kind in ("measurement", "reference", "command"):  # command: another node with this id
+        link.subscribe(kind, enqueue(kind), too_large=too_large(kind))
     if isinstance(clock, SimClock):
         def on_clock(payload):
             try:
                 msg = decode("clock", payload)
+                clock.update(msg["stamp"], msg["rate"], msg["epoch"])
             except MessageError as err:
-                inbox.put(("refused", err, 0.0))
-                return
-            clock.update(msg["stamp"], msg["rate"], msg["epoch"])
+                inbox.refused(err)
 
-        link.subscribe("clock", on_clock)
+        link.subscribe("clock", on_clock, too_large=too_large("clock"))
 
     def drain():
-        while True:
-            try:
-                kind, payload, arrived = inbox.get_nowait()
-            except queue.Empty:
-                return
-            if kind == "refused":
-                node.refuse(payload)
-            else:
-                node.receive(kind, payload, arrived)
+        inbox.hand_over(node)
 
     def wait(seconds):
         if isinstance(clock, SimClock):

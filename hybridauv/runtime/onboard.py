@@ -18,20 +18,30 @@ Safety behaviour (``docs/onboard.md``):
   wound up before it) and its commands are blended from the safe command over
   ``resume_periods`` periods (bumpless return);
 * a message that cannot be used (bad JSON, another schema version, wrong fields or
-  sizes, non-finite numbers, unknown actuators) is counted by reason and dropped; the
-  node never raises on input;
+  sizes, non-finite numbers, unknown actuators, too large, numbers beyond the schema's
+  range) is counted by reason and dropped; the node never raises on input;
+* a measurement or reference outside the vehicle's plausibility envelope
+  (:mod:`hybridauv.vehicle.envelope`: depth, speed, rates, angles) is refused the same
+  way (reason ``envelope``, flag ``implausible``): a refused measurement is a missing
+  one (hold, then the safe action), a refused reference leaves the last valid one;
 * no reference received yet -> the safe action (a node with no goal does not move).
 """
 
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..stack.stack import DOF_LABELS
 from ..core.errors import ConfigError
+from ..vehicle.envelope import PlausibilityEnvelope
 from .messages import MALFORMED_REASONS, MessageError, decode
+
+#: Refusal reasons that raise the ``implausible`` flag (values, not form).
+IMPLAUSIBLE_REASONS = ("envelope", "out_of_range", "non_finite", "too_large")
 
 #: Command modes (the ``mode`` of a command message).
 MODE_CONTROL, MODE_HOLD, MODE_RESUMING, MODE_SAFE, MODE_SHUTDOWN = "control", "hold", "resuming", "safe", "shutdown"
@@ -131,6 +141,14 @@ class OnboardNode:
         self._names = list(stack.actuator_names)
         self._units = list(stack.command_units)
         self._timed_reference = reference
+        self.envelope = PlausibilityEnvelope.of(vehicle)
+        #: id of this run of the node (in every command): another instance on the topics is
+        #: a second node with the same id
+        self.instance = f"{os.getpid()}-{time.monotonic_ns()}"
+        self.other_instances: set[str] = set()
+        #: ``log(line)`` for what an operator must know (set by the CLI)
+        self.log = lambda line: None
+        self._implausible = self._clock_refused = False
         self.state = stack.reset()
         self.counters = {"measurements": 0, "references": 0, "stale": 0}
         #: latest reported actuator states by name (rpm, N, rad), from ``actuator_feedback``
@@ -158,28 +176,59 @@ class OnboardNode:
         Returns True if it was accepted; a refused message is counted and dropped.
         """
         try:
-            msg = decode(kind, payload)
+            return self.accept(kind, decode(kind, payload), arrived)
+        except MessageError as err:
+            self.refuse(err)
+            return False
+
+    def accept(self, kind: str, msg: dict, arrived: float) -> bool:
+        """A decoded message of ``kind``; checked against the vehicle's envelope first."""
+        try:
             if kind == "measurement":
                 self._accept_measurement(msg, arrived)
             else:
-                self._reference = np.array([msg["u_d"], msg["psi_d"], msg["z_d"]], dtype=np.float64)
+                ref = (msg["u_d"], msg["psi_d"], msg["z_d"])
+                problem = self.envelope.reference_problem(*ref)
+                if problem:
+                    raise MessageError("envelope", f"reference refused: {problem}")
+                self._reference = np.array(ref, dtype=np.float64)
                 self.counters["references"] += 1
             return True
         except MessageError as err:
             self.refuse(err)
             return False
 
-    def refuse(self, err: MessageError) -> None:
-        """Count a refused message (of any topic the node reads) and keep its reason."""
-        self.malformed[err.reason] += 1
+    def refuse(self, err: MessageError, count: int = 1) -> None:
+        """Count ``count`` refused messages (of any topic the node reads) and keep the reason."""
+        self.malformed[err.reason] += count
         self.last_error = str(err)
         self._refused_this_period = True
         if err.reason == "schema_version":
             self._schema_mismatch = True
+        if err.reason in IMPLAUSIBLE_REASONS:
+            self._implausible = True
+        if err.reason == "clock":
+            self._clock_refused = True
+
+    def superseded(self, count: int) -> None:
+        """``count`` valid measurements or references were replaced by newer ones before a
+        period used them (a flood): counted, as stale."""
+        self.counters["stale"] += count
+
+    def heard_command(self, msg: dict) -> None:
+        """A command on this node's own topic: from another instance, a second node."""
+        other = str(msg.get("instance"))
+        if other != self.instance and other not in self.other_instances:
+            self.other_instances.add(other)
+            self.log(f"onboard {self.node_id}: another onboard node with this id commands the vehicle "
+                     f"(instance {other}; this one is {self.instance}): stop one of them")
 
     def _accept_measurement(self, msg: dict, arrived: float) -> None:
         feedback = msg.get("actuator_feedback", ())
         check_actuator_values(feedback, self._names, self._units, "measurement")
+        problem = self.envelope.measurement_problem(msg["eta"] + msg["nu"])
+        if problem:
+            raise MessageError("envelope", f"measurement refused: {problem}")
         self.actuator_feedback.update({item["name"]: float(item["value"]) for item in feedback})
         state = np.array(msg["eta"] + msg["nu"], dtype=np.float64)
         sent = {f["name"]: float(f["value"]) for f in msg.get("actuator_feedback", ())}
@@ -247,7 +296,7 @@ class OnboardNode:
         msg = {
             "seq": self._command_seq, "stamp": float(t), "node": self.node_id, "mode": mode,
             "safe_action": self.safe_action if mode in (MODE_SAFE, MODE_SHUTDOWN) else "",
-            "measurement_seq": int(measurement_seq),
+            "measurement_seq": int(measurement_seq), "instance": self.instance,
             "actuators": [{"name": n, "value": float(v), "unit": u}
                           for n, v, u in zip(self._names, self._last_command, self._units)],
         }
@@ -261,7 +310,8 @@ class OnboardNode:
         zeros6 = [0.0] * 6
         timed_out = self._missing >= self.safety.timeout_periods
         safe = self.mode in (MODE_SAFE, MODE_SHUTDOWN)
-        degraded = self.mode in (MODE_HOLD, MODE_RESUMING) or self._refused_this_period
+        degraded = (self.mode in (MODE_HOLD, MODE_RESUMING) or self._refused_this_period
+                    or bool(self.other_instances))
         msg = {
             "seq": self._status_seq, "stamp": float(t), "node": self.node_id,
             "state": state or self.mode,
@@ -273,6 +323,9 @@ class OnboardNode:
                 "residual": bool(info and info["residual_flag"]),
                 "output_limited": bool(info and info["output_limited"]),
                 "schema_mismatch": self._schema_mismatch,
+                "implausible": self._implausible,
+                "clock_refused": self._clock_refused,
+                "duplicate_node": bool(self.other_instances),
             },
             "reference": [float(v) for v in ref] if ref is not None else [0.0, 0.0, 0.0],
             "eps": float(info["eps"]) if info else 0.0,
@@ -286,5 +339,5 @@ class OnboardNode:
             "deadline": deadline,
         }
         self._status_seq += 1
-        self._refused_this_period = False
+        self._refused_this_period = self._implausible = self._clock_refused = False
         return msg

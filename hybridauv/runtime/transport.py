@@ -14,7 +14,7 @@ import socket
 import threading
 
 from ..core.errors import ConfigError
-from .messages import encode, topic
+from .messages import MAX_MESSAGE_BYTES, encode, topic
 
 _ENDPOINT = re.compile(r"^(tcp|udp|quic|tls|ws|unixsock-stream)/.+$")
 
@@ -54,6 +54,26 @@ def open_session(listen=(), connect=()):
                           f"{reason}") from None
 
 
+def report_unreachable(session, connect, log, stop, first: float = 2.0, longest: float = 60.0) -> None:
+    """Log while no peer is connected although ``connect`` endpoints were given: after
+    ``first`` s, then at doubling intervals up to ``longest`` s (Zenoh keeps retrying;
+    the log says so). Runs until ``stop`` is set; start it on a daemon thread."""
+    if not connect:
+        return
+    waited, interval = 0.0, first
+    while not stop.wait(interval):
+        waited += interval
+        try:
+            peers = list(session.info.peers_zid())
+        except Exception:  # noqa: BLE001 - a closed session: nothing left to watch
+            return
+        if peers:
+            waited, interval = 0.0, first  # connected: watch again from the start
+            continue
+        log(f"no peer reachable on {list(connect)} after {waited:.0f} s; still retrying")
+        interval = min(2.0 * interval, longest)
+
+
 def free_tcp_port() -> int:
     """A TCP port on 127.0.0.1 that is free now (for tests and ``sil``)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -65,7 +85,9 @@ class Link:
     """Publishers and subscribers of one node's topics on a session.
 
     ``publish(kind, message)`` encodes (schema-checked) and sends; ``subscribe(kind,
-    callback)`` calls ``callback(payload_bytes)`` on Zenoh's thread for every sample.
+    callback)`` calls ``callback(payload_bytes)`` on Zenoh's thread for every sample of at
+    most ``max_bytes``; a larger one is not copied out of Zenoh: ``too_large(size)`` is
+    called instead (if given).
     """
 
     def __init__(self, session, node_id: str):
@@ -87,18 +109,29 @@ class Link:
                 pub = self._publishers[kind] = self.session.declare_publisher(topic(self.node_id, kind))
         pub.put(payload)
 
-    def subscribe(self, kind: str, callback) -> None:
+    def subscribe(self, kind: str, callback, too_large=None, max_bytes: int = MAX_MESSAGE_BYTES) -> None:
         def on_sample(sample):
+            size = len(sample.payload)
+            if size > max_bytes:
+                if too_large is not None:
+                    too_large(size)
+                return
             callback(sample.payload.to_bytes())
 
         self._subscribers.append(self.session.declare_subscriber(topic(self.node_id, kind), on_sample))
 
-    def subscribe_all(self, callback) -> None:
-        """``callback(kind, payload_bytes)`` for every topic of the node."""
+    def subscribe_all(self, callback, too_large=None, max_bytes: int = MAX_MESSAGE_BYTES) -> None:
+        """``callback(kind, payload_bytes)`` for every topic of the node (``too_large(kind,
+        size)`` for a sample over ``max_bytes``)."""
         prefix = topic(self.node_id, "")
 
         def on_sample(sample):
             key = str(sample.key_expr)
+            size = len(sample.payload)
+            if size > max_bytes:
+                if too_large is not None:
+                    too_large(key[len(prefix):], size)
+                return
             callback(key[len(prefix):], sample.payload.to_bytes())
 
         self._subscribers.append(self.session.declare_subscriber(prefix + "*", on_sample))

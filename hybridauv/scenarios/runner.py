@@ -92,6 +92,17 @@ def sensor_noise(scenario: Scenario, n_control: int) -> np.ndarray:
     return rng.standard_normal((n_control, 12)) * std
 
 
+def check_references_in_envelope(scenario: Scenario, vehicle: Vehicle) -> None:
+    """The scenario's references stay inside the vehicle's plausibility envelope (depth,
+    speed, heading bounds of :mod:`hybridauv.vehicle.envelope`), ConfigError otherwise."""
+    from ..vehicle.envelope import PlausibilityEnvelope
+
+    t = np.linspace(0.0, scenario.scenario.duration, 2001)
+    problem = PlausibilityEnvelope.of(vehicle).reference_table_problem(t, scenario.reference_table(t))
+    if problem:
+        raise ConfigError(f"scenario '{scenario.name}': references {problem} (the vehicle file's [envelope])")
+
+
 def prepare(scenario: Scenario, duration: float | None = None):
     """Validate everything a scenario needs before any run starts.
 
@@ -102,6 +113,7 @@ def prepare(scenario: Scenario, duration: float | None = None):
     scenario = scenario.with_duration(duration)
     vehicle = load_vehicle(scenario.scenario.vehicle)
     check_faults(scenario.faults, vehicle, f"scenario '{scenario.name}': faults")
+    check_references_in_envelope(scenario, vehicle)
     configs = []
     for v in scenario.variants:
         cfg = variant_controller(scenario, v, vehicle)

@@ -12,6 +12,16 @@ time on the monotonic clock and talks over a link:
   start before the period starts;
 * each plant step [t, t + h] is integrated when the wall clock reaches t + h, with the
   last command received by then.
+
+Commands are checked before use: schema, actuator names and units, and each value inside
+its actuator's limits (reason ``envelope``). The first onboard node heard commands the
+vehicle; commands of another node instance with the same id are refused (reason
+``second_node``) and reported, until the first has been silent for the watchdog time.
+
+**Watchdog.** When no command has been accepted for ``watchdog`` s of simulated time
+(default 2 s = 4 control periods of 0.5 s) the simulator applies the vehicle's safe
+action (``[safe_action]`` of the vehicle file) and says so; a fresh command ends it. A
+run that ends with the watchdog on ended without a controller (``vehicle-sim`` exits 1).
 """
 
 from __future__ import annotations
@@ -25,7 +35,7 @@ import numpy as np
 
 from ..actuators.models import COMMAND_UNITS
 from ..core.errors import ConfigError, SimulationDiverged
-from ..runtime.messages import MALFORMED_REASONS, MessageError, decode
+from ..runtime.messages import MALFORMED_REASONS, MAX_MESSAGE_BYTES, MessageError, decode
 from ..runtime.onboard import check_actuator_values
 from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
 
@@ -47,10 +57,12 @@ class VehicleSimulator:
         Standard deviation of the noise added to the measured [eta, nu] (SI).
     seed : int, optional
         Seed of the noise.
+    log : callable, optional
+        ``log(line)`` for what an operator must know (a second node, the watchdog).
     """
 
     def __init__(self, vehicle, h: float = 0.02, eta0=None, nu0=None, current=None, noise_std=None,
-                 seed: int | None = None):
+                 seed: int | None = None, log=None):
         self.vehicle = vehicle
         self.plant = build_plant(vehicle)
         self.h = float(h)
@@ -66,10 +78,22 @@ class VehicleSimulator:
         self._lock = threading.Lock()
         self._pending: np.ndarray | None = None
         self.commands_received = 0
-        self.malformed = dict.fromkeys(MALFORMED_REASONS, 0)
+        self.malformed = dict.fromkeys((*MALFORMED_REASONS, "second_node"), 0)
         self.last_error = ""
         self._seq = 0
         self.units = [COMMAND_UNITS[int(k)] for k in self.plant.act.kind]
+        self._log = log or (lambda line: None)
+        self.instance = ""  # the node instance commanding the vehicle
+        self._instance_at = -math.inf  # monotonic time of its last accepted command, s
+        self.other_instances: set[str] = set()
+        #: silence (wall s) after which another node instance may take over; run_vehicle_sim
+        #: sets it from the watchdog time
+        self.takeover_after = 2.0
+        self.last_command_t = 0.0  # simulated time of the last accepted command, s
+        self.watchdog_on = False
+        self.safe_command = np.zeros(self.plant.n_act)
+        for name, value in vehicle.safe_action.commands.items():
+            self.safe_command[vehicle.actuator_index(name)] = value
 
     @property
     def t(self) -> float:
@@ -82,16 +106,57 @@ class VehicleSimulator:
             msg = decode("command", payload)
             check_actuator_values(msg["actuators"], self.names, self.units, "command")
             cmd = self.cmd.copy() if self._pending is None else self._pending.copy()
+            lo, hi = self.plant.act.cmd_min, self.plant.act.cmd_max
             for item in msg["actuators"]:
-                cmd[self.names.index(item["name"])] = item["value"]
+                j = self.names.index(item["name"])
+                if not lo[j] <= item["value"] <= hi[j]:
+                    raise MessageError("envelope", f"command refused: {item['name']} = {item['value']:g} "
+                                                   f"{item['unit']}, outside the actuator's limits "
+                                                   f"[{lo[j]:g}, {hi[j]:g}]")
+                cmd[j] = item["value"]
+            self._check_instance(msg)
         except MessageError as err:
-            self.malformed[err.reason] += 1
-            self.last_error = str(err)
+            with self._lock:
+                self.malformed[err.reason] += 1
+                self.last_error = str(err)
             return False
         with self._lock:
             self._pending = cmd
             self.commands_received += 1
+            self.last_command_t = self.t
         return True
+
+    def _check_instance(self, msg: dict) -> None:
+        """One node commands the vehicle: another instance is refused while it is heard."""
+        now = time.monotonic()
+        instance = msg["instance"]
+        if instance != self.instance:
+            if now - self._instance_at < self.takeover_after:
+                if instance not in self.other_instances:
+                    self.other_instances.add(instance)
+                    self._log(f"vehicle-sim {msg['node']}: a second onboard node with this id (instance {instance}) "
+                              f"commands the vehicle while instance {self.instance} does: its commands are refused")
+                raise MessageError("second_node", f"command refused: instance {instance}, the vehicle follows "
+                                                  f"{self.instance}")
+            if self.instance:
+                self._log(f"vehicle-sim {msg['node']}: onboard node instance {instance} takes over from "
+                          f"{self.instance} (silent {now - self._instance_at:.1f} s)")
+            self.instance = instance
+        self._instance_at = now
+
+    def watch(self, watchdog: float) -> None:
+        """The watchdog (module doc): the safe action after ``watchdog`` s (simulated) without
+        an accepted command, logged when it starts and when commands come back."""
+        with self._lock:
+            silent = self.t - self.last_command_t
+            if silent >= watchdog - 1e-9 and not self.watchdog_on and self._pending is None:
+                self.watchdog_on = True
+                self.cmd = self.safe_command.copy()
+                self._log(f"vehicle-sim: no command for {silent:.2f} s at t = {self.t:.2f} s: safe action "
+                          f"'{self.vehicle.safe_action.name}' applied (watchdog {watchdog:g} s)")
+            elif self.watchdog_on and silent < watchdog - 1e-9:
+                self.watchdog_on = False
+                self._log(f"vehicle-sim: commands again at t = {self.t:.2f} s: watchdog off")
 
     def step(self) -> None:
         """One plant step with the latest command; raises SimulationDiverged out of the envelope."""
@@ -130,21 +195,44 @@ def _steps(period: float, h: float, what: str) -> int:
     return n
 
 
+#: Default watchdog, s of simulated time (4 control periods of 0.5 s).
+DEFAULT_WATCHDOG = 2.0
+
+
+def check_rate(rate: float, option: str = "--rate") -> float:
+    """A simulated-time rate in (0, MAX_RATE] (ConfigError otherwise)."""
+    from ..runtime.messages import MAX_RATE
+
+    if not (rate > 0 and math.isfinite(rate) and rate <= MAX_RATE):
+        raise ConfigError(f"{option} {rate}: must be a number in (0, {MAX_RATE:g}] (simulated s per wall s; "
+                          f"above {MAX_RATE:g}x a 0.5 s control period lasts under 5 ms of wall time)")
+    return float(rate)
+
+
 def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Event, duration: float | None = None,
                     sensor_period: float = 0.1, clock_period: float = 0.1,
-                    wait_for_controller: float | None = 30.0) -> float:
+                    wait_for_controller: float | None = 30.0, watchdog: float = DEFAULT_WATCHDOG) -> float:
     """Run ``sim`` at ``rate`` x real time until ``stop`` or ``duration`` s simulated.
 
     ``wait_for_controller`` (s, wall): first wait for a ``status`` message of the onboard
     node (so that it is subscribed before the simulated clock starts); None: start at once.
+    ``watchdog``: s of simulated time without an accepted command before the safe action.
     Returns the simulated time reached.
     """
-    if not (rate > 0 and math.isfinite(rate)):
-        raise ConfigError(f"--rate {rate}: must be a finite number > 0 (simulated s per wall s)")
+    check_rate(rate)
+    if not (watchdog > 0 and math.isfinite(watchdog)):
+        raise ConfigError(f"--watchdog {watchdog}: must be a finite number > 0 s (simulated)")
     sensor_every = _steps(sensor_period, sim.h, "sensor period")
     clock_every = _steps(clock_period, sim.h, "clock period")
     n_steps = None if duration is None else _steps(duration, sim.h, "duration")
-    link.subscribe("command", sim.receive_command)
+    sim.takeover_after = max(0.5, watchdog / rate)
+
+    def too_large(size):
+        with sim._lock:
+            sim.malformed["too_large"] += 1
+            sim.last_error = f"command refused: {size} bytes, at most {MAX_MESSAGE_BYTES}"
+
+    link.subscribe("command", sim.receive_command, too_large=too_large)
     if wait_for_controller is not None:
         heard = threading.Event()
         link.subscribe("status", lambda payload: heard.set())
@@ -168,6 +256,7 @@ def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Ev
         delay = target - time.monotonic()
         if delay > 0 and stop.wait(delay):
             break
+        sim.watch(watchdog)
         sim.step()
         if sim.step_index % sensor_every == 0:
             sim.update_current()

@@ -71,6 +71,7 @@ from ..control.config import (
 )
 from ..control.laws import depth_to_pitch_kernel
 from ..core.frames import wrap_to_pi
+from ..vehicle.envelope import PlausibilityEnvelope
 from .laws import (
     CONTROLLED_INDEX,
     LAW_MSC,
@@ -592,6 +593,7 @@ class ControlStack:
         self.config = config
         self.fault_tolerant = bool(fault_tolerant)
         self.arrays = build_control_arrays(vehicle, config, fault_tolerant)
+        self.envelope = PlausibilityEnvelope.of(vehicle)
         self.detector = Detector(vehicle, config.detection) if self.fault_tolerant else None
         self.actuator_names = [a.name for a in vehicle.actuators]
         kinds = self.arrays.act.kind
@@ -667,6 +669,9 @@ class ControlStack:
             is True (the state only counts the hold).
         reference : (3,) array_like or mapping
             ``(u_d, psi_d, z_d)`` in m/s, rad, m, or a mapping with those keys.
+            A measurement or reference outside the vehicle's plausibility envelope
+            (:mod:`hybridauv.vehicle.envelope`: depth, speed, rates, angles) is treated
+            as a non-finite one (held, ``measurement_invalid`` / ``reference_invalid``).
         feedback : (n_act,) array_like, optional
             Fed-back actuator positions (rpm, N, rad; NaN or None where not sent), as the
             onboard measurement message carries them; read by a fault-aware stack.
@@ -702,6 +707,7 @@ class ControlStack:
                               "feedback", (self.n_act,), " = one per actuator")
         cmd = np.zeros(self.n_act)
         info = np.zeros(self.info_size)
+        meas, ref = self.envelope.screened(meas, ref)  # outside the vehicle's envelope: held, as non-finite
         stack_step_kernel(self.arrays, new_state, float(t), meas, ref, cmd, info, fb)
         return cmd, new_state, self.decode_info(info)
 
