@@ -204,6 +204,11 @@ def test_without_a_reference_the_node_holds_the_safe_action(oid1):
 
 @pytest.mark.parametrize("args, words", [
     (["sil", "fig7_depth_sine", "--controller", "msc", "--rate", "inf", "--out", "{tmp}"], "--rate inf"),
+    (["sil", "fig7_depth_sine", "--controller", "msc", "--rate", "1e6", "--out", "{tmp}"], "(0, 100]"),
+    (["vehicle-sim", "--vehicle", "oid1", "--rate", "1000"], "(0, 100]"),
+    (["vehicle-sim", "--vehicle", "oid1", "--wait-for-controller", "nan"], "--wait-for-controller nan"),
+    (["vehicle-sim", "--vehicle", "oid1", "--seed", "-1"], "--seed -1"),
+    (["vehicle-sim", "--vehicle", "oid1", "--watchdog", "0"], "--watchdog 0"),
     (["sil", "fig7_depth_sine", "--controller", "msc", "--duration", "0.3", "--out", "{tmp}"], "whole number"),
     (["sil", "fig7_depth_sine", "--controller", "msc", "--duration", "nan", "--out", "{tmp}"], "--duration"),
     (["onboard", "--vehicle", "oid1", "--controller", "msc", "--id", "a/b"], "letters, digits"),

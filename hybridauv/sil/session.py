@@ -41,6 +41,7 @@ from ..analysis.outputs import Timings, write_experiment
 from ..core.errors import ConfigError, ExitCode
 from ..runtime.transport import Link, free_tcp_port, open_session
 from ..scenarios.runner import RunResult, prepare, run_variant
+from ..simulation.vehicle_node import check_rate
 from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog, atomic_write_text
 from .recorder import Recorder
 
@@ -95,8 +96,7 @@ def _last_line(path: Path) -> str:
 
 def sil_plan(scenario, rate: float):
     """Check a SIL run before anything starts: (vehicle, variant, controller config, duration)."""
-    if not (rate > 0 and math.isfinite(rate)):
-        raise ConfigError(f"--rate {rate}: must be a finite number > 0 (simulated s per wall s)")
+    check_rate(rate)
     duration = scenario.scenario.duration
     if not (duration > 0 and math.isfinite(duration)):
         raise ConfigError(f"--duration {duration}: must be a finite number > 0 s")
