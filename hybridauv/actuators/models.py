@@ -19,7 +19,8 @@ a_dot = clip((clip(cmd) - a) / T, -rate, rate); T = 0 means instantaneous.
 For allocation, :func:`actuator_effectiveness` gives the generalised force per unit of
 *effort* (N of thrust for propellers and tunnel thrusters, rad for surfaces) at the current
 flow, with the effort limits there; :func:`effort_to_command` inverts the effort to a
-command (thrust -> rpm for a propeller).
+command (thrust -> rpm for a propeller) and :func:`command_to_effort` is its forward map,
+on the same inflow model as the plant (:func:`propeller_inflow`).
 """
 
 from __future__ import annotations
@@ -393,3 +394,22 @@ def effort_to_command(act, j, nu_r, effort):
     else:
         cmd = effort
     return min(max(cmd, act.cmd_min[j]), act.cmd_max[j])
+
+
+@hot_kernel
+def command_to_effort(act, j, nu_r, command):
+    """Actuator ``j``'s effort (N of thrust, or rad) at ``command`` (rpm, N or rad).
+
+    The forward map of :func:`effort_to_command`, on the plant's own models: a propeller's
+    thrust T before the deduction (the hull sees (1 - t) T, in :func:`actuator_effectiveness`)
+    at the inflow :func:`propeller_inflow` gives (its ``inflow`` mode honoured), a table
+    propeller's c n|n|; a tunnel thruster's effort is its static thrust (N) and a surface's
+    its deflection (rad), as commanded.
+    """
+    if act.kind[j] == PROPELLER:
+        par = act.par[j]
+        if act.force_model[j] == FORCE_TABLE:
+            return table_propeller_thrust(par, command)
+        ua = propeller_inflow(par, nu_r, act.position[j], act.direction[j])
+        return propeller_thrust(par, act.rho, command, ua)
+    return command

@@ -43,7 +43,6 @@ import math
 import numpy as np
 from numba import njit
 
-from ..actuators.models import PROPELLER, FORCE_PHYSICAL, _local_velocity, propeller_thrust, table_propeller_thrust
 from .distribution import (CONTROLLED, allocate_kernel, controlled_residual, effectiveness_matrix, group_share,
                            solve_group)
 
@@ -59,18 +58,6 @@ MET_TOLERANCE = 1e-9
 #: depth and eq. 1's pitch target is scaled to 0): heave before pitch; yaw before surge.
 DEFAULT_SURFACE_PRIORITY = np.array([4, 2, 5], dtype=np.int64)
 DEFAULT_THRUSTER_PRIORITY = np.array([2, 4, 5, 0], dtype=np.int64)
-
-
-@njit(cache=True)
-def command_to_effort(act, j, nu_r, command):
-    """Actuator ``j``'s effort (N of thrust, or rad) at ``command`` (rpm, N, rad)."""
-    if act.kind[j] == PROPELLER:
-        if act.force_model[j] != FORCE_PHYSICAL:
-            return table_propeller_thrust(act.par[j], command)
-        ux, uy, uz = _local_velocity(nu_r, act.position[j])
-        d = act.direction[j]
-        return propeller_thrust(act.par[j], act.rho, command, ux * d[0] + uy * d[1] + uz * d[2])
-    return command
 
 
 @njit(cache=True)

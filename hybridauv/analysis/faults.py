@@ -31,9 +31,8 @@ import math
 
 import numpy as np
 
-from ..actuators.models import build_actuators
+from ..actuators.models import build_actuators, command_to_effort
 from ..allocation.distribution import CONTROLLED, effectiveness_matrix
-from ..allocation.tolerant import command_to_effort
 from ..simulation.faults import ACTUATOR_FAULTS, first_fault_time
 from .report import DOF_SIGNALS, MetricRow
 

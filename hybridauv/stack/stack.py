@@ -46,7 +46,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..actuators.models import COMMAND_UNITS, ActuatorArrays, build_actuators
+from ..actuators.models import COMMAND_UNITS, ActuatorArrays, build_actuators, command_to_effort
 from ..allocation.distribution import (
     allocate_kernel,
     allocation_masks,
@@ -57,7 +57,7 @@ from ..allocation.distribution import (
     efforts_to_commands_kernel,
 )
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
-from ..allocation.tolerant import allocate_tolerant_kernel, command_to_effort, nothing_known_faulty, plain_is_enough
+from ..allocation.tolerant import allocate_tolerant_kernel, nothing_known_faulty, plain_is_enough
 from ..detection.monitor import Detector, DetectorArrays, build_detector, detector_reset_kernel, detector_step_kernel
 from ..detection.monitor import CHANNELS as MEASURED_CHANNELS
 from ..detection.monitor import state_size as detector_state_size
