@@ -171,6 +171,36 @@ def test_simulator_node_reproduces_the_closed_loop_when_commands_arrive_at_once(
     assert np.allclose(z, log["z"], atol=1e-9)
 
 
+def test_both_nodes_start_as_the_in_process_run_does():
+    """The onboard node and the simulator node built from a scenario (as the CLI builds them)
+    start from its trim, stack and actuators: stepped with commands at once, they reproduce
+    the in-process run of the scenario, actuator states included (no start-up transient)."""
+    from hybridauv.scenarios.runner import node_start, prepare, run_variant
+    from hybridauv.scenarios.schema import load_scenario
+
+    sc = load_scenario("fig7_depth_sine").with_duration(20.0)
+    vehicle, configs, duration = prepare(sc)
+    variant, cfg = next((v, c) for v, c in configs if v.label == "msc")
+    reference = run_variant(sc, vehicle, variant, cfg, duration).log
+    _, stack, start = node_start(sc, vehicle, "msc")
+    assert start is not None and start[1][0] > 700.0  # the propellers at trim rpm, not at rest
+    sim = VehicleSimulator(vehicle, sc.scenario.plant_step, sc.initial.eta, sc.initial.nu, actuators0=start[1])
+    node = OnboardNode("t", vehicle, stack, reference=lambda t: sc.reference_table(np.array([t]))[0], start=start)
+    names = [a.name for a in vehicle.actuators]
+    rows = []
+    for k in range(int(duration / stack.period)):
+        rows.append(sim.x.copy())
+        node.receive("measurement", encode("measurement", sim.measurement_message()), sim.t)
+        assert sim.receive_command(encode("command", node.tick(sim.t)))
+        for _ in range(int(round(stack.period / sim.h))):
+            sim.step()
+    rows = np.array(rows + [sim.x.copy()])
+    for i, c in enumerate(("x", "z", "u", "w", "theta")):
+        assert np.allclose(rows[:, (0, 2, 6, 8, 4)[i]], reference[c], atol=1e-8), c
+    for j, n in enumerate(names):
+        assert np.allclose(rows[:, 12 + j], reference[n], atol=1e-6 * max(1.0, np.abs(reference[n]).max())), n
+
+
 def test_actuator_feedback_must_name_actuators_in_their_units(oid1):
     node = _node(oid1)
     base = {"seq": 0, "stamp": 0.0, "eta": [0.0] * 6, "nu": [2.0, 0, 0, 0, 0, 0]}

@@ -130,7 +130,10 @@ def test_sil_matches_the_in_process_run(tmp_path):
     assert run.returncode == 0, output
     assert {f"hybridauv/sil/{k}" for k in ("measurement", "command", "status", "clock")} <= set(live)
     diffs = {r["dof"]: float(r["max_abs_diff"]) for r in csv.DictReader(open(out / "sil_vs_inprocess.csv"))}
-    assert diffs["z"] <= 0.05 and diffs["theta"] <= 0.01
+    # one start for both runs (the trim): no start-up transient on either side
+    assert diffs["z"] <= 0.05 and diffs["u"] <= 0.02 and diffs["x"] <= 0.1 and diffs["theta"] <= 0.01
+    assert diffs["propeller_port"] <= 20.0 and {"bow_plane", "rudder"} <= set(diffs)  # actuator states too
+    assert "largest differences from the in-process run: " in output and " rpm" in output
     timing = json.loads((out / "timing.json").read_text())
     # the machine running the tests is shared: one late period is tolerated here (the
     # benchmark and the 120 s run of the issue report the count; docs/onboard.md)

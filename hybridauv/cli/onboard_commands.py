@@ -128,22 +128,17 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     Without --listen/--connect it listens on tcp/127.0.0.1:7447. SIGINT/SIGTERM: the safe
     command is sent once, then the node exits.
     """
-    from ..stack.stack import ControlStack
     from ..runtime.clock import SimClock, WallClock
     from ..runtime.node import run_onboard, warm_up
     from ..runtime.onboard import OnboardNode, SafetySettings
     from ..runtime.transport import Link, open_session
-    from ..scenarios.runner import resolve_controller, variant_controller
-    from ..scenarios.schema import Variant
+
+    from ..scenarios.runner import node_start
 
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
-    if sc is not None:
-        cfg = variant_controller(sc, Variant(label="onboard", controller=controller), veh)
-    else:
-        cfg = resolve_controller(controller, veh)
-    stack = ControlStack(veh, cfg)
+    cfg, stack, start = node_start(sc, veh, controller)
     safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
-    node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None)
+    node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None, start)
     node.log = lambda line: click.echo(line, err=True)
     warm_up(node)
     if not 0.0 <= phase < stack.period:
@@ -169,6 +164,9 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
 @click.command("vehicle-sim")
 @click.option("--vehicle", default=None, help="vehicle (built-in name or TOML); default: the scenario's")
 @click.option("--scenario", default=None, help="initial state, current, noise and plant step from this scenario")
+@click.option("--controller", default=None,
+              help="with --scenario: start as the in-process run of this controller does (its trim: "
+                   "actuators at the trim commands); without it the actuators start at rest")
 @click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
 @_id_option
 @_endpoint_options
@@ -182,7 +180,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
               help="s to wait for the onboard node's status before starting (0: start at once)")
 @click.option("--watchdog", type=float, default=2.0, show_default=True,
               help="s of simulated time without a command before the vehicle's safe action")
-def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
+def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
                     plant_step, seed, wait_for_controller, watchdog):
     """The plant as a node: command in, measurement + simulated clock out, at RATE x real time.
 
@@ -194,6 +192,7 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
     from ..core.errors import SimulationDiverged
     from ..runtime.messages import encode
     from ..runtime.transport import Link, open_session
+    from ..scenarios.runner import node_start
     from ..simulation.vehicle_node import VehicleSimulator, run_vehicle_sim
 
     from ..simulation.vehicle_node import check_rate
@@ -212,12 +211,19 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
         raise ConfigError(f"--plant-step {plant_step}: must be a finite number > 0 s")
     h = plant_step or (sc.scenario.plant_step if sc is not None else 0.02)
     say = lambda line: click.echo(line, err=True)  # noqa: E731
+    if controller is not None and sc is None:
+        raise click.UsageError("--controller sets the start of a scenario: give --scenario too")
+    start = node_start(sc, veh, controller)[2] if controller is not None else None
     if sc is not None:
         current = lambda t: sc.current.values(np.array([t]))[0]  # noqa: E731
         sim = VehicleSimulator(veh, h, sc.initial.eta, sc.initial.nu, current, sc.noise.std_vector(),
-                               sc.scenario.seed if seed is None else seed, log=say)
+                               sc.scenario.seed if seed is None else seed, log=say,
+                               actuators0=None if start is None else start[1])
     else:
         sim = VehicleSimulator(veh, h, seed=seed, log=say)
+    at_start = ("actuators at rest" if start is None else
+                "actuators at trim (" + ", ".join(f"{n} {v:.4g} {u}" for n, v, u in
+                                                   zip(sim.names, start[1], sim.units)) + ")")
     probe = VehicleSimulator(veh, h)  # compile (or load) the plant, encode once: before the clock starts
     probe.step()
     encode("measurement", probe.measurement_message())
@@ -225,8 +231,8 @@ def vehicle_sim_cmd(vehicle, scenario, rate, node_id, listen, connect, duration,
     with _stop_on_signals() as stop:
         link = Link(open_session(listen, connect), node_id)
         _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop)
-        click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, watchdog "
-                   f"{watchdog:g} s ('{veh.safe_action.name}'); listen {list(listen)} connect {list(connect)}",
+        click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, {at_start}, "
+                   f"watchdog {watchdog:g} s ('{veh.safe_action.name}'); listen {list(listen)} connect {list(connect)}",
                    err=True)
         try:
             t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
@@ -277,8 +283,9 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
                 _exit_now(result.exit_code)
             sys.exit(result.exit_code)
     t = result.timing
-    click.echo(f"sil {sc.name}: depth differs from the in-process run by {result.max_depth_diff:.4f} m; "
-               f"latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms; "
+    largest = ", ".join(f"{c} {v:.3g} {u}" for c, v, u in result.largest)
+    click.echo(f"sil {sc.name}: largest differences from the in-process run: {largest} (every state in "
+               f"sil_vs_inprocess.csv); latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms; "
                f"{t['deadline_misses']} deadline misses; wrote {len(result.files)} files to {out}")
 
 

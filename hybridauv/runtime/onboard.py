@@ -126,10 +126,14 @@ class OnboardNode:
         ``reference(t) -> (u_d, psi_d, z_d)`` (m/s, rad, m) at node time t: a timed
         reference given at start. If None, the node uses the last valid ``reference``
         message.
+    start : (stack state, commands), optional
+        The stack's state and the last command at the first period (a scenario's start,
+        :func:`hybridauv.scenarios.runner.start_state`: cruising at trim); a reset stack
+        and zero commands if None.
     """
 
     def __init__(self, node_id: str, vehicle, stack, safety: SafetySettings = SafetySettings(),
-                 reference=None):
+                 reference=None, start=None):
         self.node_id = node_id
         self.vehicle = vehicle
         self.stack = stack
@@ -149,7 +153,7 @@ class OnboardNode:
         #: ``log(line)`` for what an operator must know (set by the CLI)
         self.log = lambda line: None
         self._implausible = self._clock_refused = False
-        self.state = stack.reset()
+        self.state = stack.reset() if start is None else np.array(start[0], dtype=np.float64)
         self.counters = {"measurements": 0, "references": 0, "stale": 0}
         #: latest reported actuator states by name (rpm, N, rad), from ``actuator_feedback``
         self.actuator_feedback: dict[str, float] = {}
@@ -163,7 +167,7 @@ class OnboardNode:
         self._reference: np.ndarray | None = None
         self._missing = 0  # consecutive periods without a fresh measurement
         self._resume_left = 0  # periods of blending left after a timeout
-        self._last_command = np.zeros(stack.n_act)
+        self._last_command = np.zeros(stack.n_act) if start is None else np.array(start[1], dtype=np.float64)
         self._command_seq = 0
         self._status_seq = 0
         self.mode = MODE_HOLD

@@ -167,6 +167,22 @@ def start_state(scenario: Scenario, variant: Variant, stack: ControlStack, refer
     return trimmed_start(stack, eta, nu, reference0, plant=plant)
 
 
+def node_start(scenario: Scenario | None, vehicle: Vehicle, controller: str):
+    """(controller config, stack, start) of the onboard node and the simulator node: with a
+    scenario, its variant of ``controller`` and the start its in-process run has
+    (:func:`start_state`: the nominal trim of the initial condition, or None for a reset
+    start, actuators at rest); ``start`` is (stack state, actuator states). Without a
+    scenario: the controller as given, a reset start (None)."""
+    if scenario is None:
+        cfg = resolve_controller(controller, vehicle)
+        return cfg, ControlStack(vehicle, cfg), None
+    variant = Variant(label="node", controller=controller)
+    cfg = variant_controller(scenario, variant, vehicle)
+    stack = ControlStack(vehicle, cfg)
+    state, actuators = start_state(scenario, variant, stack, scenario.reference_table(np.array([0.0]))[0])
+    return cfg, stack, None if state is None else (state, actuators)
+
+
 def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
     """Actuators whose commands are counted for each reference DOF.
 

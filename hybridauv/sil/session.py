@@ -59,6 +59,8 @@ class SilResult:
     timing: dict
     max_depth_diff: float
     differences: dict = field(default_factory=dict)
+    #: the largest difference per unit: (column, value, unit)
+    largest: list = field(default_factory=list)
     error: str = ""
     exit_code: int = 0
 
@@ -136,13 +138,15 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
                               "--clock", "sim", "--listen", _endpoint(p_onboard), "--connect", _endpoint(p_rec)),
                 stdout=log_onboard, stderr=subprocess.STDOUT, env=env)
             procs["vehicle-sim"] = subprocess.Popen(
-                _node_command("vehicle-sim", "--scenario", scenario_arg, "--rate", repr(rate), "--duration",
+                _node_command("vehicle-sim", "--scenario", scenario_arg, "--controller", controller,
+                              "--rate", repr(rate), "--duration",
                               repr(duration), "--id", SIL_ID, "--connect", _endpoint(p_onboard), "--connect",
                               _endpoint(p_rec), "--wait-for-controller", repr(STARTUP_ALLOWANCE)),
                 stdout=log_sim, stderr=subprocess.STDOUT, env=env)
             say(f"sil {scenario.name}: {duration:g} s at {rate:g}x real time "
                 f"(~{duration / rate:.0f} s wall after start-up)")
-            limit = time.monotonic() + STARTUP_ALLOWANCE + 2.0 * duration / rate + 10.0
+            allowed = STARTUP_ALLOWANCE + 2.0 * duration / rate + 10.0
+            limit = time.monotonic() + allowed
             sim = procs["vehicle-sim"]
             while sim.poll() is None and not stop.is_set():
                 if procs["onboard"].poll() is not None:
@@ -150,7 +154,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
                     code = ExitCode.INCOMPLETE
                     break
                 if time.monotonic() > limit:
-                    error, code = f"vehicle-sim did not finish within {limit:.0f} s", ExitCode.INCOMPLETE
+                    error, code = f"vehicle-sim did not finish within {allowed:.0f} s", ExitCode.INCOMPLETE
                     break
                 stop.wait(0.1)
             if stop.is_set():
@@ -170,12 +174,13 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
         return SilResult(files + list(logs.values()), {}, float("nan"), error=error, exit_code=code)
     say(f"sil {scenario.name}: recorded {sum(len(v) for v in recorder.messages.values())} messages; comparing")
     run = within_run(recorder.messages, duration)
-    sil_log = sil_run_log(run, vehicle, cfg, variant.label)
+    sil_log = sil_run_log(run, vehicle, cfg, variant.label, duration)
     inprocess = run_variant(scenario, vehicle, variant, cfg, duration)
-    diffs = state_differences(sil_log, inprocess.log)
+    columns = state_columns(vehicle, sil_log)
+    diffs = state_differences(sil_log, inprocess.log, columns)
     files.append(atomic_write_text(out / "sil_vs_inprocess.csv", "dof,max_abs_diff,unit\n" + "".join(
-        f"{c},{diffs[c]!r},{u}\n" for c, u in zip(STATE_COLUMNS, STATE_UNITS))))
-    timing = timing_summary(run, rate, cfg.controller.control_period)
+        f"{c},{diffs[c]!r},{u}\n" for c, u in columns)))
+    timing = timing_summary(run, rate, cfg.controller.control_period, duration)
     files.append(atomic_write_text(out / "timing.json", json.dumps(_json_safe(timing), indent=1) + "\n"))
     results = [RunResult(scenario.name, f"{variant.label}_sil", cfg.kind, sil_log, None,
                          inprocess.dof_actuators, inprocess.command_limits, cfg),
@@ -183,7 +188,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
                          inprocess.dof_actuators, inprocess.command_limits, cfg)]
     files += write_experiment(scenario, results, out, Timings(), formats).files
     files += list(logs.values())
-    return SilResult(files, timing, diffs["z"], diffs, error, code)
+    return SilResult(files, timing, diffs["z"], diffs, largest_differences(diffs, columns), error, code)
 
 
 def within_run(messages: dict, duration: float) -> dict:
@@ -196,12 +201,15 @@ def _series(messages, kind):
     return [m for _, m in messages[kind] if kind != "command" or m["mode"] != "shutdown"]
 
 
-def sil_run_log(messages: dict, vehicle, cfg, label: str) -> SimulationLog:
+def sil_run_log(messages: dict, vehicle, cfg, label: str, duration: float | None = None) -> SimulationLog:
     """The recorded run as a log sampled at the control periods (columns as ``run`` logs them).
 
     States and actuator states are the measurements at the period's start (linear
     interpolation between measurement stamps if none falls on it); commands, references
-    and the stack's internals come from the period's command and status messages.
+    and the stack's internals come from the period's command and status messages. With
+    ``duration``, the samples are every period of [0, duration) (as the in-process log): a
+    period with no recorded command (skipped by a late node, or lost) holds the command in
+    force, as the vehicle does, and has NaN internals.
     """
     meas = sorted(_series(messages, "measurement"), key=lambda m: m["stamp"])
     commands = sorted(_series(messages, "command"), key=lambda m: m["stamp"])
@@ -214,6 +222,11 @@ def sil_run_log(messages: dict, vehicle, cfg, label: str) -> SimulationLog:
     feedback = np.array([[next((f["value"] for f in m.get("actuator_feedback", ()) if f["name"] == n), np.nan)
                           for n in names] for m in meas])
     t = np.array([c["stamp"] for c in commands])
+    if duration is not None:
+        period = cfg.controller.control_period
+        grid = np.arange(int(round(duration / period))) * period
+        held = np.clip(np.searchsorted(t, grid + 1e-9, side="right") - 1, 0, None)
+        commands, t = [commands[i] for i in held], grid
     signals, units = {}, {}
     for i, (c, u) in enumerate(zip(STATE_COLUMNS, STATE_UNITS)):
         signals[c], units[c] = np.interp(t, t_meas, states[:, i]), u
@@ -223,7 +236,7 @@ def sil_run_log(messages: dict, vehicle, cfg, label: str) -> SimulationLog:
     for j, n in enumerate(names):
         signals[f"cmd_{n}"] = np.array([c["actuators"][j]["value"] for c in commands])
         units[f"cmd_{n}"] = cmd_units[j]["unit"]
-    rows = [statuses.get(s) for s in t]
+    rows = [statuses.get(c["stamp"]) if abs(c["stamp"] - s) < 1e-9 else None for c, s in zip(commands, t)]
     status_of = lambda field, i=None: np.array([  # noqa: E731
         (r[field] if i is None else r[field][i]) if r is not None else np.nan for r in rows], dtype=float)
     for i, (c, u) in enumerate(zip(("u_d", "psi_d", "z_d"), ("m/s", "rad", "m"))):
@@ -243,14 +256,27 @@ def sil_run_log(messages: dict, vehicle, cfg, label: str) -> SimulationLog:
     return SimulationLog(t, signals, units, meta)
 
 
-def state_differences(sil: SimulationLog, inprocess: SimulationLog) -> dict[str, float]:
-    """max |SIL - in-process| per state column, at the in-process samples both runs cover.
+def state_columns(vehicle, log: SimulationLog) -> list[tuple[str, str]]:
+    """(column, unit) of every plant state: [eta, nu] and the actuator states (rpm, N, rad)."""
+    return list(zip(STATE_COLUMNS, STATE_UNITS)) + [(a.name, log.units[a.name]) for a in vehicle.actuators]
 
-    Angles are compared modulo 2 pi.
+
+def largest_differences(diffs: dict[str, float], columns) -> list[tuple[str, float, str]]:
+    """The largest difference of each unit (m, rad, m/s, rad/s, rpm, N): (column, value, unit)."""
+    largest: dict[str, tuple[str, float, str]] = {}
+    for c, u in columns:
+        if diffs[c] > 0 and (u not in largest or diffs[c] > largest[u][1]):
+            largest[u] = (c, diffs[c], u)
+    return list(largest.values())
+
+
+def state_differences(sil: SimulationLog, inprocess: SimulationLog, columns=None) -> dict[str, float]:
+    """max |SIL - in-process| per state column (``columns``: (name, unit); default [eta, nu]),
+    at the in-process samples both runs cover. Angles are compared modulo 2 pi.
     """
     keep = inprocess.t <= sil.t[-1] + 1e-9
     out = {}
-    for c, u in zip(STATE_COLUMNS, STATE_UNITS):
+    for c, u in columns or zip(STATE_COLUMNS, STATE_UNITS):
         d = np.interp(inprocess.t[keep], sil.t, sil[c]) - inprocess[c][keep]
         if u == "rad":
             d = (d + np.pi) % (2.0 * np.pi) - np.pi
@@ -267,8 +293,9 @@ def _json_safe(value):
     return value
 
 
-def timing_summary(messages: dict, rate: float, period: float) -> dict:
-    """timing.json (module doc). Latencies and intervals in ms of wall-clock time."""
+def timing_summary(messages: dict, rate: float, period: float, duration: float | None = None) -> dict:
+    """timing.json (module doc). Latencies and intervals in ms of wall-clock time;
+    ``periods_missing``: periods of [0, duration) with no recorded command."""
     arrived_meas = {m["seq"]: t for t, m in messages["measurement"]}
     commands = [(t, m) for t, m in messages["command"] if m["mode"] != "shutdown"]
     latency = np.array([(t - arrived_meas[m["measurement_seq"]]) * 1e3 for t, m in commands
@@ -285,6 +312,9 @@ def timing_summary(messages: dict, rate: float, period: float) -> dict:
         "rate": rate,
         "control_period_s": period,
         "periods": len(commands),
+        "periods_missing": (len(set(range(int(round(duration / period))))
+                                - {int(round(m["stamp"] / period)) for _, m in commands})
+                            if duration is not None else -1),
         "latency_p50_ms": pct(latency, 50),
         "latency_p99_ms": pct(latency, 99),
         "latency_max_ms": float(latency.max()) if latency.size else float("nan"),

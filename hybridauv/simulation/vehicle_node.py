@@ -35,6 +35,7 @@ import numpy as np
 
 from ..actuators.models import COMMAND_UNITS
 from ..core.errors import ConfigError, SimulationDiverged
+from ..core.state import ACTUATORS_START
 from ..runtime.messages import MALFORMED_REASONS, MAX_MESSAGE_BYTES, MessageError, decode
 from ..runtime.onboard import check_actuator_values
 from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
@@ -50,6 +51,10 @@ class VehicleSimulator:
         Plant step, s.
     eta0, nu0 : (6,) array_like, optional
         Initial pose (m, rad; NED) and velocity (m/s, rad/s; body); zero if None.
+    actuators0 : (n_act,) array_like, optional
+        Initial actuator states (rpm, N, rad), also the command held until the first one
+        arrives; at rest (zero) if None. A scenario's start gives them
+        (:func:`hybridauv.scenarios.runner.start_state`: the trim the in-process run starts from).
     current : callable, optional
         ``current(t) -> (3,)`` ocean current (m/s, NED) at simulated time t, held over a
         sensor period; none if None.
@@ -62,13 +67,13 @@ class VehicleSimulator:
     """
 
     def __init__(self, vehicle, h: float = 0.02, eta0=None, nu0=None, current=None, noise_std=None,
-                 seed: int | None = None, log=None):
+                 seed: int | None = None, log=None, actuators0=None):
         self.vehicle = vehicle
         self.plant = build_plant(vehicle)
         self.h = float(h)
-        self.x = initial_state(self.plant, eta=eta0, nu=nu0)
+        self.x = initial_state(self.plant, eta=eta0, nu=nu0, actuators=actuators0)
         self.step_index = 0
-        self.cmd = np.zeros(self.plant.n_act)
+        self.cmd = self.x[ACTUATORS_START:].copy()
         self.names = [a.name for a in vehicle.actuators]
         self._current_of = current
         self.current = np.zeros(3) if current is None else np.asarray(current(0.0), dtype=float)
