@@ -143,23 +143,52 @@ def test_sil_matches_the_in_process_run(tmp_path):
         assert (out / name).stat().st_size > 0
     from mcap.reader import make_reader
 
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert (out / "sil.mcap").stat().st_mode & 0o777 == 0o666 & ~umask  # as every other file
     with open(out / "sil.mcap", "rb") as f:
-        summary = make_reader(f).get_summary()
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        first = {}
+        for schema, channel, message in reader.iter_messages():
+            if channel.topic not in first:
+                first[channel.topic] = (schema.name, json.loads(message.data), message)
     encodings = {s.encoding for s in summary.schemas.values()}
-    topics = {c.topic for c in summary.channels.values()}
-    assert encodings == {"jsonschema"} and "hybridauv/sil/measurement" in topics
+    counts = {c.topic: summary.statistics.channel_message_counts[i] for i, c in summary.channels.items()}
+    assert encodings == {"jsonschema"} and counts["hybridauv/sil/measurement"] >= 150
+    # log_time is simulated time: the timeline spans the run's 15 s, not its wall time
+    assert summary.statistics.message_start_time == 0 and summary.statistics.message_end_time >= 14.9e9
+    _, meas, msg = first["hybridauv/sil/measurement"]
+    assert msg.log_time == round(meas["stamp"] * 1e9) and msg.publish_time > 1.7e18  # wall ns since 1970
+    assert counts["hybridauv/sil/reference"] >= 28  # the reference in use, from the node's status
+    assert first["hybridauv/sil/reference"][1]["z_d"] == 5.0
+    assert first["hybridauv/sil/pose"][0] == "foxglove.PoseInFrame" and counts["hybridauv/sil/pose"] >= 150
+    assert first["hybridauv/sil/tf"][0] == "foxglove.FrameTransform"
+    assert first["hybridauv/sil/tf"][1]["translation"]["z"] == -5.0  # ENU: 5 m deep is z = -5
+    info = metadata["hybridauv"]
+    assert (info["scenario"], info["controller"], info["vehicle"], info["rate"]) == ("fig7_depth_sine", "msc",
+                                                                                     "oid1", "20.0")
+    from hybridauv.core.provenance import source_fingerprint
+
+    assert info["source_fingerprint"] == source_fingerprint() and info["hybridauv_version"]
+    assert "hybridauv/sil/measurement.eta[2]" in (out / "foxglove_layout.json").read_text()
 
 
 def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
-    p_onboard = free_tcp_port()
+    p_onboard, p_live = free_tcp_port(), free_tcp_port()
     onboard = _hybridauv("onboard", "--controller", "msc", "--scenario", "fig7_depth_sine", "--id", "k",
-                         "--clock", "sim", "--listen", _ep(p_onboard), "--timeout-periods", str(TIMEOUT_PERIODS))
+                         "--clock", "sim", "--listen", _ep(p_onboard), "--timeout-periods", str(TIMEOUT_PERIODS),
+                         "--foxglove", "--foxglove-port", str(p_live))
     sim_args = ("vehicle-sim", "--scenario", "fig7_depth_sine", "--rate", str(RATE), "--id", "k",
                 "--connect", _ep(p_onboard))
     obs = Observer("k", p_onboard)
     sim = _hybridauv(*sim_args)
     try:
         obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 3.0)
+        # the node's own live view: what it sends and receives, and the pose
+        live = _foxglove_channels(p_live, timeout=WAIT)
+        assert {f"hybridauv/k/{k}" for k in ("measurement", "command", "status", "pose", "tf")} <= set(live)
         sim.send_signal(signal.SIGKILL)
         sim.wait(10)
         safe = obs.wait_for("command", lambda m: m["mode"] == "safe")

@@ -106,6 +106,25 @@ def _endpoint_options(f):
                         help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)")(f)
 
 
+def _foxglove_options(f):
+    f = click.option("--foxglove-port", type=int, default=8765, show_default=True,
+                     help="port of the live view on 127.0.0.1")(f)
+    return click.option("--foxglove", is_flag=True,
+                        help="serve every message this process sees (and the vehicle's pose) live over the "
+                             "Foxglove WebSocket protocol (optional foxglove-sdk)")(f)
+
+
+def _start_live_view(link, node_id: str, port: int | None):
+    """A Foxglove live view of everything ``link``'s session sees (its own messages too), or None."""
+    if port is None:
+        return None
+    from ..sil.channels import ChannelSet, LiveView
+
+    live = LiveView(ChannelSet(node_id), port)
+    link.subscribe_all(live.receive)
+    return live
+
+
 @click.command("onboard")
 @click.option("--vehicle", default=None, help="vehicle (built-in name or TOML); default: the scenario's")
 @click.option("--controller", required=True, help="controller: 'msc', 'splane', 'pid' or a TOML file")
@@ -121,8 +140,9 @@ def _endpoint_options(f):
 @click.option("--resume-periods", type=int, default=4, show_default=True,
               help="periods of blending from the safe command back to control")
 @click.option("--phase", type=float, default=0.0, show_default=True, help="s, offset of the periods")
+@_foxglove_options
 def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, timeout_periods,
-                resume_periods, phase):
+                resume_periods, phase, foxglove, foxglove_port):
     """The control stack as a node: measurement + reference in, command + status out.
 
     Without --listen/--connect it listens on tcp/127.0.0.1:7447. SIGINT/SIGTERM: the safe
@@ -148,6 +168,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     with _stop_on_signals() as stop:
         link = Link(open_session(listen, connect), node_id)
         _watch_peers(link.session, connect, f"onboard {node_id}", stop)
+        live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         click.echo(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
                    f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
                    f"connect {list(connect)}", err=True)
@@ -155,6 +176,8 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
             stats = run_onboard(node, link, node_clock, stop, phase=phase)
         finally:
             link.close()
+            if live is not None:
+                live.stop()
     s = stats.summary()
     click.echo(f"onboard {node_id}: stopped after {s['ticks']} periods, {s['misses']} deadline misses; "
                f"safe command sent", err=True)
@@ -180,8 +203,10 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
               help="s to wait for the onboard node's status before starting (0: start at once)")
 @click.option("--watchdog", type=float, default=2.0, show_default=True,
               help="s of simulated time without a command before the vehicle's safe action")
+@_foxglove_options
 def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
-                    plant_step, seed, wait_for_controller, watchdog):
+                    plant_step, seed, wait_for_controller, watchdog, foxglove,
+                    foxglove_port):
     """The plant as a node: command in, measurement + simulated clock out, at RATE x real time.
 
     Without --listen/--connect it connects to tcp/127.0.0.1:7447. With no command for
@@ -231,6 +256,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
     with _stop_on_signals() as stop:
         link = Link(open_session(listen, connect), node_id)
         _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop)
+        live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, {at_start}, "
                    f"watchdog {watchdog:g} s ('{veh.safe_action.name}'); listen {list(listen)} connect {list(connect)}",
                    err=True)
@@ -241,6 +267,8 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
             raise SimulationDiverged(f"vehicle-sim {node_id}: {err}", err.time, err.state) from None
         finally:
             link.close()
+            if live is not None:
+                live.stop()
         refused = {k: v for k, v in sim.malformed.items() if v}
         click.echo(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
                    f"{sum(refused.values())} refused {refused or ''}".rstrip(), err=True)
@@ -258,9 +286,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 @click.option("--duration", type=float, default=None, help="s simulated (default: the scenario's)")
 @click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="results folder")
-@click.option("--foxglove", is_flag=True, help="serve the channels live over the Foxglove WebSocket protocol "
-                                               "(optional foxglove-sdk)")
-@click.option("--foxglove-port", type=int, default=8765, show_default=True, help="port of the live view on 127.0.0.1")
+@_foxglove_options
 @click.option("--formats", default="png", show_default=True, help="figure formats")
 def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats):
     """Software in the loop: vehicle-sim and onboard as two processes over Zenoh on loopback.

@@ -1,10 +1,14 @@
 """Recording every message of a vehicle's topics into MCAP (and, optionally, Foxglove live).
 
-Each topic is an MCAP channel with ``message_encoding = "json"`` and its JSON Schema
-(:data:`hybridauv.runtime.messages.SCHEMAS`, ``encoding = "jsonschema"``), so Foxglove
-opens the file and plots any field out of the box. ``log_time`` is the recorder's
-receipt time (ns since the UNIX epoch), ``publish_time`` the message's ``stamp`` (ns of
-the sender's clock). The file is written under a temporary name and renamed when closed.
+The channels are those of :class:`hybridauv.sil.channels.ChannelSet`: each topic with
+``message_encoding = "json"`` and its JSON Schema (``encoding = "jsonschema"``), plus the
+vehicle's pose in Foxglove's ``foxglove.FrameTransform`` and ``foxglove.PoseInFrame`` and
+the reference in use; the live view (``live_port``) serves the same channels. ``log_time``
+is the message's ``stamp`` (ns; simulated time in ``sil``), so Foxglove's timeline is the
+run's time; ``publish_time`` is the recorder's receipt time (ns since the UNIX epoch, wall
+clock). A ``metadata`` record named ``hybridauv`` says what was run (``metadata``). The
+file is written under a temporary name, given the mode a plain ``open`` would (0666 minus
+the umask) and renamed when closed.
 
 The recorder also keeps what it received in memory, with its monotonic receipt time, for
 the analysis of the run (:mod:`hybridauv.sil.session`).
@@ -12,14 +16,15 @@ the analysis of the run (:mod:`hybridauv.sil.session`).
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-from ..runtime.messages import KINDS, SCHEMAS, MessageError, decode, topic
+from ..runtime.messages import KINDS, MessageError, decode
+from ..simulation.log import _current_umask
+from .channels import ChannelSet, LiveView
 
 
 class Recorder:
@@ -34,9 +39,11 @@ class Recorder:
     live_port : int, optional
         Also serve the channels over the Foxglove WebSocket protocol (``foxglove-sdk``) on
         this port of 127.0.0.1.
+    metadata : dict, optional
+        The ``hybridauv`` metadata record (values written as strings).
     """
 
-    def __init__(self, path: Path, node_id: str, live_port: int | None = None):
+    def __init__(self, path: Path, node_id: str, live_port: int | None = None, metadata: dict | None = None):
         from mcap.writer import Writer
 
         self.path = Path(path)
@@ -45,21 +52,25 @@ class Recorder:
         self._file = os.fdopen(fd, "wb")
         self._writer = Writer(self._file)
         self._writer.start(profile="", library="hybridauv")
+        if metadata:
+            self._writer.add_metadata("hybridauv", {k: str(v) for k, v in metadata.items()})
+        self.channel_set = ChannelSet(node_id)
         self._channels = {}
-        for kind in KINDS:
-            schema = self._writer.register_schema(name=SCHEMAS[kind]["title"], encoding="jsonschema",
-                                                  data=json.dumps(SCHEMAS[kind]).encode())
-            self._channels[kind] = self._writer.register_channel(topic=topic(node_id, kind), message_encoding="json",
-                                                                 schema_id=schema)
+        for key, channel in self.channel_set.channels.items():
+            schema = self._writer.register_schema(name=channel.schema_name, encoding="jsonschema",
+                                                  data=channel.schema_bytes)
+            self._channels[key] = self._writer.register_channel(topic=channel.topic, message_encoding="json",
+                                                                schema_id=schema)
+        self._sequence = dict.fromkeys(self._channels, 0)
         self._lock = threading.Lock()
         self.messages: dict[str, list[tuple[float, dict]]] = {k: [] for k in KINDS}
         self.refused = 0
         self._closed = False
-        self._live = None if live_port is None else _LiveView(node_id, live_port)
+        self._live = None if live_port is None else LiveView(self.channel_set, live_port)
 
     def receive(self, kind: str, payload: bytes) -> None:
         arrived, wall_ns = time.monotonic(), time.time_ns()
-        if kind not in self._channels:
+        if kind not in KINDS:
             return
         try:
             msg = decode(kind, payload)
@@ -70,11 +81,15 @@ class Recorder:
         with self._lock:
             if self._closed:
                 return
-            self._writer.add_message(channel_id=self._channels[kind], log_time=wall_ns, data=payload,
-                                     publish_time=max(0, int(msg["stamp"] * 1e9)), sequence=msg["seq"] & 0xFFFFFFFF)
+            outputs = self.channel_set.outputs(kind, msg, payload)
+            for key, data, stamp in outputs:
+                self._writer.add_message(channel_id=self._channels[key], log_time=max(0, int(round(stamp * 1e9))),
+                                         data=data, publish_time=wall_ns, sequence=self._sequence[key])
+                self._sequence[key] = (self._sequence[key] + 1) & 0xFFFFFFFF
             self.messages[kind].append((arrived, msg))
         if self._live is not None:
-            self._live.log(kind, payload)
+            for key, data, stamp in outputs:
+                self._live.log(key, data, stamp)
 
     def close(self) -> Path:
         """Finish the file and move it to its name (fsync first)."""
@@ -84,6 +99,7 @@ class Recorder:
             self._closed = True
             self._writer.finish()
             self._file.flush()
+            os.chmod(self._tmp, 0o666 & ~_current_umask())
             os.fsync(self._file.fileno())
             self._file.close()
             os.replace(self._tmp, self.path)
@@ -101,24 +117,3 @@ class Recorder:
             os.unlink(self._tmp)
         if self._live is not None:
             self._live.stop()
-
-
-class _LiveView:
-    """The same channels over the Foxglove WebSocket protocol (optional ``foxglove-sdk``)."""
-
-    def __init__(self, node_id: str, port: int):
-        try:
-            import foxglove
-        except ImportError:
-            from ..core.errors import ConfigError
-
-            raise ConfigError("--foxglove needs the optional foxglove-sdk: pip install 'hybridauv[foxglove]'") from None
-        self._server = foxglove.start_server(host="127.0.0.1", port=port)
-        self._channels = {k: foxglove.Channel(topic(node_id, k), schema=SCHEMAS[k], message_encoding="json")
-                          for k in KINDS}
-
-    def log(self, kind: str, payload: bytes) -> None:
-        self._channels[kind].log(payload)
-
-    def stop(self) -> None:
-        self._server.stop()

@@ -43,6 +43,7 @@ from ..runtime.transport import Link, free_tcp_port, open_session
 from ..scenarios.runner import RunResult, prepare, run_variant
 from ..simulation.vehicle_node import check_rate
 from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog, atomic_write_text
+from .channels import layout_for
 from .recorder import Recorder
 
 #: The vehicle id of a SIL run's topics.
@@ -122,9 +123,11 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
     say = progress or (lambda text: None)
     vehicle, variant, cfg, duration = sil_plan(scenario, rate)
     out.mkdir(parents=True, exist_ok=True)
+    layout = atomic_write_text(out / "foxglove_layout.json", layout_for(SIL_ID))
 
     p_rec, p_onboard = free_tcp_port(), free_tcp_port()
-    recorder = Recorder(out / "sil.mcap", SIL_ID, live_port=foxglove)
+    recorder = Recorder(out / "sil.mcap", SIL_ID, live_port=foxglove,
+                        metadata=recording_metadata(scenario, controller, vehicle, cfg, rate, duration))
     link = Link(open_session(listen=[_endpoint(p_rec)]), SIL_ID)
     link.subscribe_all(recorder.receive)
     logs = {"onboard": out / "onboard.log", "vehicle-sim": out / "vehicle-sim.log"}
@@ -166,7 +169,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
         rc = _stop_processes(procs, STOP_ALLOWANCE)
         time.sleep(0.2)  # the onboard node's last messages (the safe command) are on their way
         link.close()
-        files = [recorder.close()]
+        files = [recorder.close(), layout]
     if not error and rc.get("onboard") not in (0, None):
         error, code = (f"the onboard node exited with {rc['onboard']}: {_last_line(logs['onboard'])}",
                        ExitCode.INCOMPLETE)
@@ -189,6 +192,20 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
     files += write_experiment(scenario, results, out, Timings(), formats).files
     files += list(logs.values())
     return SilResult(files, timing, diffs["z"], diffs, largest_differences(diffs, columns), error, code)
+
+
+def recording_metadata(scenario, controller: str, vehicle, cfg, rate: float, duration: float) -> dict:
+    """What the ``hybridauv`` metadata record of ``sil.mcap`` says about the run."""
+    from .. import __version__
+    from ..core.provenance import source_fingerprint
+    from .channels import BODY_FRAME, WORLD_FRAME
+
+    return {"scenario": scenario.name, "controller": controller, "controller_kind": cfg.kind,
+            "vehicle": vehicle.name, "hybridauv_version": __version__, "source_fingerprint": source_fingerprint(),
+            "rate": repr(float(rate)), "duration_s": repr(float(duration)),
+            "control_period_s": repr(float(cfg.controller.control_period)),
+            "log_time": "simulated time (stamp); publish_time: recorder receipt, wall clock ns since UNIX epoch",
+            "frames": f"{WORLD_FRAME}: ENU earth frame; {BODY_FRAME}: FLU body frame (REP-103/105)"}
 
 
 def within_run(messages: dict, duration: float) -> dict:
