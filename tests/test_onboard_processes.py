@@ -121,7 +121,8 @@ def test_sil_matches_the_in_process_run(tmp_path):
     port = free_tcp_port()
     run = subprocess.Popen([sys.executable, "-m", "hybridauv.cli.main", "sil", "fig7_depth_sine", "--controller",
                             "msc", "--duration", "15", "--rate", str(RATE), "--out", str(out), "--foxglove",
-                            "--foxglove-port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            "--foxglove-port", str(port), "--rosbag"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           text=True)
     try:
         live = _foxglove_channels(port, timeout=WAIT)  # the live view, while the run goes on
         output, _ = run.communicate(timeout=120)
@@ -173,6 +174,13 @@ def test_sil_matches_the_in_process_run(tmp_path):
 
     assert info["source_fingerprint"] == source_fingerprint() and info["hybridauv_version"]
     assert "hybridauv/sil/measurement.eta[2]" in (out / "foxglove_layout.json").read_text()
+    # --rosbag: the bag, every message decoded by rosbags with the types the bag carries
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([out / "rosbag"], default_typestore=get_typestore(Stores.EMPTY)) as bag:
+        decoded = [bag.deserialize(raw, conn.msgtype) for conn, _, raw in bag.messages()]
+        assert len(decoded) == bag.message_count and "/hybridauv/sil/odometry" in {c.topic for c in bag.connections}
 
 
 def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():

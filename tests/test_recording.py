@@ -36,7 +36,8 @@ def test_layout_and_docs_name_channels_and_fields_that_exist():
     documented = re.findall(r"`/?(hybridauv/[a-z0-9_]+/(?:measurement|command|status|reference|clock|pose|tf)\.[^`\s]+)`", (DOCS / "onboard.md").read_text())
     documented = [p for p in documented if not p.endswith(".py")]  # a module, not a message path
     assert documented and all(_field_exists(channels, p) for p in documented), documented
-    assert not re.search(r"`/hybridauv/", (DOCS / "onboard.md").read_text())  # no topic has a leading slash
+    # no message path with a leading slash (our topics have none; the ROS 2 topics of a bag do)
+    assert not re.search(r"`/hybridauv/\w+/\w+\.", (DOCS / "onboard.md").read_text())
 
 
 def test_a_measurement_gives_the_pose_and_a_status_the_reference():

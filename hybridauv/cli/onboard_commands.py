@@ -288,10 +288,12 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="results folder")
 @_foxglove_options
 @click.option("--formats", default="png", show_default=True, help="figure formats")
-def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats):
+@click.option("--rosbag", is_flag=True, help="also write the recording as a ROS 2 bag (rosbag2, MCAP, CDR) in OUT/rosbag")
+def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats, rosbag):
     """Software in the loop: vehicle-sim and onboard as two processes over Zenoh on loopback.
 
-    Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json.
+    Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json
+    (and, with --rosbag, the ROS 2 bag rosbag/).
     """
     from ..scenarios.schema import load_scenario
     from ..sil.session import run_sil, sil_plan
@@ -308,6 +310,11 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
             if stop.is_set():
                 _exit_now(result.exit_code)
             sys.exit(result.exit_code)
+    if rosbag:
+        from ..sil.rosbag import export_rosbag
+
+        bag, n = export_rosbag(Path(out) / "sil.mcap", Path(out) / "rosbag")
+        click.echo(f"sil {sc.name}: wrote the ROS 2 bag {bag} ({n} messages)", err=True)
     t = result.timing
     largest = ", ".join(f"{c} {v:.3g} {u}" for c, v, u in result.largest)
     click.echo(f"sil {sc.name}: largest differences from the in-process run: {largest} (every state in "
@@ -315,7 +322,23 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
                f"{t['deadline_misses']} deadline misses; wrote {len(result.files)} files to {out}")
 
 
+@click.command("export-rosbag")
+@click.argument("recording", type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="the bag folder to write (default: 'rosbag' next to RECORDING)")
+def export_rosbag_cmd(recording, out):
+    """Write an MCAP recording of ``sil`` as a ROS 2 bag: rosbag2 folder, MCAP storage, CDR.
+
+    Standard types (nav_msgs/Odometry, geometry_msgs/PoseStamped and TwistStamped, tf2_msgs/TFMessage,
+    diagnostic_msgs/DiagnosticArray, rosgraph_msgs/Clock), hybridauv_msgs for the rest; ENU/FLU frames.
+    """
+    from ..sil.rosbag import export_rosbag
+
+    bag, n = export_rosbag(Path(recording), Path(out) if out else Path(recording).parent / "rosbag")
+    click.echo(f"export-rosbag: wrote {n} messages to {bag}")
+
+
 def register(group: click.Group) -> None:
-    """Add the three commands to the ``hybridauv`` group."""
-    for command in (onboard_cmd, vehicle_sim_cmd, sil_cmd):
+    """Add the node commands to the ``hybridauv`` group."""
+    for command in (onboard_cmd, vehicle_sim_cmd, sil_cmd, export_rosbag_cmd):
         group.add_command(command)

@@ -17,6 +17,8 @@ import numpy as np
 
 from ..core.frames import rotation
 
+#: REP-105 frame names: the earth-fixed frame (ENU) and the vehicle's body frame (FLU).
+WORLD_FRAME, BODY_FRAME = "map", "base_link"
 #: NED -> ENU (x <-> y, z flipped); its own inverse.
 NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 #: FRD -> FLU (y and z flipped); its own inverse.

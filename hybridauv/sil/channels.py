@@ -23,14 +23,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..runtime.messages import KINDS, SCHEMAS, encode, topic
-from ..runtime.ros_frames import ned_frd_to_enu_flu
+from ..runtime.ros_frames import BODY_FRAME, WORLD_FRAME, ned_frd_to_enu_flu
 
 #: The Foxglove layout shipped with the package (for vehicle id ``sil``; :func:`layout_for`):
 #: depth, heading and speed against their references, actuator commands, mode and health,
 #: the vehicle in the 3D panel.
 LAYOUT = Path(__file__).resolve().parent / "data" / "foxglove_layout.json"
-#: REP-105 frame names: the earth-fixed frame (ENU) and the vehicle's body frame (FLU).
-WORLD_FRAME, BODY_FRAME = "map", "base_link"
 
 _TIME = {"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0},
                                                             "nsec": {"type": "integer", "minimum": 0}}}

@@ -1,0 +1,150 @@
+"""Our messages as ROS 2 messages: standard types where ROS has one, ``hybridauv_msgs`` for the rest.
+
+| ours | ROS 2 topic | type |
+|---|---|---|
+| measurement | ``/hybridauv/<id>/odometry`` | ``nav_msgs/msg/Odometry`` (``map`` -> ``base_link``) |
+| measurement | ``/hybridauv/<id>/pose`` | ``geometry_msgs/msg/PoseStamped`` (``map``) |
+| measurement | ``/hybridauv/<id>/twist`` | ``geometry_msgs/msg/TwistStamped`` (``base_link``) |
+| measurement | ``/tf`` | ``tf2_msgs/msg/TFMessage`` (``map`` -> ``base_link``) |
+| measurement (actuator_feedback) | ``/hybridauv/<id>/actuator_states`` | ``hybridauv_msgs/msg/ActuatorState`` |
+| reference | ``/hybridauv/<id>/reference`` | ``hybridauv_msgs/msg/Reference`` |
+| command | ``/hybridauv/<id>/command`` | ``hybridauv_msgs/msg/ActuatorCommand`` |
+| status | ``/hybridauv/<id>/status`` | ``hybridauv_msgs/msg/NodeStatus`` |
+| status | ``/diagnostics`` | ``diagnostic_msgs/msg/DiagnosticArray`` |
+| clock | ``/clock`` | ``rosgraph_msgs/msg/Clock`` |
+
+Poses and velocities are converted to REP-103/105 (ENU ``map``, FLU ``base_link``,
+quaternions) by :func:`hybridauv.runtime.ros_frames.ned_frd_to_enu_flu`, the only
+conversion; ``header.stamp`` is the message's ``stamp``. The ``hybridauv_msgs`` definitions
+are the ``.msg`` files in ``hybridauv/runtime/msg/`` (shipped with the package). Messages
+are built and CDR-serialised with the ``rosbags`` type system (ROS 2 Jazzy definitions).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .ros_frames import BODY_FRAME, WORLD_FRAME, ned_frd_to_enu_flu
+
+#: The package of our message definitions and where their ``.msg`` files are.
+MSG_PACKAGE = "hybridauv_msgs"
+MSG_DIR = Path(__file__).resolve().parent / "msg"
+#: DiagnosticStatus level of a node's health.
+DIAGNOSTIC_LEVEL = {"ok": 0, "degraded": 1, "safe": 2}
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    """The rosbags type store: ROS 2 Jazzy's standard types and ``hybridauv_msgs``."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for path in sorted(MSG_DIR.glob("*.msg")):
+        types.update(get_types_from_msg(path.read_text(), f"{MSG_PACKAGE}/msg/{path.stem}"))
+    store.register(types)
+    return store
+
+
+def ros_topic(node_id: str, name: str) -> str:
+    return f"/hybridauv/{node_id}/{name}"
+
+
+class RosMessages:
+    """Builds the ROS 2 messages of our messages (module doc) for vehicle ``node_id``."""
+
+    def __init__(self, node_id: str):
+        self.node_id = node_id
+        self.store = typestore()
+        self._t = self.store.types
+
+    def _msg(self, typename: str, /, **fields):
+        return self._t[typename](**fields)
+
+    def _header(self, stamp: float, frame: str = ""):
+        ns = max(0, int(round(stamp * 1e9)))
+        return self._msg("std_msgs/msg/Header", stamp=self._msg("builtin_interfaces/msg/Time", sec=ns // 10**9,
+                                                                 nanosec=ns % 10**9), frame_id=frame)
+
+    def _vector(self, v):
+        return self._msg("geometry_msgs/msg/Vector3", x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    def _values(self, items):
+        return [self._msg(f"{MSG_PACKAGE}/msg/ActuatorValue", name=a["name"], value=float(a["value"]), unit=a["unit"])
+                for a in items]
+
+    def convert(self, kind: str, msg: dict) -> list[tuple[str, str, object]]:
+        """(ROS topic, type name, message) for one of our decoded messages."""
+        return getattr(self, f"_{kind}")(msg)
+
+    def _measurement(self, m):
+        position, q, linear, angular = ned_frd_to_enu_flu(m["eta"], m["nu"])
+        point = self._msg("geometry_msgs/msg/Point", x=float(position[0]), y=float(position[1]), z=float(position[2]))
+        orientation = self._msg("geometry_msgs/msg/Quaternion", x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                w=float(q[3]))
+        pose = self._msg("geometry_msgs/msg/Pose", position=point, orientation=orientation)
+        twist = self._msg("geometry_msgs/msg/Twist", linear=self._vector(linear), angular=self._vector(angular))
+        zeros = np.zeros(36)  # covariance unknown (REP: a zero matrix)
+        odometry = self._msg("nav_msgs/msg/Odometry", header=self._header(m["stamp"], WORLD_FRAME),
+                             child_frame_id=BODY_FRAME,
+                             pose=self._msg("geometry_msgs/msg/PoseWithCovariance", pose=pose, covariance=zeros),
+                             twist=self._msg("geometry_msgs/msg/TwistWithCovariance", twist=twist, covariance=zeros))
+        transform = self._msg("geometry_msgs/msg/TransformStamped", header=self._header(m["stamp"], WORLD_FRAME),
+                              child_frame_id=BODY_FRAME,
+                              transform=self._msg("geometry_msgs/msg/Transform", translation=self._vector(position),
+                                                  rotation=orientation))
+        out = [(ros_topic(self.node_id, "odometry"), "nav_msgs/msg/Odometry", odometry),
+               (ros_topic(self.node_id, "pose"), "geometry_msgs/msg/PoseStamped",
+                self._msg("geometry_msgs/msg/PoseStamped", header=self._header(m["stamp"], WORLD_FRAME), pose=pose)),
+               (ros_topic(self.node_id, "twist"), "geometry_msgs/msg/TwistStamped",
+                self._msg("geometry_msgs/msg/TwistStamped", header=self._header(m["stamp"], BODY_FRAME), twist=twist)),
+               ("/tf", "tf2_msgs/msg/TFMessage", self._msg("tf2_msgs/msg/TFMessage", transforms=[transform]))]
+        if m.get("actuator_feedback"):
+            out.append((ros_topic(self.node_id, "actuator_states"), f"{MSG_PACKAGE}/msg/ActuatorState",
+                        self._msg(f"{MSG_PACKAGE}/msg/ActuatorState", header=self._header(m["stamp"]),
+                                  actuators=self._values(m["actuator_feedback"]))))
+        return out
+
+    def _reference(self, m):
+        return [(ros_topic(self.node_id, "reference"), f"{MSG_PACKAGE}/msg/Reference",
+                 self._msg(f"{MSG_PACKAGE}/msg/Reference", header=self._header(m["stamp"]), surge_speed=float(m["u_d"]),
+                           heading=float(m["psi_d"]), depth=float(m["z_d"])))]
+
+    def _command(self, m):
+        return [(ros_topic(self.node_id, "command"), f"{MSG_PACKAGE}/msg/ActuatorCommand",
+                 self._msg(f"{MSG_PACKAGE}/msg/ActuatorCommand", header=self._header(m["stamp"]), node=m["node"],
+                           mode=m["mode"], safe_action=m["safe_action"], measurement_seq=int(m["measurement_seq"]),
+                           actuators=self._values(m["actuators"])))]
+
+    def _status(self, m):
+        c, d, flags = m["counters"], m["deadline"], m["flags"]
+        status = self._msg(
+            f"{MSG_PACKAGE}/msg/NodeStatus", header=self._header(m["stamp"]), node=m["node"], state=m["state"],
+            health=m["health"], **{f"flag_{k}": bool(v) for k, v in flags.items()},
+            reference=np.array(m["reference"], dtype=np.float64), eps=float(m["eps"]), theta_d=float(m["theta_d"]),
+            errors=np.array(m["errors"], dtype=np.float64), demand=np.array(m["demand"], dtype=np.float64),
+            residual=np.array(m["residual"], dtype=np.float64), measurements=c["measurements"],
+            references=c["references"], stale=c["stale"], malformed=c["malformed"], last_error=m["last_error"],
+            deadline_ticks=d["ticks"], deadline_misses=d["misses"], lateness_max_ms=float(d["lateness_max_ms"]),
+            compute_p99_ms=float(d["compute_p99_ms"]))
+        values = [self._msg("diagnostic_msgs/msg/KeyValue", key=k, value=str(v).lower())
+                  for k, v in flags.items()]
+        values += [self._msg("diagnostic_msgs/msg/KeyValue", key=k, value=str(v)) for k, v in c.items()]
+        diagnostic = self._msg("diagnostic_msgs/msg/DiagnosticStatus", level=DIAGNOSTIC_LEVEL[m["health"]],
+                               name=f"hybridauv/{m['node']}", message=f"{m['state']}: {m['health']}"
+                               + (f" ({m['last_error']})" if m["last_error"] else ""),
+                               hardware_id=m["node"], values=values)
+        return [(ros_topic(self.node_id, "status"), f"{MSG_PACKAGE}/msg/NodeStatus", status),
+                ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray",
+                 self._msg("diagnostic_msgs/msg/DiagnosticArray", header=self._header(m["stamp"]), status=[diagnostic]))]
+
+    def _clock(self, m):
+        return [("/clock", "rosgraph_msgs/msg/Clock",
+                 self._msg("rosgraph_msgs/msg/Clock", clock=self._header(m["stamp"]).stamp))]
+
+    def serialize(self, typename: str, message) -> bytes:
+        """CDR (little endian), as ROS 2 puts it on the wire and in a bag."""
+        return bytes(self.store.serialize_cdr(message, typename))
