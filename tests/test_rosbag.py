@@ -108,3 +108,11 @@ def test_export_refuses_what_is_not_a_recording(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "x.mcap" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "rosbag").exists()
+
+
+def test_every_status_flag_has_a_node_status_field():
+    from hybridauv.runtime.messages import SCHEMAS
+    from hybridauv.runtime.ros2 import MSG_PACKAGE, typestore
+
+    fields = typestore().types[f"{MSG_PACKAGE}/msg/NodeStatus"].__dataclass_fields__
+    assert {f"flag_{k}" for k in SCHEMAS["status"]["properties"]["flags"]["properties"]} <= set(fields)

@@ -123,7 +123,7 @@ class RosMessages:
         c, d, flags = m["counters"], m["deadline"], m["flags"]
         status = self._msg(
             f"{MSG_PACKAGE}/msg/NodeStatus", header=self._header(m["stamp"]), node=m["node"], state=m["state"],
-            health=m["health"], **{f"flag_{k}": bool(v) for k, v in flags.items()},
+            health=m["health"], **self._flags(flags),
             reference=np.array(m["reference"], dtype=np.float64), eps=float(m["eps"]), theta_d=float(m["theta_d"]),
             errors=np.array(m["errors"], dtype=np.float64), demand=np.array(m["demand"], dtype=np.float64),
             residual=np.array(m["residual"], dtype=np.float64), measurements=c["measurements"],
@@ -140,6 +140,11 @@ class RosMessages:
         return [(ros_topic(self.node_id, "status"), f"{MSG_PACKAGE}/msg/NodeStatus", status),
                 ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray",
                  self._msg("diagnostic_msgs/msg/DiagnosticArray", header=self._header(m["stamp"]), status=[diagnostic]))]
+
+    def _flags(self, flags: dict) -> dict:
+        """The ``flag_*`` fields of NodeStatus from a status's flags (False where a flag is not sent)."""
+        fields = self._t[f"{MSG_PACKAGE}/msg/NodeStatus"].__dataclass_fields__
+        return {f: bool(flags.get(f[len("flag_"):], False)) for f in fields if f.startswith("flag_")}
 
     def _clock(self, m):
         return [("/clock", "rosgraph_msgs/msg/Clock",

@@ -12,6 +12,9 @@ bool flag_reference_missing
 bool flag_residual
 bool flag_output_limited
 bool flag_schema_mismatch
+bool flag_implausible
+bool flag_clock_refused
+bool flag_duplicate_node
 float64[3] reference          # u_d m/s, psi_d rad (NED), z_d m (down)
 float64 eps                   # surface share eps(u), 1
 float64 theta_d               # desired pitch, rad (NED/FRD)
