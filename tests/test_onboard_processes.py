@@ -217,6 +217,13 @@ def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
         # SIGTERM: the safe command once, then exit
         onboard.send_signal(signal.SIGTERM)
         assert onboard.wait(10) == 0
+        said = onboard.stdout.read()
+        # one line per mode change, with its reason, and the status lines in between
+        assert "-> safe: no valid measurement for 3 periods (measurement timeout)" in said, said
+        assert "mode control -> hold: no fresh measurement" in said
+        assert "mode safe -> resuming: measurements again" in said and "mode resuming -> control" in said
+        assert "mode control -> shutdown: stop requested" in said
+        assert " mode control, health ok; depth " in said and " m (ref 5.00), speed " in said
         final = obs.wait_for("command", lambda m: m["mode"] == "shutdown", timeout=5)
         assert {a["name"]: a["value"] for a in final["actuators"]} == values
         assert len([m for m in obs.of("command") if m["mode"] == "shutdown"]) == 1
@@ -291,3 +298,30 @@ def test_hostile_numbers_and_a_flood_cost_no_control_period(wall_node):
     assert max(b - a for a, b in zip(stamps, stamps[1:])) <= PERIOD + 1e-9  # no period lost
     assert statuses[-1]["deadline"]["misses"] == before["deadline"]["misses"]
     assert proc.poll() is None and flood_end - flood_start < 30
+
+
+def test_the_simulator_says_its_controller_shut_down_and_stops_by_itself():
+    """The onboard node at the default log level (status lines), the simulator with --quiet
+    (warnings only): the node's stop, the watchdog, then --stop-after ends the run (exit 1)."""
+    p_onboard = free_tcp_port()
+    onboard = _hybridauv("onboard", "--controller", "msc", "--scenario", "fig7_depth_sine", "--id", "q",
+                         "--clock", "sim", "--listen", _ep(p_onboard))
+    sim = _hybridauv("vehicle-sim", "--scenario", "fig7_depth_sine", "--controller", "msc", "--rate", str(RATE),
+                     "--id", "q", "--connect", _ep(p_onboard), "--stop-after", "4", "--quiet")
+    obs = Observer("q", p_onboard)
+    try:
+        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 4.0)
+        onboard.send_signal(signal.SIGTERM)
+        assert onboard.wait(10) == 0
+        said_sim, _ = sim.communicate(timeout=WAIT)  # it stops by itself: 4 s simulated, 0.2 s at 20x
+    finally:
+        _stop(sim)
+        _stop(onboard)
+        obs.close()
+    assert sim.returncode == 1, said_sim
+    assert "commands in mode shutdown: the onboard node q shut down" in said_sim
+    assert "safe action 'surface' applied (watchdog 2 s)" in said_sim
+    assert "stopping (--stop-after 4 s)" in said_sim and "the run ended under the watchdog" in said_sim
+    assert "INFO" not in said_sim and " depth " not in said_sim  # --quiet: no status lines
+    said = onboard.stdout.read()
+    assert said.count(" mode control, health ok; depth ") >= 1 and "INFO onboard q:" in said

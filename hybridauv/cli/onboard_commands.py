@@ -6,6 +6,7 @@ Registered on the main group by :func:`register`; see ``docs/onboard.md``.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
 import re
@@ -125,6 +126,26 @@ def _start_live_view(link, node_id: str, port: int | None):
     return live
 
 
+def _log_options(f):
+    f = click.option("--quiet", is_flag=True, help="warnings and errors only (no status lines)")(f)
+    return click.option("--log-level", type=click.Choice(["debug", "info", "warning", "error"]), default="info",
+                        show_default=True, help="what reaches the terminal: info has a status line about once "
+                                                "a second and a line per mode change")(f)
+
+
+def _report(link, report) -> None:
+    """Feed ``report`` every message ``link``'s session sees (its own publications too)."""
+    from ..runtime.messages import MessageError, decode
+
+    def on_message(kind, payload):
+        try:
+            report.feed(kind, decode(kind, payload))
+        except (MessageError, KeyError):
+            pass  # refused input is the node's to count and say
+
+    link.subscribe_all(on_message)
+
+
 @click.command("onboard")
 @click.option("--vehicle", default=None, help="vehicle (built-in name or TOML); default: the scenario's")
 @click.option("--controller", required=True, help="controller: 'msc', 'splane', 'pid' or a TOML file")
@@ -141,8 +162,9 @@ def _start_live_view(link, node_id: str, port: int | None):
               help="periods of blending from the safe command back to control")
 @click.option("--phase", type=float, default=0.0, show_default=True, help="s, offset of the periods")
 @_foxglove_options
+@_log_options
 def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, timeout_periods,
-                resume_periods, phase, foxglove, foxglove_port):
+                resume_periods, phase, foxglove, foxglove_port, log_level, quiet):
     """The control stack as a node: measurement + reference in, command + status out.
 
     Without --listen/--connect it listens on tcp/127.0.0.1:7447. SIGINT/SIGTERM: the safe
@@ -151,15 +173,17 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     from ..runtime.clock import SimClock, WallClock
     from ..runtime.node import run_onboard, warm_up
     from ..runtime.onboard import OnboardNode, SafetySettings
+    from ..runtime.report import NodeReport, configure_logging
     from ..runtime.transport import Link, open_session
-
     from ..scenarios.runner import node_start
 
+    configure_logging(log_level, quiet)
+    logger = logging.getLogger("hybridauv.onboard")
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
     cfg, stack, start = node_start(sc, veh, controller)
     safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
     node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None, start)
-    node.log = lambda line: click.echo(line, err=True)
+    node.log = logger.warning
     warm_up(node)
     if not 0.0 <= phase < stack.period:
         raise ConfigError(f"--phase {phase}: must be in [0, {stack.period}) s")
@@ -169,9 +193,10 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
         link = Link(open_session(listen, connect), node_id)
         _watch_peers(link.session, connect, f"onboard {node_id}", stop)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
-        click.echo(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
-                   f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
-                   f"connect {list(connect)}", err=True)
+        _report(link, NodeReport(node_id, logger, timeout_periods=timeout_periods, resume_periods=resume_periods))
+        logger.info(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
+                    f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
+                    f"connect {list(connect)}")
         try:
             stats = run_onboard(node, link, node_clock, stop, phase=phase)
         finally:
@@ -179,8 +204,8 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
             if live is not None:
                 live.stop()
     s = stats.summary()
-    click.echo(f"onboard {node_id}: stopped after {s['ticks']} periods, {s['misses']} deadline misses; "
-               f"safe command sent", err=True)
+    logger.info(f"onboard {node_id}: stopped after {s['ticks']} periods, {s['misses']} deadline misses; "
+                f"safe command sent")
     _exit_now(0)
 
 
@@ -203,10 +228,14 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
               help="s to wait for the onboard node's status before starting (0: start at once)")
 @click.option("--watchdog", type=float, default=2.0, show_default=True,
               help="s of simulated time without a command before the vehicle's safe action")
+@click.option("--stop-after", type=float, default=30.0, show_default=True,
+              help="s of simulated time without a command after which the simulator stops by itself (exit 1; "
+                   "0: never); more than --watchdog")
 @_foxglove_options
+@_log_options
 def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
-                    plant_step, seed, wait_for_controller, watchdog, foxglove,
-                    foxglove_port):
+                    plant_step, seed, wait_for_controller, watchdog, stop_after, foxglove,
+                    foxglove_port, log_level, quiet):
     """The plant as a node: command in, measurement + simulated clock out, at RATE x real time.
 
     Without --listen/--connect it connects to tcp/127.0.0.1:7447. With no command for
@@ -217,13 +246,19 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
     from ..core.errors import SimulationDiverged
     from ..runtime.messages import encode
     from ..runtime.transport import Link, open_session
+    from ..runtime.report import SimulatorReport, configure_logging
     from ..scenarios.runner import node_start
     from ..simulation.vehicle_node import VehicleSimulator, run_vehicle_sim
 
     from ..simulation.vehicle_node import check_rate
 
+    configure_logging(log_level, quiet)
+    logger = logging.getLogger("hybridauv.vehicle_sim")
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
     check_rate(rate)
+    if not (stop_after == 0 or (stop_after > watchdog and math.isfinite(stop_after))):
+        raise ConfigError(f"--stop-after {stop_after}: must be 0 (never) or a finite number of s > --watchdog "
+                          f"({watchdog:g} s)")
     for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate), ("--watchdog", watchdog)):
         if not (value > 0 and math.isfinite(value)):
             raise ConfigError(f"{name} {value}: must be a finite number > 0")
@@ -235,7 +270,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
     if plant_step is not None and not (plant_step > 0 and math.isfinite(plant_step)):
         raise ConfigError(f"--plant-step {plant_step}: must be a finite number > 0 s")
     h = plant_step or (sc.scenario.plant_step if sc is not None else 0.02)
-    say = lambda line: click.echo(line, err=True)  # noqa: E731
+    say = logger.warning
     if controller is not None and sc is None:
         raise click.UsageError("--controller sets the start of a scenario: give --scenario too")
     start = node_start(sc, veh, controller)[2] if controller is not None else None
@@ -257,12 +292,15 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
         link = Link(open_session(listen, connect), node_id)
         _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
-        click.echo(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, {at_start}, "
-                   f"watchdog {watchdog:g} s ('{veh.safe_action.name}'); listen {list(listen)} connect {list(connect)}",
-                   err=True)
+        _report(link, SimulatorReport(node_id, logger))
+        ends = f", stops after {stop_after:g} s without one" if stop_after else ""
+        logger.info(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, {at_start}, "
+                    f"watchdog {watchdog:g} s ('{veh.safe_action.name}'){ends}; listen {list(listen)} "
+                    f"connect {list(connect)}")
         try:
             t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
-                                    wait_for_controller if wait_for_controller > 0 else None, watchdog)
+                                    wait_for_controller if wait_for_controller > 0 else None, watchdog,
+                                    stop_after or None)
         except SimulationDiverged as err:
             raise SimulationDiverged(f"vehicle-sim {node_id}: {err}", err.time, err.state) from None
         finally:
@@ -270,8 +308,8 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
             if live is not None:
                 live.stop()
         refused = {k: v for k, v in sim.malformed.items() if v}
-        click.echo(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
-                   f"{sum(refused.values())} refused {refused or ''}".rstrip(), err=True)
+        logger.info(f"vehicle-sim {node_id}: stopped at t = {t_end:.2f} s; {sim.commands_received} commands, "
+                    f"{sum(refused.values())} refused {refused or ''}".rstrip())
         if sim.watchdog_on:
             click.echo(f"error: vehicle-sim {node_id}: the run ended under the watchdog: no command for "
                        f"{t_end - sim.last_command_t:.2f} s (the safe action was applied)", err=True)

@@ -22,6 +22,7 @@ vehicle; commands of another node instance with the same id are refused (reason
 (default 2 s = 4 control periods of 0.5 s) the simulator applies the vehicle's safe
 action (``[safe_action]`` of the vehicle file) and says so; a fresh command ends it. A
 run that ends with the watchdog on ended without a controller (``vehicle-sim`` exits 1).
+With ``stop_after``, a simulator without a command for that long stops by itself.
 """
 
 from __future__ import annotations
@@ -216,12 +217,14 @@ def check_rate(rate: float, option: str = "--rate") -> float:
 
 def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Event, duration: float | None = None,
                     sensor_period: float = 0.1, clock_period: float = 0.1,
-                    wait_for_controller: float | None = 30.0, watchdog: float = DEFAULT_WATCHDOG) -> float:
+                    wait_for_controller: float | None = 30.0, watchdog: float = DEFAULT_WATCHDOG,
+                    stop_after: float | None = None) -> float:
     """Run ``sim`` at ``rate`` x real time until ``stop`` or ``duration`` s simulated.
 
     ``wait_for_controller`` (s, wall): first wait for a ``status`` message of the onboard
     node (so that it is subscribed before the simulated clock starts); None: start at once.
-    ``watchdog``: s of simulated time without an accepted command before the safe action.
+    ``watchdog``: s of simulated time without an accepted command before the safe action;
+    ``stop_after`` (s, simulated; None: never): without one for that long, stop (logged).
     Returns the simulated time reached.
     """
     check_rate(rate)
@@ -262,6 +265,10 @@ def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Ev
         if delay > 0 and stop.wait(delay):
             break
         sim.watch(watchdog)
+        if stop_after is not None and sim.t - sim.last_command_t >= stop_after - 1e-9:
+            sim._log(f"vehicle-sim {link.node_id}: no command for {sim.t - sim.last_command_t:.2f} s at "
+                     f"t = {sim.t:.2f} s: stopping (--stop-after {stop_after:g} s)")
+            break
         sim.step()
         if sim.step_index % sensor_every == 0:
             sim.update_current()
