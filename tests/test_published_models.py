@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -95,14 +96,14 @@ def _last_line(args):
 
 def test_cli_compare_prints_a_one_line_summary_last():
     line = _last_line(["maneuver", "remus100", "--duration", "60", "--speed", "1.5", "--set", "rudder=10deg",
-                       "--set", "stern_plane=0", "--set", "propeller_rpm=1300", "--compare", str(REMUS_CSV)])
+                       "--set", "stern_plane=0", "--set", "propeller_rpm=1300", "--compare", str(REMUS_CSV), "--no-plot"])
     assert line.startswith("compare: max position error")
     share = float(line.split("=")[1].split("%")[0])
     assert share < 0.01  # percent: the default 50 Hz plant step against MSS's 100 Hz
     assert "turn radius 16.64 m (run) vs 16.64 m (reference)" in line
     line = _last_line(["maneuver", "nps_auv2_mss", "--duration", "120", "--speed", "2.0", "--set", "rudder=10deg",
                        "--set", "stern_plane=0", "--set", "bow_plane_port=0", "--set", "bow_plane_starboard=0",
-                       "--set", "propeller_rpm=1500", "--compare", str(NPS_CSV), "--mirror"])
+                       "--set", "propeller_rpm=1500", "--compare", str(NPS_CSV), "--mirror", "--no-plot"])
     assert float(line.split("=")[1].split("%")[0]) < 0.01
     assert "29.84 m (run) vs 29.84 m (reference)" in line
 
@@ -156,3 +157,28 @@ def test_remus100_mass_and_buoyancy_are_the_published_ones():
     x0 = initial_state(plant)
     assert x0.shape == (12 + 3,)
     assert build_plant(load_vehicle("remus100"), terms=TERM_RESTORING | TERM_ACTUATORS).terms == 6
+
+
+def test_a_comparison_writes_its_overlay_figure(tmp_path):
+    """Next to --out (OUT_compare.png), or without --out next to the recording; the error
+    curve it draws is the run's distance from the recording at the recorded times."""
+    import shutil
+
+    from hybridauv.analysis.comparison import position_errors
+
+    args = ["maneuver", "remus100", "--duration", "20", "--speed", "1.5", "--set", "rudder=10deg", "--set",
+            "stern_plane=0", "--set", "propeller_rpm=1300"]
+    result = CliRunner().invoke(main, args + ["--compare", str(REMUS_CSV), "--out", str(tmp_path / "run.csv")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "run_compare.png").stat().st_size > 10_000 and f"wrote {tmp_path / 'run_compare.png'}" in \
+        result.output
+    copy = tmp_path / "ref" / "turn.csv"
+    copy.parent.mkdir()
+    shutil.copy(REMUS_CSV, copy)
+    result = CliRunner().invoke(main, args + ["--compare", str(copy)])
+    assert result.exit_code == 0, result.output
+    assert (copy.parent / "turn_compare.png").stat().st_size > 10_000
+    recording = read_trajectory_csv(REMUS_CSV)
+    shifted = {**recording, "x": recording["x"] + 3.0, "y": recording["y"] - 4.0}
+    t, _, _, error = position_errors(shifted, recording)
+    assert np.allclose(error, 5.0) and t.size == recording["t"].size

@@ -92,6 +92,18 @@ def mirrored(recording: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {c: (-a if c in MIRRORED_COLUMNS else a) for c, a in recording.items()}
 
 
+def position_errors(run: dict[str, np.ndarray], recording: dict[str, np.ndarray]):
+    """(t, run at t, recording at t, position error at t (m)) at the recorded times ``t``
+    inside the run: 3-D if ``z`` is recorded, else horizontal."""
+    t_run = np.asarray(run["t"], dtype=float)
+    inside = (recording["t"] >= t_run[0] - 1e-9) & (recording["t"] <= t_run[-1] + 1e-9)
+    t = recording["t"][inside]
+    at = {c: np.interp(t, t_run, run[c]) for c in recording if c != "t"}
+    ref = {c: a[inside] for c, a in recording.items()}
+    diff = np.stack([at[c] - ref[c] for c in ("x", "y", "z") if c in ref])
+    return t, at, ref, np.sqrt(np.sum(diff**2, axis=0))
+
+
 def compare_trajectories(run: dict[str, np.ndarray], recording: dict[str, np.ndarray]) -> TrajectoryComparison:
     """Compare a run (columns of :data:`TRAJECTORY_COLUMNS`, ``t`` included) with a recording.
 
@@ -103,12 +115,8 @@ def compare_trajectories(run: dict[str, np.ndarray], recording: dict[str, np.nda
     if np.count_nonzero(inside) < 3:
         raise ConfigError(f"the recording's times ({t_ref[0]:g} .. {t_ref[-1]:g} s) hardly overlap the run "
                           f"({t_run[0]:g} .. {t_run[-1]:g} s)")
-    t = t_ref[inside]
-    at = {c: np.interp(t, t_run, run[c]) for c in recording if c != "t"}
-    ref = {c: a[inside] for c, a in recording.items()}
+    t, at, ref, dist = position_errors(run, recording)
     position = [c for c in ("x", "y", "z") if c in ref]
-    diff = np.stack([at[c] - ref[c] for c in position])
-    dist = np.sqrt(np.sum(diff**2, axis=0))
     k = int(np.argmax(dist))
     path = float(np.sum(np.sqrt(np.sum(np.diff(np.stack([ref[c] for c in position]), axis=1) ** 2, axis=0))))
     half = t >= t[0] + 0.5 * (t[-1] - t[0])

@@ -71,7 +71,7 @@ def plot_maneuver(log: SimulationLog, title: str, path: str | Path, formats=("pn
             ax.plot(log.t, np.degrees(values), label=f"{name} [deg]")
         else:
             scale = np.max(np.abs(values)) or 1.0
-            ax.plot(log.t, values / scale, label=f"{name} / {scale:.4g} {unit}")
+            ax.plot(log.t, values / scale, label=f"{name} [{scale:.4g} {unit}]")
     ax.set_xlabel("t [s]")
     ax.set_title("actuators")
     ax.legend(fontsize=8)
@@ -88,6 +88,46 @@ _PANELS = {
     "depth": ("z", "z_d", "depth z [m]", 1.0),
 }
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
+
+
+def plot_comparison(run: dict, recording: dict, title: str, path: str | Path, formats=("png",)) -> list[Path]:
+    """A run over a recorded trajectory (:mod:`hybridauv.analysis.comparison`): both tracks on
+    the same axes (east vs north), depth (or heading) of both against time, and the position
+    error against time in its own panel."""
+    from .comparison import position_errors
+
+    t, at, ref, error = position_errors(run, recording)
+    fig = Figure(figsize=(11, 8))
+    track, other, err = fig.add_subplot(1, 2, 1), fig.add_subplot(2, 2, 2), fig.add_subplot(2, 2, 4)
+    track.plot(run["y"], run["x"], lw=3, alpha=0.6, label="run")
+    track.plot(ref["y"], ref["x"], "k--", label="reference")  # on top: visible where they agree
+    track.set_xlabel("east y [m]")
+    track.set_ylabel("north x [m]")
+    track.set_aspect("equal", adjustable="datalim")
+    track.set_title("track")
+    track.legend()
+    if "z" in ref:
+        other.plot(run["t"], run["z"], lw=3, alpha=0.6, label="run")
+        other.plot(t, ref["z"], "k--", label="reference")
+        other.invert_yaxis()
+        other.set_ylabel("depth z [m]")
+    elif "psi" in ref:
+        other.plot(run["t"], np.degrees(np.unwrap(run["psi"])), lw=3, alpha=0.6, label="run")
+        other.plot(t, np.degrees(np.unwrap(ref["psi"])), "k--", label="reference")
+        other.set_ylabel("heading psi [deg]")
+    else:
+        other.plot(run["t"], run["y"], lw=3, alpha=0.6, label="run")
+        other.plot(t, ref["y"], "k--", label="reference")
+        other.set_ylabel("east y [m]")
+    other.set_xlabel("t [s]")
+    other.legend()
+    err.plot(t, error, "r")
+    err.set_xlabel("t [s]")
+    err.set_ylabel(f"{'3-D' if 'z' in ref else 'horizontal'} position error [m]")
+    err.set_title(f"largest {error.max():.3g} m at t = {t[int(np.argmax(error))]:.2f} s")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path, formats)
 
 
 def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg")) -> list[Path]:

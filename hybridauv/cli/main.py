@@ -160,8 +160,10 @@ def vehicles_cmd():
 @click.option("--rudder-name", default="rudder", show_default=True)
 @click.option("--plant-step", type=float, default=0.02, show_default=True, help="RK4 step, s")
 @click.option("--sample-dt", type=float, default=0.1, show_default=True, help="log interval, s")
-@click.option("--out", type=click.Path(dir_okay=False), default=None, help="CSV file (a PNG plot is written beside it)")
-@click.option("--plot/--no-plot", default=True, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), default=None,
+              help="CSV file (a PNG plot is written beside it, and with --compare OUT_compare.png)")
+@click.option("--plot/--no-plot", default=True, show_default=True,
+              help="write the figures (with --compare and no --out: REF_compare.png next to the recording)")
 @click.option("--compare", "compare_csv", type=click.Path(dir_okay=False), default=None,
               help="recorded trajectory (CSV with t,x,y[,z,phi,theta,psi,u,v,w,p,q,r]) to compare the run with")
 @click.option("--mirror", is_flag=True, default=False,
@@ -238,9 +240,18 @@ def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_headin
                 click.echo(f"wrote {p}")
     if recording is not None:
         run = {"t": log.t, **{c: log[c] for c in recording if c != "t"}}
-        comparison = compare_trajectories(run, mirrored(recording) if mirror else recording)
+        reference = mirrored(recording) if mirror else recording
+        comparison = compare_trajectories(run, reference)
         for line in describe(comparison):
             click.echo(line)
+        if plot:  # next to --out, or else next to the recording
+            from ..analysis.figures import plot_comparison
+
+            beside = Path(out) if out else Path(compare_csv)
+            name = beside.with_name(f"{beside.stem}_compare.png")
+            title = f"{veh.name}: {kind} against {Path(compare_csv).name}{' (mirrored)' if mirror else ''}"
+            for p in plot_comparison(run, reference, title, name):
+                click.echo(f"wrote {p}")
         click.echo(comparison.summary())
 
 
