@@ -325,3 +325,72 @@ def test_the_simulator_says_its_controller_shut_down_and_stops_by_itself():
     assert "INFO" not in said_sim and " depth " not in said_sim  # --quiet: no status lines
     said = onboard.stdout.read()
     assert said.count(" mode control, health ok; depth ") >= 1 and "INFO onboard q:" in said
+
+
+def test_both_nodes_over_the_ros_2_wire_every_sample_decodes_with_rosbags():
+    """--wire ros2: the nodes talk CDR on the keys zenoh-bridge-ros2dds uses; a third
+    session (this process) decodes every sample with rosbags' CDR deserializer, with the
+    shipped .msg definitions and ROS 2 Jazzy's standard types."""
+    from pathlib import Path
+
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    import hybridauv.runtime
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    msg_dir = Path(hybridauv.runtime.__file__).parent / "msg"
+    for path in sorted(msg_dir.glob("*.msg")):
+        store.register(get_types_from_msg(path.read_text(), f"hybridauv_msgs/msg/{path.stem}"))
+    types = {"hybridauv/w/odometry": "nav_msgs/msg/Odometry", "hybridauv/w/pose": "geometry_msgs/msg/PoseStamped",
+             "hybridauv/w/twist": "geometry_msgs/msg/TwistStamped", "tf": "tf2_msgs/msg/TFMessage",
+             "hybridauv/w/actuator_states": "hybridauv_msgs/msg/ActuatorState",
+             "hybridauv/w/command": "hybridauv_msgs/msg/ActuatorCommand",
+             "hybridauv/w/status": "hybridauv_msgs/msg/NodeStatus", "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+             "hybridauv/w/clock": "hybridauv_msgs/msg/SimClock", "clock": "rosgraph_msgs/msg/Clock"}
+    lock, decoded, failed = threading.Lock(), {}, []
+
+    def on_sample(sample):
+        key = str(sample.key_expr)
+        try:
+            msg = store.deserialize_cdr(sample.payload.to_bytes(), types[key])
+        except Exception as err:  # noqa: BLE001 - any failure is the finding
+            with lock:
+                failed.append((key, repr(err)))
+            return
+        with lock:
+            decoded.setdefault(key, []).append(msg)
+
+    p_onboard, p_obs = free_tcp_port(), free_tcp_port()
+    onboard = _hybridauv("onboard", "--controller", "msc", "--scenario", "fig7_depth_sine", "--id", "w",
+                         "--clock", "sim", "--listen", _ep(p_onboard), "--wire", "ros2")
+    session = open_session(listen=[_ep(p_obs)], connect=[_ep(p_onboard)])  # the simulator connects here too
+    subscribers = [session.declare_subscriber(k, on_sample) for k in ("hybridauv/w/**", "tf", "clock", "diagnostics")]
+    sim = None
+    try:
+        end = time.monotonic() + WAIT
+        while "hybridauv/w/status" not in decoded:  # the node is up and this session connected
+            assert time.monotonic() < end and not failed, failed[:3]
+            time.sleep(0.05)
+        sim = _hybridauv("vehicle-sim", "--scenario", "fig7_depth_sine", "--controller", "msc", "--rate", str(RATE),
+                         "--id", "w", "--connect", _ep(p_onboard), "--connect", _ep(p_obs), "--wire", "ros2",
+                         "--duration", "6")
+        said_sim, _ = sim.communicate(timeout=WAIT + 30)
+        time.sleep(0.3)
+    finally:
+        if sim is not None:
+            _stop(sim)
+        _stop(onboard)
+        for s in subscribers:
+            s.undeclare()
+        session.close()
+    assert sim.returncode == 0, said_sim
+    assert not failed, failed[:3]
+    assert set(decoded) == set(types), set(types) - set(decoded)
+    commands = decoded["hybridauv/w/command"]
+    assert sum(c.mode == "control" for c in commands) >= 10  # the loop closed over CDR
+    assert {a.name: a.value for a in commands[0].actuators}["propeller_port"] > 700.0
+    odometry = decoded["hybridauv/w/odometry"]
+    assert len(odometry) >= 55 and odometry[0].pose.pose.position.z == -5.0  # ENU: 5 m deep is z = -5
+    assert odometry[0].header.frame_id == "map" and odometry[0].child_frame_id == "base_link"
+    assert any(s.health == "ok" and s.state == "control" for s in decoded["hybridauv/w/status"])
+    assert "wire ros2" in said_sim and "0 refused" in said_sim

@@ -66,6 +66,7 @@ def test_the_bag_reads_back_with_rosbags_and_mcap_ros2(recording, tmp_path):
                      "/hybridauv/r/command": "hybridauv_msgs/msg/ActuatorCommand",
                      "/hybridauv/r/status": "hybridauv_msgs/msg/NodeStatus",
                      "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock",
+                     "/hybridauv/r/clock": "hybridauv_msgs/msg/SimClock",
                      "/hybridauv/r/reference": "hybridauv_msgs/msg/Reference"}
     assert all(len(v) == expected for v in topics.values())
     t, _, odom = topics["/hybridauv/r/odometry"][0]
@@ -116,3 +117,31 @@ def test_every_status_flag_has_a_node_status_field():
 
     fields = typestore().types[f"{MSG_PACKAGE}/msg/NodeStatus"].__dataclass_fields__
     assert {f"flag_{k}" for k in SCHEMAS["status"]["properties"]["flags"]["properties"]} <= set(fields)
+
+
+def test_messages_come_back_from_ros_2_as_they_went(recording):
+    """from_ros(convert(m)) is m (seq aside, which ROS messages do not carry): the --wire ros2
+    boundary loses nothing the nodes use."""
+    from mcap.reader import make_reader
+
+    from hybridauv.runtime.messages import KINDS, decode
+    from hybridauv.runtime.ros2 import WIRE_INPUTS, RosMessages, from_ros, ros_topic
+
+    ros = RosMessages("r")
+    seen = set()
+    with open(recording, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            kind = channel.topic.rsplit("/", 1)[1]
+            if kind not in KINDS:
+                continue
+            original = decode(kind, message.data)
+            out = {topic: (typ, ros.deserialize(typ, ros.serialize(typ, m))) for topic, typ, m in ros.convert(kind, original)}
+            name, typ = WIRE_INPUTS[kind]
+            feedback = out.get(ros_topic("r", "actuator_states"), (None, None))[1]
+            back = decode(kind, encode(kind, from_ros(kind, out[ros_topic("r", name)][1], feedback)))
+            for key in original:
+                if key not in ("seq", "schema_version"):
+                    assert np.allclose(back[key], original[key], atol=1e-9) if key in ("eta", "nu") else \
+                        back[key] == original[key], (kind, key)
+            seen.add(kind)
+    assert seen == set(KINDS)

@@ -126,6 +126,24 @@ def _start_live_view(link, node_id: str, port: int | None):
     return live
 
 
+def _wire_option(f):
+    return click.option("--wire", type=click.Choice(["json", "ros2"]), default="json", show_default=True,
+                        help="json: our JSON messages on hybridauv/<id>/<kind>; ros2: ROS 2 messages (CDR) on the "
+                             "Zenoh keys zenoh-bridge-ros2dds maps to ROS 2 topics (docs/onboard.md)")(f)
+
+
+def _open_link(listen, connect, node_id: str, wire: str):
+    """The node's link on a new session: our JSON wire, or the ROS 2 wire."""
+    from ..runtime.transport import Link, open_session
+
+    session = open_session(listen, connect)
+    if wire == "ros2":
+        from ..runtime.ros2_transport import Ros2Link
+
+        return Ros2Link(session, node_id)
+    return Link(session, node_id)
+
+
 def _log_options(f):
     f = click.option("--quiet", is_flag=True, help="warnings and errors only (no status lines)")(f)
     return click.option("--log-level", type=click.Choice(["debug", "info", "warning", "error"]), default="info",
@@ -163,8 +181,9 @@ def _report(link, report) -> None:
 @click.option("--phase", type=float, default=0.0, show_default=True, help="s, offset of the periods")
 @_foxglove_options
 @_log_options
+@_wire_option
 def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, timeout_periods,
-                resume_periods, phase, foxglove, foxglove_port, log_level, quiet):
+                resume_periods, phase, foxglove, foxglove_port, log_level, quiet, wire):
     """The control stack as a node: measurement + reference in, command + status out.
 
     Without --listen/--connect it listens on tcp/127.0.0.1:7447. SIGINT/SIGTERM: the safe
@@ -174,7 +193,6 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     from ..runtime.node import run_onboard, warm_up
     from ..runtime.onboard import OnboardNode, SafetySettings
     from ..runtime.report import NodeReport, configure_logging
-    from ..runtime.transport import Link, open_session
     from ..scenarios.runner import node_start
 
     configure_logging(log_level, quiet)
@@ -190,13 +208,13 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     listen, connect = _endpoints(listen, connect, default_listen=True)
     node_clock = SimClock(grace=0.75 * stack.period) if clock == "sim" else WallClock()
     with _stop_on_signals() as stop:
-        link = Link(open_session(listen, connect), node_id)
+        link = _open_link(listen, connect, node_id, wire)
         _watch_peers(link.session, connect, f"onboard {node_id}", stop)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         _report(link, NodeReport(node_id, logger, timeout_periods=timeout_periods, resume_periods=resume_periods))
         logger.info(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
                     f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
-                    f"connect {list(connect)}")
+                    f"connect {list(connect)}, wire {wire}")
         try:
             stats = run_onboard(node, link, node_clock, stop, phase=phase)
         finally:
@@ -233,9 +251,10 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
                    "0: never); more than --watchdog")
 @_foxglove_options
 @_log_options
+@_wire_option
 def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
                     plant_step, seed, wait_for_controller, watchdog, stop_after, foxglove,
-                    foxglove_port, log_level, quiet):
+                    foxglove_port, log_level, quiet, wire):
     """The plant as a node: command in, measurement + simulated clock out, at RATE x real time.
 
     Without --listen/--connect it connects to tcp/127.0.0.1:7447. With no command for
@@ -245,7 +264,6 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 
     from ..core.errors import SimulationDiverged
     from ..runtime.messages import encode
-    from ..runtime.transport import Link, open_session
     from ..runtime.report import SimulatorReport, configure_logging
     from ..scenarios.runner import node_start
     from ..simulation.vehicle_node import VehicleSimulator, run_vehicle_sim
@@ -289,14 +307,14 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
     encode("measurement", probe.measurement_message())
     listen, connect = _endpoints(listen, connect, default_listen=False)
     with _stop_on_signals() as stop:
-        link = Link(open_session(listen, connect), node_id)
+        link = _open_link(listen, connect, node_id, wire)
         _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         _report(link, SimulatorReport(node_id, logger))
         ends = f", stops after {stop_after:g} s without one" if stop_after else ""
         logger.info(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, {at_start}, "
                     f"watchdog {watchdog:g} s ('{veh.safe_action.name}'){ends}; listen {list(listen)} "
-                    f"connect {list(connect)}")
+                    f"connect {list(connect)}, wire {wire}")
         try:
             t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
                                     wait_for_controller if wait_for_controller > 0 else None, watchdog,

@@ -12,6 +12,7 @@
 | status | ``/hybridauv/<id>/status`` | ``hybridauv_msgs/msg/NodeStatus`` |
 | status | ``/diagnostics`` | ``diagnostic_msgs/msg/DiagnosticArray`` |
 | clock | ``/clock`` | ``rosgraph_msgs/msg/Clock`` |
+| clock | ``/hybridauv/<id>/clock`` | ``hybridauv_msgs/msg/SimClock`` (with the rate and epoch) |
 
 Poses and velocities are converted to REP-103/105 (ENU ``map``, FLU ``base_link``,
 quaternions) by :func:`hybridauv.runtime.ros_frames.ned_frd_to_enu_flu`, the only
@@ -102,8 +103,8 @@ class RosMessages:
                (ros_topic(self.node_id, "twist"), "geometry_msgs/msg/TwistStamped",
                 self._msg("geometry_msgs/msg/TwistStamped", header=self._header(m["stamp"], BODY_FRAME), twist=twist)),
                ("/tf", "tf2_msgs/msg/TFMessage", self._msg("tf2_msgs/msg/TFMessage", transforms=[transform]))]
-        if m.get("actuator_feedback"):
-            out.append((ros_topic(self.node_id, "actuator_states"), f"{MSG_PACKAGE}/msg/ActuatorState",
+        if m.get("actuator_feedback"):  # before the odometry: a reader joins it to the odometry of its stamp
+            out.insert(0, (ros_topic(self.node_id, "actuator_states"), f"{MSG_PACKAGE}/msg/ActuatorState",
                         self._msg(f"{MSG_PACKAGE}/msg/ActuatorState", header=self._header(m["stamp"]),
                                   actuators=self._values(m["actuator_feedback"]))))
         return out
@@ -116,7 +117,7 @@ class RosMessages:
     def _command(self, m):
         return [(ros_topic(self.node_id, "command"), f"{MSG_PACKAGE}/msg/ActuatorCommand",
                  self._msg(f"{MSG_PACKAGE}/msg/ActuatorCommand", header=self._header(m["stamp"]), node=m["node"],
-                           mode=m["mode"], safe_action=m["safe_action"], measurement_seq=int(m["measurement_seq"]),
+                           instance=str(m.get("instance", "")), mode=m["mode"], safe_action=m["safe_action"], measurement_seq=int(m["measurement_seq"]),
                            actuators=self._values(m["actuators"])))]
 
     def _status(self, m):
@@ -127,9 +128,12 @@ class RosMessages:
             reference=np.array(m["reference"], dtype=np.float64), eps=float(m["eps"]), theta_d=float(m["theta_d"]),
             errors=np.array(m["errors"], dtype=np.float64), demand=np.array(m["demand"], dtype=np.float64),
             residual=np.array(m["residual"], dtype=np.float64), measurements=c["measurements"],
-            references=c["references"], stale=c["stale"], malformed=c["malformed"], last_error=m["last_error"],
-            deadline_ticks=d["ticks"], deadline_misses=d["misses"], lateness_max_ms=float(d["lateness_max_ms"]),
-            compute_p99_ms=float(d["compute_p99_ms"]))
+            references=c["references"], stale=c["stale"], malformed=c["malformed"],
+            malformed_reasons=list(m["malformed"]), malformed_counts=np.array(list(m["malformed"].values()),
+                                                                              dtype=np.uint64),
+            last_error=m["last_error"], deadline_ticks=d["ticks"], deadline_misses=d["misses"],
+            lateness_p50_ms=float(d["lateness_p50_ms"]), lateness_max_ms=float(d["lateness_max_ms"]),
+            jitter_ms=float(d["jitter_ms"]), compute_p99_ms=float(d["compute_p99_ms"]))
         values = [self._msg("diagnostic_msgs/msg/KeyValue", key=k, value=str(v).lower())
                   for k, v in flags.items()]
         values += [self._msg("diagnostic_msgs/msg/KeyValue", key=k, value=str(v)) for k, v in c.items()]
@@ -147,9 +151,70 @@ class RosMessages:
         return {f: bool(flags.get(f[len("flag_"):], False)) for f in fields if f.startswith("flag_")}
 
     def _clock(self, m):
-        return [("/clock", "rosgraph_msgs/msg/Clock",
-                 self._msg("rosgraph_msgs/msg/Clock", clock=self._header(m["stamp"]).stamp))]
+        stamp = self._header(m["stamp"]).stamp
+        return [(ros_topic(self.node_id, "clock"), f"{MSG_PACKAGE}/msg/SimClock",
+                 self._msg(f"{MSG_PACKAGE}/msg/SimClock", clock=stamp, rate=float(m["rate"]), epoch=m["epoch"])),
+                ("/clock", "rosgraph_msgs/msg/Clock", self._msg("rosgraph_msgs/msg/Clock", clock=stamp))]
 
     def serialize(self, typename: str, message) -> bytes:
         """CDR (little endian), as ROS 2 puts it on the wire and in a bag."""
         return bytes(self.store.serialize_cdr(message, typename))
+
+    def deserialize(self, typename: str, data: bytes):
+        return self.store.deserialize_cdr(data, typename)
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def stamp_seq(stamp: float) -> int:
+    """The ``seq`` a message read from ROS 2 gets (ROS messages have none): its stamp in us,
+    unique and increasing for one sender (a measurement's seq is what a command cites)."""
+    return int(round(stamp * 1e6))
+
+
+#: Per kind of ours: the ROS 2 topic name (under /hybridauv/<id>/) and type a node reads it from.
+WIRE_INPUTS = {"measurement": ("odometry", "nav_msgs/msg/Odometry"),
+               "reference": ("reference", f"{MSG_PACKAGE}/msg/Reference"),
+               "command": ("command", f"{MSG_PACKAGE}/msg/ActuatorCommand"),
+               "status": ("status", f"{MSG_PACKAGE}/msg/NodeStatus"),
+               "clock": ("clock", f"{MSG_PACKAGE}/msg/SimClock")}
+
+
+def from_ros(kind: str, msg, feedback=None) -> dict:
+    """One of our messages (a dict, without schema_version) from its ROS 2 message (the
+    inverse of :meth:`RosMessages.convert`; ``feedback``: an ActuatorState of the same stamp
+    for a measurement's actuator_feedback)."""
+    from .ros_frames import enu_flu_to_ned_frd
+
+    stamp = _seconds(msg.clock if kind == "clock" else msg.header.stamp)
+    out = {"seq": stamp_seq(stamp), "stamp": stamp}
+    if kind == "measurement":
+        p, q, v, w = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear, msg.twist.twist.angular
+        eta, nu = enu_flu_to_ned_frd([p.x, p.y, p.z], [q.x, q.y, q.z, q.w], [v.x, v.y, v.z], [w.x, w.y, w.z])
+        out.update(eta=[float(x) for x in eta], nu=[float(x) for x in nu])
+        if feedback is not None:
+            out["actuator_feedback"] = [{"name": a.name, "value": a.value, "unit": a.unit} for a in feedback.actuators]
+    elif kind == "reference":
+        out.update(u_d=msg.surge_speed, psi_d=msg.heading, z_d=msg.depth)
+    elif kind == "command":
+        out.update(node=msg.node, instance=msg.instance, mode=msg.mode, safe_action=msg.safe_action,
+                   measurement_seq=int(msg.measurement_seq),
+                   actuators=[{"name": a.name, "value": a.value, "unit": a.unit} for a in msg.actuators])
+    elif kind == "clock":
+        out.update(rate=msg.rate, epoch=msg.epoch)
+    else:
+        flags = {f[len("flag_"):]: bool(getattr(msg, f)) for f in msg.__dataclass_fields__ if f.startswith("flag_")}
+        out.update(node=msg.node, state=msg.state, health=msg.health, flags=flags,
+                   reference=[float(x) for x in msg.reference], eps=msg.eps, theta_d=msg.theta_d,
+                   errors=[float(x) for x in msg.errors], demand=[float(x) for x in msg.demand],
+                   residual=[float(x) for x in msg.residual],
+                   counters={"measurements": int(msg.measurements), "references": int(msg.references),
+                             "stale": int(msg.stale), "malformed": int(msg.malformed)},
+                   malformed={r: int(n) for r, n in zip(msg.malformed_reasons, msg.malformed_counts)},
+                   last_error=msg.last_error,
+                   deadline={"ticks": int(msg.deadline_ticks), "misses": int(msg.deadline_misses),
+                             "lateness_p50_ms": msg.lateness_p50_ms, "lateness_max_ms": msg.lateness_max_ms,
+                             "jitter_ms": msg.jitter_ms, "compute_p99_ms": msg.compute_p99_ms})
+    return out

@@ -25,8 +25,12 @@ uint64 measurements
 uint64 references
 uint64 stale
 uint64 malformed
+string[] malformed_reasons     # refused messages by reason: the reasons
+uint64[] malformed_counts      # ... and their counts
 string last_error
 uint64 deadline_ticks
 uint64 deadline_misses
+float64 lateness_p50_ms
 float64 lateness_max_ms
+float64 jitter_ms
 float64 compute_p99_ms
