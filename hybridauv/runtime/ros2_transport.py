@@ -14,10 +14,9 @@ over as it came, so the node refuses and counts it (reason ``bad_json``).
 
 from __future__ import annotations
 
-import threading
-
 from .messages import MAX_MESSAGE_BYTES, SCHEMAS, MessageError, decode, encode
 from .ros2 import MSG_PACKAGE, WIRE_INPUTS, RosMessages, from_ros, ros_topic
+from .transport import Link
 
 
 def ros2_key(ros_topic_name: str) -> str:
@@ -25,36 +24,24 @@ def ros2_key(ros_topic_name: str) -> str:
     return ros_topic_name.lstrip("/")
 
 
-class Ros2Link:
-    """Publishers and subscribers of one node's topics on the ROS 2 wire (module doc)."""
+class Ros2Link(Link):
+    """Publishers and subscribers of one node's topics on the ROS 2 wire (module doc); its
+    ``publish`` and ``close`` are :class:`Link`'s."""
 
     def __init__(self, session, node_id: str):
-        self.session = session
-        self.node_id = node_id
+        super().__init__(session, node_id)
         self.ros = RosMessages(node_id)
-        self._publishers = {}
-        self._subscribers = []
-        self._lock = threading.Lock()
         self._feedback = None  # the latest ActuatorState (joined to the odometry of its stamp)
         self.warm_up()
 
     def warm_up(self) -> None:
         """Convert, serialise and read back one message of each kind: rosbags generates a
         type's (de)serialiser on first use, which must not fall in the first control periods."""
-        for kind in WIRE_INPUTS:
-            example = _example(SCHEMAS[kind])
-            for _, typename, msg in self.ros.convert(kind, example):
-                self.ros.deserialize(typename, self.ros.serialize(typename, msg))
-            _, typename = WIRE_INPUTS[kind]
-            name = ros_topic(self.node_id, WIRE_INPUTS[kind][0])
-            for topic_name, typ, msg in self.ros.convert(kind, example):
-                if topic_name == name:
-                    from_ros(kind, self.ros.deserialize(typ, self.ros.serialize(typ, msg)))
-
-    def publish(self, kind: str, message: dict) -> bytes:
-        payload = encode(kind, message)
-        self.publish_raw(kind, payload)
-        return payload
+        for kind, (name, _) in WIRE_INPUTS.items():
+            for topic_name, typename, msg in self.ros.convert(kind, _example(SCHEMAS[kind])):
+                back = self.ros.deserialize(typename, self.ros.serialize(typename, msg))
+                if topic_name == ros_topic(self.node_id, name):
+                    from_ros(kind, back)
 
     def publish_raw(self, kind: str, payload: bytes) -> None:
         """Our message as its ROS 2 messages; a payload that is not a valid message of ``kind``
@@ -70,7 +57,11 @@ class Ros2Link:
                     pub = self._publishers[key] = self.session.declare_publisher(key)
             pub.put(data)
 
-    def _to_ours(self, kind: str, data: bytes) -> bytes:
+    def _key(self, kind: str) -> str:
+        return ros2_key(ros_topic(self.node_id, WIRE_INPUTS[kind][0]))
+
+    def _incoming(self, kind: str, data: bytes) -> bytes:
+        """The ROS 2 message as our JSON message (the sample as it came if it is not one)."""
         typename = WIRE_INPUTS[kind][1]
         try:
             msg = self.ros.deserialize(typename, data)
@@ -85,40 +76,19 @@ class Ros2Link:
         if kind == "measurement":
             def on_feedback(sample):
                 try:
-                    self._feedback = self.ros.deserialize(f"{MSG_PACKAGE}/msg/ActuatorState",
-                                                          sample.payload.to_bytes())
+                    self._feedback = self.ros.deserialize(f"{MSG_PACKAGE}/msg/ActuatorState", sample.payload.to_bytes())
                 except Exception:  # noqa: BLE001 - a bad one is ignored: the odometry goes without
                     self._feedback = None
 
             self._subscribers.append(self.session.declare_subscriber(
                 ros2_key(ros_topic(self.node_id, "actuator_states")), on_feedback))
-
-        def on_sample(sample):
-            size = len(sample.payload)
-            if size > max_bytes:
-                if too_large is not None:
-                    too_large(size)
-                return
-            callback(self._to_ours(kind, sample.payload.to_bytes()))
-
-        self._subscribers.append(self.session.declare_subscriber(
-            ros2_key(ros_topic(self.node_id, WIRE_INPUTS[kind][0])), on_sample))
+        super().subscribe(kind, callback, too_large, max_bytes)
 
     def subscribe_all(self, callback, too_large=None, max_bytes: int = MAX_MESSAGE_BYTES) -> None:
         """``callback(kind, payload_bytes)`` for every kind, read from its ROS 2 topic."""
         for kind in WIRE_INPUTS:
             self.subscribe(kind, lambda payload, k=kind: callback(k, payload),
                            None if too_large is None else (lambda size, k=kind: too_large(k, size)), max_bytes)
-
-    def close(self) -> None:
-        for s in self._subscribers:
-            s.undeclare()
-        self._subscribers.clear()
-        with self._lock:
-            for p in self._publishers.values():
-                p.undeclare()
-            self._publishers.clear()
-        self.session.close()
 
 
 def _example(schema: dict):

@@ -116,9 +116,17 @@ class Link:
                 if too_large is not None:
                     too_large(size)
                 return
-            callback(sample.payload.to_bytes())
+            callback(self._incoming(kind, sample.payload.to_bytes()))
 
-        self._subscribers.append(self.session.declare_subscriber(topic(self.node_id, kind), on_sample))
+        self._subscribers.append(self.session.declare_subscriber(self._key(kind), on_sample))
+
+    def _key(self, kind: str) -> str:
+        """The key a kind is read from (another wire reads it elsewhere)."""
+        return topic(self.node_id, kind)
+
+    def _incoming(self, kind: str, data: bytes) -> bytes:
+        """A received sample as the payload handed to a subscriber (another wire converts it)."""
+        return data
 
     def subscribe_all(self, callback, too_large=None, max_bytes: int = MAX_MESSAGE_BYTES) -> None:
         """``callback(kind, payload_bytes)`` for every topic of the node (``too_large(kind,
