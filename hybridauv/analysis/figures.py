@@ -130,8 +130,9 @@ def plot_comparison(run: dict, recording: dict, title: str, path: str | Path, fo
     return save_figure(fig, path, formats)
 
 
-def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg")) -> list[Path]:
-    """The paper's layout: panels (a) and (b) with the reference and every variant, then one
+def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"), unhealthy: int = 0) -> list[Path]:
+    """``unhealthy``: the number of runs that failed a health check (said in the title). The
+    paper's layout: panels (a) and (b) with the reference and every variant, then one
     actuator-activity panel per variant (propellers, tunnel thrusters, planes, rudder, eps),
     each actuator as a fraction of its command limit (surfaces solid, thrusters dotted)."""
     panels = scenario.scenario.panels
@@ -186,7 +187,13 @@ def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"))
         else:
             ax.tick_params(labelbottom=False)
     info = scenario.scenario
-    fig.suptitle(f"Fig. {info.figure} reproduced: {info.description}" if info.figure else info.description)
+    if unhealthy:  # never "reproduced" over a run that failed its health checks
+        from .health import unhealthy_title
+
+        fig.suptitle(f"Fig. {info.figure}: {info.description}{unhealthy_title(unhealthy)}" if info.figure
+                     else f"{info.description}{unhealthy_title(unhealthy)}")
+    else:
+        fig.suptitle(f"Fig. {info.figure} reproduced: {info.description}" if info.figure else info.description)
     # Fixed margins in inches (tight_layout measures every label: a third of the figure's cost
     # in a reproduction with many variants).
     height = 4.2 + 2.4 * n_var

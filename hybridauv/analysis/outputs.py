@@ -18,6 +18,7 @@ from pathlib import Path
 from ..simulation.log import atomic_write_text
 from .faults import compares_faults, fault_rows, fault_section
 from .figures import plot_experiment, plot_stability_margin
+from .health import RunHealth, result_health, unhealthy_count, unhealthy_title
 from .report import (
     EQ16_NOTE,
     ClaimResult,
@@ -55,14 +56,40 @@ class ExperimentOutput:
     section: str
     #: the same claims under a second reading of the scenario (name, results in claim order)
     second: tuple[str, list[ClaimResult]] | None = None
+    #: the health of every run (hybridauv.analysis.health)
+    health: list[RunHealth] = field(default_factory=list)
+
+    @property
+    def unhealthy(self) -> int:
+        return unhealthy_count(self.health)
 
 
-def _rows_csv(rows: list[MetricRow]) -> str:
+def health_column(outputs) -> dict[tuple[str, str], str]:
+    """(scenario, variant) -> the ``health`` cell of metrics.csv: ``ok``, ``not checked`` or
+    the failed checks. A variant of several runs (the sweep's ``msc@3`` has a depth and a
+    heading run, labelled ``msc@3/depth``...) joins theirs."""
+    out: dict[tuple[str, str], list[str]] = {}
+    for o in outputs:
+        for h in o.health:
+            out.setdefault((o.scenario, h.label.split("/")[0]), []).append(
+                h.summary if "/" not in h.label or h.healthy or h.skipped else
+                ";".join(f"{f.key}@{h.label.split('/', 1)[1]}" for f in h.failures))
+    cells = {}
+    for key, parts in out.items():
+        bad = [p for p in parts if p not in ("ok", "not checked")]
+        cells[key] = ";".join(bad) if bad else ("ok" if "ok" in parts else "not checked")
+    return cells
+
+
+def _rows_csv(rows: list[MetricRow], health: dict[tuple[str, str], str] | None = None) -> str:
+    """Long-format metrics; ``health``: (scenario, variant) -> the run's health cell."""
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["scenario", "variant", "controller", "dof", "metric", "value", "unit"])
+    w.writerow(["scenario", "variant", "controller", "dof", "metric", "value", "unit", "health"])
+    health = health or {}
     for r in rows:
-        w.writerow([r.scenario, r.variant, r.controller, r.dof, r.metric, repr(r.value), r.unit])
+        w.writerow([r.scenario, r.variant, r.controller, r.dof, r.metric, repr(r.value), r.unit,
+                    health.get((r.scenario, r.variant), "")])
     return buf.getvalue()
 
 
@@ -116,7 +143,19 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
         raise
 
 
+def experiment_health(scenario, results) -> list[RunHealth]:
+    """The health checks of every run of ``scenario`` (hybridauv.analysis.health)."""
+    from ..vehicle.params import load_vehicle
+
+    max_depth = float(load_vehicle(scenario.scenario.vehicle).envelope.max_depth)
+    return [result_health(r, max_depth) for r in results]
+
+
 def _write_experiment(scenario, results, folder, timings, formats, relative_to, written, second) -> ExperimentOutput:
+    t0 = time.perf_counter()
+    health = experiment_health(scenario, results)
+    unhealthy = unhealthy_count(health)
+    timings.metrics += time.perf_counter() - t0
     t0 = time.perf_counter()
     for r in results:
         written.append(r.log.write_csv(folder / f"{r.label}.csv"))
@@ -127,7 +166,7 @@ def _write_experiment(scenario, results, folder, timings, formats, relative_to, 
                                      "signal,unit\n" + "".join(f"{k},{v}\n" for k, v in units.items())))
     timings.files += time.perf_counter() - t0
     t0 = time.perf_counter()
-    figs = plot_experiment(scenario, results, folder / "figure", formats) if formats else []
+    figs = plot_experiment(scenario, results, folder / "figure", formats, unhealthy) if formats else []
     written += figs
     timings.figures += time.perf_counter() - t0
     margins = stability_margins(scenario, results)
@@ -158,22 +197,24 @@ def _write_experiment(scenario, results, folder, timings, formats, relative_to, 
         written.append(atomic_write_text(folder / f"metrics_{_slug(name)}.csv", _rows_csv(other_rows)))
         written.append(atomic_write_text(folder / f"claims_{_slug(name)}.csv", _claims_csv(other_claims, name)))
     t0 = time.perf_counter()
-    written.append(atomic_write_text(folder / "metrics.csv", _rows_csv(rows)))
+    output = ExperimentOutput(scenario.name, rows, claims, written, "", second_claims, health)
+    written.append(atomic_write_text(folder / "metrics.csv", _rows_csv(rows, health_column([output]))))
     written.append(atomic_write_text(folder / "metrics.md", markdown_metrics_table(rows) + "\n"))
     written.append(atomic_write_text(folder / "claims.csv", _claims_csv(claims)))
     pngs = [p for p in figs if p.suffix == ".png"]
-    local = scenario_section(scenario, rows, claims, [p.name for p in pngs], diverged, second_claims)
+    local = scenario_section(scenario, rows, claims, [p.name for p in pngs], diverged, second_claims, health)
     if compares_faults(scenario):
         local += "\n" + fault_section(scenario, rows, diverged)
     written.append(atomic_write_text(folder / "report.md", local + "\n"))
     base = relative_to or folder
     section = scenario_section(scenario, rows, claims, [str(p.relative_to(base)) for p in pngs], diverged,
-                               second_claims)
+                               second_claims, health)
     if compares_faults(scenario):
         section += "\n" + fault_section(scenario, rows, diverged)
-    _replace_manifest(folder, written)
+    _replace_manifest(folder, written, health)
     timings.files += time.perf_counter() - t0
-    return ExperimentOutput(scenario.name, rows, claims, written, section, second_claims)
+    output.section = section
+    return output
 
 
 def stability_margins(scenario, results) -> dict[str, dict]:
@@ -200,8 +241,9 @@ def margin_rows(scenario: str, label: str, margin: dict) -> list[MetricRow]:
             MetricRow(scenario, label, "msc", "all", "eq16_final_margin", float(m[-1]), "1")]
 
 
-def _replace_manifest(folder: Path, written: list[Path]) -> None:
-    """Record what this run wrote; delete what an earlier run of ours wrote and this did not."""
+def _replace_manifest(folder: Path, written: list[Path], health: list[RunHealth] | None = None) -> None:
+    """Record what this run wrote (and the ``health`` of its runs); delete what an earlier run
+    of ours wrote and this did not."""
     manifest = folder / MANIFEST
     names = sorted({p.name for p in written})
     if manifest.is_file():
@@ -213,8 +255,10 @@ def _replace_manifest(folder: Path, written: list[Path]) -> None:
             target = folder / stale
             if target.is_file() and target.parent == folder:
                 target.unlink()
-    atomic_write_text(manifest, json.dumps({"files": names, "written": time.strftime("%Y-%m-%dT%H:%M:%S")},
-                                           indent=1) + "\n")
+    record = {"files": names, "written": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    if health is not None:
+        record["health"] = {h.label: h.as_dict() for h in health}
+    atomic_write_text(manifest, json.dumps(record, indent=1) + "\n")
 
 
 def _discard_failed_write(folder: Path, before: set[str], written: list[Path], err: BaseException) -> None:
@@ -255,13 +299,17 @@ def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timi
                  + "".join(f"| {k.replace('_', ' ')} (wall) | {v:.2f} |\n" for k, v in timings.extra.items())
                  + "\nThe experiments run on parallel processes: the rows without \"(wall)\" add up those "
                    "processes' time.\n")
+    unhealthy = sum(o.unhealthy for o in outputs)
+    if unhealthy:  # said in the title: a claim "confirmed" over an unhealthy run is no reproduction
+        first, _, rest = header.partition("\n")
+        header = first + unhealthy_title(unhealthy) + ("\n" + rest if rest else "")
     text = report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE, second_of_claims) + timing_md
     claims_csv = _claims_csv(claims, "as configured")
     for name, second in seconds.values():
         claims_csv += _claims_csv(second, name).split("\n", 1)[1]
     files = [
         atomic_write_text(out / "report.md", text),
-        atomic_write_text(out / "metrics.csv", _rows_csv(rows)),
+        atomic_write_text(out / "metrics.csv", _rows_csv(rows, health_column(outputs))),
         atomic_write_text(out / "claims.csv", claims_csv),
         atomic_write_text(out / "timings.json", json.dumps(asdict(timings), indent=1) + "\n"),
     ]

@@ -263,10 +263,16 @@ def second_reading_cell(first: ClaimResult, second: ClaimResult | None) -> str:
 
 
 def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[ClaimResult], figures: list[str],
-                     diverged: dict[str, str], second: tuple[str, list[ClaimResult]] | None = None) -> str:
-    """The Markdown section of one experiment (``second``: the claims under a second reading)."""
+                     diverged: dict[str, str], second: tuple[str, list[ClaimResult]] | None = None,
+                     health=()) -> str:
+    """The Markdown section of one experiment (``second``: the claims under a second reading;
+    ``health``: the runs' health checks, hybridauv.analysis.health)."""
+    from .health import health_section, unhealthy_count, unhealthy_title
+
     info = scenario.scenario
-    parts = [f"## Fig. {info.figure}: {info.description}" if info.figure else f"## {info.description}",
+    title = unhealthy_title(unhealthy_count(health))
+    parts = [f"## Fig. {info.figure}: {info.description}{title}" if info.figure else
+             f"## {info.description or scenario.name}{title}",
              "", f"Scenario `{scenario.name}`, vehicle `{info.vehicle}`, {info.duration:g} s, plant step "
              f"{info.plant_step:g} s.", ""]
     if info.notes:
@@ -275,6 +281,8 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
         parts += [f"![{scenario.name}]({f})", ""]
     for label, msg in diverged.items():
         parts += [f"**{label} diverged**: {msg}", ""]
+    if health:
+        parts += [health_section(health)]
     if claims and second is not None:
         name, others = second
         parts += [f"| panel | the paper's claim | verdict | measured | {name} |", "|---|---|---|---|---|"]

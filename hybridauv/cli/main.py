@@ -255,6 +255,21 @@ def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_headin
         click.echo(comparison.summary())
 
 
+#: ``--vehicle FILE``: the scenario's references and initial state applied to another vehicle.
+vehicle_option = click.option("--vehicle", default=None, metavar="FILE|NAME",
+                              help="run the scenario's references and initial state on this vehicle (a TOML "
+                                   "file or a built-in name) instead of the scenario's")
+
+
+def _with_vehicle(scenario, vehicle: str | None):
+    """The scenario with ``vehicle`` in place of its own (None: unchanged); its controllers
+    named by kind ('msc') then resolve to that vehicle's (``msc_<vehicle>``, else the kind's
+    file checked against it), and its faults are checked against it."""
+    if vehicle is None:
+        return scenario
+    return scenario.with_vehicle(vehicle)
+
+
 def _with_variants(scenario, controllers: list[str] | None):
     """The scenario, its variants replaced by one per named controller (if given; two, aware
     and unaware, in a scenario that compares fault tolerance)."""
@@ -288,9 +303,33 @@ def _prepare_output(sc, out, formats: str) -> tuple[Path, tuple[str, ...]]:
     return folder, fmt
 
 
-def _run_and_write(scenario, folder: Path, formats):
+#: ``--strict``: an unhealthy run exits non-zero (docs/health.md, docs/errors.md).
+strict_option = click.option("--strict", is_flag=True, default=False,
+                             help=f"exit {int(ExitCode.UNHEALTHY)} when a run fails a health check "
+                                  f"(oscillation, saturation, chatter, not settled, bias, out of the water; "
+                                  f"docs/health.md)")
+
+
+def echo_health(prefix: str, health) -> int:
+    """One warning line on stderr per failed health check; returns the number of unhealthy runs."""
+    from ..analysis.health import unhealthy_count, warning_lines
+
+    for line in warning_lines(prefix, health):
+        click.echo(line, err=True)
+    return unhealthy_count(health)
+
+
+def exit_if_unhealthy(unhealthy: int, strict: bool, where: str) -> None:
+    """With ``--strict``, exit UNHEALTHY (6) naming how many runs failed their checks."""
+    if unhealthy and strict:
+        _fail(f"{unhealthy} unhealthy run{'s' if unhealthy != 1 else ''} in {where} (--strict; the warnings "
+              f"above say which checks failed, docs/health.md)", ExitCode.UNHEALTHY)
+
+
+def _run_and_write(scenario, folder: Path, formats, strict: bool = False):
     """Run every variant of ``scenario``, write its experiment folder, and exit non-zero if a
-    run diverged (exit 3, logs kept) or was interrupted (exit 130, its log so far kept)."""
+    run diverged (exit 3, logs kept) or was interrupted (exit 130, its log so far kept), or,
+    with ``strict``, if a run failed a health check (exit 6, everything written)."""
     from ..analysis.outputs import Timings, write_experiment
     from ..scenarios.runner import run_scenario
 
@@ -304,13 +343,16 @@ def _run_and_write(scenario, folder: Path, formats):
         _fail(f"{interrupted[0].interrupted}; the data so far is in {folder} ({len(output.files)} files)",
               ExitCode.INTERRUPTED)
     _echo_claims(output)
-    click.echo(f"wrote {len(output.files)} files to {folder}")
+    unhealthy = echo_health(scenario.name, output.health)
+    click.echo(f"wrote {len(output.files)} files to {folder}"
+               + (f" ({unhealthy} unhealthy run{'s' if unhealthy != 1 else ''})" if unhealthy else ""))
     diverged = [r for r in results if r.diverged]
     for r in diverged[:-1]:
         click.echo(f"error: {r.label}: {r.diverged} (log kept: {folder / r.label}.csv)", err=True)
     if diverged:
         r = diverged[-1]
         _fail(f"{r.label}: {r.diverged} (log kept: {folder / r.label}.csv)", ExitCode.DIVERGED)
+    exit_if_unhealthy(unhealthy, strict, str(folder))
     return output
 
 
@@ -364,13 +406,16 @@ def scenarios_cmd():
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
 @click.option("--formats", default="png,svg", show_default=True, help="figure formats")
-def run_cmd(scenario, controller, out, duration, formats):
+@vehicle_option
+@strict_option
+def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
     """Run SCENARIO (a built-in name or a TOML file): data, figure, metrics."""
     from ..scenarios.schema import load_scenario
 
-    sc = _with_variants(load_scenario(scenario), [controller] if controller else None).with_duration(duration)
+    sc = _with_vehicle(load_scenario(scenario), vehicle)
+    sc = _with_variants(sc, [controller] if controller else None).with_duration(duration)
     folder, fmt = _prepare_output(sc, out, formats)
-    _run_and_write(sc, folder, fmt)
+    _run_and_write(sc, folder, fmt, strict)
 
 
 @main.command("compare")
@@ -380,16 +425,18 @@ def run_cmd(scenario, controller, out, duration, formats):
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
 @click.option("--formats", default="png,svg", show_default=True)
-def compare_cmd(scenario, controllers, out, duration, formats):
+@vehicle_option
+@strict_option
+def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
     """The same SCENARIO under each controller, overlaid in one figure."""
     from ..scenarios.schema import load_scenario
 
     names = distinct([c.strip() for c in controllers.split(",") if c.strip()], "--controllers")
     if not names:
         raise click.BadParameter("--controllers: give at least one controller")
-    sc = _with_variants(load_scenario(scenario), names).with_duration(duration)
+    sc = _with_variants(_with_vehicle(load_scenario(scenario), vehicle), names).with_duration(duration)
     folder, fmt = _prepare_output(sc, out, formats)
-    _run_and_write(sc, folder, fmt)
+    _run_and_write(sc, folder, fmt, strict)
 
 
 @main.command("reproduce")
@@ -397,7 +444,8 @@ def compare_cmd(scenario, controllers, out, duration, formats):
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s (for a quick look)")
 @click.option("--formats", default="png", show_default=True,
               help="figure formats, e.g. png,svg for vector figures too (about a fifth more time)")
-def reproduce_cmd(out, duration, formats):
+@strict_option
+def reproduce_cmd(out, duration, formats, strict):
     """Reproduce the paper's experiments (figures 2 and 4-7), the speed sweep and the fault experiments."""
     import time
 
@@ -452,6 +500,9 @@ def reproduce_cmd(out, duration, formats):
             counts[c.verdict] = counts.get(c.verdict, 0) + 1
             click.echo(f"[{c.verdict}] {o.scenario}: {c.claim.text}")
     click.echo(f"claims: {counts}")
+    unhealthy = sum(echo_health(o.scenario, o.health) for o in outputs)
+    if unhealthy:
+        click.echo(f"health: {unhealthy} unhealthy runs (report.md says which; docs/health.md)")
     click.echo(f"wall time {wall:.1f} s: compile/cache load {timings.extra['compile_or_cache_load']:.1f}, "
                f"experiments {timings.extra['experiments']:.1f} on {workers} processes (their time: simulation "
                f"{timings.simulation:.1f}, second reading {timings.second_reading:.1f}, figures {timings.figures:.1f}, "
@@ -460,6 +511,7 @@ def reproduce_cmd(out, duration, formats):
         click.echo(f"error: {name}/{label}: {message} (log kept in {out_dir / name})", err=True)
     if diverged:
         sys.exit(int(ExitCode.DIVERGED))
+    exit_if_unhealthy(unhealthy, strict, str(out_dir))
 
 
 @main.command("montecarlo")

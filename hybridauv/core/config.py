@@ -11,7 +11,8 @@ import json
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, TypeVar
+from types import UnionType
+from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
@@ -29,14 +30,62 @@ class FrozenModel(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=False, allow_inf_nan=False)
 
 
-def format_validation_error(source: str, err: ValidationError) -> str:
-    """One line per problem: ``file: key.path = value: rule``."""
+def _field_types(annotation) -> list:
+    """The model classes (and containers) an annotation can hold, unions and Optional opened."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _field_types(get_args(annotation)[0])
+    if origin is Union or origin is UnionType:
+        return [t for a in get_args(annotation) for t in _field_types(a)]
+    return [annotation]
+
+
+def _keys_at(model, loc: tuple) -> list[str]:
+    """The keys allowed in the table at ``loc`` (a pydantic error's location) of ``model``;
+    empty when the location cannot be followed through the schema."""
+    types = _field_types(model)
+    for part in loc:
+        nxt = []
+        for t in types:
+            origin = get_origin(t)
+            if isinstance(t, type) and issubclass(t, BaseModel):
+                if isinstance(part, str) and part in t.model_fields:
+                    nxt += _field_types(t.model_fields[part].annotation)
+                elif isinstance(part, str):  # a discriminated union's tag: the member itself
+                    tags = [f for f in t.model_fields.values() if get_origin(f.annotation) is Literal
+                            and part in get_args(f.annotation)]
+                    nxt += [t] if tags else []
+            elif origin in (tuple, list) and isinstance(part, int):
+                args = [a for a in get_args(t) if a is not Ellipsis]
+                nxt += [x for a in args for x in _field_types(a)]
+            elif origin is dict and isinstance(part, str):
+                nxt += _field_types(get_args(t)[1])
+        types = nxt
+    return sorted({k for t in types if isinstance(t, type) and issubclass(t, BaseModel) for k in t.model_fields})
+
+
+def unknown_key_rule(key: str, allowed: list[str]) -> str:
+    """The rule of an unknown key: "did you mean" the closest allowed key, else the allowed keys."""
+    import difflib
+
+    close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
+    if close:
+        return f"unknown key; did you mean '{close[0]}'?"
+    if allowed:
+        return f"unknown key; allowed keys here: {', '.join(allowed)}"
+    return "unknown key (check the spelling; allowed keys are listed in the docs)"
+
+
+def format_validation_error(source: str, err: ValidationError, model=None) -> str:
+    """One line per problem: ``file: key.path = value: rule``; an unknown key (``model``
+    given) gets the closest allowed key ("did you mean")."""
     lines = []
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"]) or "<top level>"
         kind = e["type"]
         if kind == "extra_forbidden":
-            rule = "unknown key (check the spelling; allowed keys are listed in the docs)"
+            allowed = _keys_at(model, tuple(e["loc"][:-1])) if model is not None else []
+            rule = unknown_key_rule(e["loc"][-1], allowed)
         elif kind == "missing":
             rule = "required key is missing"
         else:
@@ -57,7 +106,7 @@ def validate_mapping(model: type[ModelT], data: dict[str, Any], source: str) -> 
     try:
         return model.model_validate(data)
     except ValidationError as err:
-        raise ConfigError(format_validation_error(source, err)) from None
+        raise ConfigError(format_validation_error(source, err, model)) from None
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

@@ -23,6 +23,8 @@ class ExitCode(IntEnum):
     UNREACHABLE_CLUSTER = 4
     #: writing the results failed (disk full, permissions changed during the run)
     OUTPUT_FAILED = 5
+    #: with --strict: a run completed but failed a health check (docs/health.md); all is written
+    UNHEALTHY = 6
     #: a bug in hybridauv (an unexpected exception); please report it
     INTERNAL = 70
     #: stopped by Ctrl-C (SIGINT) or SIGTERM; what was computed so far is kept

@@ -47,6 +47,10 @@ def resolve_controller(name: str, vehicle: Vehicle) -> ControllerConfig:
     candidate = f"{name}_{vehicle.name}"
     if candidate in builtin_controllers():
         return load_controller(candidate, vehicle)
+    if name in ("msc", "splane", "pid"):
+        raise ConfigError(f"controller '{name}': no built-in {name} controller for vehicle '{vehicle.name}' "
+                          f"(built-ins: {builtin_controllers()}); design one with `hybridauv design VEHICLE_FILE "
+                          f"--out DIR` and give --controller DIR/{name}_{vehicle.name}.toml")
     return load_controller(name, vehicle)
 
 

@@ -338,6 +338,20 @@ class Scenario(FrozenModel):
         whole_steps(duration, info.plant_step, "--duration", f"scenario.plant_step of '{self.name}'")
         return self.model_copy(update={"scenario": info.model_copy(update={"duration": duration})})
 
+    def with_vehicle(self, vehicle: str | Path) -> "Scenario":
+        """The same references, initial state, current, noise and variants on ``vehicle`` (a
+        built-in name or a TOML file, checked here; faults checked against it)."""
+        from ..vehicle.params import load_vehicle, vehicle_path
+
+        path = vehicle_path(vehicle)
+        name = str(path.resolve()) if path.is_file() else str(vehicle)
+        loaded = load_vehicle(name)
+        if self.faults:
+            from ..simulation.faults import check_faults
+
+            check_faults(self.faults, loaded, f"--vehicle {vehicle}: the faults of scenario '{self.name}'")
+        return self.model_copy(update={"scenario": self.scenario.model_copy(update={"vehicle": name})})
+
     def reset_reading(self) -> tuple[str, "Scenario"] | None:
         """("reset start", the same scenario started from a reset stack) for a scenario that
         starts every variant from trim; None when a variant sets its own start (the scenario
@@ -405,15 +419,22 @@ def _convert_fault_degrees(data: dict, source: str) -> dict:
     return data
 
 
-def _controllers_beside(data: dict, folder: Path) -> None:
-    """A variant's relative controller path names a file beside the scenario file, if one
-    is there (so a scenario and its own controller files travel together)."""
+def _paths_beside(data: dict, folder: Path) -> None:
+    """A relative path in a scenario file (``scenario.vehicle``, a variant's ``controller``)
+    names a file relative to the scenario file's folder, so a scenario and its own vehicle
+    and controller files travel together wherever the command is run from. A value without
+    ``.toml`` is a built-in name and stays as it is."""
+    def beside(value):
+        if isinstance(value, str) and value.endswith(".toml") and not Path(value).is_absolute():
+            return str(folder / value)
+        return value
+
+    info = data.get("scenario")
+    if isinstance(info, dict) and "vehicle" in info:
+        info["vehicle"] = beside(info["vehicle"])
     for v in data.get("variants", []) if isinstance(data.get("variants"), list) else []:
-        c = v.get("controller") if isinstance(v, dict) else None
-        if isinstance(c, str) and c.endswith(".toml") and not Path(c).is_absolute():
-            beside = folder / c
-            if beside.is_file():
-                v["controller"] = str(beside)
+        if isinstance(v, dict) and "controller" in v:
+            v["controller"] = beside(v["controller"])
 
 
 def builtin_scenarios() -> list[str]:
@@ -430,7 +451,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
     path = scenario_path(name_or_path)
     data = _convert_fault_degrees(_convert_degrees(read_toml(path), str(path)), str(path))
-    _controllers_beside(data, Path(path).parent)
+    _paths_beside(data, Path(path).parent)
     scenario = validate_mapping(Scenario, data, str(path))
     try:
         vehicle_path(scenario.scenario.vehicle)
