@@ -540,8 +540,9 @@ def reproduce_cmd(out, duration, formats, strict):
 @click.option("--formats", default="png", show_default=True, help="figure formats")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @click.option("--list-parameters", is_flag=True, help="list the parameters --vary accepts and exit")
+@strict_option
 def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, scheduler, out, resume, overwrite,
-                   batch_size, lost_bound, saturation_threshold, formats, progress, list_parameters):
+                   batch_size, lost_bound, saturation_threshold, formats, progress, list_parameters, strict):
     """Monte Carlo robustness of SCENARIO: perturbed plant, nominal controller, every run recorded."""
     from ..studies.execution import open_executor
     from ..studies.montecarlo import StudyStore, make_study, nominal_rows, run_study
@@ -585,11 +586,19 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
     rate = result.plant_steps / result.wall_time if result.wall_time > 0 else float("nan")
     click.echo(f"{result.runs_run} runs now, {result.runs_done_before} from before; {result.wall_time:.1f} s "
                f"({rate:,.0f} plant steps/s); wrote {len(files)} files to {folder}")
+    from ..studies.montecarlo import health_counts, unhealthy_runs
+
+    # One warning line per failed check (with how many runs failed it): a study has many runs.
+    for lab, checks in health_counts(result.table, study.labels).items():
+        for check, n in sorted(checks.items(), key=lambda kv: -kv[1]):
+            click.echo(f"warning: {study.scenario.name}/{lab}: {check} failed in {n} of "
+                       f"{int((result.table['controller'] == lab).sum())} runs (runs.csv, column health)", err=True)
     if result.failed_batches:
         n = sum(len(b) for b, _ in result.failed_batches)
         click.echo(f"error: {n} runs did not finish ({result.failed_batches[0][1]}); run again with --resume",
                    err=True)
         sys.exit(int(ExitCode.INCOMPLETE))
+    exit_if_unhealthy(unhealthy_runs(result.table), strict, str(folder))
 
 
 @main.command("tune")

@@ -345,7 +345,9 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 @_foxglove_options
 @click.option("--formats", default="png", show_default=True, help="figure formats")
 @click.option("--rosbag", is_flag=True, help="also write the recording as a ROS 2 bag (rosbag2, MCAP, CDR) in OUT/rosbag")
-def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats, rosbag):
+@click.option("--strict", is_flag=True, default=False,
+              help="exit 6 when a run fails a health check (docs/health.md)")
+def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats, rosbag, strict):
     """Software in the loop: vehicle-sim and onboard as two processes over Zenoh on loopback.
 
     Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json
@@ -353,7 +355,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     """
     from ..scenarios.schema import load_scenario
     from ..sil.session import run_sil, sil_plan
-    from .main import _with_variants
+    from .main import _with_variants, echo_health, exit_if_unhealthy
 
     sc = _with_variants(load_scenario(scenario), [controller]).with_duration(duration)
     sil_plan(sc, rate)  # everything checked before a process starts
@@ -376,6 +378,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     click.echo(f"sil {sc.name}: largest differences from the in-process run: {largest} (every state in "
                f"sil_vs_inprocess.csv); latency p50 {t['latency_p50_ms']:.2f} ms, p99 {t['latency_p99_ms']:.2f} ms; "
                f"{t['deadline_misses']} deadline misses; wrote {len(result.files)} files to {out}")
+    exit_if_unhealthy(echo_health(sc.name, result.health), strict, str(out))
 
 
 @click.command("export-rosbag")

@@ -154,7 +154,7 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
         log, diverged, interrupted = err.log, None, str(err)
     log.meta.update({"scenario": scenario.name, "variant": variant.label})
     return RunResult(scenario.name, variant.label, cfg.kind, log, diverged,
-                     dof_actuators(cfg), _command_limits(vehicle), cfg, interrupted)
+                     dof_actuators(cfg), command_limits(vehicle), cfg, interrupted)
 
 
 def start_state(scenario: Scenario, variant: Variant, stack: ControlStack, reference0, plant=None,
@@ -205,7 +205,8 @@ def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
     return {"speed": speed, "heading": heading, "depth": depth}
 
 
-def _command_limits(vehicle: Vehicle) -> dict[str, tuple[float, float]]:
+def command_limits(vehicle: Vehicle) -> dict[str, tuple[float, float]]:
+    """Actuator name -> (command min, command max) of ``vehicle`` (rpm, N, rad)."""
     from ..actuators.models import build_actuators
 
     act = build_actuators(vehicle)

@@ -64,6 +64,8 @@ class SilResult:
     largest: list = field(default_factory=list)
     error: str = ""
     exit_code: int = 0
+    #: the health checks of the SIL and the in-process run (hybridauv.analysis.health)
+    health: list = field(default_factory=list)
 
 
 def _endpoint(port: int) -> str:
@@ -189,9 +191,11 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
                          inprocess.dof_actuators, inprocess.command_limits, cfg),
                RunResult(scenario.name, f"{variant.label}_inprocess", cfg.kind, inprocess.log, inprocess.diverged,
                          inprocess.dof_actuators, inprocess.command_limits, cfg)]
-    files += write_experiment(scenario, results, out, Timings(), formats).files
+    output = write_experiment(scenario, results, out, Timings(), formats)
+    files += output.files
     files += list(logs.values())
-    return SilResult(files, timing, diffs["z"], diffs, largest_differences(diffs, columns), error, code)
+    return SilResult(files, timing, diffs["z"], diffs, largest_differences(diffs, columns), error, code,
+                     output.health)
 
 
 def recording_metadata(scenario, controller: str, vehicle, cfg, rate: float, duration: float) -> dict:

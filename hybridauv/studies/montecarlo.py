@@ -47,6 +47,7 @@ from ..analysis.report import DOF_SIGNALS, dof_metrics
 from ..control.config import ControllerConfig, check_against_vehicle
 from ..core.errors import ConfigError, SimulationDiverged
 from ..scenarios.runner import RunResult, control_timing, dof_actuators, start_state, variant_controller
+from ..analysis.health import run_health
 from ..scenarios.schema import Scenario, Variant, load_scenario
 from ..simulation.closed_loop import check_run_memory, run_closed_loop
 from ..simulation.log import atomic_write
@@ -65,6 +66,27 @@ COMPLETED = (STATUS_OK, STATUS_SATURATED, STATUS_LOST)  # ran to the end: their 
 DEFAULT_LOST_BOUNDS = (("depth", 5.0), ("heading", math.radians(45.0)), ("speed", 1.0))
 #: Default fraction of the run with a command at its limit that marks it "saturated".
 DEFAULT_SATURATION_THRESHOLD = 0.2
+def health_counts(table, labels) -> dict[str, dict[str, int]]:
+    """Controller -> {failed health check (e.g. ``limit_cycle(heading)``): number of runs},
+    over the completed runs (the ``health`` column; docs/health.md)."""
+    out: dict[str, dict[str, int]] = {lab: {} for lab in labels}
+    if not len(table) or "health" not in table.columns:
+        return out
+    for lab, cell in zip(table["controller"], table["health"]):
+        if not isinstance(cell, str) or cell in ("ok", "not checked"):
+            continue
+        for check in cell.split(";"):
+            out.setdefault(lab, {})[check] = out.setdefault(lab, {}).get(check, 0) + 1
+    return out
+
+
+def unhealthy_runs(table) -> int:
+    """Number of completed runs with a failed health check."""
+    if not len(table) or "health" not in table.columns:
+        return 0
+    return int(sum(1 for c in table["health"] if isinstance(c, str) and c not in ("ok", "not checked")))
+
+
 #: Most samples kept per trajectory (for the envelope figure).
 MAX_TRAJECTORY_SAMPLES = 601
 #: Log signal of each reference DOF (trajectory envelopes).
@@ -378,6 +400,8 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
             lost = lost_tracking(study, log)
             if row["status"] == STATUS_OK and lost:
                 row["status"], row["message"] = STATUS_LOST, lost
+            row["health"] = run_health(entry.label, log, dof_actuators(entry.config), study.command_limits,
+                                       float(study.vehicle.envelope.max_depth)).summary
             if row["status"] == STATUS_OK and row.get("saturation_fraction", 0.0) >= study.saturation_threshold:
                 row["status"] = STATUS_SATURATED
                 row["message"] = (f"a command at its limit for {100 * row['saturation_fraction']:.0f} % of the run "
@@ -575,6 +599,8 @@ def _typed(table):
         table = table.astype({"run": np.int64, "run_seed": np.uint64, "plant_steps": np.int64,
                               "t_end": np.float64})
         table["message"] = table["message"].astype(object)
+        if "health" in table.columns:
+            table["health"] = table["health"].astype(object)
     return table
 
 

@@ -105,6 +105,18 @@ def summary_markdown(study: MonteCarloStudy, table, summary, counts) -> str:
              "|---|" + "---|" * len(counts.columns)]
     for lab, row in counts.iterrows():
         lines.append(f"| {lab} | " + " | ".join(str(int(v)) for v in row) + " |")
+    from .montecarlo import health_counts, unhealthy_runs
+
+    bad = unhealthy_runs(table)
+    if bad:
+        lines[0] += f" with {bad} unhealthy run{'s' if bad != 1 else ''}"
+    lines += ["", "## Health (docs/health.md): completed runs failing each check", ""]
+    counts_by_check = health_counts(table, study.labels)
+    if not any(counts_by_check.values()):
+        lines.append("Every completed run passed the health checks.")
+    for lab, checks in counts_by_check.items():
+        for check, n in sorted(checks.items(), key=lambda kv: -kv[1]):
+            lines.append(f"- {lab}: {check} in {n} runs")
     lines += ["", "## Metrics (completed runs): median [5 %, 95 %] (nominal)", "",
               "| metric | unit | " + " | ".join(study.labels) + " |", "|---|---|" + "---|" * len(study.labels)]
     for col in main_metrics(study, table):

@@ -80,10 +80,11 @@ class SweepJob:
 
         timings = Timings()
         t0 = time.perf_counter()
-        records = run_sweep()
+        health: list = []
+        records = run_sweep(health=health)
         timings.simulation += time.perf_counter() - t0
         t0 = time.perf_counter()
-        output = write_sweep(self.out, records, formats, relative_to)
+        output = write_sweep(self.out, records, formats, relative_to, health)
         timings.figures += time.perf_counter() - t0
         return output, timings, []
 

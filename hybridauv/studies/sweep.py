@@ -23,11 +23,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.figures import save_figure
+from ..analysis.health import health_section, run_health, unhealthy_count, unhealthy_title
 from ..analysis.metrics import angle_error, iae, step_metrics
 from ..analysis.outputs import ExperimentOutput
 from ..analysis.report import ClaimResult, MetricRow
 from ..core.errors import SimulationDiverged
-from ..scenarios.runner import resolve_controller
+from ..scenarios.runner import command_limits, dof_actuators, resolve_controller
 from ..scenarios.schema import Claim
 from ..simulation.closed_loop import run_closed_loop
 from ..simulation.log import atomic_write_text
@@ -71,8 +72,9 @@ def _references(speed: float, dof: str, n: int, period: float) -> np.ndarray:
     return refs
 
 
-def run_one(vehicle, plant, law: str, speed: float, dof: str) -> dict[str, float]:
-    """Metrics of one step at one speed under one law (NaN where the run diverged)."""
+def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | None = None) -> dict[str, float]:
+    """Metrics of one step at one speed under one law (NaN where the run diverged); the run's
+    health checks (hybridauv.analysis.health, label ``law@speed/dof``) appended to ``health``."""
     cfg = resolve_controller(law, vehicle)
     stack = ControlStack(vehicle, cfg)
     period = stack.period
@@ -83,8 +85,13 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str) -> dict[str, float
     try:
         log = run_closed_loop(vehicle, cfg, refs, n * period, eta0=eta0, nu0=nu0, actuators0=act0,
                               plant=plant, stack=stack, stack_state=state)
-    except SimulationDiverged:
+    except SimulationDiverged as err:
+        if health is not None:
+            health.append(run_health(f"{law}@{speed:g}/{dof}", err.log, None, None, stopped=str(err)))
         return {m: math.nan for m in UNITS}
+    if health is not None:
+        health.append(run_health(f"{law}@{speed:g}/{dof}", log, dof_actuators(cfg), command_limits(vehicle),
+                                 float(vehicle.envelope.max_depth)))
     t = log.t
     if dof == "depth":
         y, target, initial = log["z"], DEPTH + DEPTH_STEP, DEPTH
@@ -98,15 +105,16 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str) -> dict[str, float
             "settling_time": sm.settling_time, "settled_error": float(np.abs(err[late]).max())}
 
 
-def run_sweep(vehicle_name: str = "oid1", speeds=SPEEDS, laws=LAWS) -> list[SweepRecord]:
-    """Every (speed, law, DOF) run of the sweep, as long-format records."""
+def run_sweep(vehicle_name: str = "oid1", speeds=SPEEDS, laws=LAWS, health: list | None = None) -> list[SweepRecord]:
+    """Every (speed, law, DOF) run of the sweep, as long-format records (and each run's
+    health checks appended to ``health``)."""
     vehicle = load_vehicle(vehicle_name)
     plant = build_plant(vehicle)
     out = []
     for speed in speeds:
         for law in laws:
             for dof in ("depth", "heading"):
-                for metric, value in run_one(vehicle, plant, law, speed, dof).items():
+                for metric, value in run_one(vehicle, plant, law, speed, dof, health).items():
                     out.append(SweepRecord(float(speed), law, dof, metric, float(value), UNITS[metric][dof]))
     return out
 
@@ -212,12 +220,14 @@ def plot_sweep(records, path: Path, formats=("png",)) -> list[Path]:
     return save_figure(fig, path, formats)
 
 
-def _section(records, claims, figure: str) -> str:
-    lines = [f"## {NAME}: performance against speed", "",
+def _section(records, claims, figure: str, health=()) -> str:
+    lines = [f"## {NAME}: performance against speed{unhealthy_title(unhealthy_count(health))}", "",
              f"Depth step {DEPTH:g} -> {DEPTH + DEPTH_STEP:g} m and heading step 0 -> "
              f"{math.degrees(HEADING_STEP):g} deg at t = {STEP_TIME:g} s, from trim, oid1, the shipped "
              f"controllers (designed at the cruise speed). Data: `{NAME}/sweep.csv`.", "",
              f"![sweep]({figure})", ""]
+    if health:
+        lines += [health_section(health)]
     for dof in ("depth", "heading"):
         tab = _table(records, dof, "iae")
         speeds = sorted({v for d in tab.values() for v in d})
@@ -232,9 +242,14 @@ def _section(records, claims, figure: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | None = None) -> ExperimentOutput:
-    """Run (unless ``records`` are given) and write the sweep into ``out / speed_sweep``."""
-    records = run_sweep() if records is None else records
+def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | None = None,
+                health: list | None = None) -> ExperimentOutput:
+    """Run (unless ``records`` are given) and write the sweep into ``out / speed_sweep``;
+    ``health``: the runs' health checks (computed with the runs when they are run here)."""
+    if records is None:
+        health = []
+        records = run_sweep(health=health)
+    health = list(health or [])
     folder = Path(out) / NAME
     folder.mkdir(parents=True, exist_ok=True)
     files = [atomic_write_text(folder / "sweep.csv", sweep_csv(records))]
@@ -243,4 +258,4 @@ def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | N
     figure = str((folder / "sweep.png").relative_to(relative_to)) if relative_to else "sweep.png"
     rows = [MetricRow(NAME, f"{r.controller}@{r.speed:g}", r.controller, r.dof, r.metric, r.value, r.unit)
             for r in records]
-    return ExperimentOutput(NAME, rows, claims, files, _section(records, claims, figure))
+    return ExperimentOutput(NAME, rows, claims, files, _section(records, claims, figure, health), health=health)
