@@ -138,12 +138,22 @@ def main():
 
 
 @main.command("vehicles")
-def vehicles_cmd():
-    """List the built-in vehicles."""
-    from ..vehicle.params import builtin_vehicles
+@click.argument("vehicle_files", nargs=-1, metavar="[FILE|NAME]...")
+def vehicles_cmd(vehicle_files):
+    """List the built-in vehicles; with FILE (a vehicle TOML file or a built-in name), validate
+    it and print its derived quantities: mass, displaced volume, net buoyancy, CG - CB, the
+    speed at full thrust and the authority of each DOF against speed."""
+    from ..vehicle.params import builtin_vehicles, load_vehicle
 
-    for name in builtin_vehicles():
-        click.echo(name)
+    if not vehicle_files:
+        for name in builtin_vehicles():
+            click.echo(name)
+        return
+    from ..studies.vehicle_report import summary_lines, vehicle_summary
+
+    for item in vehicle_files:
+        for line in summary_lines(vehicle_summary(load_vehicle(item)), item):
+            click.echo(line)
 
 
 @main.command("maneuver")

@@ -426,7 +426,7 @@ def _paths_beside(data: dict, folder: Path) -> None:
     ``.toml`` is a built-in name and stays as it is."""
     def beside(value):
         if isinstance(value, str) and value.endswith(".toml") and not Path(value).is_absolute():
-            return str(folder / value)
+            return str(folder.resolve() / value)
         return value
 
     info = data.get("scenario")
