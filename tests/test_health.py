@@ -181,3 +181,16 @@ def test_a_key_typo_in_a_scenario_gets_did_you_mean(tmp_path, text, expected):
     path.write_text(text)
     with pytest.raises(ConfigError, match=expected):
         load_scenario(path)
+
+
+def test_montecarlo_counts_unhealthy_runs_per_check_and_strict_exits_6(tmp_path):
+    out = tmp_path / "mc"
+    r = run(["montecarlo", "fig6_speed_sine_depth", "--controllers", "pid", "--runs", "2", "--seed", "1",
+             "--vary", "mass=normal(0, 0.5%)", "--duration", "100", "--workers", "0", "--no-progress",
+             "--out", out, "--strict"])
+    assert r.exit_code == ExitCode.UNHEALTHY, r.output
+    assert "warning: fig6_speed_sine_depth/pid: above_surface(vehicle) failed in 2 of 2 runs" in r.stderr
+    runs = pd.read_csv(out / "runs.csv")
+    assert all("above_surface(vehicle)" in cell for cell in runs["health"])
+    summary = (out / "summary.md").read_text()
+    assert "with 2 unhealthy runs" in summary.splitlines()[0] and "pid: above_surface(vehicle) in 2 runs" in summary

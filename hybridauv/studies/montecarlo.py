@@ -357,13 +357,13 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
         plant = build_plant(cond.vehicle)
     except Exception as err:  # a draw the checks let through but the plant refuses
         rows = [{**base, "controller": c.label, "status": STATUS_ERROR, "message": f"perturbation: {err}"[:500],
-                 "t_end": 0.0, "plant_steps": 0} for c in study.controllers]
+                 "health": "not checked", "t_end": 0.0, "plant_steps": 0} for c in study.controllers]
         return rows, traj
     values = {f"vary.{k}": v if isinstance(v, str) else float(v) for k, v in cond.values.items()}  # choice: the option
     rows = []
     h = study.plant_step
     for i, (entry, stack) in enumerate(zip(study.controllers, workspace.stacks)):
-        row = {**base, "controller": entry.label, "status": STATUS_OK, "message": None}
+        row = {**base, "controller": entry.label, "status": STATUS_OK, "message": None, "health": "not checked"}
         log = None
         spc = int(round(entry.config.controller.control_period / h))
         try:
@@ -599,8 +599,6 @@ def _typed(table):
         table = table.astype({"run": np.int64, "run_seed": np.uint64, "plant_steps": np.int64,
                               "t_end": np.float64})
         table["message"] = table["message"].astype(object)
-        if "health" in table.columns:
-            table["health"] = table["health"].astype(object)
     return table
 
 

@@ -33,9 +33,11 @@ SIGNAL_PLOT = {
 
 def metric_columns(table) -> list[str]:
     """Numeric result columns (metrics, effort, saturation), not keys or drawn parameters."""
-    skip = set(KEY_COLUMNS)
-    return [c for c in table.columns
-            if c not in skip and not c.startswith("vary.") and np.issubdtype(table[c].dtype, np.number)]
+    from pandas.api.types import is_bool_dtype, is_numeric_dtype
+
+    skip = set(KEY_COLUMNS) | {"health"}
+    return [c for c in table.columns if c not in skip and not c.startswith("vary.")
+            and is_numeric_dtype(table[c].dtype) and not is_bool_dtype(table[c].dtype)]
 
 
 def column_unit(column: str) -> str:
