@@ -88,3 +88,23 @@ def test_relative_paths_in_a_scenario_resolve_beside_it(tmp_path, monkeypatch):
 
     sc = load_scenario("mission/sc.toml")
     assert Path(sc.scenario.vehicle) == folder / "boat.toml"
+
+
+def test_sil_runs_the_scenario_on_another_vehicle_with_its_health(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "sil"
+    proc = subprocess.run([sys.executable, "-m", "hybridauv.cli.main", "sil", "fig7_depth_sine", "--vehicle",
+                           "remus100", "--controller", "msc", "--duration", "15", "--rate", "20", "--out", str(out)],
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    from hybridauv.scenarios.schema import load_scenario
+
+    sc = load_scenario(out / "sil_scenario.toml")  # what both nodes flew
+    assert sc.scenario.vehicle == "remus100" and sc.scenario.duration == 15.0
+    assert sc.initial.nu[0] == 2.0  # the scenario's initial state, on REMUS 100
+    health = json.loads((out / "manifest.json").read_text())["health"]
+    assert set(health) == {"msc_sil", "msc_inprocess"}
+    sil = pd.read_csv(out / "msc_sil.csv")
+    assert sil["t"].iloc[-1] > 14.0 and "cmd_rudder" in sil.columns  # REMUS's actuators, not OID-I's

@@ -347,7 +347,9 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 @click.option("--rosbag", is_flag=True, help="also write the recording as a ROS 2 bag (rosbag2, MCAP, CDR) in OUT/rosbag")
 @click.option("--strict", is_flag=True, default=False,
               help="exit 6 when a run fails a health check (docs/health.md)")
-def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats, rosbag, strict):
+@click.option("--vehicle", default=None, metavar="FILE|NAME",
+              help="run the scenario's references and initial state on this vehicle instead of the scenario's")
+def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats, rosbag, strict, vehicle):
     """Software in the loop: vehicle-sim and onboard as two processes over Zenoh on loopback.
 
     Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json
@@ -355,10 +357,16 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     """
     from ..scenarios.schema import load_scenario
     from ..sil.session import run_sil, sil_plan
-    from .main import _with_variants, echo_health, exit_if_unhealthy
+    from .main import _with_variants, _with_vehicle, echo_health, exit_if_unhealthy
 
-    sc = _with_variants(load_scenario(scenario), [controller]).with_duration(duration)
+    on_vehicle = _with_vehicle(load_scenario(scenario), vehicle).with_duration(duration)
+    sc = _with_variants(on_vehicle, [controller])
     sil_plan(sc, rate)  # everything checked before a process starts
+    if vehicle is not None:  # the nodes read the scenario from a file: this one, on the given vehicle
+        from ..simulation.log import atomic_write_text
+
+        scenario = str(atomic_write_text(Path(out) / "sil_scenario.toml", on_vehicle.to_toml(
+            (f"hybridauv sil: scenario '{sc.name}' on vehicle {vehicle} (--vehicle)",))).resolve())
     with _stop_on_signals() as stop:
         result = run_sil(sc, scenario, controller, rate, Path(out), stop,
                          foxglove=foxglove_port if foxglove else None, formats=tuple(formats.split(",")),

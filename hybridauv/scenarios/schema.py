@@ -338,13 +338,21 @@ class Scenario(FrozenModel):
         whole_steps(duration, info.plant_step, "--duration", f"scenario.plant_step of '{self.name}'")
         return self.model_copy(update={"scenario": info.model_copy(update={"duration": duration})})
 
+    def to_toml(self, header=()) -> str:
+        """The scenario as a TOML file that :func:`load_scenario` reads back to an equal one
+        (angles in rad, paths as loaded: absolute)."""
+        from ..core.config import toml_document
+
+        return toml_document(self.model_dump(exclude_none=True), header)
+
     def with_vehicle(self, vehicle: str | Path) -> "Scenario":
         """The same references, initial state, current, noise and variants on ``vehicle`` (a
         built-in name or a TOML file, checked here; faults checked against it)."""
         from ..vehicle.params import load_vehicle, vehicle_path
 
-        path = vehicle_path(vehicle)
-        name = str(path.resolve()) if path.is_file() else str(vehicle)
+        vehicle_path(vehicle)  # a built-in name or an existing file, else a clear error
+        given = Path(vehicle)
+        name = str(given.resolve()) if given.suffix == ".toml" or given.exists() else str(vehicle)
         loaded = load_vehicle(name)
         if self.faults:
             from ..simulation.faults import check_faults
