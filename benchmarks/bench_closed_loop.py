@@ -25,7 +25,7 @@ from hybridauv.simulation.closed_loop import closed_loop_kernel, run_closed_loop
 from hybridauv.simulation.faults import no_faults
 from hybridauv.simulation.open_loop import simulate_constant_input
 from hybridauv.simulation.plant import build_plant
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 H = 0.02
 DURATION = 600.0

@@ -87,7 +87,7 @@ def record_tables(folder: str) -> dict[str, str]:
     from hybridauv.control.config import load_controller
     from hybridauv.simulation.closed_loop import run_closed_loop
     from hybridauv.simulation.faults import StuckFault
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     vehicle = load_vehicle(VEHICLE)
     names = [a.name for a in vehicle.actuators]
@@ -148,7 +148,7 @@ def _best_cpu(fn, repeats: int) -> float:
 def stack_step_us(table_path: str, law: str, what: str, aware: bool) -> float:
     """Best CPU us per control step of the stack kernel replaying one table (module doc)."""
     from hybridauv.control.config import load_controller
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     ControlStack, kernel, takes_feedback = _stack_api()
     vehicle = load_vehicle(VEHICLE)
@@ -187,7 +187,7 @@ def closed_loop_us(aware: bool) -> float:
     from hybridauv.control.config import load_controller
     from hybridauv.simulation.closed_loop import run_closed_loop
     from hybridauv.simulation.plant import build_plant
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     ControlStack = _stack_api()[0]
     vehicle = load_vehicle(VEHICLE)

@@ -35,7 +35,7 @@ from hybridauv.simulation.closed_loop import closed_loop_kernel
 from hybridauv.simulation.faults import ACT_HOLD_VALUE, no_faults
 from hybridauv.simulation.plant import build_plant
 from hybridauv.stack.stack import ControlStack, stack_step_kernel
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 H = 0.02
 DURATION = 600.0

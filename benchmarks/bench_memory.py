@@ -43,7 +43,7 @@ def peak_rss(duration: float, out: Path) -> tuple[float, int, str, float]:
 
 
 def main(durations: list[float]) -> None:
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     n_act = len(load_vehicle("oid1").actuators)
     print(f"peak RSS of `hybridauv run fig7_depth_sine --controller msc` (log limit "

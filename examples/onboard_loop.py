@@ -13,7 +13,7 @@ from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import load_controller
 from hybridauv.runtime.loop import ControlLoop
 from hybridauv.simulation.onboard import SimulatedVehicle
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 vehicle = load_vehicle("oid1")
 stack = ControlStack(vehicle, load_controller("msc_oid1", vehicle))

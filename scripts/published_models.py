@@ -16,7 +16,7 @@ from hybridauv.analysis.comparison import compare_trajectories, read_trajectory_
 from hybridauv.core.config import read_toml, validate_mapping
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.vehicle.coefficients import CoefficientVehicle
-from hybridauv.vehicle.params import load_vehicle, vehicle_path
+from hybridauv.vehicle.forms import load_vehicle, vehicle_path
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 DEG = math.pi / 180.0

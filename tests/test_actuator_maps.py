@@ -32,7 +32,7 @@ from hybridauv.actuators.models import (
     command_to_effort,
     effort_to_command,
 )
-from hybridauv.vehicle.params import builtin_vehicles, load_vehicle
+from hybridauv.vehicle.forms import builtin_vehicles, load_vehicle
 
 #: (vehicle, inflow mode forced on its physical propellers, or None as in the file).
 CASES = [(name, mode) for name in builtin_vehicles() for mode in (None, INFLOW_AXIAL, INFLOW_SPEED)]

@@ -25,7 +25,8 @@ from hybridauv.allocation.switching import (
 )
 from hybridauv.control.config import load_controller
 from hybridauv.core.config import validate_mapping
-from hybridauv.vehicle.params import Vehicle, load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
+from hybridauv.vehicle.params import Vehicle
 
 U1, U2 = 0.5, 0.8
 

@@ -13,7 +13,7 @@ from hybridauv.allocation.distribution import allocate, allocation_masks, effect
 from hybridauv.allocation.switching import switching_weight
 from hybridauv.allocation.tolerant import allocate_tolerant
 from hybridauv.control.config import load_controller
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 OID1 = load_vehicle("oid1")
 CFG = load_controller("msc_oid1", OID1)

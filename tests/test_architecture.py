@@ -55,3 +55,86 @@ def test_the_checker_sees_a_back_edge(tmp_path):
     f = tmp_path / "m.py"
     f.write_text("from ..simulation.plant import build_plant\nimport hybridauv.cli.main\n")
     assert _imported_stages(f) == {"simulation", "cli"}
+
+
+def _module_name(path: Path, package: Path) -> str:
+    parts = path.relative_to(package.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imported_modules(path: Path, package_dir: Path, modules: set[str]) -> set[str]:
+    """Package modules ``path`` imports, at module level or inside a function (a
+    ``from X import name`` counts as importing X.name when that is a module, else X)."""
+    here = _module_name(path, package_dir)
+    package = here if path.name == "__init__.py" else here.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join(base + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
+        else:
+            continue
+        found.update(t for t in targets if t in modules and t != here)
+    return found
+
+
+def _import_graph(package: Path) -> dict[str, set[str]]:
+    paths = list(package.rglob("*.py"))
+    modules = {_module_name(p, package) for p in paths}
+    return {_module_name(p, package): _imported_modules(p, package, modules) for p in paths}
+
+
+def _circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_package_has_no_import_circle():
+    """No module reaches itself through imports, module-level or function-level ones."""
+    circles = _circles(_import_graph(PACKAGE))
+    assert not circles, circles
+
+
+def test_the_circle_finder_sees_a_function_level_circle(tmp_path):
+    pkg = tmp_path / "hybridauv" / "stage"
+    pkg.mkdir(parents=True)
+    (tmp_path / "hybridauv" / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from .b import f\n")
+    (pkg / "b.py").write_text("def f():\n    from . import c\n")
+    (pkg / "c.py").write_text("import hybridauv.stage.a\n")
+    (pkg / "d.py").write_text("from .a import f\n")
+    assert _circles(_import_graph(tmp_path / "hybridauv")) == [
+        ["hybridauv.stage.a", "hybridauv.stage.b", "hybridauv.stage.c"]]

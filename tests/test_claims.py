@@ -89,7 +89,7 @@ def test_switching_speed_needs_a_hard_switch(tmp_path):
 
 def test_thrusters_only_variant_never_switches():
     sc = load_scenario("fig1_switching_energy")
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     variant = next(v for v in sc.variants if v.label == "msc_thrusters")
     cfg = variant_controller(sc, variant, load_vehicle("oid1"))

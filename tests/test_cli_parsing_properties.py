@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from hybridauv.cli.main import main, parse_settings, parse_value
 from hybridauv.core.checks import check_formats, whole_steps
 from hybridauv.core.errors import ConfigError, ExitCode
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 NUMBER_TEXT = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr),

@@ -22,7 +22,8 @@ from hybridauv.control.config import controller_from_mapping, controller_path, l
 from hybridauv.core.config import read_toml
 from hybridauv.core.errors import SimulationDiverged
 from hybridauv.simulation.closed_loop import run_closed_loop
-from hybridauv.vehicle.params import Envelope, load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
+from hybridauv.vehicle.params import Envelope
 
 CONTROLLERS = ("msc_oid1", "splane_oid1", "pid_oid1")
 DURATION = 400.0

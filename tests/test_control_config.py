@@ -17,7 +17,7 @@ from hybridauv.control.config import (
 )
 from hybridauv.core.config import read_toml
 from hybridauv.core.errors import ConfigError
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +31,7 @@ def msc_data():
 
 
 def test_builtins_load_and_fit_their_vehicles(oid1):
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     names = builtin_controllers()
     assert {"msc_oid1", "splane_oid1", "pid_oid1", "msc_nps_auv2"} <= set(names)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from hybridauv.stack.stack import S_MEMORY, ControlStack
 from hybridauv.control.config import load_controller
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 CONTROLLERS = ("msc_oid1", "splane_oid1", "pid_oid1")
 

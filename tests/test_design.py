@@ -13,7 +13,7 @@ from hybridauv.control.config import controller_from_mapping, controller_path
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.studies.design import PAPER, design, design_mappings, design_texts, vehicle_facts
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 @pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100"])

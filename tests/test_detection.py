@@ -20,7 +20,7 @@ from hybridauv.detection.monitor import (
 from hybridauv.scenarios.runner import run_scenario, sensor_noise
 from hybridauv.scenarios.schema import Noise, load_scenario
 from hybridauv.simulation.faults import BiasFault, DegradedFault, FreezeFault, LossFault
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 OID1 = load_vehicle("oid1")
 #: Sensor noise of the "fig. 7 with noise" runs (standard deviations).

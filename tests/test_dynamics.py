@@ -178,7 +178,7 @@ def test_bad_vehicle_files_name_the_key(tmp_path, path, value, needle):
     node[keys[-1]] = value
     f = tmp_path / "bad.toml"
     f.write_text(toml_document(d))
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     with pytest.raises(ConfigError) as info:
         load_vehicle(f)
@@ -187,7 +187,7 @@ def test_bad_vehicle_files_name_the_key(tmp_path, path, value, needle):
 
 
 def test_missing_key_is_named(tmp_path):
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     d = make_test_vehicle_dict()
     del d["rigid_body"]["mass"]
@@ -221,7 +221,7 @@ def test_torpedo_kernel_matches_numpy_reference(eta, nu, act, current):
     """The torpedo form (remus100) against its numpy statement from the validated vehicle."""
     from hybridauv.simulation.plant import plant_derivative
     from hybridauv.simulation.reference import plant_rhs_reference
-    from hybridauv.vehicle.params import load_vehicle
+    from hybridauv.vehicle.forms import load_vehicle
 
     vehicle = load_vehicle("remus100")
     plant = build_plant(vehicle)

@@ -15,7 +15,7 @@ from hybridauv.analysis.energy import (
     tunnel_power,
 )
 from hybridauv.simulation.log import STATE_COLUMNS, SimulationLog
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 @pytest.fixture(scope="module")

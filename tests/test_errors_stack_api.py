@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from hybridauv.control.config import load_controller
 from hybridauv.stack.stack import MAX_DT_PERIODS, MIN_DT_FRACTION, S_CMD, ControlStack
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 CONTROLLERS = ("msc_oid1", "splane_oid1", "pid_oid1")
 REF = (2.0, 0.2, 7.0)

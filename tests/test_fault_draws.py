@@ -15,7 +15,7 @@ from hybridauv.scenarios.schema import load_scenario
 from hybridauv.simulation.faults import DegradedFault, LossFault, StuckFault
 from hybridauv.studies.montecarlo import make_study, run_seeds, simulate_run
 from hybridauv.studies.perturbation import check_perturbations, load_vary_file, parse_vary
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 OID1 = load_vehicle("oid1")
 STUCK_BOW = '[[faults]]\nkind = "stuck"\nactuator = "bow_plane"\nstart = 10.0\nend = 40.0\n'

@@ -15,7 +15,7 @@ from hybridauv.cli.main import main
 from hybridauv.scenarios.runner import run_scenario, sensor_noise
 from hybridauv.scenarios.schema import Noise, load_scenario
 from hybridauv.stack.stack import ControlStack
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 OID1 = load_vehicle("oid1")
 

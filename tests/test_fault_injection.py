@@ -24,7 +24,7 @@ from hybridauv.simulation.faults import (
     check_faults,
     fault_tables,
 )
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,8 @@ from hybridauv.core.config import validate_mapping
 from hybridauv.simulation.open_loop import run_open_loop, simulate_constant_input
 from hybridauv.simulation.plant import TERM_ACTUATORS, TERM_RESTORING, build_plant, initial_state
 from hybridauv.vehicle import forms
-from hybridauv.vehicle.params import Vehicle, load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
+from hybridauv.vehicle.params import Vehicle
 
 
 def _vehicle(name):
@@ -44,7 +45,8 @@ def test_every_form_module_exports_the_interface():
     for m in forms.FORM_MODULES:
         assert m.Schema.model_fields["form"].annotation.__args__ == (m.FORM,)
         assert callable(m.build) and callable(m.forces)
-        assert isinstance(m.HAS_MATRICES, bool) and isinstance(m.PERTURBABLE, bool)
+        assert isinstance(m.PERTURBABLE, bool) and isinstance(m.SCRATCH_SIZE, int) and m.SCRATCH_SIZE >= 0
+        assert not hasattr(m, "matrices") or callable(m.matrices)
     for name, form in ONE_PER_FORM:
         v = _vehicle(name)
         assert v.form == form and forms.form_module(v).FORM == form
@@ -116,5 +118,8 @@ def test_rk4_converges_at_fourth_order(name, form, terms):
 
 def test_forms_flags_gate_the_margin_and_the_perturbations():
     assert forms.has_matrices(_vehicle("testsub")) and forms.is_perturbable(_vehicle("testsub"))
+    body, hydro, damping = forms.matrices(_vehicle("testsub"))
+    assert body.M_A.shape == (6, 6) and callable(damping)
     for name in ("nps_auv2", "remus100"):
         assert not forms.has_matrices(load_vehicle(name)) and not forms.is_perturbable(load_vehicle(name))
+        assert forms.matrices(load_vehicle(name)) is None

@@ -22,7 +22,7 @@ from hybridauv.runtime.node import Inbox
 from hybridauv.runtime.onboard import OnboardNode
 from hybridauv.stack.stack import ControlStack
 from hybridauv.vehicle.envelope import MAX_ANGLE, PlausibilityEnvelope
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 VEHICLE = load_vehicle("oid1")
 CFG = load_controller("msc_oid1", VEHICLE)

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from hybridauv.analysis.maneuvers import turning_circle_metrics, zigzag_metrics
 from hybridauv.cli.main import main
 from hybridauv.simulation.maneuvers import turning_circle, zigzag
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 def test_remus100_reaches_a_steady_turn():

@@ -45,7 +45,8 @@ from hybridauv.vehicle.coefficients import (
     propeller_u_epsilon,
 )
 from hybridauv.vehicle.dynamics import MatrixHydro
-from hybridauv.vehicle.params import Vehicle, load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
+from hybridauv.vehicle.params import Vehicle
 
 RUDDER, STERN, BOW_P, BOW_S, PROP = range(5)
 

@@ -18,7 +18,7 @@ from hybridauv.runtime.messages import SCHEMAS, SCHEMA_VERSION, MessageError, de
 from hybridauv.runtime.onboard import OnboardNode, SafetySettings
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.simulation.vehicle_node import VehicleSimulator
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 REF = (2.0, 0.0, 5.0)
 _VEHICLE = load_vehicle("oid1")

@@ -20,7 +20,7 @@ from hybridauv.core.config import read_toml, validate_mapping
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import TERM_ACTUATORS, TERM_RESTORING, build_plant, initial_state
-from hybridauv.vehicle.params import load_vehicle, vehicle_path
+from hybridauv.vehicle.forms import load_vehicle, vehicle_path
 from hybridauv.vehicle.torpedo import TorpedoVehicle
 
 #: Copies of ../shared/reference/*.csv (model outputs, no MSS code; see that README).

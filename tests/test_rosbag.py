@@ -18,7 +18,7 @@ from hybridauv.scenarios.schema import load_scenario
 from hybridauv.sil.recorder import Recorder
 from hybridauv.sil.rosbag import export_rosbag
 from hybridauv.simulation.vehicle_node import VehicleSimulator
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 SECONDS = 5.0
 

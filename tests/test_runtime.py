@@ -14,7 +14,7 @@ from hybridauv.control.config import load_controller
 from hybridauv.runtime.loop import ControlLoop
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.simulation.onboard import SimulatedVehicle
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 @pytest.mark.parametrize("law", ["msc", "splane", "pid"])

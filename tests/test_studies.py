@@ -23,7 +23,7 @@ from hybridauv.studies.montecarlo import (StudyStore, make_study, nominal_rows, 
 from hybridauv.studies.perturbation import (check_perturbations, load_vary_file, parse_vary,
                                             parse_vary_options)
 from hybridauv.studies.report import envelopes, status_counts, summary_table, write_study_outputs
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 SCENARIO = "fig7_depth_sine"
 SHORT = 20.0  # s: 40 control steps, 1000 plant steps per run

@@ -15,7 +15,7 @@ from hybridauv.core.errors import ConfigError
 from hybridauv.studies.execution import SerialExecutor
 from hybridauv.studies.tuning import (TuneCost, controller_to_toml, make_tuning, parse_gains, run_cost,
                                       run_tuning, with_gains, write_tuning_outputs)
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 SCENARIO = "fig7_depth_sine"
 

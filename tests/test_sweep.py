@@ -10,7 +10,7 @@ import pytest
 
 from hybridauv.simulation.plant import build_plant
 from hybridauv.studies.sweep import SPEEDS, SweepRecord, run_one, sweep_claims, sweep_csv, write_sweep
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 def _records(msc, splane):

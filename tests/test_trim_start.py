@@ -9,7 +9,7 @@ from hybridauv.control.config import load_controller
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.simulation.trim import trim_force, trimmed_start
 from hybridauv.stack.stack import S_MEMORY, ControlStack
-from hybridauv.vehicle.params import load_vehicle
+from hybridauv.vehicle.forms import load_vehicle
 
 
 @pytest.mark.parametrize("law", ["msc", "splane", "pid"])

@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 from hybridauv.core.errors import ConfigError
 from hybridauv.vehicle import geometry as gm
-from hybridauv.vehicle.params import load_vehicle, vehicle_path
+from hybridauv.vehicle.spheroid import lamb_k_factors
+from hybridauv.vehicle.forms import load_vehicle, vehicle_path
 
 KNOT = 0.514444
 
@@ -193,12 +194,12 @@ LAMB_TABLE = {
 
 @pytest.mark.parametrize("ratio", sorted(LAMB_TABLE))
 def test_lamb_k_factors_match_lamb_table(ratio):
-    k = gm.lamb_k_factors(ratio, 1.0)
+    k = lamb_k_factors(ratio, 1.0)
     assert k == pytest.approx(LAMB_TABLE[ratio], abs=3e-3)  # table has 3 decimals
 
 
 def test_lamb_k_factors_sphere_limit():
-    k1, k2, kp = gm.lamb_k_factors(1.0001, 1.0)
+    k1, k2, kp = lamb_k_factors(1.0001, 1.0)
     assert k1 == pytest.approx(0.5, abs=1e-3)
     assert k2 == pytest.approx(0.5, abs=1e-3)
     assert kp == pytest.approx(0.0, abs=1e-3)
@@ -207,8 +208,8 @@ def test_lamb_k_factors_sphere_limit():
 @settings(max_examples=40, deadline=None)
 @given(r1=st.floats(1.2, 30.0), dr=st.floats(0.1, 10.0))
 def test_lamb_k_factors_monotone_in_slenderness(r1, dr):
-    a = gm.lamb_k_factors(r1, 1.0)
-    b = gm.lamb_k_factors(r1 + dr, 1.0)
+    a = lamb_k_factors(r1, 1.0)
+    b = lamb_k_factors(r1 + dr, 1.0)
     assert b[0] < a[0] and b[1] > a[1] and b[2] > a[2]
     assert all(0.0 < x < 1.0 for x in a + b)
 
@@ -246,7 +247,7 @@ def test_remus_matches_published_parameters():
     rb = v.rigid_body
     assert rb.mass == pytest.approx(1026.0 * math.pi / 6 * 1.6 * 0.19**2, rel=1e-9)
     assert rb.displaced_volume * v.environment.rho == pytest.approx(rb.mass, rel=1e-12)  # neutral
-    k1, k2, kp = gm.lamb_k_factors(1.6, 0.19)
+    k1, k2, kp = lamb_k_factors(1.6, 0.19)
     assert v.added_mass.as_array()[1, 1] == pytest.approx(k2 * rb.mass, rel=1e-9)
     prop = v.actuators[v.actuator_index("propeller")]
     assert prop.rpm_limit == 1525.0 and prop.diameter == 0.14

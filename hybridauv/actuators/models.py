@@ -31,13 +31,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core.kernels import hot_kernel
-from ..vehicle.coefficients import (
-    TablePropeller,
-    TableSurface,
-    surface_effectiveness_coefficients,
-    table_propeller_thrust_constant,
-)
-from ..vehicle.params import ControlSurface, LinearFin, Propeller, TunnelThruster, Vehicle
+from ..vehicle.actuator_schema import ControlSurface, LinearFin, Propeller, TunnelThruster
+from ..vehicle.forms import table_actuator
+from ..vehicle.params import Vehicle
 
 PROPELLER = 0
 TUNNEL_THRUSTER = 1
@@ -54,9 +50,9 @@ S_AREA, S_CL_ALPHA, S_CD0, S_ASPECT, S_STALL = range(5)
 F_AREA, F_LIFT_SLOPE = range(2)
 N_PAR = 12
 
-# How an actuator's force is computed (ActuatorArrays.force_model). A coefficient-form
-# vehicle's "table_surface" (kind SURFACE) and "table_propeller" (kind PROPELLER) take
-# their forces from the vehicle's coefficient table (hybridauv.vehicle.coefficients).
+# How an actuator's force is computed (ActuatorArrays.force_model). An actuator whose
+# force is its vehicle form's own (hybridauv.vehicle.forms.table_actuator: a coefficient
+# table's surface, kind SURFACE, or propeller, kind PROPELLER) is FORCE_TABLE.
 FORCE_PHYSICAL = 0
 FORCE_TABLE = 1
 #: A ``linear_fin`` (kind SURFACE): lift linear in delta, drag in delta^2 (MSS remus100.m).
@@ -67,6 +63,9 @@ FORCE_LINEAR_FIN = 2
 TS_U2 = 0
 TS_UABSU = 6
 TP_THRUST = 0
+
+#: Kind codes of a form's own actuators (hybridauv.vehicle.forms.table_actuator).
+_TABLE_KINDS = {"surface": SURFACE, "propeller": PROPELLER}
 
 #: Oswald efficiency used for the induced drag of a control surface.
 SURFACE_OSWALD_EFFICIENCY = 0.7
@@ -102,43 +101,37 @@ def build_actuators(vehicle: Vehicle) -> ActuatorArrays:
     for j, a in enumerate(vehicle.actuators):
         position[j] = a.position
         tau[j] = a.time_constant
-        if isinstance(a, TableSurface):
-            kind[j], model[j] = SURFACE, FORCE_TABLE
-            direction[j] = a.lift_direction
-            lim = math.radians(a.angle_limit_deg)
-            lo[j], hi[j], rate[j] = -lim, lim, math.radians(a.rate_limit_deg_s)
-            par[j, :12] = surface_effectiveness_coefficients(vehicle, j)
-        elif isinstance(a, TablePropeller):
-            kind[j], model[j] = PROPELLER, FORCE_TABLE
-            direction[j] = a.direction
-            lo[j], hi[j], rate[j] = -a.rpm_limit, a.rpm_limit, a.rpm_rate_limit
-            par[j, TP_THRUST] = table_propeller_thrust_constant(vehicle)
+        table = table_actuator(vehicle, j)
+        if table is not None:  # the form's own actuator: its force is the form's
+            kind[j], model[j] = _TABLE_KINDS[table[0]], FORCE_TABLE
+            par[j, :table[1].size] = table[1]
         elif isinstance(a, Propeller):
             kind[j] = PROPELLER
-            direction[j] = a.direction
-            lo[j], hi[j], rate[j] = -a.rpm_limit, a.rpm_limit, a.rpm_rate_limit
             par[j, :10] = (a.diameter, a.kt0, a.kt_slope, a.kq0, a.kq_slope, a.wake_fraction,
                            a.reverse_factor, a.torque_sign, a.thrust_deduction,
                            INFLOW_SPEED if a.inflow == "speed" else INFLOW_AXIAL)
         elif isinstance(a, TunnelThruster):
             kind[j] = TUNNEL_THRUSTER
-            direction[j] = a.direction
-            lo[j], hi[j], rate[j] = -a.max_thrust, a.max_thrust, a.thrust_rate_limit
             par[j, :2] = (a.max_thrust, a.speed_loss)
         elif isinstance(a, LinearFin):
             kind[j], model[j] = SURFACE, FORCE_LINEAR_FIN
-            direction[j] = a.lift_direction
-            lim = math.radians(a.angle_limit_deg)
-            lo[j], hi[j], rate[j] = -lim, lim, math.radians(a.rate_limit_deg_s)
             par[j, :2] = (a.area, a.lift_slope)
         elif isinstance(a, ControlSurface):
             kind[j] = SURFACE
+            par[j, :5] = (a.area, a.cl_alpha, a.cd0, a.aspect_ratio, math.radians(a.stall_angle_deg))
+        else:  # pragma: no cover - the schemas admit no other kind
+            raise TypeError(f"unknown actuator type {type(a).__name__}")
+        # Axis and limits by kind (a form's own actuators have the keys of their kind).
+        if kind[j] == SURFACE:
             direction[j] = a.lift_direction
             lim = math.radians(a.angle_limit_deg)
             lo[j], hi[j], rate[j] = -lim, lim, math.radians(a.rate_limit_deg_s)
-            par[j, :5] = (a.area, a.cl_alpha, a.cd0, a.aspect_ratio, math.radians(a.stall_angle_deg))
-        else:  # pragma: no cover - the schema admits no other kind
-            raise TypeError(f"unknown actuator type {type(a).__name__}")
+        elif kind[j] == PROPELLER:
+            direction[j] = a.direction
+            lo[j], hi[j], rate[j] = -a.rpm_limit, a.rpm_limit, a.rpm_rate_limit
+        else:
+            direction[j] = a.direction
+            lo[j], hi[j], rate[j] = -a.max_thrust, a.max_thrust, a.thrust_rate_limit
     return ActuatorArrays(kind, position, direction, tau, rate, lo, hi, par, float(vehicle.environment.rho),
                           model)
 

@@ -145,7 +145,7 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
 
 def experiment_health(scenario, results) -> list[RunHealth]:
     """The health checks of every run of ``scenario`` (hybridauv.analysis.health)."""
-    from ..vehicle.params import load_vehicle
+    from ..vehicle.forms import load_vehicle
 
     max_depth = float(load_vehicle(scenario.scenario.vehicle).envelope.max_depth)
     return [result_health(r, max_depth) for r in results]
@@ -179,7 +179,7 @@ def _write_experiment(scenario, results, folder, timings, formats, relative_to, 
     t0 = time.perf_counter()
     rows = run_metrics(scenario, results)
     if compares_faults(scenario):
-        from ..vehicle.params import load_vehicle
+        from ..vehicle.forms import load_vehicle
 
         rows += fault_rows(scenario, results, load_vehicle(scenario.scenario.vehicle))
     for label, mg in margins.items():
@@ -223,8 +223,7 @@ def stability_margins(scenario, results) -> dict[str, dict]:
     Matrix-form vehicles only: eq. 16 needs M, C(nu), D(nu) as matrices.
     """
     from ..simulation.closed_loop import eq16_margin_of_log
-    from ..vehicle.forms import has_matrices
-    from ..vehicle.params import load_vehicle
+    from ..vehicle.forms import has_matrices, load_vehicle
 
     msc_runs = [r for r in results if r.controller == "msc" and r.config is not None and not r.stopped]
     vehicle = load_vehicle(scenario.scenario.vehicle)

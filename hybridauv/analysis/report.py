@@ -133,7 +133,7 @@ RUN_DOF = "all"
 def run_metrics(scenario: Scenario, results) -> list[MetricRow]:
     """Metric rows of every run of a scenario: every DOF, and the run's actuator energy."""
     from ..actuators.models import build_actuators
-    from ..vehicle.params import load_vehicle
+    from ..vehicle.forms import load_vehicle
 
     vehicle = load_vehicle(scenario.scenario.vehicle)
     act = build_actuators(vehicle)

@@ -25,6 +25,8 @@ from ..core.checks import (
 )
 from ..core.errors import ClusterUnreachable, ConfigError, ExitCode, RunInterrupted, SimulationDiverged
 from ..core.interrupts import stop_on_sigterm
+from .common import echo_health, exit_if_unhealthy
+from .common import fail as _fail
 
 
 def parse_value(text: str, what: str) -> float:
@@ -90,17 +92,6 @@ def parse_settings(vehicle, settings: tuple[str, ...]) -> dict[str, float]:
     return out
 
 
-def _fail(message: str, code: ExitCode):
-    click.echo(f"error: {message}", err=True)
-    if code == ExitCode.INTERRUPTED and sys.stderr is sys.__stderr__:
-        # The user asked to stop: every file is already whole (fsynced, renamed), and the
-        # interpreter's teardown of numba/pyarrow can take seconds on a loaded machine.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(int(code))
-    sys.exit(int(code))
-
-
 class _Group(click.Group):
     """Turn every error into one clear line and its exit code (``docs/errors.md``), never a traceback."""
 
@@ -143,7 +134,7 @@ def vehicles_cmd(vehicle_files):
     """List the built-in vehicles; with FILE (a vehicle TOML file or a built-in name), validate
     it and print its derived quantities: mass, displaced volume, net buoyancy, CG - CB, the
     speed at full thrust and the authority of each DOF against speed."""
-    from ..vehicle.params import builtin_vehicles, load_vehicle
+    from ..vehicle.forms import builtin_vehicles, load_vehicle
 
     if not vehicle_files:
         for name in builtin_vehicles():
@@ -189,7 +180,7 @@ def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_headin
     from ..analysis.maneuvers import turning_circle_metrics, zigzag_metrics
     from ..simulation.maneuvers import turning_circle, zigzag
     from ..simulation.open_loop import run_open_loop
-    from ..vehicle.params import load_vehicle
+    from ..vehicle.forms import load_vehicle
 
     duration = positive_number(duration, "--duration")
     speed = finite_number(speed, "--speed")
@@ -280,20 +271,6 @@ def _with_vehicle(scenario, vehicle: str | None):
     return scenario.with_vehicle(vehicle)
 
 
-def _with_variants(scenario, controllers: list[str] | None):
-    """The scenario, its variants replaced by one per named controller (if given; two, aware
-    and unaware, in a scenario that compares fault tolerance)."""
-    if not controllers:
-        return scenario
-    import re
-
-    def label(c: str) -> str:  # a built-in name as it is; a file by its stem, made label-safe
-        return re.sub(r"[^A-Za-z0-9_\-]", "_", Path(c).stem if c.endswith(".toml") else c)
-
-    variants = scenario.controller_variants([(label(c), c) for c in controllers])
-    return scenario.model_copy(update={"variants": variants})
-
-
 def _echo_claims(output):
     for c in output.claims:
         click.echo(f"  [{c.verdict}] {c.claim.text}: {c.evidence}")
@@ -318,22 +295,6 @@ strict_option = click.option("--strict", is_flag=True, default=False,
                              help=f"exit {int(ExitCode.UNHEALTHY)} when a run fails a health check "
                                   f"(oscillation, saturation, chatter, not settled, bias, out of the water; "
                                   f"docs/health.md)")
-
-
-def echo_health(prefix: str, health) -> int:
-    """One warning line on stderr per failed health check; returns the number of unhealthy runs."""
-    from ..analysis.health import unhealthy_count, warning_lines
-
-    for line in warning_lines(prefix, health):
-        click.echo(line, err=True)
-    return unhealthy_count(health)
-
-
-def exit_if_unhealthy(unhealthy: int, strict: bool, where: str) -> None:
-    """With ``--strict``, exit UNHEALTHY (6) naming how many runs failed their checks."""
-    if unhealthy and strict:
-        _fail(f"{unhealthy} unhealthy run{'s' if unhealthy != 1 else ''} in {where} (--strict; the warnings "
-              f"above say which checks failed, docs/health.md)", ExitCode.UNHEALTHY)
 
 
 def _run_and_write(scenario, folder: Path, formats, strict: bool = False):
@@ -376,7 +337,7 @@ def design_cmd(vehicle, out, speed):
     """Apply the gain procedure (docs/control.md, "Gains") to VEHICLE (a built-in name or a
     TOML file): writes MSC, S-plane and PID controllers that `run --controller FILE` takes."""
     from ..studies.design import write_design
-    from ..vehicle.params import load_vehicle
+    from ..vehicle.forms import load_vehicle
 
     for path in write_design(load_vehicle(vehicle), Path(out), speed):
         click.echo(f"wrote {path}")
@@ -422,8 +383,8 @@ def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
     """Run SCENARIO (a built-in name or a TOML file): data, figure, metrics."""
     from ..scenarios.schema import load_scenario
 
-    sc = _with_vehicle(load_scenario(scenario), vehicle)
-    sc = _with_variants(sc, [controller] if controller else None).with_duration(duration)
+    sc = _with_vehicle(load_scenario(scenario), vehicle).with_controllers([controller] if controller else None)
+    sc = sc.with_duration(duration)
     folder, fmt = _prepare_output(sc, out, formats)
     _run_and_write(sc, folder, fmt, strict)
 
@@ -444,7 +405,7 @@ def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
     names = distinct([c.strip() for c in controllers.split(",") if c.strip()], "--controllers")
     if not names:
         raise click.BadParameter("--controllers: give at least one controller")
-    sc = _with_variants(_with_vehicle(load_scenario(scenario), vehicle), names).with_duration(duration)
+    sc = _with_vehicle(load_scenario(scenario), vehicle).with_controllers(names).with_duration(duration)
     folder, fmt = _prepare_output(sc, out, formats)
     _run_and_write(sc, folder, fmt, strict)
 
@@ -466,16 +427,13 @@ def reproduce_cmd(out, duration, formats, strict):
 
     from ..analysis.outputs import ExperimentOutput, Timings, write_reproduction
     from ..scenarios.runner import prepare
-    from ..scenarios.schema import builtin_scenarios, load_scenario
+    from ..scenarios.schema import load_scenario
     from ..simulation.warmup import warmup
-    from ..studies.reproduction import ExperimentJob, SweepJob, run_jobs
+    from ..studies.reproduction import ExperimentJob, SweepJob, reproduced_scenarios, run_jobs
     from ..studies.sensitivity import SHIPPED, stored_sensitivity_section
 
     fmt = check_formats(formats)
-    # The paper's figures, then the fault-tolerance experiments (not in the paper).
-    reproduced = [n for n in builtin_scenarios() if n.startswith("fig")]
-    reproduced += [n for n in builtin_scenarios() if n.startswith("fault_") or n == "nps_auv2_saturated_planes"]
-    scenarios = [load_scenario(n).with_duration(duration) for n in reproduced]
+    scenarios = [load_scenario(n).with_duration(duration) for n in reproduced_scenarios()]
     for sc in scenarios:  # every file checked before anything runs
         prepare(sc)
     out_dir = check_output_folder(out)

@@ -58,7 +58,7 @@ def _exit_now(code: int) -> None:
 def _scenario_and_vehicle(scenario_name, vehicle_name):
     """The scenario (or None) and the vehicle: given, or the scenario's (they must agree)."""
     from ..scenarios.schema import load_scenario
-    from ..vehicle.params import load_vehicle
+    from ..vehicle.forms import load_vehicle
 
     sc = load_scenario(scenario_name) if scenario_name else None
     if vehicle_name is None:
@@ -357,10 +357,13 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     """
     from ..scenarios.schema import load_scenario
     from ..sil.session import run_sil, sil_plan
-    from .main import _with_variants, _with_vehicle, echo_health, exit_if_unhealthy
+    from .common import echo_health, exit_if_unhealthy
 
-    on_vehicle = _with_vehicle(load_scenario(scenario), vehicle).with_duration(duration)
-    sc = _with_variants(on_vehicle, [controller])
+    on_vehicle = load_scenario(scenario)
+    if vehicle is not None:
+        on_vehicle = on_vehicle.with_vehicle(vehicle)
+    on_vehicle = on_vehicle.with_duration(duration)
+    sc = on_vehicle.with_controllers([controller])
     sil_plan(sc, rate)  # everything checked before a process starts
     if vehicle is not None:  # the nodes read the scenario from a file: this one, on the given vehicle
         from ..simulation.log import atomic_write_text

@@ -25,15 +25,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..vehicle.dynamics import build_matrix, damping_forces
-from ..vehicle.forms import has_matrices
+from ..vehicle.forms import matrices
 from ..vehicle.rigid_body import restoring_forces
 from .config import MscConfig
 
 _ROWS = {"heave": 2, "pitch": 4, "yaw": 5}
 
 
-def _damping_times(hydro, nu: np.ndarray, y: np.ndarray, step: float = 1e-5) -> np.ndarray:
+def _damping_times(damping_forces, hydro, nu: np.ndarray, y: np.ndarray, step: float = 1e-5) -> np.ndarray:
     """D(nu) y for every row (n, 6): the directional derivative of the viscous forces
     (D(nu) = -d(viscous force)/d(nu)) along y, by a central difference of size ``step``
     (in nu's units) along y's direction."""
@@ -89,7 +88,8 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
         (n,); ``bound`` (n,) = || r_hat ||; ``ks_min`` = min Ks_i / 100.
         Positive = eq. 16's force balance holds at that instant.
     """
-    if not has_matrices(vehicle):
+    model = matrices(vehicle)
+    if model is None:
         raise ValueError(f"vehicle '{vehicle.name}': eq. 16 is evaluated for matrix-form vehicles only "
                          "(it needs M, C(nu) and D(nu) as matrices)")
     t = np.asarray(t, dtype=float)
@@ -97,7 +97,7 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
     nu = np.asarray(nu, dtype=float)
     errors = np.asarray(errors, dtype=float)
     n = t.shape[0]
-    body, hydro = build_matrix(vehicle)
+    body, hydro, damping_forces = model
     M = body.M_RB + body.M_A
     u_ref = msc.controller.reference_speed
     y = np.zeros((n, 6))
@@ -113,7 +113,7 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
     g = np.zeros((n, 6))
     for k in range(n):
         restoring_forces(body, eta[k], g[k])
-    r = y_dot @ M.T + _coriolis_times(body, hydro, nu, y) + _damping_times(hydro, nu, y) + (g - g_hat)
+    r = y_dot @ M.T + _coriolis_times(body, hydro, nu, y) + _damping_times(damping_forces, hydro, nu, y) + (g - g_hat)
     un2 = (nu[:, 0] / u_ref) ** 2
     ks_min = min(getattr(msc, k).ks / 100.0 for k in _ROWS)
     out = {}

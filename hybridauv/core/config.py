@@ -14,11 +14,19 @@ from pathlib import Path
 from types import UnionType
 from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import ConfigError
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
+
+# Field types of the data files (SI units).
+Vec3 = tuple[float, float, float]
+Vec6 = tuple[float, float, float, float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]
+Mat6 = tuple[Vec6, Vec6, Vec6, Vec6, Vec6, Vec6]
+Positive = Annotated[float, Field(gt=0.0)]
+NonNegative = Annotated[float, Field(ge=0.0)]
 
 
 class FrozenModel(BaseModel):

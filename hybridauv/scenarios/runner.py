@@ -14,7 +14,8 @@ from ..simulation.log import SimulationLog
 from ..simulation.plant import build_plant
 from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack
-from ..vehicle.params import Vehicle, load_vehicle
+from ..vehicle.forms import load_vehicle
+from ..vehicle.params import Vehicle
 from .schema import Scenario, Variant
 
 

@@ -321,6 +321,19 @@ class Scenario(FrozenModel):
         return tuple(Variant(label=f"{lab}_{kind}", controller=c, fault_tolerant=kind == "aware")
                      for lab, c in labelled for kind in ("aware", "unaware"))
 
+    def with_controllers(self, controllers: list[str] | None) -> "Scenario":
+        """The same scenario, its variants replaced by one per named controller (a built-in
+        name like ``msc``, or a TOML file, labelled by its stem made label-safe); two, aware
+        and unaware, in a scenario that compares fault tolerance. None or empty: unchanged."""
+        if not controllers:
+            return self
+        import re
+
+        def label(c: str) -> str:
+            return re.sub(r"[^A-Za-z0-9_\-]", "_", Path(c).stem if c.endswith(".toml") else c)
+
+        return self.model_copy(update={"variants": self.controller_variants([(label(c), c) for c in controllers])})
+
     def with_duration(self, duration: float | None) -> "Scenario":
         """The same scenario run for ``duration`` s (None: unchanged), e.g. a quick look.
 
@@ -348,7 +361,7 @@ class Scenario(FrozenModel):
     def with_vehicle(self, vehicle: str | Path) -> "Scenario":
         """The same references, initial state, current, noise and variants on ``vehicle`` (a
         built-in name or a TOML file, checked here; faults checked against it)."""
-        from ..vehicle.params import load_vehicle, vehicle_path
+        from ..vehicle.forms import load_vehicle, vehicle_path
 
         vehicle_path(vehicle)  # a built-in name or an existing file, else a clear error
         given = Path(vehicle)
@@ -455,7 +468,7 @@ def scenario_path(name_or_path: str | Path) -> Path:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load and validate a scenario (built-in name or path); the vehicle must exist."""
-    from ..vehicle.params import vehicle_path
+    from ..vehicle.forms import vehicle_path
 
     path = scenario_path(name_or_path)
     data = _convert_fault_degrees(_convert_degrees(read_toml(path), str(path)), str(path))
@@ -467,7 +480,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ConfigError(f"{path}: scenario.vehicle = {scenario.scenario.vehicle!r}: {err}") from None
     if scenario.faults:
         from ..simulation.faults import check_faults
-        from ..vehicle.params import load_vehicle
+        from ..vehicle.forms import load_vehicle
 
         check_faults(scenario.faults, load_vehicle(scenario.scenario.vehicle), f"{path}: faults")
     return scenario

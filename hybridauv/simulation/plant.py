@@ -18,8 +18,7 @@ from ..actuators.models import ActuatorArrays, actuator_forces, actuator_rates, 
 from ..core.frames import PITCH_SINGULARITY_MARGIN, eta_dot_trig
 from ..core.kernels import hot_kernel
 from ..core.state import ACTUATORS_START, ETA_START, NU_START  # noqa: F401 (the state layout, re-exported)
-from ..vehicle.coefficients import MAX_TABLE_VARIABLES
-from ..vehicle.forms import build_form, hydrodynamic_forces
+from ..vehicle.forms import SCRATCH_SIZE, build_form, hydrodynamic_forces
 from ..vehicle.rigid_body import RigidBodyArrays, coriolis_rigid_body_times_nu, restoring_forces
 from ..vehicle.terms import TERM_ACTUATORS, TERM_ALL, TERM_DAMPING, TERM_RESTORING  # noqa: F401 (TERM_ALL, TERM_DAMPING re-exported)
 
@@ -86,14 +85,14 @@ class Workspace(NamedTuple):
     k3: np.ndarray
     k4: np.ndarray
     xs: np.ndarray
-    z: np.ndarray  # (MAX_TABLE_VARIABLES,) variables of a coefficient table
+    z: np.ndarray  # (SCRATCH_SIZE,) scratch of the form's force kernel (a coefficient table's variables)
     efficiency: np.ndarray  # (n_act,) actuator force factors, 1 = healthy
 
 
 @njit(cache=True)
 def make_workspace(n_state):
     return Workspace(np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(n_state), np.zeros(n_state),
-                     np.zeros(n_state), np.zeros(n_state), np.zeros(n_state), np.zeros(MAX_TABLE_VARIABLES),
+                     np.zeros(n_state), np.zeros(n_state), np.zeros(n_state), np.zeros(SCRATCH_SIZE),
                      np.ones(n_state - 12))
 
 

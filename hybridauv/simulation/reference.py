@@ -21,8 +21,9 @@ import numpy as np
 
 from ..core.frames import attitude_transform, rotation
 from ..vehicle.rigid_body import skew
-from ..vehicle.params import ControlSurface, LinearFin, Propeller, TunnelThruster, Vehicle
-from ..vehicle.torpedo import TorpedoVehicle
+from ..vehicle.actuator_schema import ControlSurface, LinearFin, Propeller, TunnelThruster
+from ..vehicle.forms import form_module
+from ..vehicle.params import Vehicle
 
 #: Oswald efficiency of a control surface's induced drag (the actuator model's constant).
 _OSWALD = 0.7
@@ -149,7 +150,7 @@ def _interp(xs, ys, x):
     return float(np.interp(x, xs, ys))  # np.interp holds the end values, as MSS's guards do
 
 
-def _torpedo_model(v: TorpedoVehicle, nu, nu_r, R):
+def _torpedo_model(v, nu, nu_r, R):
     """(M, M_A, tau without the actuators and the current term) of a torpedo-form vehicle."""
     env, hull, dmp, ld, cf = v.environment, v.hull, v.damping, v.lift_drag, v.crossflow
     a_ax, b_ax = hull.spheroid_scale * hull.length / 2, hull.spheroid_scale * hull.diameter / 2
@@ -210,7 +211,8 @@ def _torpedo_model(v: TorpedoVehicle, nu, nu_r, R):
     return M, M_A, tau
 
 
-_MODELS = {Vehicle: _matrix_model, TorpedoVehicle: _torpedo_model}
+#: The statement of each form it states, by the form's key (hybridauv.vehicle.forms).
+_MODELS = {"matrix": _matrix_model, "torpedo": _torpedo_model}
 
 
 def plant_rhs_reference(vehicle, x, cmd, current_ned) -> np.ndarray:
@@ -223,7 +225,7 @@ def plant_rhs_reference(vehicle, x, cmd, current_ned) -> np.ndarray:
     cmd : (n_act,) float64, actuator commands (clamped to the actuators' limits)
     current_ned : (3,) float64, ocean current in NED, m/s
     """
-    model = _MODELS.get(type(vehicle))
+    model = _MODELS.get(form_module(vehicle).FORM)
     if model is None:
         raise ValueError(f"the numpy reference states the matrix and torpedo forms; vehicle '{vehicle.name}' "
                          f"is in {vehicle.form} form")

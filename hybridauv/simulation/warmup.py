@@ -8,7 +8,7 @@ import numpy as np
 def warmup(vehicle_name: str = "oid1") -> None:
     """Run a two-control-period closed loop and a short open-loop run on ``vehicle_name``."""
     from ..control.config import load_controller
-    from ..vehicle.params import load_vehicle
+    from ..vehicle.forms import load_vehicle
     from .closed_loop import run_closed_loop
     from .open_loop import run_open_loop
 

@@ -52,7 +52,7 @@ from ..scenarios.schema import Scenario, Variant, load_scenario
 from ..simulation.closed_loop import check_run_memory, run_closed_loop
 from ..simulation.log import atomic_write
 from ..simulation.plant import build_plant
-from ..vehicle.params import load_vehicle
+from ..vehicle.forms import load_vehicle
 from .perturbation import PerturbationSet, check_perturbations, parse_vary_options
 
 STATUS_OK = "ok"

@@ -19,7 +19,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..analysis.outputs import ExperimentOutput, Timings, write_experiment
+from ..scenarios.schema import builtin_scenarios
 from .forked import ForkedWorkers
+
+def reproduced_scenarios() -> list[str]:
+    """The built-in scenarios ``reproduce`` runs, in order: the paper's figures (``fig*``),
+    then the fault-tolerance experiments (``fault_*``, not in the paper) and the saturated
+    planes of nps_auv2."""
+    names = builtin_scenarios()
+    return ([n for n in names if n.startswith("fig")]
+            + [n for n in names if n.startswith("fault_") or n == "nps_auv2_saturated_planes"])
+
 
 #: Rough costs used only to order the jobs (longest first): seconds per simulated plant step
 #: (the closed loop with logging, measured on this project's machines) and per variant's figure

@@ -35,7 +35,7 @@ from ..simulation.log import atomic_write_text
 from ..simulation.plant import build_plant
 from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack
-from ..vehicle.params import load_vehicle
+from ..vehicle.forms import load_vehicle
 
 NAME = "speed_sweep"
 #: m/s: 0.65 is inside the 0.5-0.8 m/s switching band; 3.0 is 83 % of oid1's 3.6 m/s top.

@@ -37,32 +37,18 @@ import numpy as np
 from pydantic import Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from ..core.config import FrozenModel
+from ..core.config import FrozenModel, Mat3, NonNegative, Positive, Vec3
 from ..core.errors import ConfigError
 from ..core.kernels import hot_kernel
-from .params import (
-    ActuatorBase,
-    ControlSurface,
-    Environment,
-    LinearFin,
-    Mat3,
-    NonNegative,
-    Positive,
-    Propeller,
-    StripSpan,
-    SurfaceBase,
-    TunnelThruster,
-    Vec3,
-    VehicleBase,
-)
+from .actuator_schema import ActuatorBase, ControlSurface, LinearFin, Propeller, SurfaceBase, TunnelThruster
+from .params import Environment, StripSpan, VehicleBase
 from .rigid_body import RigidBodyArrays, build_rigid_body, inertia_about_co, rigid_body_mass_matrix
 from .terms import TERM_ACTUATORS, TERM_DAMPING
 
 #: The file's ``form`` key of this form.
 FORM = "coefficients"
-#: Capability flags: no M, C(nu), D(nu) matrices (eq. 16's margin needs them); Monte Carlo
-#: perturbations are defined on the matrix form's keys only.
-HAS_MATRICES = False
+#: Capability flag: Monte Carlo perturbations are defined on the matrix form's keys only. No
+#: ``matrices``: no M, C(nu), D(nu) matrices (eq. 16's margin needs them).
 PERTURBABLE = False
 
 # --------------------------------------------------------------------------- codes
@@ -81,6 +67,8 @@ Z_SYMBOLS = 14  # z[14 + s] = control symbol s;  z[14 + S + s] = |symbol s|
 #: Size of the scratch vector z in the plant workspace: at most 25 control symbols.
 MAX_TABLE_VARIABLES = 64
 MAX_SYMBOLS = (MAX_TABLE_VARIABLES - Z_SYMBOLS) // 2
+#: Length of the scratch array ``z`` its force kernel uses: the table's variables.
+SCRATCH_SIZE = MAX_TABLE_VARIABLES
 #: Most factors a term may have (velocities, control symbols, epsilon together).
 MAX_FACTORS = 6
 
@@ -666,6 +654,22 @@ def table_propeller_thrust_constant(vehicle: CoefficientVehicle) -> float:
     """c_T (N s^2/rad^2) of T = c_T n|n|, n in rad/s: rho/2 L^2 cd0 k^2."""
     prop = vehicle.hydrodynamics.propeller
     return _dimensional(vehicle, 2) * prop.cd0 * prop.advance_gain**2
+
+
+def table_actuator(vehicle: CoefficientVehicle, j: int) -> tuple[str, np.ndarray] | None:
+    """The form's hook for its own actuators (:mod:`hybridauv.vehicle.forms`).
+
+    ("surface", c (12,)) for a table surface (tau per rad = c[:6] u^2 + c[6:] u|u|,
+    :func:`surface_effectiveness_coefficients`), ("propeller", (c_T,)) for the table
+    propeller (T = c_T n|n|, :func:`table_propeller_thrust_constant`); None for an actuator
+    of the usual kinds.
+    """
+    a = vehicle.actuators[j]
+    if isinstance(a, TableSurface):
+        return "surface", surface_effectiveness_coefficients(vehicle, j)
+    if isinstance(a, TablePropeller):
+        return "propeller", np.array([table_propeller_thrust_constant(vehicle)])
+    return None
 
 
 @hot_kernel

@@ -36,10 +36,11 @@ from .terms import TERM_DAMPING
 
 #: The file's ``form`` key of this form (a file without the key is in this form).
 FORM = "matrix"
-#: Capability flags: M, C(nu) and D(nu) exist as matrices (eq. 16's margin); the Monte Carlo
-#: perturbations are defined on this form's keys.
-HAS_MATRICES = True
+#: Capability flag: the Monte Carlo perturbations are defined on this form's keys. M, C(nu)
+#: and D(nu) exist as matrices (eq. 16's margin): :func:`matrices`.
 PERTURBABLE = True
+#: Length of the scratch array ``z`` its force kernel uses (none).
+SCRATCH_SIZE = 0
 Schema = Vehicle
 
 
@@ -86,6 +87,14 @@ def build_matrix(vehicle: Vehicle) -> tuple[RigidBodyArrays, MatrixHydro]:
 
 
 build = build_matrix
+
+
+def matrices(vehicle: Vehicle):
+    """The form's matrices capability (eq. 16's margin, :mod:`hybridauv.vehicle.forms`):
+    (RigidBodyArrays, MatrixHydro, damping) with ``damping(hydro, nu_r, out)`` the viscous
+    forces, :func:`damping_forces` (defined below)."""
+    body, hydro = build_matrix(vehicle)
+    return body, hydro, damping_forces
 
 
 @hot_kernel

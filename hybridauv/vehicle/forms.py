@@ -10,9 +10,16 @@ the same names:
 ``build(vehicle)``  -> (:class:`~hybridauv.vehicle.rigid_body.RigidBodyArrays`, HydroArrays)
 ``forces``          hot kernel ``forces(hydro, nu, nu_r, states, terms, z, f, out)`` adding
                     the form's hydrodynamic forces (all but C_RB nu, g and the actuators)
-``HAS_MATRICES``    M, C(nu), D(nu) exist as matrices (the eq. 16 margin)
 ``PERTURBABLE``     Monte Carlo perturbations apply to its keys
+``SCRATCH_SIZE``    length of the scratch array ``z`` its ``forces`` kernel uses
 ==================  ===================================================================
+
+and, optionally, ``matrices(vehicle)`` -> (RigidBodyArrays, HydroArrays, damping) when M,
+C(nu) and D(nu) exist as matrices (eq. 16's margin; ``damping(hydro, nu_r, out)`` the
+viscous forces), and ``table_actuator(vehicle, j)``: for an actuator whose force is the form's
+own (a coefficient table's surface or propeller), ``(kind, par)`` with kind
+``"surface"`` or ``"propeller"`` and its parameter row for the actuator kernels (see
+:func:`table_actuator`); None for the usual kinds.
 
 :data:`FORM_MODULES` lists them; adding a form is one module plus one entry there. The
 plant calls :func:`hydrodynamic_forces`, which picks the form's kernel from the type of
@@ -21,12 +28,13 @@ the arrays when Numba compiles the plant, so a compiled step contains one form's
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import ModuleType
-from typing import Annotated, Union
 
 from numba.extending import overload
-from pydantic import Field
 
+from ..core.config import builtin_names, read_toml, resolve_data_file, validate_mapping
+from ..core.errors import ConfigError
 from . import coefficients, dynamics, torpedo
 
 #: Every form module (one entry per form).
@@ -35,14 +43,15 @@ FORM_MODULES: tuple[ModuleType, ...] = (dynamics, coefficients, torpedo)
 #: The form a file without a ``form`` key is in.
 DEFAULT_FORM = dynamics.FORM
 
-#: Any validated vehicle, discriminated by its ``form`` key.
-AnyVehicle = Annotated[Union[tuple(m.Schema for m in FORM_MODULES)], Field(discriminator="form")]
-
 _BY_KEY = {m.FORM: m for m in FORM_MODULES}
 _BY_SCHEMA = {m.Schema: m for m in FORM_MODULES}
 _BY_ARRAYS = {m.HydroArrays: m for m in FORM_MODULES}
 
 VEHICLE_FORMS = tuple(_BY_KEY)
+
+#: Length of the plant's scratch array ``z``: the largest any form uses (so one plant
+#: workspace serves every form).
+SCRATCH_SIZE = max(m.SCRATCH_SIZE for m in FORM_MODULES)
 
 
 def form_keys() -> tuple[str, ...]:
@@ -55,19 +64,59 @@ def schema_of(form: str):
     return _BY_KEY[form].Schema
 
 
+def builtin_vehicles() -> list[str]:
+    """Names of the vehicle files shipped with hybridauv."""
+    return builtin_names("hybridauv.vehicle")
+
+
+def vehicle_path(name_or_path: str | Path) -> Path:
+    """A built-in vehicle name (``oid1``) or a path to a TOML file."""
+    return resolve_data_file("vehicle", "hybridauv.vehicle", name_or_path)
+
+
+def load_vehicle(name_or_path: str | Path):
+    """Load and validate a vehicle data file (a built-in name or a path).
+
+    The file's top-level ``form`` key chooses the schema: ``"matrix"`` (the default) gives a
+    :class:`~hybridauv.vehicle.params.Vehicle`, ``"coefficients"`` a
+    :class:`~hybridauv.vehicle.coefficients.CoefficientVehicle`, ``"torpedo"`` a
+    :class:`~hybridauv.vehicle.torpedo.TorpedoVehicle`.
+    """
+    path = vehicle_path(name_or_path)
+    data = read_toml(path)
+    form = data.get("form", DEFAULT_FORM)
+    if form not in form_keys():
+        raise ConfigError(f"{path}: form = {form!r}: must be one of {list(form_keys())}")
+    return validate_mapping(schema_of(form), data, str(path))
+
+
 def form_module(vehicle) -> ModuleType:
     """The module of a validated vehicle's form."""
     return _BY_SCHEMA[type(vehicle)]
 
 
 def has_matrices(vehicle) -> bool:
-    """True if the vehicle's form states M, C(nu) and D(nu) as matrices."""
-    return form_module(vehicle).HAS_MATRICES
+    """True if the vehicle's form states M, C(nu) and D(nu) as matrices (:func:`matrices`)."""
+    return hasattr(form_module(vehicle), "matrices")
+
+
+def matrices(vehicle):
+    """(RigidBodyArrays, HydroArrays, damping) of a vehicle whose form states M, C(nu) and
+    D(nu) as matrices (``damping(hydro, nu_r, out)``: its viscous forces); None otherwise."""
+    hook = getattr(form_module(vehicle), "matrices", None)
+    return None if hook is None else hook(vehicle)
 
 
 def is_perturbable(vehicle) -> bool:
     """True if Monte Carlo perturbations apply to the vehicle's form."""
     return form_module(vehicle).PERTURBABLE
+
+
+def table_actuator(vehicle, j: int):
+    """(kind, par) of actuator ``j`` when its force is the vehicle form's own (a table
+    actuator: kind ``"surface"`` or ``"propeller"``, par its parameter row), else None."""
+    hook = getattr(form_module(vehicle), "table_actuator", None)
+    return None if hook is None else hook(vehicle, j)
 
 
 def build_form(vehicle):
@@ -84,7 +133,7 @@ def hydrodynamic_forces(hydro, nu, nu_r, states, terms, z, f, out):
     nu, nu_r : (6,) float64, velocity and velocity relative to the water (body; m/s, rad/s)
     states : (n_act,) float64, actuator states
     terms : int, bit set of :mod:`hybridauv.vehicle.terms`
-    z, f : scratch, (MAX_TABLE_VARIABLES,) and (6,) float64
+    z, f : scratch, (SCRATCH_SIZE,) and (6,) float64
     out : (6,) float64, added to
     """
     _BY_ARRAYS[type(hydro)].forces(hydro, nu, nu_r, states, terms, z, f, out)

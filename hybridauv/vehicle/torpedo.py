@@ -41,20 +41,22 @@ from typing import Annotated, Literal, NamedTuple
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from ..core.config import FrozenModel
+from ..core.config import FrozenModel, NonNegative, Positive, Vec3
 from ..core.kernels import hot_kernel
-from .params import Actuator, NonNegative, Positive, Vec3, VehicleBase
+from .actuator_schema import Actuator
 from .dynamics import added_mass_momentum
-from .geometry import lamb_k_factors
+from .params import VehicleBase
 from .rigid_body import RigidBodyArrays, build_rigid_body, inertia_about_co
+from .spheroid import lamb_k_factors
 from .terms import TERM_DAMPING
 
 #: The file's ``form`` key of this form.
 FORM = "torpedo"
-#: Capability flags: eq. 16's margin needs M, C(nu), D(nu) as matrices of the matrix form;
-#: Monte Carlo perturbations are defined on the matrix form's keys.
-HAS_MATRICES = False
+#: Capability flag: Monte Carlo perturbations are defined on the matrix form's keys. No
+#: ``matrices`` (eq. 16's margin needs M, C(nu), D(nu) as matrices of the matrix form).
 PERTURBABLE = False
+#: Length of the scratch array ``z`` its force kernel uses (none).
+SCRATCH_SIZE = 0
 
 
 class TorpedoHull(FrozenModel):
