@@ -32,7 +32,10 @@ import numpy as np
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import build_plant
 from hybridauv.simulation.reference import rk4_step_reference
-from hybridauv.vehicle.forms import load_vehicle
+try:
+    from hybridauv.vehicle.forms import load_vehicle
+except ImportError:  # --baseline: an installation from before load_vehicle moved to vehicle/forms.py
+    from hybridauv.vehicle.params import load_vehicle
 
 
 def best_of(fn, repeat=5, clock=time.perf_counter):
