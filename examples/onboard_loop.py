@@ -12,7 +12,7 @@ import math
 from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import load_controller
 from hybridauv.runtime.loop import ControlLoop
-from hybridauv.simulation.onboard import SimulatedVehicle
+from hybridauv.simulation.simulated_vehicle import SimulatedVehicle
 from hybridauv.vehicle.forms import load_vehicle
 
 vehicle = load_vehicle("oid1")

@@ -80,16 +80,16 @@ SETTING = st.tuples(st.sampled_from(["rudder", "propeller_rpm", "propeller_port"
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.one_of(SETTING, st.text(max_size=10)), max_size=4))
 def test_settings_are_inside_the_limits_or_refused(oid1, items):
-    from hybridauv.cli.main import _command_limits
+    from hybridauv.actuators.models import command_limits
 
-    limits = _command_limits(oid1)
+    limits = command_limits(oid1)
     try:
         commands = parse_settings(oid1, tuple(items))
     except click.BadParameter as err:
         assert str(err).startswith("--set")
     else:
         for name, value in commands.items():
-            lo, hi, _ = limits[name]
+            lo, hi = limits[name]
             assert lo <= value <= hi
 
 

@@ -154,7 +154,7 @@ def test_declared_faults_and_clear():
     n = len(det.actuator_names)
     s = det.reset()
     s = det.declare(s, "rudder", "stuck", 0.1)
-    s = det.declare(s, "propeller_port", "lost")
+    s = det.declare(s, "propeller_port", "loss")
     s = det.declare(s, "stern_plane", "degraded", 0.4)
     s, out = det.step(s, 0.0, np.zeros(n), np.zeros(n), np.zeros(12))
     assert out["health"]["rudder"] == 0.0 and out["stuck"]["rudder"] == 0.1
@@ -164,7 +164,7 @@ def test_declared_faults_and_clear():
     s, out = det.step(s, 0.5, np.zeros(n), np.zeros(n), np.zeros(12))
     assert out["health"]["rudder"] == 1.0
     with pytest.raises(ValueError, match="no actuator 'fin'"):
-        det.declare(s, "fin", "lost")
+        det.declare(s, "fin", "loss")
     with pytest.raises(ValueError, match="efficiency"):
         det.declare(s, "rudder", "degraded", 1.5)
 

@@ -15,7 +15,7 @@ from hybridauv.analysis import outputs
 from hybridauv.analysis.outputs import Timings, write_experiment
 from hybridauv.scenarios.runner import run_scenario
 from hybridauv.scenarios.schema import load_scenario
-from hybridauv.simulation.log import atomic_write, atomic_write_text
+from hybridauv.core.files import atomic_write, atomic_write_text
 from hybridauv.studies.execution import SerialExecutor
 from hybridauv.studies.montecarlo import make_study, run_study
 

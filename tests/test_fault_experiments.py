@@ -130,7 +130,7 @@ def test_declared_fault_through_the_stack():
     plain = ControlStack(OID1, cfg)
     meas = np.array([0, 0, 5.0, 0, 0, 0, 2.0, 0, 0, 0, 0, 0])
     s = stack.reset()
-    s = stack.declare_fault(s, "rudder", "lost")
+    s = stack.declare_fault(s, "rudder", "loss")
     cmd, s, info = stack.step(s, 0.0, meas, (2.0, 0.5, 5.0), feedback=[None] * 7)
     j = [a.name for a in OID1.actuators].index("rudder")
     assert info["health"][j] == 0.0 and cmd[j] == 0.0
@@ -139,7 +139,7 @@ def test_declared_fault_through_the_stack():
     cmd, s, info = stack.step(s, 0.5, meas, (2.0, 0.5, 5.0))
     assert info["health"][j] == 1.0 and cmd[j] != 0.0
     with pytest.raises(ValueError, match="not fault-aware"):
-        plain.declare_fault(plain.reset(), "rudder", "lost")
+        plain.declare_fault(plain.reset(), "rudder", "loss")
     with pytest.raises(ValueError, match="feedback"):
         stack.step(s, 1.0, meas, (2.0, 0.5, 5.0), feedback=[0.0] * 3)
 

@@ -13,7 +13,7 @@ from hybridauv.stack.stack import ControlStack
 from hybridauv.control.config import load_controller
 from hybridauv.runtime.loop import ControlLoop
 from hybridauv.simulation.closed_loop import run_closed_loop
-from hybridauv.simulation.onboard import SimulatedVehicle
+from hybridauv.simulation.simulated_vehicle import SimulatedVehicle
 from hybridauv.vehicle.forms import load_vehicle
 
 

@@ -40,6 +40,9 @@ TUNNEL_THRUSTER = 1
 SURFACE = 2
 #: Unit of the command (and state) of each kind, indexed by the kind code.
 COMMAND_UNITS = ("rpm", "N", "rad")
+#: Unit of the effort of each kind (what allocation solves for, :func:`actuator_effectiveness`):
+#: N of thrust, N, rad.
+EFFORT_UNITS = ("N", "N", "rad")
 
 # Column layout of ActuatorArrays.par (per kind).
 P_DIAMETER, P_KT0, P_KT_SLOPE, P_KQ0, P_KQ_SLOPE, P_WAKE, P_REVERSE, P_TORQUE_SIGN, P_DEDUCTION, P_INFLOW = range(10)
@@ -134,6 +137,23 @@ def build_actuators(vehicle: Vehicle) -> ActuatorArrays:
             lo[j], hi[j], rate[j] = -a.max_thrust, a.max_thrust, a.thrust_rate_limit
     return ActuatorArrays(kind, position, direction, tau, rate, lo, hi, par, float(vehicle.environment.rho),
                           model)
+
+
+def command_units(act: ActuatorArrays) -> list[str]:
+    """Each actuator's command (and state) unit, in order: rpm, N or rad."""
+    return [COMMAND_UNITS[int(k)] for k in act.kind]
+
+
+def effort_units(act: ActuatorArrays) -> list[str]:
+    """Each actuator's effort unit, in order: N (thrust) or rad."""
+    return [EFFORT_UNITS[int(k)] for k in act.kind]
+
+
+def command_limits(vehicle: Vehicle, act: ActuatorArrays | None = None) -> dict[str, tuple[float, float]]:
+    """Actuator name -> (command min, command max) of ``vehicle``, in its command unit
+    (:func:`command_units`); ``act`` its arrays if already built."""
+    act = build_actuators(vehicle) if act is None else act
+    return {a.name: (float(act.cmd_min[j]), float(act.cmd_max[j])) for j, a in enumerate(vehicle.actuators)}
 
 
 @hot_kernel

@@ -10,7 +10,9 @@ import numpy as np
 from matplotlib import rc_context
 from matplotlib.figure import Figure
 
-from ..simulation.log import SimulationLog, atomic_write
+from ..core.files import atomic_write
+
+from ..simulation.log import SimulationLog
 
 #: PNG resolution (the SVG is resolution-free). 100 dpi keeps a CLI manoeuvre's plot cheap.
 FIGURE_DPI = 100

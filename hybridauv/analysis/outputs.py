@@ -15,7 +15,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ..simulation.log import atomic_write_text
+from ..core.files import atomic_write_text
 from .faults import compares_faults, fault_rows, fault_section
 from .figures import plot_experiment, plot_stability_margin
 from .health import RunHealth, result_health, unhealthy_count, unhealthy_title

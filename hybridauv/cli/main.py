@@ -41,19 +41,13 @@ def parse_value(text: str, what: str) -> float:
     return value
 
 
-def _command_limits(vehicle) -> dict[str, tuple[float, float, str]]:
-    """Actuator name -> (command min, command max, unit) of ``vehicle``."""
-    from ..actuators.models import build_actuators
-
-    act = build_actuators(vehicle)
-    unit_of = {0: "rpm", 1: "N", 2: "rad"}
-    return {a.name: (float(act.cmd_min[j]), float(act.cmd_max[j]), unit_of[int(act.kind[j])])
-            for j, a in enumerate(vehicle.actuators)}
-
-
 def check_command(vehicle, name: str, value: float, what: str) -> float:
     """``value`` for actuator ``name``, refused outside its command limits (never clamped silently)."""
-    lo, hi, unit = _command_limits(vehicle)[name]
+    from ..actuators.models import build_actuators, command_limits, command_units
+
+    act = build_actuators(vehicle)
+    lo, hi = command_limits(vehicle, act)[name]
+    unit = command_units(act)[vehicle.actuator_index(name)]
     if not lo <= value <= hi:
         shown = (f"{value:g} rad ({math.degrees(value):g} deg); allowed {lo:g}..{hi:g} rad "
                  f"({math.degrees(lo):g}..{math.degrees(hi):g} deg)") if unit == "rad" else \

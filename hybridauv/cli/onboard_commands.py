@@ -366,7 +366,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     sc = on_vehicle.with_controllers([controller])
     sil_plan(sc, rate)  # everything checked before a process starts
     if vehicle is not None:  # the nodes read the scenario from a file: this one, on the given vehicle
-        from ..simulation.log import atomic_write_text
+        from ..core.files import atomic_write_text
 
         scenario = str(atomic_write_text(Path(out) / "sil_scenario.toml", on_vehicle.to_toml(
             (f"hybridauv sil: scenario '{sc.name}' on vehicle {vehicle} (--vehicle)",))).resolve())

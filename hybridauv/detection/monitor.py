@@ -332,16 +332,16 @@ class Detector:
         except ValueError:
             raise ValueError(f"no actuator '{actuator}' (actuators: {', '.join(self.actuator_names)})") from None
 
-    def declare(self, state: np.ndarray, actuator: str, kind: Literal["lost", "stuck", "degraded"],
+    def declare(self, state: np.ndarray, actuator: str, kind: Literal["loss", "stuck", "degraded"],
                 value: float | None = None) -> np.ndarray:
         """A new state with an externally declared fault (a status message, an operator).
 
-        ``kind`` "lost" (no force), "stuck" (at ``value`` in command units, or at its last
+        ``kind`` "loss" (no force; the injected fault's word, :mod:`hybridauv.simulation.faults`), "stuck" (at ``value`` in command units, or at its last
         feedback if None) or "degraded" (``value`` = known efficiency, 0..1).
         """
-        code = {"lost": DECLARED_LOST, "stuck": DECLARED_STUCK, "degraded": DECLARED_DEGRADED}.get(kind)
+        code = {"loss": DECLARED_LOST, "stuck": DECLARED_STUCK, "degraded": DECLARED_DEGRADED}.get(kind)
         if code is None:
-            raise ValueError(f"kind '{kind}': one of lost, stuck, degraded")
+            raise ValueError(f"kind '{kind}': one of loss, stuck, degraded")
         if kind == "degraded" and (value is None or not 0.0 <= value < 1.0):
             raise ValueError(f"a degraded declaration needs value = efficiency in [0, 1), got {value!r}")
         new = np.array(state, dtype=np.float64, copy=True)

@@ -2,7 +2,7 @@
 
 The loop knows nothing of the simulator. A vehicle is anything with the two methods of
 :class:`VehicleInterface` (a driver for real hardware, or
-:class:`hybridauv.simulation.onboard.SimulatedVehicle`). Time is passed in, never read from
+:class:`hybridauv.simulation.simulated_vehicle.SimulatedVehicle`). Time is passed in, never read from
 a clock inside the controller: the caller's scheduler owns the period (0.5 s by default).
 """
 

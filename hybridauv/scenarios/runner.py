@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..actuators.models import command_limits
 from ..control.config import ControllerConfig, builtin_controllers, check_against_vehicle, load_controller
 from ..core.checks import whole_steps
 from ..core.errors import ConfigError, RunInterrupted, SimulationDiverged
@@ -204,14 +205,6 @@ def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
     depth = tuple(dict.fromkeys(group("heave") + group("pitch")))
     heading = tuple(a for a in group("yaw") if a not in speed)
     return {"speed": speed, "heading": heading, "depth": depth}
-
-
-def command_limits(vehicle: Vehicle) -> dict[str, tuple[float, float]]:
-    """Actuator name -> (command min, command max) of ``vehicle`` (rpm, N, rad)."""
-    from ..actuators.models import build_actuators
-
-    act = build_actuators(vehicle)
-    return {a.name: (float(act.cmd_min[j]), float(act.cmd_max[j])) for j, a in enumerate(vehicle.actuators)}
 
 
 def _log_every(scenario: Scenario, cfg: ControllerConfig) -> int | str:

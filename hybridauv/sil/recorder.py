@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from ..runtime.messages import KINDS, MessageError, decode
-from ..simulation.log import _current_umask
+from ..core.files import current_umask
 from .channels import ChannelSet, LiveView
 
 
@@ -99,7 +99,7 @@ class Recorder:
             self._closed = True
             self._writer.finish()
             self._file.flush()
-            os.chmod(self._tmp, 0o666 & ~_current_umask())
+            os.chmod(self._tmp, 0o666 & ~current_umask())
             os.fsync(self._file.fileno())
             self._file.close()
             os.replace(self._tmp, self.path)

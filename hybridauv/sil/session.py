@@ -39,10 +39,11 @@ import numpy as np
 from ..stack.stack import DOF_LABELS
 from ..analysis.outputs import Timings, write_experiment
 from ..core.errors import ConfigError, ExitCode
+from ..core.files import atomic_write_text
 from ..runtime.transport import Link, free_tcp_port, open_session
 from ..scenarios.runner import RunResult, prepare, run_variant
 from ..simulation.vehicle_node import check_rate
-from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog, atomic_write_text
+from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog
 from .channels import layout_for
 from .recorder import Recorder
 

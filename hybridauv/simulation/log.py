@@ -1,13 +1,13 @@
-"""Run logs: named signals in preallocated arrays, with units; atomic file output."""
+"""Run logs: named signals in preallocated arrays, with units; written atomically (core/files.py)."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ..core.files import atomic_write
 
 #: The first columns of every log, in order (SI, rad, NED).
 STATE_COLUMNS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
@@ -37,11 +37,6 @@ class SimulationLog:
             return self.signals[name]
         except KeyError:
             raise KeyError(f"no signal '{name}' in this log; signals: {list(self.signals)}") from None
-
-    def truncated(self, n: int) -> "SimulationLog":
-        """The first ``n`` samples (a diverged run keeps its log up to the last good one)."""
-        return SimulationLog(self.t[:n].copy(), {k: v[:n].copy() for k, v in self.signals.items()},
-                             dict(self.units), dict(self.meta))
 
     def to_frame(self):
         """A pandas DataFrame with column ``t`` then the signals."""
@@ -111,57 +106,3 @@ def nine_significant_digits(values) -> np.ndarray:
         scale = 10.0 ** np.where(exact, np.abs(k), 0.0)
         rounded = np.where(k >= 0.0, np.round(x * scale) / scale, np.round(x / scale) * scale)
     return np.where(exact & np.isfinite(x), rounded, x)
-
-
-def _current_umask() -> int:
-    """The process umask, read without changing it where the system allows (Linux)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)  # elsewhere: set and restore (briefly process-wide)
-    os.umask(mask)
-    return mask
-
-
-def _fsync_path(path: str | Path, directory: bool = False) -> None:
-    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: str | Path, writer) -> Path:
-    """Call ``writer(tmp_path)`` then rename onto ``path``: never a half-written file.
-
-    The temporary file is fsynced before the rename and the folder after it, so a crash
-    leaves the old file or the new one, whole. The file gets the mode a plain ``open``
-    would give (0666 minus the umask), not ``mkstemp``'s 0600.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        writer(tmp)
-        os.chmod(tmp, 0o666 & ~_current_umask())
-        _fsync_path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    try:
-        _fsync_path(path.parent, directory=True)
-    except OSError:  # pragma: no cover - a file system without directory fsync
-        pass
-    return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write text atomically."""
-    return atomic_write(path, lambda tmp: Path(tmp).write_text(text))

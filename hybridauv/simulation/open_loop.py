@@ -147,11 +147,9 @@ def _make_log(vehicle: Vehicle, out: np.ndarray, rows: int, sample_dt: float) ->
     t = np.arange(rows) * sample_dt
     signals = {c: out[:rows, i].copy() for i, c in enumerate(STATE_COLUMNS)}
     units = dict(zip(STATE_COLUMNS, STATE_UNITS))
-    unit_of = {0: "rpm", 1: "N", 2: "rad"}
-    from ..actuators.models import build_actuators  # local: only for kinds
+    from ..actuators.models import build_actuators, command_units  # local: only for the units
 
-    kinds = build_actuators(vehicle).kind
-    for j, a in enumerate(vehicle.actuators):
+    for j, (a, unit) in enumerate(zip(vehicle.actuators, command_units(build_actuators(vehicle)))):
         signals[a.name] = out[:rows, ACTUATORS_START + j].copy()
-        units[a.name] = unit_of[int(kinds[j])]
+        units[a.name] = unit
     return SimulationLog(t, signals, units, {"vehicle": vehicle.name})

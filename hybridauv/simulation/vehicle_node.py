@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from ..actuators.models import COMMAND_UNITS
+from ..actuators.models import command_units
 from ..core.errors import ConfigError, SimulationDiverged
 from ..core.state import ACTUATORS_START
 from ..runtime.messages import MALFORMED_REASONS, MAX_MESSAGE_BYTES, MessageError, decode
@@ -87,7 +87,7 @@ class VehicleSimulator:
         self.malformed = dict.fromkeys((*MALFORMED_REASONS, "second_node"), 0)
         self.last_error = ""
         self._seq = 0
-        self.units = [COMMAND_UNITS[int(k)] for k in self.plant.act.kind]
+        self.units = command_units(self.plant.act)
         self._log = log or (lambda line: None)
         self.instance = ""  # the node instance commanding the vehicle
         self._instance_at = -math.inf  # monotonic time of its last accepted command, s

@@ -46,7 +46,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..actuators.models import COMMAND_UNITS, ActuatorArrays, build_actuators, command_to_effort
+from ..actuators.models import ActuatorArrays, build_actuators, command_to_effort, command_units, effort_units
 from ..allocation.distribution import (
     allocate_kernel,
     allocation_masks,
@@ -596,11 +596,9 @@ class ControlStack:
         self.envelope = PlausibilityEnvelope.of(vehicle)
         self.detector = Detector(vehicle, config.detection) if self.fault_tolerant else None
         self.actuator_names = [a.name for a in vehicle.actuators]
-        kinds = self.arrays.act.kind
-        effort_of = {0: "N", 1: "N", 2: "rad"}
-        self.command_units = [COMMAND_UNITS[int(k)] for k in kinds]
+        self.command_units = command_units(self.arrays.act)
         self.info_names = info_names(self.actuator_names, self.fault_tolerant)
-        self.info_units = info_units([effort_of[int(k)] for k in kinds], self.fault_tolerant, self.command_units)
+        self.info_units = info_units(effort_units(self.arrays.act), self.fault_tolerant, self.command_units)
 
     @property
     def n_act(self) -> int:
@@ -639,7 +637,7 @@ class ControlStack:
     def declare_fault(self, state: np.ndarray, actuator: str, kind: str, value: float | None = None) -> np.ndarray:
         """A new state with a fault declared from outside (a status message, an operator).
 
-        ``kind``: "lost", "stuck" (at ``value``, command units; None: at its last feedback)
+        ``kind``: "loss", "stuck" (at ``value``, command units; None: at its last feedback)
         or "degraded" (``value`` = known efficiency). See
         :meth:`hybridauv.detection.monitor.Detector.declare`.
         """

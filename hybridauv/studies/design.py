@@ -39,7 +39,7 @@ from ..allocation.distribution import allocation_masks, dof_authority_kernel
 from ..allocation.switching import SWITCH_SMOOTH, switching_weight_kernel
 from ..control.config import Allocation, ControllerConfig, controller_from_mapping
 from ..core.errors import ConfigError
-from ..simulation.log import atomic_write_text
+from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant, initial_state, make_workspace, plant_rhs
 from .tuning import controller_to_toml
 

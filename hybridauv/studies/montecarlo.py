@@ -50,18 +50,19 @@ from ..scenarios.runner import RunResult, control_timing, dof_actuators, start_s
 from ..analysis.health import run_health
 from ..scenarios.schema import Scenario, Variant, load_scenario
 from ..simulation.closed_loop import check_run_memory, run_closed_loop
-from ..simulation.log import atomic_write
+from ..core.files import atomic_write
 from ..simulation.plant import build_plant
 from ..vehicle.forms import load_vehicle
 from .perturbation import PerturbationSet, check_perturbations, parse_vary_options
 
-STATUS_OK = "ok"
-STATUS_SATURATED = "saturated"
-STATUS_DIVERGED = "diverged"
-STATUS_ERROR = "error"
-STATUS_LOST = "lost"
+#: A run's status in a study's table (plant.STATUS_* are the kernels' divergence codes).
+RUN_OK = "ok"
+RUN_SATURATED = "saturated"
+RUN_DIVERGED = "diverged"
+RUN_ERROR = "error"
+RUN_LOST = "lost"
 #: Statuses of runs that flew the whole duration (their metrics are summarised).
-COMPLETED = (STATUS_OK, STATUS_SATURATED, STATUS_LOST)  # ran to the end: their metrics count
+COMPLETED = (RUN_OK, RUN_SATURATED, RUN_LOST)  # ran to the end: their metrics count
 #: Tracking lost: |error| beyond these (SI: m, rad, m/s) after metrics_start.
 DEFAULT_LOST_BOUNDS = (("depth", 5.0), ("heading", math.radians(45.0)), ("speed", 1.0))
 #: Default fraction of the run with a command at its limit that marks it "saturated".
@@ -262,15 +263,15 @@ def _log_every(sc: Scenario):
 
 # --------------------------------------------------------------------------- one run
 @dataclass
-class Workspace:
+class BatchObjects:
     """Per-process objects reused across the runs of a batch (stacks on the nominal vehicle)."""
 
     stacks: list
     nominal_plant: object = None  # PlantArrays of the nominal vehicle (the trim's model)
 
 
-def make_workspace(study: MonteCarloStudy) -> Workspace:
-    return Workspace([ControlStack(study.vehicle, c.config, c.variant is not None and c.variant.fault_tolerant)
+def make_batch_objects(study: MonteCarloStudy) -> BatchObjects:
+    return BatchObjects([ControlStack(study.vehicle, c.config, c.variant is not None and c.variant.fault_tolerant)
                       for c in study.controllers], build_plant(study.vehicle))
 
 
@@ -335,7 +336,7 @@ def sample_trajectory(log, signal: str, times: np.ndarray) -> np.ndarray:
     return out
 
 
-def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Workspace | None = None):
+def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, reused: BatchObjects | None = None):
     """Run ``run`` of the study under every controller.
 
     Returns
@@ -344,7 +345,7 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
         One row per controller (see module doc).
     trajectories : dict of str to (n_controllers, n_samples) numpy.ndarray
     """
-    workspace = workspace or make_workspace(study)
+    reused = reused or make_batch_objects(study)
     rng = np.random.default_rng(int(run_seed))
     base = {"run": int(run), "run_seed": int(run_seed)}
     traj = {s: np.full((len(study.controllers), study.trajectory_times.shape[0]), np.nan)
@@ -356,14 +357,14 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
         noise = rng.standard_normal((n_noise, 12)) * cond.noise_std
         plant = build_plant(cond.vehicle)
     except Exception as err:  # a draw the checks let through but the plant refuses
-        rows = [{**base, "controller": c.label, "status": STATUS_ERROR, "message": f"perturbation: {err}"[:500],
+        rows = [{**base, "controller": c.label, "status": RUN_ERROR, "message": f"perturbation: {err}"[:500],
                  "health": "not checked", "t_end": 0.0, "plant_steps": 0} for c in study.controllers]
         return rows, traj
     values = {f"vary.{k}": v if isinstance(v, str) else float(v) for k, v in cond.values.items()}  # choice: the option
     rows = []
     h = study.plant_step
-    for i, (entry, stack) in enumerate(zip(study.controllers, workspace.stacks)):
-        row = {**base, "controller": entry.label, "status": STATUS_OK, "message": None, "health": "not checked"}
+    for i, (entry, stack) in enumerate(zip(study.controllers, reused.stacks)):
+        row = {**base, "controller": entry.label, "status": RUN_OK, "message": None, "health": "not checked"}
         log = None
         spc = int(round(entry.config.controller.control_period / h))
         try:
@@ -371,7 +372,7 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
             # plant then starts off its own trim, as a real vehicle whose model is wrong.
             stack_state, actuators0 = start_state(study.scenario, entry.variant or Variant(
                 label=entry.label, controller=entry.label), stack, entry.references[0],
-                workspace.nominal_plant, eta0=cond.eta0, nu0=cond.nu0)
+                reused.nominal_plant, eta0=cond.eta0, nu0=cond.nu0)
             log = run_closed_loop(cond.vehicle, entry.config, entry.references, entry.n_control * stack.period,
                                   h=h, noise=noise[:entry.n_control],
                                   current_ned=cond.current_ned if entry.current is None else entry.current,
@@ -381,29 +382,29 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, workspace: Wor
                                   fault_seed=int(run_seed))
         except SimulationDiverged as err:
             log = err.log
-            row["status"], row["message"] = STATUS_DIVERGED, str(err)[:500]
+            row["status"], row["message"] = RUN_DIVERGED, str(err)[:500]
         except Exception as err:
-            row["status"], row["message"] = STATUS_ERROR, f"{type(err).__name__}: {err}"[:500]
+            row["status"], row["message"] = RUN_ERROR, f"{type(err).__name__}: {err}"[:500]
         t_end = float(log.t[-1]) if log is not None and len(log) else 0.0
         row["t_end"] = t_end
-        row["plant_steps"] = int(round(t_end / h)) if row["status"] != STATUS_OK else entry.n_control * spc
+        row["plant_steps"] = int(round(t_end / h)) if row["status"] != RUN_OK else entry.n_control * spc
         row.update(values)
         if log is not None and len(log):
             row.update(actuator_usage(log, study.command_limits))
             for s in study.trajectory_signals:
                 traj[s][i] = sample_trajectory(log, s, study.trajectory_times)
-        if row["status"] == STATUS_OK:
+        if row["status"] == RUN_OK:
             try:
                 row.update(run_metrics_row(study, entry, log))
             except Exception as err:
-                row["status"], row["message"] = STATUS_ERROR, f"metrics: {type(err).__name__}: {err}"[:500]
+                row["status"], row["message"] = RUN_ERROR, f"metrics: {type(err).__name__}: {err}"[:500]
             lost = lost_tracking(study, log)
-            if row["status"] == STATUS_OK and lost:
-                row["status"], row["message"] = STATUS_LOST, lost
+            if row["status"] == RUN_OK and lost:
+                row["status"], row["message"] = RUN_LOST, lost
             row["health"] = run_health(entry.label, log, dof_actuators(entry.config), study.command_limits,
                                        float(study.vehicle.envelope.max_depth)).summary
-            if row["status"] == STATUS_OK and row.get("saturation_fraction", 0.0) >= study.saturation_threshold:
-                row["status"] = STATUS_SATURATED
+            if row["status"] == RUN_OK and row.get("saturation_fraction", 0.0) >= study.saturation_threshold:
+                row["status"] = RUN_SATURATED
                 row["message"] = (f"a command at its limit for {100 * row['saturation_fraction']:.0f} % of the run "
                                   f"(threshold {100 * study.saturation_threshold:.0f} %)")
         rows.append(row)
@@ -417,7 +418,6 @@ class BatchResult:
     runs: tuple[int, ...]
     table: object  # pandas.DataFrame, rows ordered by run then controller
     trajectories: dict  # signal -> (n_rows, n_samples)
-    elapsed: float  # s of simulation in the batch
     plant_steps: int
 
 
@@ -425,11 +425,10 @@ def run_batch(study: MonteCarloStudy, runs, seeds) -> BatchResult:
     """Run a batch (the body of one Dask task); never raises for a failed run."""
     import pandas as pd
 
-    t0 = time.perf_counter()
-    ws = make_workspace(study)
+    reused = make_batch_objects(study)
     rows, trajs = [], {s: [] for s in study.trajectory_signals}
     for run, seed in zip(runs, seeds):
-        r, tr = simulate_run(study, int(run), int(seed), ws)
+        r, tr = simulate_run(study, int(run), int(seed), reused)
         rows.extend(r)
         for s in study.trajectory_signals:
             trajs[s].append(tr[s])
@@ -437,7 +436,7 @@ def run_batch(study: MonteCarloStudy, runs, seeds) -> BatchResult:
     table = _typed(pd.DataFrame(rows))
     arrays = {s: (np.concatenate(v, axis=0) if v else np.zeros((0, n_t))) for s, v in trajs.items()}
     steps = int(table["plant_steps"].sum()) if len(table) else 0
-    return BatchResult(tuple(int(r) for r in runs), table, arrays, time.perf_counter() - t0, steps)
+    return BatchResult(tuple(int(r) for r in runs), table, arrays, steps)
 
 
 # --------------------------------------------------------------------------- storage
@@ -637,7 +636,6 @@ class StudyRun:
     failed_batches: list = field(default_factory=list)  # (runs, error message)
     wall_time: float = 0.0
     plant_steps: int = 0
-    simulation_time: float = 0.0
 
 
 def run_study(study: MonteCarloStudy, runs: int, executor, out: str | Path, *, resume: bool = False,
@@ -681,7 +679,6 @@ def run_study(study: MonteCarloStudy, runs: int, executor, out: str | Path, *, r
             failures += bad
             result.runs_run += len(b)
             result.plant_steps += outcome.plant_steps
-            result.simulation_time += outcome.elapsed
             bar.update(len(b))
             bar.set_postfix(failed=failures, refresh=False)
     finally:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.report import DOF_SIGNALS, metric_unit
-from ..simulation.log import atomic_write
+from ..core.files import atomic_write
 from .montecarlo import COMPLETED, KEY_COLUMNS, MonteCarloStudy
 
 QUANTILES = (0.05, 0.5, 0.95)

@@ -21,7 +21,7 @@ from ..control.config import controller_from_mapping
 from ..core.provenance import source_fingerprint
 from ..scenarios.runner import prepare, run_variant
 from ..scenarios.schema import builtin_scenarios, load_scenario
-from ..simulation.log import atomic_write_text
+from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
 from .design import DerivedFactors, design_mappings
 

@@ -28,10 +28,11 @@ from ..analysis.metrics import angle_error, iae, step_metrics
 from ..analysis.outputs import ExperimentOutput
 from ..analysis.report import ClaimResult, MetricRow
 from ..core.errors import SimulationDiverged
-from ..scenarios.runner import command_limits, dof_actuators, resolve_controller
+from ..scenarios.runner import dof_actuators, resolve_controller
 from ..scenarios.schema import Claim
 from ..simulation.closed_loop import run_closed_loop
-from ..simulation.log import atomic_write_text
+from ..actuators.models import command_limits
+from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
 from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack

@@ -42,7 +42,7 @@ from ..analysis.report import DOF_SIGNALS
 from ..control.config import ControllerConfig, controller_from_mapping
 from ..core.config import FrozenModel, toml_document
 from ..core.errors import ConfigError
-from ..simulation.log import atomic_write
+from ..core.files import atomic_write
 from .montecarlo import COMPLETED, MonteCarloStudy, make_study, run_seeds, simulate_run
 
 #: Gains tuned by default, per controller kind (DOF section . key); zero-valued ones are skipped.

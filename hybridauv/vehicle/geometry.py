@@ -817,7 +817,6 @@ class OidInputs:
     zeta_pitch: float = 0.8
     cd_surge: float = 0.13  # total (hull + appendages) on frontal area, calibrated to 7 kn
     # Propellers: 110 kgf bollard EACH (two of them, 220 kgf in total)
-    prop_count: int = 2
     prop_bollard_kgf: float = 110.0
     prop_diameter: float = 0.26  # m, ducted
     prop_rpm_limit: float = 1350.0  # rpm
