@@ -18,6 +18,7 @@ from pathlib import Path
 import click
 
 from ..core.errors import ConfigError, ExitCode
+from ..core.interrupts import die_with_parent_if_asked
 
 #: The default endpoint of the two-terminal bench: the onboard node listens, the
 #: simulator connects.
@@ -197,6 +198,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
 
     configure_logging(log_level, quiet)
     logger = logging.getLogger("hybridauv.onboard")
+    die_with_parent_if_asked()
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
     cfg, stack, start = node_start(sc, veh, controller)
     safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
@@ -272,6 +274,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 
     configure_logging(log_level, quiet)
     logger = logging.getLogger("hybridauv.vehicle_sim")
+    die_with_parent_if_asked()
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
     check_rate(rate)
     if not (stop_after == 0 or (stop_after > watchdog and math.isfinite(stop_after))):
@@ -359,12 +362,18 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     from ..sil.session import run_sil, sil_plan
     from .common import echo_health, exit_if_unhealthy
 
+    from ..core.checks import check_formats, check_output_folder
+
     on_vehicle = load_scenario(scenario)
     if vehicle is not None:
         on_vehicle = on_vehicle.with_vehicle(vehicle)
     on_vehicle = on_vehicle.with_duration(duration)
     sc = on_vehicle.with_controllers([controller])
     sil_plan(sc, rate)  # everything checked before a process starts
+    fmt = check_formats(formats)
+    if foxglove:
+        _check_foxglove(foxglove_port)
+    check_output_folder(out)
     if vehicle is not None:  # the nodes read the scenario from a file: this one, on the given vehicle
         from ..core.files import atomic_write_text
 
@@ -372,7 +381,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
             (f"hybridauv sil: scenario '{sc.name}' on vehicle {vehicle} (--vehicle)",))).resolve())
     with _stop_on_signals() as stop:
         result = run_sil(sc, scenario, controller, rate, Path(out), stop,
-                         foxglove=foxglove_port if foxglove else None, formats=tuple(formats.split(",")),
+                         foxglove=foxglove_port if foxglove else None, formats=fmt,
                          progress=lambda text: click.echo(text, err=True))
         if result.error:  # the recording (and the processes' logs) are kept
             click.echo(f"error: {result.error}; kept {', '.join(p.name for p in result.files)} in {out}", err=True)
@@ -406,6 +415,23 @@ def export_rosbag_cmd(recording, out):
 
     bag, n = export_rosbag(Path(recording), Path(out) if out else Path(recording).parent / "rosbag")
     click.echo(f"export-rosbag: wrote {n} messages to {bag}")
+
+
+def _check_foxglove(port: int) -> None:
+    """The live view can start: foxglove-sdk installed, ``port`` valid and free on 127.0.0.1."""
+    import importlib.util
+    import socket
+
+    if importlib.util.find_spec("foxglove") is None:
+        raise ConfigError("--foxglove needs the optional foxglove-sdk: pip install 'hybridauv[foxglove]'")
+    if not 1 <= port <= 65535:
+        raise ConfigError(f"--foxglove-port {port}: must be a TCP port in 1..65535")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as err:
+            raise ConfigError(f"--foxglove-port {port}: cannot listen on 127.0.0.1:{port} "
+                              f"({err.strerror or err}); give a free port") from None
 
 
 def register(group: click.Group) -> None:

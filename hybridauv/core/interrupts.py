@@ -10,6 +10,7 @@ between a kernel's return and the bookkeeping of what it wrote.
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from contextlib import contextmanager
@@ -63,3 +64,33 @@ def sigint_flag():
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """End this process when its parent dies (even by SIGKILL).
+
+    Linux delivers SIGKILL to this process when the parent exits (``PR_SET_PDEATHSIG``);
+    if the parent is already gone, it exits at once. Elsewhere: no-op.
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        return
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+#: Environment variable naming the pid a node process must die with (set by ``sil``).
+DIE_WITH_ENV = "HYBRIDAUV_DIE_WITH"
+
+
+def die_with_parent_if_asked() -> None:
+    """:func:`die_with_parent` of the pid in :data:`DIE_WITH_ENV`, if set (``sil``'s children:
+    a ``kill -9`` of ``sil`` leaves no node running)."""
+    pid = os.environ.get(DIE_WITH_ENV, "")
+    if pid.isdigit():
+        die_with_parent(int(pid))

@@ -7,8 +7,10 @@ the reference in use; the live view (``live_port``) serves the same channels. ``
 is the message's ``stamp`` (ns; simulated time in ``sil``), so Foxglove's timeline is the
 run's time; ``publish_time`` is the recorder's receipt time (ns since the UNIX epoch, wall
 clock). A ``metadata`` record named ``hybridauv`` says what was run (``metadata``). The
-file is written under a temporary name, given the mode a plain ``open`` would (0666 minus
-the umask) and renamed when closed.
+file is written as ``<name>.partial`` (beside it, not hidden), given the mode a plain
+``open`` would (0666 minus the umask) and renamed when closed; it is written in small
+chunks, so after a ``kill -9`` the finished prefix of a ``.partial`` file reads with any
+MCAP reader (streaming: it has no summary).
 
 The recorder also keeps what it received in memory, with its monotonic receipt time, for
 the analysis of the run (:mod:`hybridauv.sil.session`).
@@ -17,7 +19,6 @@ the analysis of the run (:mod:`hybridauv.sil.session`).
 from __future__ import annotations
 
 import os
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -27,13 +28,17 @@ from ..core.files import current_umask
 from .channels import ChannelSet, LiveView
 
 
+#: Bytes per MCAP chunk: what a kill -9 may lose (~1.5 s of a SIL run at 20x).
+CHUNK_BYTES = 32 * 1024
+
+
 class Recorder:
     """Receives ``(kind, payload)`` (any thread), writes MCAP, keeps decoded messages.
 
     Parameters
     ----------
     path : Path
-        The MCAP file (written as ``.<name>.*.tmp`` until :meth:`close`).
+        The MCAP file (written as ``<name>.partial`` until :meth:`close`).
     node_id : str
         The vehicle id of the topics (channel names are the Zenoh keys).
     live_port : int, optional
@@ -48,9 +53,9 @@ class Recorder:
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
-        self._file = os.fdopen(fd, "wb")
-        self._writer = Writer(self._file)
+        self._tmp = self.path.with_name(self.path.name + ".partial")
+        self._file = open(self._tmp, "wb")
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES)
         self._writer.start(profile="", library="hybridauv")
         if metadata:
             self._writer.add_metadata("hybridauv", {k: str(v) for k, v in metadata.items()})
@@ -65,6 +70,7 @@ class Recorder:
         self._lock = threading.Lock()
         self.messages: dict[str, list[tuple[float, dict]]] = {k: [] for k in KINDS}
         self.refused = 0
+        self.written = 0  # MCAP messages written (all channels)
         self._closed = False
         self._live = None if live_port is None else LiveView(self.channel_set, live_port)
 
@@ -86,6 +92,7 @@ class Recorder:
                 self._writer.add_message(channel_id=self._channels[key], log_time=max(0, int(round(stamp * 1e9))),
                                          data=data, publish_time=wall_ns, sequence=self._sequence[key])
                 self._sequence[key] = (self._sequence[key] + 1) & 0xFFFFFFFF
+                self.written += 1
             self.messages[kind].append((arrived, msg))
         if self._live is not None:
             for key, data, stamp in outputs:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -38,8 +39,10 @@ import numpy as np
 
 from ..stack.stack import DOF_LABELS
 from ..analysis.outputs import Timings, write_experiment
+from ..core.checks import check_log_memory
 from ..core.errors import ConfigError, ExitCode
 from ..core.files import atomic_write_text
+from ..core.interrupts import DIE_WITH_ENV
 from ..runtime.transport import Link, free_tcp_port, open_session
 from ..scenarios.runner import RunResult, prepare, run_variant
 from ..simulation.vehicle_node import check_rate
@@ -53,6 +56,14 @@ SIL_ID = "sil"
 STARTUP_ALLOWANCE = 60.0
 #: s (wall) the onboard node has to exit after SIGTERM.
 STOP_ALLOWANCE = 10.0
+#: Share of the control periods that must have run for a SIL run to count.
+MIN_PERIODS_SHARE = 0.9
+#: Share of the periods that may miss their deadline in a run that counts.
+MAX_MISSES_SHARE = 0.1
+#: Bytes the recorder keeps per recorded message (decoded, for the analysis; measured on
+#: fig7_depth_sine: 84 MB per 1000 s simulated at 10 Hz measurements and clock, 2 Hz commands
+#: and status: 24 messages per simulated s).
+RECORDED_BYTES_PER_MESSAGE = 3500.0
 
 
 @dataclass
@@ -93,11 +104,24 @@ def _stop_processes(procs: dict[str, subprocess.Popen], allowance: float) -> dic
 
 
 def _last_line(path: Path) -> str:
+    """The line of a log that says what went wrong: its last ``error:`` line, else its last line."""
     try:
         lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
     except OSError:
         return ""
-    return lines[-1] if lines else ""
+    errors = [ln for ln in lines if ln.startswith("error:")]
+    return (errors or lines or [""])[-1]
+
+
+def _cause(name: str, returncode: int | None, log: Path) -> str:
+    """One line: how a child ended (a signal, or its log's error)."""
+    if returncode is not None and returncode < 0:
+        try:
+            how = signal.Signals(-returncode).name
+        except ValueError:
+            how = f"signal {-returncode}"
+        return f"{name} was killed by {how} (see {log.name})"
+    return f"{name} exited with {returncode}: {_last_line(log)}"
 
 
 def sil_plan(scenario, rate: float):
@@ -106,6 +130,9 @@ def sil_plan(scenario, rate: float):
     duration = scenario.scenario.duration
     if not (duration > 0 and math.isfinite(duration)):
         raise ConfigError(f"--duration {duration}: must be a finite number > 0 s")
+    if scenario.faults:
+        raise ConfigError(f"sil: scenario '{scenario.name}' has [[faults]]; vehicle-sim cannot inject faults, so the "
+                          f"run would not be the scenario: use 'hybridauv run' for it, or a scenario without faults")
     vehicle, configs, duration = prepare(scenario)
     variant, cfg = configs[0]
     period = cfg.controller.control_period
@@ -113,6 +140,10 @@ def sil_plan(scenario, rate: float):
     if not (duration > 0 and abs(periods - round(periods)) < 1e-9 * max(1.0, periods) and round(periods) >= 1):
         raise ConfigError(f"--duration {duration}: must be a whole number (>= 1) of control periods of "
                           f"{period:g} s, so that the SIL and in-process runs cover the same periods")
+    rate_hz = 1.0 / 0.1 + 1.0 / 0.1 + 2.0 / period  # measurement, clock; command and status
+    check_log_memory(duration * rate_hz * RECORDED_BYTES_PER_MESSAGE,
+                     f"sil {scenario.name}: {duration:g} s recorded ({duration * rate_hz:.3g} messages kept for the "
+                     f"comparison)")
     return vehicle, variant, cfg, duration
 
 
@@ -134,7 +165,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
     link = Link(open_session(listen=[_endpoint(p_rec)]), SIL_ID)
     link.subscribe_all(recorder.receive)
     logs = {"onboard": out / "onboard.log", "vehicle-sim": out / "vehicle-sim.log"}
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", DIE_WITH_ENV: str(os.getpid())}  # a kill -9 of sil ends them
     procs: dict[str, subprocess.Popen] = {}
     error, code = "", 0
     try:
@@ -156,7 +187,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
             sim = procs["vehicle-sim"]
             while sim.poll() is None and not stop.is_set():
                 if procs["onboard"].poll() is not None:
-                    error = f"the onboard node exited early: {_last_line(logs['onboard'])}"
+                    error = f"the onboard node ended early: {_cause('onboard', procs['onboard'].returncode, logs['onboard'])}"
                     code = ExitCode.INCOMPLETE
                     break
                 if time.monotonic() > limit:
@@ -166,7 +197,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
             if stop.is_set():
                 error, code = "interrupted", ExitCode.INTERRUPTED
             elif not error and sim.returncode != 0:
-                error = f"vehicle-sim failed: {_last_line(logs['vehicle-sim'])}"
+                error = _cause("vehicle-sim", sim.returncode, logs["vehicle-sim"])
                 code = sim.returncode if sim.returncode > 0 else ExitCode.INCOMPLETE
     finally:
         rc = _stop_processes(procs, STOP_ALLOWANCE)
@@ -174,12 +205,17 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
         link.close()
         files = [recorder.close(), layout]
     if not error and rc.get("onboard") not in (0, None):
-        error, code = (f"the onboard node exited with {rc['onboard']}: {_last_line(logs['onboard'])}",
-                       ExitCode.INCOMPLETE)
+        error, code = _cause("the onboard node", rc["onboard"], logs["onboard"]), ExitCode.INCOMPLETE
+    if not error:
+        error = recording_problem(files[0], recorder)
+        code = ExitCode.INCOMPLETE if error else code
     if error:
         return SilResult(files + list(logs.values()), {}, float("nan"), error=error, exit_code=code)
     say(f"sil {scenario.name}: recorded {sum(len(v) for v in recorder.messages.values())} messages; comparing")
     run = within_run(recorder.messages, duration)
+    missed = missed_periods(run, duration, cfg.controller.control_period)
+    if missed:
+        return SilResult(files + list(logs.values()), {}, float("nan"), error=missed, exit_code=ExitCode.INCOMPLETE)
     sil_log = sil_run_log(run, vehicle, cfg, variant.label, duration)
     inprocess = run_variant(scenario, vehicle, variant, cfg, duration)
     columns = state_columns(vehicle, sil_log)
@@ -211,6 +247,37 @@ def recording_metadata(scenario, controller: str, vehicle, cfg, rate: float, dur
             "control_period_s": repr(float(cfg.controller.control_period)),
             "log_time": "simulated time (stamp); publish_time: recorder receipt, wall clock ns since UNIX epoch",
             "frames": f"{WORLD_FRAME}: ENU earth frame; {BODY_FRAME}: FLU body frame (REP-103/105)"}
+
+
+def recording_problem(path: Path, recorder) -> str:
+    """Why the finished MCAP is not the whole recording ("" if it is): every message the
+    recorder kept must read back."""
+    from mcap.reader import make_reader
+
+    kept = recorder.written
+    try:
+        with open(path, "rb") as f:
+            read = sum(1 for _ in make_reader(f).iter_messages())
+    except Exception as err:  # noqa: BLE001 - whatever the damage, it is reported
+        return f"the recording {path.name} cannot be read back: {err}"
+    if read != kept:
+        return f"the recording {path.name} reads back {read} of the {kept} messages recorded"
+    return ""
+
+
+def missed_periods(messages: dict, duration: float, period: float) -> str:
+    """Why the recorded run does not stand for the asked one ("" if it does): fewer than
+    MIN_PERIODS_SHARE of its control periods commanded, or more than MAX_MISSES_SHARE of
+    them late."""
+    expected = int(round(duration / period))
+    commands = [m for _, m in messages["command"] if m["mode"] != "shutdown"]
+    periods = len({round(m["stamp"] / period) for m in commands})
+    statuses = [m for _, m in messages["status"] if m["state"] != "waiting"]
+    misses = statuses[-1]["deadline"]["misses"] if statuses else 0
+    if periods < MIN_PERIODS_SHARE * expected or misses > MAX_MISSES_SHARE * expected:
+        return (f"only {periods} of {expected} control periods were commanded and {misses} missed their deadline: "
+                f"this machine could not keep the rate (try a lower --rate)")
+    return ""
 
 
 def within_run(messages: dict, duration: float) -> dict:

@@ -19,30 +19,14 @@ import os
 import signal
 from multiprocessing.connection import wait
 
+from ..core.interrupts import die_with_parent
+
 #: s: how long a worker has to end after SIGTERM before it is killed.
 STOP_GRACE_S = 1.0
 
 
 class WorkerDied(RuntimeError):
     """A worker process ended without handing back its job's result."""
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """End this process when its parent dies (even by SIGKILL).
-
-    Linux delivers SIGKILL to the worker when the parent exits (``PR_SET_PDEATHSIG``);
-    if the parent is already gone, the worker exits at once. Elsewhere: no-op.
-    """
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        pr_set_pdeathsig = 1
-        libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        return
-    if os.getppid() != parent_pid:
-        os._exit(1)
 
 
 def _exit_on_sigterm(signum, frame):
