@@ -70,8 +70,11 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
     try:
         with path.open() as fh:
             header = [c.strip() for c in fh.readline().strip().split(",")]
+            has_rows = any(line.strip() for line in fh)
+        if not has_rows:  # numpy would only warn ("input contained no data")
+            raise ConfigError(f"{path}: no data rows (a header row and at least two rows of numbers are needed)")
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, UnicodeDecodeError) as err:
         raise ConfigError(f"{path}: not a CSV table of numbers with one header row: {err}") from None
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:

@@ -19,6 +19,7 @@ from ..core.checks import (
     check_formats,
     check_output_file,
     check_output_folder,
+    lock_output_folder,
     distinct,
     finite_number,
     positive_number,
@@ -196,6 +197,14 @@ def maneuver_cmd(vehicle, duration, speed, settings, kind, rudder, switch_headin
         if rudder_name not in [a.name for a in veh.actuators]:
             raise click.BadParameter(f"--rudder-name {rudder_name}: vehicle '{veh.name}' has no such actuator; "
                                      f"actuators are {[a.name for a in veh.actuators]}")
+        from ..actuators.models import COMMAND_UNITS, build_actuators
+
+        units = [COMMAND_UNITS[int(k)] for k in build_actuators(veh).kind]
+        unit = units[veh.actuator_index(rudder_name)]
+        if unit != "rad":
+            surfaces = [a.name for a, u in zip(veh.actuators, units) if u == "rad"]
+            raise click.BadParameter(f"--rudder-name {rudder_name}: a {kind} turns with a control surface (commanded "
+                                     f"in rad); '{rudder_name}' is commanded in {unit}; surfaces are {surfaces}")
         if rudder_name in commands:
             raise click.BadParameter(f"--set {rudder_name}: the {kind} sets '{rudder_name}' from --rudder")
         angle = check_command(veh, rudder_name, parse_value(rudder, "--rudder"), f"--rudder {rudder}")
@@ -277,6 +286,7 @@ def _prepare_output(sc, out, formats: str) -> tuple[Path, tuple[str, ...]]:
     fmt = check_formats(formats)
     prepare(sc)
     folder = check_output_folder(out or Path("results") / sc.name)
+    lock_output_folder(folder)  # a second run into the same folder refuses: one's files would be lost
     info = sc.scenario
     if 0.0 < info.metrics_start and info.duration <= info.metrics_start:
         click.echo(f"note: the run ({info.duration:g} s) ends before metrics_start ({info.metrics_start:g} s) of "
@@ -333,7 +343,9 @@ def design_cmd(vehicle, out, speed):
     from ..studies.design import write_design
     from ..vehicle.forms import load_vehicle
 
-    for path in write_design(load_vehicle(vehicle), Path(out), speed):
+    veh = load_vehicle(vehicle)
+    folder = check_output_folder(out)  # before the design: exit 2 at once, not after the work
+    for path in write_design(veh, folder, speed):
         click.echo(f"wrote {path}")
 
 
@@ -347,6 +359,8 @@ def sensitivity_cmd(out, duration):
     from ..studies.sensitivity import sensitivity_table, write_sensitivity
 
     from ..simulation.warmup import warmup
+
+    check_output_folder(out)  # before the 25 s of work: exit 2 at once
 
     warmup()  # before the fork: the workers inherit the loaded kernels
     rows = sensitivity_table(duration=duration, progress=lambda label: click.echo(f"judged with {label}", err=True),

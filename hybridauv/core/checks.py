@@ -99,6 +99,35 @@ def check_formats(formats: str | tuple[str, ...], what: str = "--formats") -> tu
     return names
 
 
+#: The lock file of an output folder (see :func:`lock_output_folder`).
+LOCK_FILE = ".hybridauv.lock"
+_HELD_LOCKS: dict[str, int] = {}  # folder -> fd: the folders this process writes (held until it exits)
+
+
+def lock_output_folder(folder: Path, what: str = "--out") -> None:
+    """One command at a time writes into ``folder``: an exclusive ``flock`` on its
+    ``.hybridauv.lock``, held until this process exits (however it ends: the kernel drops
+    the lock of a killed process, so a stale lock file never blocks). A second process
+    gets a ConfigError naming the first one's pid."""
+    import fcntl
+
+    key = str(folder.resolve())
+    if key in _HELD_LOCKS:
+        return
+    path = folder / LOCK_FILE
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise ConfigError(f"{what} {folder}: another hybridauv command (pid {holder}) is writing there; wait for it "
+                          f"to finish or give another {what}") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    _HELD_LOCKS[key] = fd
+
+
 def check_output_folder(folder: str | Path, what: str = "--out") -> Path:
     """Create ``folder`` (and parents) and prove a file can be written there, before any work."""
     folder = Path(folder)

@@ -119,6 +119,11 @@ def prepare(scenario: Scenario, duration: float | None = None):
     scenario = scenario.with_duration(duration)
     vehicle = load_vehicle(scenario.scenario.vehicle)
     check_faults(scenario.faults, vehicle, f"scenario '{scenario.name}': faults")
+    for i, f in enumerate(scenario.faults):
+        if f.start >= scenario.scenario.duration:
+            raise ConfigError(f"scenario '{scenario.name}': faults.{i}.start = {f.start:g} s: at or after the end of "
+                              f"the run ({scenario.scenario.duration:g} s), so it would never act; give a start "
+                              f"before the end, or a longer --duration")
     check_references_in_envelope(scenario, vehicle)
     configs = []
     for v in scenario.variants:
@@ -127,6 +132,11 @@ def prepare(scenario: Scenario, duration: float | None = None):
         period, n_control = control_timing(scenario, cfg)
         every = _log_every(scenario, cfg)
         spc = int(round(period / scenario.scenario.plant_step))
+        if every != "control" and spc % every:
+            h = scenario.scenario.plant_step
+            allowed = ", ".join(f"{k * h:g}" for k in range(1, spc + 1) if spc % k == 0)
+            raise ConfigError(f"scenario '{scenario.name}': scenario.sample_dt = {scenario.scenario.sample_dt:g} s "
+                              f"must divide the control period {period:g} s of {v.label} (allowed: {allowed} s)")
         check_run_memory(f"scenario '{scenario.name}', {v.label}, {scenario.scenario.duration:g} s", n_control, spc,
                          spc if every == "control" else every, len(vehicle.actuators))
         configs.append((v, cfg))

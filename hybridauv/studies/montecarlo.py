@@ -463,6 +463,10 @@ class StudyStore:
         if meta.exists() and not resume and not overwrite:
             raise ConfigError(f"{self.folder}: already holds a study ({STUDY_FILE}); use --resume to continue "
                               f"it, --overwrite to start again, or another --out")
+        if resume and not meta.exists() and any(self.parts.glob("part-*")):
+            raise ConfigError(f"{self.folder}: --resume: {PARTS}/ holds runs but there is no {STUDY_FILE} to check "
+                              f"them against this study (scenario, controllers, --vary, --seed, --duration): they "
+                              f"could be another study's; use --overwrite to start again, or another --out")
         if meta.exists() and resume:
             try:
                 old = json.loads(meta.read_text())

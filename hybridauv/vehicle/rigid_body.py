@@ -54,9 +54,23 @@ def rigid_body_mass_matrix(mass: float, r_g, inertia_co) -> np.ndarray:
     return M
 
 
+#: Largest ratio of weight to buoyancy (either way) of a vehicle: real AUVs are within a
+#: few per cent of neutral; a factor 2 leaves room for deliberately heavy or light test
+#: vehicles and refuses a mass or volume off by an order of magnitude.
+MAX_WEIGHT_BUOYANCY_RATIO = 2.0
+
+
 def build_rigid_body(name: str, mass: float, r_g, r_b, inertia_co, weight: float, buoyancy: float,
                      M_A: np.ndarray) -> RigidBodyArrays:
-    """:class:`RigidBodyArrays`; refuses an M = M_RB + M_A that is not positive definite."""
+    """:class:`RigidBodyArrays`; refuses an M = M_RB + M_A that is not positive definite, and
+    a weight and buoyancy further apart than :data:`MAX_WEIGHT_BUOYANCY_RATIO` (a mass or a
+    volume in the wrong unit: its runs can only sink or fly out of the water)."""
+    ratio = float(weight) / float(buoyancy)
+    if not 1.0 / MAX_WEIGHT_BUOYANCY_RATIO <= ratio <= MAX_WEIGHT_BUOYANCY_RATIO:
+        raise ConfigError(f"vehicle '{name}': weight {weight:.4g} N (mass {mass:.4g} kg) and buoyancy {buoyancy:.4g} N "
+                          f"differ by a factor {max(ratio, 1.0 / ratio):.3g}; they must be within a factor "
+                          f"{MAX_WEIGHT_BUOYANCY_RATIO:g} of each other (an AUV is near neutral: check the units of "
+                          f"the mass and of the displaced volume)")
     M_RB = rigid_body_mass_matrix(mass, r_g, inertia_co)
     M_A = np.asarray(M_A, dtype=float)
     M = M_RB + M_A
