@@ -362,7 +362,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     from ..sil.session import run_sil, sil_plan
     from .common import echo_health, exit_if_unhealthy
 
-    from ..core.checks import check_formats, check_output_folder
+    from ..core.checks import check_formats, check_output_folder, lock_output_folder
 
     on_vehicle = load_scenario(scenario)
     if vehicle is not None:
@@ -373,7 +373,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     fmt = check_formats(formats)
     if foxglove:
         _check_foxglove(foxglove_port)
-    check_output_folder(out)
+    lock_output_folder(check_output_folder(out))  # one sil per folder
     if vehicle is not None:  # the nodes read the scenario from a file: this one, on the given vehicle
         from ..core.files import atomic_write_text
 
