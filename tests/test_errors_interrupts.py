@@ -150,3 +150,36 @@ def test_sigterm_stops_reproduce_and_its_workers(tmp_path):
     assert "terminated (SIGTERM)" in err and "Traceback" not in err, err
     wait_for(lambda: not any(alive(w) for w in workers), 5, "the workers to end")
     assert not list(out.rglob(".*.tmp"))
+
+
+@pytest.mark.parametrize("sig, workers", [(signal.SIGINT, "0"), (signal.SIGTERM, "0"), (signal.SIGINT, "1")],
+                         ids=["ctrl-c", "sigterm", "ctrl-c-dask"])
+def test_a_signal_stops_tune_within_2_s_and_keeps_the_finished_trials(tmp_path, sig, workers):
+    """Without Dask each trial's runs are short (one chunk of the jitted loop): a signal that
+    came during one was recorded and then swallowed when the run finished, so tune ran on.
+    With Dask, Ctrl-C discarded every finished trial."""
+    out = tmp_path / "tune"
+    proc = subprocess.Popen(CLI + ["tune", "fig7_depth_sine", "--controller", "msc", "--budget", "100000",
+                                   "--workers", workers, "--duration", "20", "--out", str(out), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr.readline().startswith("tuning "), proc.communicate()
+        time.sleep(3.0 if workers == "0" else 8.0)  # some trials done (a Dask cluster first starts)
+        assert proc.poll() is None, proc.communicate()
+        t0 = time.monotonic()
+        proc.send_signal(sig)
+        lines = []
+        while not lines or "stopped; writing the" not in lines[-1]:
+            lines.append(proc.stderr.readline())
+            assert lines[-1], "".join(lines)
+        elapsed = time.monotonic() - t0
+        _, err = proc.communicate(timeout=60)
+        err = "".join(lines) + err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == ExitCode.INTERRUPTED, err
+    assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
+    trials = pd.read_csv(out / "trials.csv")
+    assert len(trials) >= 2 and f"kept the {len(trials)} finished trials of 100000" in err, err
+    assert (out / "best_controller.toml").exists() and "Traceback" not in err

@@ -627,7 +627,13 @@ def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, du
                    f"{budget} trials x {len(setup.scenarios) * len(setup.task.draws)} runs on "
                    f"{executor.description}", err=True)
         result = run_tuning(setup, executor, progress)
+        if result.interrupted:  # said at once: stopping the cluster and writing take a while
+            click.echo(f"{result.interrupted}: stopped; writing the {len(result.trials)} finished trials to {folder}",
+                       err=True)
     files = write_tuning_outputs(result, folder, fmt)
+    if result.interrupted:
+        _fail(f"{result.interrupted}: kept the {len(result.trials)} finished trials of {setup.budget} "
+              f"({len(files)} files in {folder})", ExitCode.INTERRUPTED)
     click.echo(f"cost: start {result.start.cost:.5g}, tuned {result.best.cost:.5g} (trial {result.best.trial}); "
                f"{result.wall_time:.1f} s")
     click.echo(f"wrote {len(files)} files to {folder}; use: hybridauv run {setup.scenarios[0]} "

@@ -25,9 +25,16 @@ class InterruptFlag:
 
     def __init__(self) -> None:
         self.raised = False
+        self.signum = signal.SIGINT
 
     def __bool__(self) -> bool:
         return self.raised
+
+    def pass_on(self) -> None:
+        """Deliver the recorded signal again, to the handlers restored after the block: a
+        loop that finished anyway must not swallow it (a study's next run would start)."""
+        if self.raised:
+            signal.raise_signal(self.signum)
 
 
 def stop_on_sigterm(signum, frame):
@@ -53,7 +60,7 @@ def sigint_flag():
         return
 
     def record(signum, frame):
-        flag.raised = True
+        flag.raised, flag.signum = True, signum
 
     signals = [signal.SIGINT]
     if signal.getsignal(signal.SIGTERM) is stop_on_sigterm:

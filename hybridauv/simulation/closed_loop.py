@@ -322,6 +322,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         t_stop = n_done * period
         raise RunInterrupted(f"{vehicle.name} under {stack.config.kind}: run interrupted at t = {t_stop:.2f} s "
                              f"of {n_control * period:g} s", t_stop, log)
+    interrupted.pass_on()  # the run finished in its last chunk: the caller still stops
     if status != STATUS_OK:
         t_bad = bad_step * h
         raise SimulationDiverged(

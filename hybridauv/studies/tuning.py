@@ -281,10 +281,16 @@ class TuneResult:
     start: TrialResult
     best_config: ControllerConfig
     wall_time: float = 0.0
+    #: why the search stopped before its budget (Ctrl-C, SIGTERM); "" if it did not
+    interrupted: str = ""
 
 
 def run_tuning(setup: TuneSetup, executor, progress: bool = True) -> TuneResult:
-    """The search (module doc) on ``executor``; returns every trial and the best."""
+    """The search (module doc) on ``executor``; returns every trial and the best.
+
+    Ctrl-C or SIGTERM ends the search: the trials finished so far are returned
+    (``interrupted`` says why); with none finished, KeyboardInterrupt propagates.
+    """
     import optuna
     from tqdm import tqdm
 
@@ -302,6 +308,7 @@ def run_tuning(setup: TuneSetup, executor, progress: bool = True) -> TuneResult:
     bar = tqdm(total=setup.budget, desc=f"tune {setup.controller_name}", unit="trial", disable=not progress,
                dynamic_ncols=True)
     best = math.inf
+    interrupted, got, trials = "", {}, []
     try:
         while len(results) < setup.budget:
             n = min(setup.batch, setup.budget - len(results))
@@ -322,6 +329,13 @@ def run_tuning(setup: TuneSetup, executor, progress: bool = True) -> TuneResult:
                 results.append(r)
                 best = min(best, r.cost)
             bar.set_postfix(best=f"{best:.4g}", start=f"{results[0].cost:.4g}", refresh=False)
+            got, trials = {}, []
+    except KeyboardInterrupt as err:
+        interrupted = str(err) or "interrupted"
+        results += [got[t.number] for t in trials if t.number in got and got[t.number] not in results]
+        results.sort(key=lambda r: r.trial)
+        if not results or results[0].trial != 0:
+            raise
     finally:
         bar.close()
     start = results[0]
@@ -329,7 +343,7 @@ def run_tuning(setup: TuneSetup, executor, progress: bool = True) -> TuneResult:
     desc = (f"{task.base.controller.description} -- tuned by hybridauv tune on {', '.join(setup.scenarios)} "
             f"(seed {setup.seed}, {setup.budget} trials)")
     best_cfg = with_gains(task.base, best_trial.gains, desc)
-    return TuneResult(setup, results, best_trial, start, best_cfg, time.perf_counter() - t0)
+    return TuneResult(setup, results, best_trial, start, best_cfg, time.perf_counter() - t0, interrupted)
 
 
 # --------------------------------------------------------------------------- outputs
