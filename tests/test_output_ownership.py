@@ -61,9 +61,14 @@ def test_what_cannot_be_meant_is_refused_before_any_work(tmp_path):
     result = runner.invoke(main, ["design", str(heavy), "--out", str(tmp_path / "ctl")])
     assert result.exit_code == 2 and "differ by a factor" in result.output and "buoyancy" in result.output
     assert not list((tmp_path / "ctl").glob("*.toml"))  # nothing written
-    result = runner.invoke(main, ["run", "fault_bow_plane_stuck", "--controller", "msc", "--duration", "100",
-                                  "--out", str(tmp_path / "late")])
-    assert result.exit_code == 2 and "faults.0.start = 150 s: at or after the end of the run (100 s)" in result.output
+    from hybridauv.scenarios.schema import scenario_path
+
+    late = tmp_path / "late.toml"  # the file's own run ends before its fault: a --duration quick look may
+    late.write_text(scenario_path("fault_bow_plane_stuck").read_text().replace("duration = 600.0", "duration = 100.0", 1)
+                    .replace("metrics_start = 150.0", "metrics_start = 50.0", 1))
+    result = runner.invoke(main, ["run", str(late), "--controller", "msc", "--out", str(tmp_path / "late")])
+    assert result.exit_code == 2 and "faults.0.start = 150 s: at or after the end of the run (duration 100 s)" in \
+        result.output, result.output
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     for args in (["design", "oid1", "--out", str(blocker / "sub")], ["sensitivity", "--out", str(blocker / "sub")]):

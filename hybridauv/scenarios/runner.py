@@ -119,11 +119,6 @@ def prepare(scenario: Scenario, duration: float | None = None):
     scenario = scenario.with_duration(duration)
     vehicle = load_vehicle(scenario.scenario.vehicle)
     check_faults(scenario.faults, vehicle, f"scenario '{scenario.name}': faults")
-    for i, f in enumerate(scenario.faults):
-        if f.start >= scenario.scenario.duration:
-            raise ConfigError(f"scenario '{scenario.name}': faults.{i}.start = {f.start:g} s: at or after the end of "
-                              f"the run ({scenario.scenario.duration:g} s), so it would never act; give a start "
-                              f"before the end, or a longer --duration")
     check_references_in_envelope(scenario, vehicle)
     configs = []
     for v in scenario.variants:

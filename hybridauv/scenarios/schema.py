@@ -290,6 +290,10 @@ class Scenario(FrozenModel):
         if info.metrics_start >= info.duration:
             raise ValueError(f"scenario.metrics_start ({info.metrics_start} s) must be before the end of the run "
                              f"(duration {info.duration} s)")
+        for i, f in enumerate(self.faults):  # a shorter --duration (a quick look) may end before one
+            if f.start >= info.duration:
+                raise ValueError(f"faults.{i}.start = {f.start:g} s: at or after the end of the run (duration "
+                                 f"{info.duration:g} s), so it would never act")
         self._check_depth_below_surface()
         return self
 

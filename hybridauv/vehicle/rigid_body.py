@@ -55,9 +55,9 @@ def rigid_body_mass_matrix(mass: float, r_g, inertia_co) -> np.ndarray:
 
 
 #: Largest ratio of weight to buoyancy (either way) of a vehicle: real AUVs are within a
-#: few per cent of neutral; a factor 2 leaves room for deliberately heavy or light test
-#: vehicles and refuses a mass or volume off by an order of magnitude.
-MAX_WEIGHT_BUOYANCY_RATIO = 2.0
+#: few per cent of neutral; a factor 10 leaves room for deliberately heavy or light test
+#: vehicles (half the buoyancy lost) and refuses a mass or volume off by orders of magnitude.
+MAX_WEIGHT_BUOYANCY_RATIO = 10.0
 
 
 def build_rigid_body(name: str, mass: float, r_g, r_b, inertia_co, weight: float, buoyancy: float,
