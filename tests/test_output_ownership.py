@@ -53,7 +53,7 @@ def test_a_second_run_into_a_folder_in_use_refuses_and_a_dead_holder_does_not_bl
 
 
 def test_what_cannot_be_meant_is_refused_before_any_work(tmp_path):
-    from hybridauv.vehicle.params import vehicle_path
+    from hybridauv.vehicle.forms import vehicle_path
 
     heavy = tmp_path / "heavy.toml"  # 6.6e9 kg for 6.45 m^3: the mass in g, not kg
     heavy.write_text(vehicle_path("oid1").read_text().replace("mass = 6600.0", "mass = 6.6e9"))
