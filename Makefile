@@ -27,8 +27,12 @@ $(STAMP): pyproject.toml
 reproduce: $(STAMP) cache-check
 	$(VENV)/bin/hybridauv reproduce --out results
 
+# The law and form contract tests once more with the JIT off: the kernels' Python is checked too.
+JIT_OFF_TESTS := tests/test_laws.py tests/test_forms.py tests/test_control_laws.py
+
 test: $(STAMP) cache-check
 	$(PY) -m pytest -q
+	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q -p no:cacheprovider $(JIT_OFF_TESTS) -k "not fourth_law"
 
 bench: $(STAMP) cache-check
 	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done

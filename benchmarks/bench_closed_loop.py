@@ -5,13 +5,17 @@ logging once per control period), of the open-loop plant alone (the baseline, sa
 process, same number of steps) and their ratio, and microseconds per control step of the
 stack alone (kernel, no Python). Target: <= 3 us per plant step end to end.
 
-Run: ``.venv/bin/python benchmarks/bench_closed_loop.py``
+Run: ``.venv/bin/python benchmarks/bench_closed_loop.py``, or
+``.venv/bin/python benchmarks/bench_closed_loop.py --baseline OTHER_PYTHON [--rounds N]`` to
+compare with another installation (e.g. the previous main in its own venv): both measured
+in the same run, interleaved, each in a fresh process, and the ratios printed.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".numba_cache"))
@@ -19,9 +23,16 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.dirname(__file__),
 import numpy as np
 from numba import njit
 
-from hybridauv.stack.stack import ControlStack, stack_step_kernel
-from hybridauv.control.config import load_controller
-from hybridauv.simulation.closed_loop import closed_loop_kernel, run_closed_loop
+from hybridauv.stack.stack import ControlStack
+
+try:  # this tree: the raw kernels are private, the laws a registry
+    from hybridauv.control.laws import load_controller
+    from hybridauv.simulation.closed_loop import _closed_loop_kernel as closed_loop_kernel, run_closed_loop
+    from hybridauv.stack.stack import _stack_step_kernel as stack_step_kernel
+except ImportError:  # an older installation measured as the baseline (--baseline)
+    from hybridauv.control.config import load_controller
+    from hybridauv.simulation.closed_loop import closed_loop_kernel, run_closed_loop
+    from hybridauv.stack.stack import stack_step_kernel
 from hybridauv.simulation.faults import no_faults
 from hybridauv.simulation.open_loop import simulate_constant_input
 from hybridauv.simulation.plant import build_plant
@@ -51,7 +62,11 @@ def best_of(fn, repeats=REPEATS):
     return min(times)
 
 
-def main() -> None:
+def main(quiet: bool = False) -> dict:
+    """Measure and print (unless ``quiet``); returns {controller: (us closed loop per plant step,
+    us stack per control step)}."""
+    print_ = (lambda *a, **k: None) if quiet else print
+    measured = {}
     vehicle = load_vehicle("oid1")
     plant = build_plant(vehicle)
     results = {}
@@ -70,8 +85,8 @@ def main() -> None:
     open_loop()
     us_open = best_of(open_loop) / n_steps * 1e6
 
-    print(f"oid1, plant h = {H} s (50 Hz), control 0.5 s (2 Hz), {DURATION:.0f} s = {n_steps} plant steps")
-    print(f"  baseline open-loop plant : {us_open:6.3f} us / plant step")
+    print_(f"oid1, plant h = {H} s (50 Hz), control 0.5 s (2 Hz), {DURATION:.0f} s = {n_steps} plant steps")
+    print_(f"  baseline open-loop plant : {us_open:6.3f} us / plant step")
     for name in ("msc_oid1", "splane_oid1", "pid_oid1"):
         cfg = load_controller(name, vehicle=vehicle)
         stack = ControlStack(vehicle, cfg)
@@ -126,14 +141,58 @@ def main() -> None:
         wrapper()
         us_wrapper = best_of(wrapper, 3) / n_steps * 1e6
         results[name] = max(us_closed, us_wrapper)
-        print(f"  closed loop {name:12s}: {us_closed:6.3f} us / plant step  "
+        measured[name] = (us_closed, us_stack)
+        print_(f"  closed loop {name:12s}: {us_closed:6.3f} us / plant step  "
               f"(x{us_closed / us_base:4.2f} of the open-loop plant run beside it; status {status}); "
               f"stack {us_stack:6.2f} us / control step "
               f"= {us_stack / spc:5.3f} us / plant step; run_closed_loop() {us_wrapper:6.3f} us / plant step")
     worst = max(results.values())
-    print(f"  target <= 3 us / plant step end to end: worst {worst:.3f} us -> "
-          f"{'met' if worst <= 3.0 else 'NOT met'}")
+    print_(f"  target <= 3 us / plant step end to end: worst {worst:.3f} us -> "
+           f"{'met' if worst <= 3.0 else 'NOT met'}")
+    return measured
+
+
+def compare_with_baseline(baseline_python: str, rounds: int) -> None:
+    """This tree against another installation, interleaved round by round, each measurement
+    in a fresh process; the best of the rounds kept, the ratios printed (this / baseline)."""
+    import json
+    import subprocess
+
+    here = os.path.abspath(__file__)
+    cwd = os.path.dirname(os.path.dirname(here))
+    best = {"this": {}, "baseline": {}}
+    for r in range(rounds):
+        for label, python in (("this", sys.executable), ("baseline", baseline_python)):
+            env = dict(os.environ)
+            if label == "baseline":  # its own cache, and never this tree on its path
+                env.pop("PYTHONPATH", None)
+                env["NUMBA_CACHE_DIR"] = os.path.join(os.path.dirname(os.path.dirname(python)), "..",
+                                                      ".numba_cache_bench")
+            out = subprocess.run([python, here, "--measure"], check=True, capture_output=True, text=True,
+                                 env=env, cwd="/" if label == "baseline" else cwd).stdout
+            for name, (closed, stack) in json.loads(out.strip().splitlines()[-1]).items():
+                old = best[label].get(name, (float("inf"), float("inf")))
+                best[label][name] = (min(old[0], closed), min(old[1], stack))
+        print(f"round {r + 1}/{rounds} done", flush=True)
+    print(f"best of {rounds} rounds, us (this tree / baseline = ratio):")
+    for name in best["this"]:
+        (c1, s1), (c0, s0) = best["this"][name], best["baseline"][name]
+        print(f"  {name:12s} closed loop {c1:6.3f} / {c0:6.3f} = {c1 / c0:5.3f} per plant step;  "
+              f"stack {s1:6.2f} / {s0:6.2f} = {s1 / s0:5.3f} per control step")
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", metavar="OTHER_PYTHON", help="compare with another installation's python")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.measure:
+        print(json.dumps(main(quiet=True)))
+    elif args.baseline:
+        compare_with_baseline(args.baseline, args.rounds)
+    else:
+        main()

@@ -74,6 +74,12 @@ def _fig7_references(n_control: int, period: float) -> np.ndarray:
 def _stack_api():
     """(ControlStack, stack_step_kernel, takes_feedback) of the installation imported."""
     try:
+        from hybridauv.stack.stack import ControlStack, _stack_step_kernel as stack_step_kernel
+    except ImportError:
+        pass
+    else:
+        return ControlStack, stack_step_kernel, True
+    try:
         from hybridauv.stack.stack import ControlStack, stack_step_kernel
     except ImportError:  # before the stack was its own stage
         from hybridauv.allocation.stack import ControlStack, stack_step_kernel
@@ -84,7 +90,7 @@ def _stack_api():
 # ----------------------------------------------------------------------------- recording
 def record_tables(folder: str) -> dict[str, str]:
     """Record the replay tables with this tree (module doc); {law: path of its .npz}."""
-    from hybridauv.control.config import load_controller
+    from hybridauv.control.laws import load_controller
     from hybridauv.simulation.closed_loop import run_closed_loop
     from hybridauv.simulation.faults import StuckFault
     from hybridauv.vehicle.forms import load_vehicle
@@ -147,7 +153,7 @@ def _best_cpu(fn, repeats: int) -> float:
 
 def stack_step_us(table_path: str, law: str, what: str, aware: bool) -> float:
     """Best CPU us per control step of the stack kernel replaying one table (module doc)."""
-    from hybridauv.control.config import load_controller
+    from hybridauv.control.laws import load_controller
     from hybridauv.vehicle.forms import load_vehicle
 
     ControlStack, kernel, takes_feedback = _stack_api()
@@ -184,7 +190,7 @@ def stack_step_us(table_path: str, law: str, what: str, aware: bool) -> float:
 
 def closed_loop_us(aware: bool) -> float:
     """Best CPU us per plant step of the 600 s fig. 7 closed loop under MSC (module doc)."""
-    from hybridauv.control.config import load_controller
+    from hybridauv.control.laws import load_controller
     from hybridauv.simulation.closed_loop import run_closed_loop
     from hybridauv.simulation.plant import build_plant
     from hybridauv.vehicle.forms import load_vehicle

@@ -29,12 +29,12 @@ from numba import njit
 
 from hybridauv.allocation.distribution import allocate_kernel
 from hybridauv.allocation.tolerant import allocate_tolerant_kernel
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.detection.monitor import detector_step_kernel
-from hybridauv.simulation.closed_loop import closed_loop_kernel
+from hybridauv.simulation.closed_loop import _closed_loop_kernel as closed_loop_kernel
 from hybridauv.simulation.faults import ACT_HOLD_VALUE, no_faults
 from hybridauv.simulation.plant import build_plant
-from hybridauv.stack.stack import ControlStack, stack_step_kernel
+from hybridauv.stack.stack import ControlStack, _stack_step_kernel as stack_step_kernel
 from hybridauv.vehicle.forms import load_vehicle
 
 H = 0.02

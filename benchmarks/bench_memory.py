@@ -45,13 +45,17 @@ def peak_rss(duration: float, out: Path) -> tuple[float, int, str, float]:
 def main(durations: list[float]) -> None:
     from hybridauv.vehicle.forms import load_vehicle
 
+    from hybridauv.control.laws import load_controller
+    from hybridauv.stack.stack import stack_layout_for
+
     n_act = len(load_vehicle("oid1").actuators)
+    layout = stack_layout_for(load_controller("msc_oid1"), n_act)
     print(f"peak RSS of `hybridauv run fig7_depth_sine --controller msc` (log limit "
           f"{LOG_MEMORY_LIMIT / 2**30:g} GiB)")
     base = None
     with tempfile.TemporaryDirectory() as tmp:
         for d in durations:
-            log_mb = closed_loop_log_bytes(int(round(d / 0.5)), 25, 25, n_act) / 2**20
+            log_mb = closed_loop_log_bytes(int(round(d / 0.5)), 25, 25, 12 + n_act, layout) / 2**20
             mb, rc, err, wall = peak_rss(d, Path(tmp) / f"run{d:g}")
             base = base or mb
             status = "ok" if rc == 0 else f"exit {rc}: {err[:100]}"

@@ -124,7 +124,7 @@ def breakdown(study, runs: int = 20) -> dict[str, float]:
 def kernel_only(study, repeats: int = 5) -> float:
     """Seconds per run of the closed-loop kernel alone (no wrapper, no log assembly)."""
     from hybridauv.stack.stack import ControlStack
-    from hybridauv.simulation.closed_loop import closed_loop_kernel
+    from hybridauv.simulation.closed_loop import _closed_loop_kernel as closed_loop_kernel
     from hybridauv.simulation.faults import no_faults
     from hybridauv.simulation.plant import build_plant
 

@@ -10,7 +10,7 @@ On hardware, replace SimulatedVehicle by a driver with the same two methods
 import math
 
 from hybridauv.stack.stack import ControlStack
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.runtime.loop import ControlLoop
 from hybridauv.simulation.simulated_vehicle import SimulatedVehicle
 from hybridauv.vehicle.forms import load_vehicle

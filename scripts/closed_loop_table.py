@@ -1,6 +1,6 @@
 """Print the closed-loop figures of docs/control.md ("Closed-loop tests"): same runs as tests/test_closed_loop.py."""
 import math, numpy as np
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.vehicle.forms import load_vehicle
 from hybridauv.simulation.closed_loop import run_closed_loop
 v=load_vehicle('oid1')

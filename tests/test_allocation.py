@@ -23,7 +23,7 @@ from hybridauv.allocation.switching import (
     switching_weight,
     switching_weight_slope,
 )
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.core.config import validate_mapping
 from hybridauv.vehicle.forms import load_vehicle
 from hybridauv.vehicle.params import Vehicle

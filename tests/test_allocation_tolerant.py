@@ -12,7 +12,7 @@ from hybridauv.actuators.models import build_actuators
 from hybridauv.allocation.distribution import allocate, allocation_masks, effectiveness_matrix
 from hybridauv.allocation.switching import switching_weight
 from hybridauv.allocation.tolerant import allocate_tolerant
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.vehicle.forms import load_vehicle
 
 OID1 = load_vehicle("oid1")

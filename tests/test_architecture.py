@@ -14,8 +14,12 @@ PACKAGE = Path(hybridauv.__file__).parent
 
 
 def _imported_stages(path: Path) -> set[str]:
-    """Stages a module imports (relative imports resolved against its own stage)."""
+    """Stages a module imports (relative imports of any depth resolved against its own package)."""
     tree = ast.parse(path.read_text())
+    try:  # the module's package path inside hybridauv, e.g. ["control", "laws"]
+        package = list(path.resolve().relative_to(PACKAGE.resolve()).parent.parts)
+    except ValueError:  # a file outside the package: as if it sat one stage deep
+        package = ["?"]
     found = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
@@ -23,9 +27,12 @@ def _imported_stages(path: Path) -> set[str]:
                 parts = (node.module or "").split(".")
                 if parts[0] == "hybridauv" and len(parts) > 1:
                     found.add(parts[1])
-            elif node.level == 2 and node.module:
-                found.add(node.module.split(".")[0])
-            elif node.level == 2:
+                continue
+            base = package[:len(package) - (node.level - 1)] if node.level <= len(package) else []
+            target = base + (node.module.split(".") if node.module else [])
+            if target:
+                found.add(target[0])
+            else:  # "from ... import stage": the names are stages
                 found.update(a.name.split(".")[0] for a in node.names)
         elif isinstance(node, ast.Import):
             for a in node.names:
@@ -138,3 +145,9 @@ def test_the_circle_finder_sees_a_function_level_circle(tmp_path):
     (pkg / "d.py").write_text("from .a import f\n")
     assert _circles(_import_graph(tmp_path / "hybridauv")) == [
         ["hybridauv.stage.a", "hybridauv.stage.b", "hybridauv.stage.c"]]
+
+
+def test_the_checker_resolves_deep_relative_imports():
+    # control/laws/msc.py: "..config" is control's, "...core" the package's core stage.
+    f = PACKAGE / "control" / "laws" / "msc.py"
+    assert _imported_stages(f) == {"core", "control"}

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from hybridauv.stack.stack import ControlStack
-from hybridauv.control.config import controller_from_mapping, controller_path, load_controller
+from hybridauv.control.laws import controller_from_mapping, controller_path, load_controller
 from hybridauv.core.config import read_toml
 from hybridauv.core.errors import SimulationDiverged
 from hybridauv.simulation.closed_loop import run_closed_loop
@@ -94,7 +94,7 @@ def test_printed_sign_of_eq6_does_not_converge(oid1, configs):
     # h as printed (decreasing) = the stack's h with Ks negated: the error grows.
     stack = ControlStack(oid1, configs["msc_oid1"])
     a = stack.arrays
-    stack.arrays = a._replace(msc=a.msc._replace(ks=-a.msc.ks))
+    stack.arrays = a._replace(gains=a.gains._replace(ks=-a.gains.ks))
     try:
         log = run_closed_loop(oid1, configs["msc_oid1"], (2.0, math.radians(45), 5.0), 200.0,
                               eta0=[0, 0, 5, 0, 0, 0], nu0=[2, 0, 0, 0, 0, 0], stack=stack)
@@ -168,3 +168,30 @@ def test_eq16_margin_along_a_run(oid1, configs):
     log0 = run_closed_loop(oid1, no_g, (0.3, 0.0, 5.0), 300.0, eta0=[0, 0, 5, 0, 0, 0], nu0=[0.3, 0, 0, 0, 0, 0])
     m0 = eq16_margin_of_log(log0, oid1, no_g)
     assert m0["margin_heave"][-1] < 1.0 - 0.3
+
+
+@pytest.mark.parametrize("fault_tolerant", [False, True], ids=["unaware", "fault-aware"])
+def test_memory_estimate_counts_the_real_log(oid1, configs, fault_tolerant):
+    """The 1 GiB guard's estimate of the named log is the log a run really makes: every signal
+    of a fault-aware run with faults (its health, stuck positions, channel bits, the
+    measurement received) is counted."""
+    from hybridauv.simulation.closed_loop import closed_loop_log_bytes, log_signal_count
+    from hybridauv.simulation.faults import StuckFault
+
+    cfg = configs["msc_oid1"]
+    faults = [StuckFault(kind="stuck", actuator="bow_plane", start=2.0)]
+    log = run_closed_loop(oid1, cfg, np.array([2.0, 0.0, 3.0]), 5.0, nu0=[2.0, 0, 0, 0, 0, 0], faults=faults,
+                          fault_tolerant=fault_tolerant, log_every="plant")
+    stack = ControlStack(oid1, cfg, fault_tolerant)
+    n_x = 12 + stack.n_act
+    assert len(log.signals) == log_signal_count(n_x, stack.layout, faults=True)
+    signal_bytes = sum(np.asarray(v).nbytes for v in log.signals.values())
+    n_control, spc = 10, 25
+    estimate = closed_loop_log_bytes(n_control, spc, 1, n_x, stack.layout, faults=True)
+    assert signal_bytes <= estimate
+    # The estimate's named-log part is exactly the log's bytes.
+    rows = n_control * spc + 1
+    assert signal_bytes == 8 * rows * log_signal_count(n_x, stack.layout, faults=True)
+    if fault_tolerant:  # the fault-aware tail is in the estimate
+        plain = ControlStack(oid1, cfg).layout
+        assert estimate > closed_loop_log_bytes(n_control, spc, 1, n_x, plain, faults=True)

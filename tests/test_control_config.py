@@ -8,13 +8,7 @@ import math
 import pytest
 
 from hybridauv.stack.stack import ControlStack
-from hybridauv.control.config import (
-    builtin_controllers,
-    check_against_vehicle,
-    controller_from_mapping,
-    controller_path,
-    load_controller,
-)
+from hybridauv.control.laws import builtin_controllers, check_against_vehicle, controller_from_mapping, controller_path, load_controller
 from hybridauv.core.config import read_toml
 from hybridauv.core.errors import ConfigError
 from hybridauv.vehicle.forms import load_vehicle

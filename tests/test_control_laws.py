@@ -9,15 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridauv.control.laws import (
-    depth_to_pitch,
-    msc_output,
-    pid_output,
-    s_curve,
-    splane_offset_update,
-    splane_output,
-    surge_accumulate,
-)
+from hybridauv.control.laws.msc import msc_output
+from hybridauv.control.laws.pid import pid_output
+from hybridauv.control.laws.splane import splane_offset_update, splane_output
+from hybridauv.control.shapes import depth_to_pitch, s_curve, surge_accumulate
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
@@ -67,19 +62,18 @@ def test_splane_output_eq3():
 
 
 def test_offset_law_integrates_errors_in_its_band_and_is_bounded():
-    # Error inside the band: integrates rate * e * dt, whatever the error rate (a moving
+    # Error inside the band: integrates rate * e * dt (the law takes no error rate: a moving
     # reference is never steady, and a weight change during it must still be learnt).
-    assert splane_offset_update(0.1, 0.2, 0.0, 0.3, 0.5, 0.5, 0.25, 1.0) == pytest.approx(0.1 + 0.5 * 0.2 * 0.5)
-    assert splane_offset_update(0.1, 0.2, 5.0, 0.3, 0.5, 0.5, 0.25, 1.0) == pytest.approx(0.1 + 0.5 * 0.2 * 0.5)
+    assert splane_offset_update(0.1, 0.2, 0.3, 0.5, 0.5, 0.25, 1.0) == pytest.approx(0.1 + 0.5 * 0.2 * 0.5)
     # A large error (outside the band, where the surface saturates): frozen.
-    assert splane_offset_update(0.1, 0.9, 0.0, 0.3, 0.5, 0.5, 0.25, 1.0) == 0.1
+    assert splane_offset_update(0.1, 0.9, 0.3, 0.5, 0.5, 0.25, 1.0) == 0.1
     # Anti-windup: output saturated in the direction of the update -> frozen.
-    assert splane_offset_update(0.1, 0.2, 0.0, 1.0, 0.5, 0.5, 0.25, 1.0) == 0.1
-    assert splane_offset_update(0.1, -0.2, 0.0, 1.0, 0.5, 0.5, 0.25, 1.0) < 0.1
+    assert splane_offset_update(0.1, 0.2, 1.0, 0.5, 0.5, 0.25, 1.0) == 0.1
+    assert splane_offset_update(0.1, -0.2, 1.0, 0.5, 0.5, 0.25, 1.0) < 0.1
     # Bounded.
     off = 0.0
     for _ in range(10_000):
-        off = splane_offset_update(off, 0.2, 0.0, 0.0, 5.0, 0.5, 0.25, 0.4)
+        off = splane_offset_update(off, 0.2, 0.0, 5.0, 0.5, 0.25, 0.4)
     assert off == pytest.approx(0.4)
 
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hybridauv.stack.stack import S_MEMORY, ControlStack
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.vehicle.forms import load_vehicle
 
 CONTROLLERS = ("msc_oid1", "splane_oid1", "pid_oid1")
@@ -39,7 +39,8 @@ def test_step_is_pure_in_its_state(stacks, name):
     c2, st2, info2 = s.step(st0, 0.0, _meas(), (2.0, 0.3, 7.0))
     np.testing.assert_array_equal(c1, c2)
     np.testing.assert_array_equal(st1, st2)
-    for key in ("eps", "theta_d", "s_Z", "h_N", "memory_X", "demand_M", "residual_Z", "f_pct_N"):
+    internals = [f"{prefix}_{d}" for prefix, _ in s.law.INTERNALS for d in ("Z", "N")]
+    for key in ("eps", "theta_d", "memory_X", "demand_M", "residual_Z", "f_pct_N", *internals):
         assert key in info1
     assert info1["eps"] == 1.0 and info1["theta_d"] < 0.0  # deeper target, nose down
 

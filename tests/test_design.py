@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from hybridauv.control.config import controller_from_mapping, controller_path
+from hybridauv.control.laws import controller_from_mapping, controller_path
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.studies.design import PAPER, design, design_mappings, design_texts, vehicle_facts

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.stack.stack import MAX_DT_PERIODS, MIN_DT_FRACTION, S_CMD, ControlStack
 from hybridauv.vehicle.forms import load_vehicle
 

@@ -123,7 +123,7 @@ def test_no_false_alarm_in_the_loop_on_fig7_with_noise():
 
 
 def test_declared_fault_through_the_stack():
-    from hybridauv.control.config import load_controller
+    from hybridauv.control.laws import load_controller
 
     cfg = load_controller("msc_oid1", OID1)
     stack = ControlStack(OID1, cfg, fault_tolerant=True)

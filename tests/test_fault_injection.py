@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hybridauv.actuators.models import actuator_forces, build_actuators
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.core.errors import ConfigError
 from hybridauv.scenarios.schema import load_scenario
 from hybridauv.simulation.closed_loop import run_closed_loop

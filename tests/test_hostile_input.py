@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.core.errors import ConfigError
 from hybridauv.runtime.clock import CLOCK_SLACK, EPOCH_SILENCE, SimClock
 from hybridauv.runtime.messages import MAX_MESSAGE_BYTES, MessageError, decode, encode

@@ -615,7 +615,7 @@ PLANES = ("bow_plane_port", "bow_plane_starboard", "stern_plane")
 
 @pytest.fixture(scope="module")
 def nps_configs(nps):
-    from hybridauv.control.config import load_controller
+    from hybridauv.control.laws import load_controller
 
     return {n: load_controller(n, vehicle=nps) for n in NPS_CONTROLLERS}
 
@@ -644,7 +644,7 @@ def test_msc_pitch_with_the_yaw_exponent_limit_cycles(nps, nps_configs):
     (u_ref = the 1.885 m/s maximum), and the planes limit-cycle over their +-20 deg at the
     control period; the drag costs speed and the depth step settles short. The shipped MSC
     (alpha5 = 0.8) holds the planes still."""
-    from hybridauv.control.config import controller_from_mapping
+    from hybridauv.control.laws import controller_from_mapping
     from hybridauv.simulation.closed_loop import run_closed_loop
 
     data = nps_configs["msc_nps_auv2"].model_dump()

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hybridauv.stack.stack import ControlStack
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.runtime.clock import DeadlineStats, PeriodicSchedule, SimClock
 from hybridauv.runtime.messages import SCHEMAS, SCHEMA_VERSION, MessageError, decode, encode
 from hybridauv.runtime.onboard import OnboardNode, SafetySettings

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hybridauv.stack.stack import ControlStack
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.runtime.loop import ControlLoop
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.simulation.simulated_vehicle import SimulatedVehicle

@@ -164,7 +164,7 @@ def test_slowly_varying_current_from_a_table(tmp_path):
 
 
 def test_compare_accepts_controller_files_in_dotted_folders(tmp_path):
-    from hybridauv.control.config import controller_path
+    from hybridauv.control.laws import controller_path
 
     folder = tmp_path / "my.gains"
     folder.mkdir()

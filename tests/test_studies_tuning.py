@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from hybridauv.cli.main import main
-from hybridauv.control.config import builtin_controllers, load_controller
+from hybridauv.control.laws import builtin_controllers, load_controller
 from hybridauv.core.errors import ConfigError
 from hybridauv.studies.execution import SerialExecutor
 from hybridauv.studies.tuning import (TuneCost, controller_to_toml, make_tuning, parse_gains, run_cost,

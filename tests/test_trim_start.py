@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybridauv.control.config import load_controller
+from hybridauv.control.laws import load_controller
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.simulation.trim import trim_force, trimmed_start
 from hybridauv.stack.stack import S_MEMORY, ControlStack

@@ -36,10 +36,11 @@ import numpy as np
 from numba import njit
 
 from ..actuators.models import actuator_effectiveness, effort_to_command
+from ..core.state import CONTROLLED_DOFS, CONTROLLED_INDEX
 from .switching import SWITCH_SMOOTH, switching_weight_kernel
 
 #: The controlled DOFs (indices into the 6-DOF generalised force X, Y, Z, K, M, N).
-CONTROLLED = np.array([0, 2, 4, 5], dtype=np.int64)
+CONTROLLED = CONTROLLED_INDEX  # the controlled DOFs, surge first (core.state)
 
 
 @njit(cache=True)
@@ -374,8 +375,6 @@ def efforts_to_commands_kernel(act, nu_r, efforts, commands_out):
 # --------------------------------------------------------------------------- Python API
 def allocation_masks(vehicle, allocation) -> tuple[np.ndarray, np.ndarray]:
     """(thr_mask, srf_mask), each (6, n_act), from a controller's ``[allocation]`` section."""
-    from ..control.config import CONTROLLED_DOFS
-
     names = [a.name for a in vehicle.actuators]
     thr = np.zeros((6, len(names)))
     srf = np.zeros((6, len(names)))

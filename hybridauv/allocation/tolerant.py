@@ -43,7 +43,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .distribution import (CONTROLLED, allocate_kernel, controlled_residual, effectiveness_matrix, group_share,
+from .distribution import (CONTROLLED, controlled_residual, distribute_kernel, effectiveness_matrix, group_share,
                            solve_group)
 
 #: Weight ratio between consecutive priority levels (normalised units). Large enough that
@@ -306,31 +306,44 @@ def plain_is_enough(thr_mask, srf_mask, dof_scale, residual, uncontrollable_out)
 
 
 @njit(cache=True)
-def allocate_fault_aware_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
-                                stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
-                                uncontrollable_out):
-    """The fault-aware stack's distribution: the plain one while it is enough, else the
-    fault-tolerant one (arguments and outputs as :func:`allocate_tolerant_kernel`).
+def distribute_fault_aware_kernel(B, lo, hi, act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
+                                  health, stuck_effort, thr_priority, srf_priority, efforts_out, residual_out,
+                                  achieved_out, uncontrollable_out):
+    """The fault-aware stack's distribution rule: the plain one while it is enough, else the
+    fault-tolerant one (arguments and outputs as :func:`allocate_tolerant_kernel`, plus the
+    actuators' effectiveness ``B`` (6, n_act) and effort limits ``lo``, ``hi`` at ``nu_r``,
+    :func:`~hybridauv.allocation.distribution.effectiveness_matrix`).
 
     With every actuator healthy (``health`` all 1), none stuck, every controlled DOF served
     and the demand met by the plain distribution
-    (:func:`~hybridauv.allocation.distribution.allocate_kernel`; every controlled row's
+    (:func:`~hybridauv.allocation.distribution.distribute_kernel`; every controlled row's
     residual below ``MET_TOLERANCE`` of its force scale), that result is used: nothing for
     the health mask, the stuck forces or the priorities to change (the tolerant form then
     meets the same demand). Otherwise, a fault known or a group saturated, the result is
     :func:`allocate_tolerant_kernel`'s. The fault-free, unsaturated step (most of a run)
-    then costs what today's stack's distribution costs. The stack runs the same rule
-    (:func:`nothing_known_faulty`, then :func:`plain_is_enough`) around the plain
-    distribution it shares with today's stack.
+    then costs what the plain stack's distribution costs. The stack runs this kernel.
     """
     if nothing_known_faulty(health, stuck_effort):
-        allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, efforts_out,
-                        residual_out, achieved_out)
+        distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
+                          residual_out, achieved_out)
         if plain_is_enough(thr_mask, srf_mask, dof_scale, residual_out, uncontrollable_out):
             return
     allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
                              stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
                              uncontrollable_out)
+
+
+@njit(cache=True)
+def allocate_fault_aware_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
+                                stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
+                                uncontrollable_out):
+    """:func:`distribute_fault_aware_kernel` with the effectiveness computed at ``nu_r``."""
+    n_act = act.kind.shape[0]
+    B, lo, hi = np.zeros((6, n_act)), np.zeros(n_act), np.zeros(n_act)
+    effectiveness_matrix(act, nu_r, B, lo, hi)
+    distribute_fault_aware_kernel(B, lo, hi, act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
+                                  health, stuck_effort, thr_priority, srf_priority, efforts_out, residual_out,
+                                  achieved_out, uncontrollable_out)
 
 
 def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, health=None, stuck=None,

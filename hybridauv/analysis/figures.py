@@ -11,7 +11,7 @@ from matplotlib import rc_context
 from matplotlib.figure import Figure
 
 from ..core.files import atomic_write
-
+from ..core.state import CHANNELS
 from ..simulation.log import SimulationLog
 
 #: PNG resolution (the SVG is resolution-free). 100 dpi keeps a CLI manoeuvre's plot cheap.
@@ -66,7 +66,7 @@ def plot_maneuver(log: SimulationLog, title: str, path: str | Path, formats=("pn
     ax.legend(loc="upper left")
     ax = axes[1, 1]
     for name, unit in log.units.items():
-        if name in ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"):
+        if name in CHANNELS:
             continue
         values = log[name]
         if unit == "rad":

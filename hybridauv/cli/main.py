@@ -26,8 +26,13 @@ from ..core.checks import (
 )
 from ..core.errors import ClusterUnreachable, ConfigError, ExitCode, RunInterrupted, SimulationDiverged
 from ..core.interrupts import stop_on_sigterm
+from ..control.laws import law_kinds
 from .common import echo_health, exit_if_unhealthy
 from .common import fail as _fail
+
+#: The registered laws' kinds, for the options' help.
+_KINDS = ", ".join(law_kinds())
+_KINDS_SLASH = "_/".join(law_kinds())
 
 
 def parse_value(text: str, what: str) -> float:
@@ -334,7 +339,7 @@ def _run_and_write(scenario, folder: Path, formats, strict: bool = False):
 @main.command("design")
 @click.argument("vehicle")
 @click.option("--out", type=click.Path(file_okay=False), required=True,
-              help="folder for msc_/splane_/pid_<vehicle>.toml")
+              help=f"folder for {_KINDS_SLASH}_<vehicle>.toml (one per law)")
 @click.option("--speed", type=float, default=None,
               help="design speed u*, m/s (default: the vehicle's cruise speed)")
 def design_cmd(vehicle, out, speed):
@@ -381,7 +386,7 @@ def scenarios_cmd():
 @main.command("run")
 @click.argument("scenario")
 @click.option("--controller", "controller", default=None,
-              help="run only this controller (built-in name like 'msc', or a TOML file)")
+              help=f"run only this controller (a law's kind: {_KINDS}; or a TOML file)")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
 @click.option("--formats", default="png,svg", show_default=True, help="figure formats")
@@ -399,7 +404,7 @@ def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
 
 @main.command("compare")
 @click.argument("scenario")
-@click.option("--controllers", default="splane,msc,pid", show_default=True,
+@click.option("--controllers", default=",".join(law_kinds()), show_default=True,
               help="comma-separated controllers to run on the same scenario")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
@@ -580,7 +585,7 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
 @main.command("tune")
 @click.argument("scenarios", nargs=-1, required=True)
 @click.option("--controller", "controller", required=True,
-              help="starting controller: a kind ('msc', 'splane', 'pid') or a controller TOML file")
+              help=f"starting controller: a law's kind ({_KINDS}) or a controller TOML file")
 @click.option("--budget", type=int, default=100, show_default=True, help="number of trials (gain sets evaluated)")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--gains", default=None, metavar="LIST",

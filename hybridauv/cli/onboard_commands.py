@@ -17,6 +17,7 @@ from pathlib import Path
 
 import click
 
+from ..control.laws import law_kinds
 from ..core.errors import ConfigError, ExitCode
 from ..core.interrupts import die_with_parent_if_asked
 
@@ -167,7 +168,7 @@ def _report(link, report) -> None:
 
 @click.command("onboard")
 @click.option("--vehicle", default=None, help="vehicle (built-in name or TOML); default: the scenario's")
-@click.option("--controller", required=True, help="controller: 'msc', 'splane', 'pid' or a TOML file")
+@click.option("--controller", required=True, help=f"controller: a law's kind ({', '.join(law_kinds())}) or a TOML file")
 @_id_option
 @_endpoint_options
 @click.option("--clock", type=click.Choice(["wall", "sim"]), default="wall", show_default=True,
@@ -341,7 +342,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 
 @click.command("sil")
 @click.argument("scenario")
-@click.option("--controller", required=True, help="controller: 'msc', 'splane', 'pid' or a TOML file")
+@click.option("--controller", required=True, help=f"controller: a law's kind ({', '.join(law_kinds())}) or a TOML file")
 @click.option("--duration", type=float, default=None, help="s simulated (default: the scenario's)")
 @click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="results folder")

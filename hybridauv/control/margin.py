@@ -27,7 +27,9 @@ import numpy as np
 
 from ..vehicle.forms import matrices
 from ..vehicle.rigid_body import restoring_forces
-from .config import MscConfig
+from .laws.msc import Config as MscConfig
+
+__all__ = ["eq16_margin"]
 
 _ROWS = {"heave": 2, "pitch": 4, "yaw": 5}
 

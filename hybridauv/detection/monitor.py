@@ -48,6 +48,7 @@ from numba import njit
 
 from ..actuators.models import ActuatorArrays, build_actuators
 from ..control.config import Detection as DetectionConfig
+from ..core.state import CHANNELS, N_MEAS, NU_START
 
 # Per-actuator state block (n_act blocks of N_ACT_STATE).
 D_MODEL = 0  # nominal model's position (command units)
@@ -82,8 +83,6 @@ CHANNEL_MISSING = 1
 CHANNEL_FROZEN = 2
 CHANNEL_JUMP = 4
 
-#: Measured channels (the order of the measurement [eta, nu]).
-CHANNELS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 
 
 class DetectorArrays(NamedTuple):
@@ -122,7 +121,8 @@ def build_detector(vehicle, config: DetectionConfig = DetectionConfig(), period:
 
 
 def state_size(n_act: int) -> int:
-    return N_HEADER + N_ACT_STATE * n_act + N_CH_STATE * 12
+    """Length of the detector's state for ``n_act`` actuators."""
+    return N_HEADER + N_ACT_STATE * n_act + N_CH_STATE * N_MEAS
 
 
 @njit(cache=True)
@@ -161,7 +161,7 @@ def detector_reset_kernel(n_act, state):
         state[b + D_DECLARED_VALUE] = math.nan
         state[b + D_LAST_FEEDBACK] = math.nan
     c0 = N_HEADER + N_ACT_STATE * n_act
-    for i in range(12):
+    for i in range(N_MEAS):
         state[c0 + N_CH_STATE * i + C_PREV] = math.nan
         state[c0 + N_CH_STATE * i + C_T_DETECT] = math.nan
 
@@ -189,7 +189,7 @@ def _predicted_changes(meas, prev_nu, dt, out):
     out[3] = dt * (p + sphi * sth / cth * q + cphi * sth / cth * r)
     out[4] = dt * (cphi * q - sphi * r)
     out[5] = dt * ((sphi * q + cphi * r) / cth)
-    for i in range(6, 12):
+    for i in range(NU_START, N_MEAS):
         out[i] = 0.0
 
 
@@ -260,7 +260,7 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
     predict = state[H_HAS_PREV] > 0.0 and dt > 0.0
     if predict:
         _predicted_changes(meas, state[H_PREV_NU:H_PREV_NU + 6], dt, channel_out)
-    for i in range(12):
+    for i in range(N_MEAS):
         b = c0 + N_CH_STATE * i
         expected_change = channel_out[i]
         flags = int(state[b + C_FLAGS])
@@ -290,7 +290,7 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
         state[b + C_PREV] = x
         channel_out[i] = float(flags)
     nu_ok = True
-    for i in range(6, 12):
+    for i in range(NU_START, N_MEAS):
         if not math.isfinite(meas[i]):
             nu_ok = False
     if nu_ok:
@@ -371,12 +371,12 @@ class Detector:
         cmd = np.ascontiguousarray(commands_sent, dtype=np.float64).reshape(-1)
         fb = (np.full(n, np.nan) if feedback is None
               else np.ascontiguousarray(feedback, dtype=np.float64).reshape(-1))
-        meas = (np.full(12, np.nan) if measurement is None
+        meas = (np.full(N_MEAS, np.nan) if measurement is None
                 else np.ascontiguousarray(measurement, dtype=np.float64).reshape(-1))
-        for name, a, size in (("commands_sent", cmd, n), ("feedback", fb, n), ("measurement", meas, 12)):
+        for name, a, size in (("commands_sent", cmd, n), ("feedback", fb, n), ("measurement", meas, N_MEAS)):
             if a.shape != (size,):
                 raise ValueError(f"{name} has shape {a.shape}, expected ({size},)")
-        health, stuck, channels = np.ones(n), np.full(n, np.nan), np.zeros(12)
+        health, stuck, channels = np.ones(n), np.full(n, np.nan), np.zeros(N_MEAS)
         detector_step_kernel(self.arrays, new, float(t), cmd, fb, meas, health, stuck, channels)
         return new, self.decode(new, health, stuck, channels)
 

@@ -7,14 +7,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..actuators.models import command_limits
-from ..control.config import ControllerConfig, builtin_controllers, check_against_vehicle, load_controller
+from ..control.config import ControllerBase
+from ..control.laws import builtin_controllers, law_kinds, load_controller
 from ..core.checks import whole_steps
 from ..core.errors import ConfigError, RunInterrupted, SimulationDiverged
 from ..simulation.closed_loop import check_run_memory, run_closed_loop
 from ..simulation.log import SimulationLog
 from ..simulation.plant import build_plant
 from ..simulation.trim import trimmed_start
-from ..stack.stack import ControlStack
+from ..core.state import N_MEAS, N_POSE_VELOCITY
+from ..stack.stack import ControlStack, stack_layout_for
 from ..vehicle.forms import load_vehicle
 from ..vehicle.params import Vehicle
 from .schema import Scenario, Variant
@@ -34,7 +36,7 @@ class RunResult:
     #: actuator -> (command min, command max)
     command_limits: dict | None = None
     #: the controller configuration that ran (with the scenario's overrides)
-    config: ControllerConfig | None = None
+    config: ControllerBase | None = None
     #: the interruption message if Ctrl-C stopped the run (its log is kept up to there)
     interrupted: str | None = None
 
@@ -44,19 +46,19 @@ class RunResult:
         return self.diverged or self.interrupted
 
 
-def resolve_controller(name: str, vehicle: Vehicle) -> ControllerConfig:
+def resolve_controller(name: str, vehicle: Vehicle) -> ControllerBase:
     """``msc`` + vehicle ``oid1`` -> the built-in ``msc_oid1``; a path or full name as given."""
     candidate = f"{name}_{vehicle.name}"
     if candidate in builtin_controllers():
         return load_controller(candidate, vehicle)
-    if name in ("msc", "splane", "pid"):
+    if name in law_kinds():
         raise ConfigError(f"controller '{name}': no built-in {name} controller for vehicle '{vehicle.name}' "
                           f"(built-ins: {builtin_controllers()}); design one with `hybridauv design VEHICLE_FILE "
                           f"--out DIR` and give --controller DIR/{name}_{vehicle.name}.toml")
     return load_controller(name, vehicle)
 
 
-def variant_controller(scenario: Scenario, variant: Variant, vehicle: Vehicle) -> ControllerConfig:
+def variant_controller(scenario: Scenario, variant: Variant, vehicle: Vehicle) -> ControllerBase:
     """The variant's controller with the scenario's overrides (control period, switching)."""
     cfg = resolve_controller(variant.controller, vehicle)
     updates = {}
@@ -75,7 +77,7 @@ def variant_controller(scenario: Scenario, variant: Variant, vehicle: Vehicle) -
     return cfg
 
 
-def control_timing(scenario: Scenario, cfg: ControllerConfig) -> tuple[float, int]:
+def control_timing(scenario: Scenario, cfg: ControllerBase) -> tuple[float, int]:
     """(control period s, number of control steps) of a scenario under ``cfg``."""
     period = cfg.controller.control_period
     h = scenario.scenario.plant_step
@@ -93,9 +95,9 @@ def sensor_noise(scenario: Scenario, n_control: int) -> np.ndarray:
     controllers are compared on the same draws."""
     std = scenario.noise.std_vector()
     if not np.any(std):
-        return np.zeros((n_control, 12))
+        return np.zeros((n_control, N_MEAS))
     rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(scenario.scenario.seed)))
-    return rng.standard_normal((n_control, 12)) * std
+    return rng.standard_normal((n_control, N_MEAS)) * std
 
 
 def check_references_in_envelope(scenario: Scenario, vehicle: Vehicle) -> None:
@@ -123,7 +125,6 @@ def prepare(scenario: Scenario, duration: float | None = None):
     configs = []
     for v in scenario.variants:
         cfg = variant_controller(scenario, v, vehicle)
-        check_against_vehicle(cfg, vehicle)
         period, n_control = control_timing(scenario, cfg)
         every = _log_every(scenario, cfg)
         spc = int(round(period / scenario.scenario.plant_step))
@@ -132,13 +133,15 @@ def prepare(scenario: Scenario, duration: float | None = None):
             allowed = ", ".join(f"{k * h:g}" for k in range(1, spc + 1) if spc % k == 0)
             raise ConfigError(f"scenario '{scenario.name}': scenario.sample_dt = {scenario.scenario.sample_dt:g} s "
                               f"must divide the control period {period:g} s of {v.label} (allowed: {allowed} s)")
+        n_act = len(vehicle.actuators)
         check_run_memory(f"scenario '{scenario.name}', {v.label}, {scenario.scenario.duration:g} s", n_control, spc,
-                         spc if every == "control" else every, len(vehicle.actuators))
+                         spc if every == "control" else every, N_POSE_VELOCITY + n_act,
+                         stack_layout_for(cfg, n_act, v.fault_tolerant), bool(scenario.faults))
         configs.append((v, cfg))
     return vehicle, configs, scenario.scenario.duration
 
 
-def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerConfig,
+def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase,
                 duration: float, plant=None) -> RunResult:
     """One closed-loop run; a divergence is returned as a result (with its partial log)."""
     period, _ = control_timing(scenario, cfg)
@@ -194,7 +197,7 @@ def node_start(scenario: Scenario | None, vehicle: Vehicle, controller: str):
     return cfg, stack, None if state is None else (state, actuators)
 
 
-def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
+def dof_actuators(cfg: ControllerBase) -> dict[str, tuple[str, ...]]:
     """Actuators whose commands are counted for each reference DOF.
 
     Depth is held by heave and pitch together. An actuator that serves speed and heading
@@ -212,7 +215,7 @@ def dof_actuators(cfg: ControllerConfig) -> dict[str, tuple[str, ...]]:
     return {"speed": speed, "heading": heading, "depth": depth}
 
 
-def _log_every(scenario: Scenario, cfg: ControllerConfig) -> int | str:
+def _log_every(scenario: Scenario, cfg: ControllerBase) -> int | str:
     if scenario.scenario.sample_dt is None:
         return "control"
     every = scenario.scenario.sample_dt / scenario.scenario.plant_step

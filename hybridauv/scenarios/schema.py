@@ -23,6 +23,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field, model_validator
 
+from ..control.laws import law_kinds
 from ..core.config import FrozenModel, builtin_names, read_toml, resolve_data_file, validate_mapping
 from ..core.errors import ConfigError
 from ..simulation.faults import ANGLE_CHANNELS, Fault
@@ -255,11 +256,9 @@ class ScenarioInfo(FrozenModel):
 class Scenario(FrozenModel):
     scenario: ScenarioInfo
     references: References
-    variants: tuple[Variant, ...] = (
-        Variant(label="splane", controller="splane"),
-        Variant(label="msc", controller="msc"),
-        Variant(label="pid", controller="pid"),
-    )
+    #: Default: one variant per registered law (hybridauv.control.laws), by its kind.
+    variants: tuple[Variant, ...] = Field(
+        default_factory=lambda: tuple(Variant(label=k, controller=k) for k in law_kinds()))
     initial: Initial = Initial()
     current: Current = Current()
     noise: Noise = Noise()

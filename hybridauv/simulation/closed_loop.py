@@ -1,6 +1,6 @@
 """Closed-loop runs: the plant at ``h`` (50 Hz default) and the control stack every period.
 
-One kernel (:func:`closed_loop_kernel`) does the whole run: at each control instant
+One kernel (:func:`_closed_loop_kernel`) does the whole run: at each control instant
 t_k = k T it forms the measurement (plant [eta, nu] + the noise row k), runs one stack step
 with the reference row k, holds the commands for T / h RK4 steps of the plant, and logs
 into preallocated arrays. A non-finite state or one outside the vehicle envelope stops the
@@ -17,13 +17,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..stack.stack import (
-    DOF_LABELS,
-    N_INFO_FIXED,
-    N_STATE_FIXED,
-    ControlStack,
-    stack_step_kernel,
-)
+from ..core.state import ACTUATORS_START, DOF_LABELS, N_MEAS, N_REF, REFERENCE_NAMES, REFERENCE_UNITS
+from ..stack.layout import StackLayout
+from ..stack.stack import ControlStack, _stack_step_kernel
 from ..core.checks import check_log_memory, positive_number, whole_steps
 from ..core.errors import ConfigError, RunInterrupted, SimulationDiverged
 from ..core.interrupts import CHUNK_PLANT_STEPS, sigint_flag
@@ -44,7 +40,7 @@ DEFAULT_PLANT_STEP = 0.02
 
 
 @njit(cache=True)
-def closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, h,
+def _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, h,
                       steps_per_control, log_every, states_log, commands_log, info_log,
                       stack_log, k_start, k_end, row, faults, meas_log, meas, held):
     """Control steps ``k_start .. k_end - 1`` of the closed loop (module doc), logged into the
@@ -90,7 +86,7 @@ def closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ne
     step = k_start * steps_per_control
     period = steps_per_control * h
     for k in range(k_start, k_end):
-        for i in range(12):
+        for i in range(N_MEAS):
             mode = faults.meas_mode[k, i]
             if mode == MEAS_DROPOUT:
                 meas[i] = np.nan
@@ -98,7 +94,7 @@ def closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ne
                 meas[i] = x[i] + noise[k, i] + faults.meas_offset[k, i]
         # The actuator feedback is the plant's actuator state (what an encoder / tachometer
         # reads): a stuck or dead actuator shows in it, a lost surface or a degraded one not.
-        stack_step_kernel(ctrl, stack_state, k * period, meas, references[k], cmd, info, x[12:])
+        _stack_step_kernel(ctrl, stack_state, k * period, meas, references[k], cmd, info, x[ACTUATORS_START:])
         meas_log[k, :] = meas
         commands_log[k, :] = cmd
         info_log[k, :] = info
@@ -107,7 +103,7 @@ def closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ne
             mode = faults.act_mode[k, j]
             if mode == ACT_HOLD_HERE:
                 if k == 0 or faults.act_mode[k - 1, j] != ACT_HOLD_HERE:
-                    held[j] = x[12 + j]
+                    held[j] = x[ACTUATORS_START + j]
                 plant_cmd[j] = held[j]
             elif mode == ACT_HOLD_VALUE:
                 plant_cmd[j] = faults.act_value[k, j]
@@ -127,10 +123,10 @@ def closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ne
 
 
 @njit(cache=True)
-def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_ned, h,
+def _closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_ned, h,
                        steps_per_control, log_every, states_log, commands_log, info_log,
                        stack_log, faults, meas_log):
-    """The whole closed loop in one call (:func:`closed_loop_chunk` over every control step).
+    """The whole closed loop in one call (:func:`_closed_loop_chunk` over every control step).
 
     ``x0`` is not modified; ``states_log[0]`` is set to it. Returns as the chunk does.
     Used where nothing needs to interrupt the run (benchmarks of the kernel alone);
@@ -138,30 +134,42 @@ def closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_
     """
     x = x0.copy()
     states_log[0, :] = x
-    return closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, h,
+    return _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, h,
                              steps_per_control, log_every, states_log, commands_log, info_log,
-                             stack_log, 0, references.shape[0], 1, faults, meas_log, np.zeros(12),
+                             stack_log, 0, references.shape[0], 1, faults, meas_log, np.zeros(N_MEAS),
                              np.zeros(ctrl.n_act))
 
 
-def closed_loop_log_bytes(n_control: int, steps_per_control: int, log_every: int, n_act: int) -> int:
+def closed_loop_log_bytes(n_control: int, steps_per_control: int, log_every: int, n_x: int,
+                          layout: StackLayout, faults: bool = False) -> int:
     """Bytes a run needs: its input tables, the kernel's log arrays and the named log (float64).
 
-    Inputs: references, noise and current, (3 + 12 + 3) per control step. The named log
-    (:func:`_make_log`) holds one (n_rows,) array per state column, actuator, command,
-    reference and stack internal, built while the kernel's arrays still exist.
+    ``n_x``: the plant state's length; ``layout``: the stack's (:func:`hybridauv.stack.stack.stack_layout_for`);
+    ``faults``: the run injects faults (their tables and the logged measurement count too).
+    Inputs: references, noise and current, (N_REF + N_MEAS + 3) per control step, plus the
+    fault tables (4 per actuator and 2 per channel). The named log (:func:`_make_log`) holds
+    one (n_rows,) array per state column, actuator, command, reference and stack internal
+    (and, with faults, per actuator efficiency, stuck flag and measured channel), built while
+    the kernel's arrays still exist.
     """
-    n_x, info_size, state_size = 12 + n_act, N_INFO_FIXED + n_act, N_STATE_FIXED + n_act
     n_rows = n_control * steps_per_control // log_every + 1
-    inputs = n_control * (3 + 12 + 3)
-    kernel = n_rows * n_x + n_control * (n_act + info_size + state_size)
-    signals = n_rows * (n_x + n_act + 3 + info_size)
+    inputs = n_control * (N_REF + N_MEAS + 3 + ((4 * layout.n_act + 2 * N_MEAS) if faults else 0))
+    kernel = n_rows * n_x + n_control * (layout.n_act + layout.info_size + layout.state_size + N_MEAS)
+    signals = n_rows * log_signal_count(n_x, layout, faults)
     return 8 * (inputs + kernel + signals)
 
 
-def check_run_memory(what: str, n_control: int, steps_per_control: int, log_every: int, n_act: int) -> None:
+def log_signal_count(n_x: int, layout: StackLayout, faults: bool = False) -> int:
+    """The named log's signals (:func:`_make_log`): the state columns, one command per actuator,
+    the references, the stack's info, and with faults an efficiency and a stuck flag per
+    actuator and the measurement the stack received per channel."""
+    return n_x + layout.n_act + N_REF + layout.info_size + ((2 * layout.n_act + N_MEAS) if faults else 0)
+
+
+def check_run_memory(what: str, n_control: int, steps_per_control: int, log_every: int, n_x: int,
+                     layout: StackLayout, faults: bool = False) -> None:
     """Refuse (ConfigError) a run whose arrays exceed the log memory limit, before any is made."""
-    check_log_memory(closed_loop_log_bytes(n_control, steps_per_control, log_every, n_act),
+    check_log_memory(closed_loop_log_bytes(n_control, steps_per_control, log_every, n_x, layout, faults),
                      f"{what}: {n_control} control steps, a log row every {log_every} plant steps")
 
 
@@ -203,7 +211,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     ----------
     vehicle : Vehicle
         The true plant.
-    controller_config : ControllerConfig
+    controller_config : a law's Config (any ControllerBase)
         A validated controller (``load_controller("msc_oid1")``).
     references : (3,) or (n, 3) array_like
         (u_d m/s, psi_d rad, z_d m), constant or one row per control step (row k applies
@@ -275,14 +283,14 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     n_control = whole_steps(duration, period, "duration",
                             f"controller.control_period of {stack.config.source}")
     check_run_memory(f"{vehicle.name} under {stack.config.kind}, {n_control * period:g} s", n_control, spc, every,
-                     plant.n_act)
+                     ACTUATORS_START + plant.n_act, stack.layout, bool(faults))
     refs = reference_table(references, n_control)
     if noise is None:
-        noise_tab = np.zeros((n_control, 12))
+        noise_tab = np.zeros((n_control, N_MEAS))
     else:
         noise_tab = np.asarray(noise, dtype=np.float64)
-        if noise_tab.ndim != 2 or noise_tab.shape[1] != 12 or noise_tab.shape[0] < n_control:
-            raise ConfigError(f"noise: need shape (>= {n_control}, 12); got {noise_tab.shape}")
+        if noise_tab.ndim != 2 or noise_tab.shape[1] != N_MEAS or noise_tab.shape[0] < n_control:
+            raise ConfigError(f"noise: need shape (>= {n_control}, {N_MEAS}); got {noise_tab.shape}")
         noise_tab = np.ascontiguousarray(noise_tab[:n_control])
     x = initial_state(plant, eta=eta0, nu=nu0, actuators=actuators0)
     n_x = x.shape[0]
@@ -292,7 +300,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     commands_log = np.zeros((n_control, plant.n_act))
     info_log = np.zeros((n_control, stack.info_size))
     stack_log = np.zeros((n_control, stack.state_size))
-    meas_log = np.zeros((n_control, 12))
+    meas_log = np.zeros((n_control, N_MEAS))
     current_tab = current_table(current_ned, n_control)
     if isinstance(faults, FaultTables):
         fault_tab = faults
@@ -304,13 +312,13 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         fault_tab = fault_tables(faults, vehicle, n_control, period, fault_seed)
     else:
         fault_tab = no_faults(n_control, plant.n_act)
-    meas_carry, held = np.zeros(12), np.zeros(plant.n_act)
+    meas_carry, held = np.zeros(N_MEAS), np.zeros(plant.n_act)
     states_log[0, :] = x
     chunk = max(1, CHUNK_PLANT_STEPS // spc)
     status, bad_step, n_done, rows = STATUS_OK, -1, 0, 1
     with sigint_flag() as interrupted:
         while n_done < n_control and status == STATUS_OK and not interrupted:
-            status, bad_step, n_done, rows = closed_loop_chunk(
+            status, bad_step, n_done, rows = _closed_loop_chunk(
                 plant, stack.arrays, x, state, refs, noise_tab, current_tab, float(h), spc, every,
                 states_log, commands_log, info_log, stack_log, n_done, min(n_control, n_done + chunk), rows,
                 fault_tab, meas_log, meas_carry, held)
@@ -344,11 +352,11 @@ def _make_log(vehicle, stack, states, commands, info, refs, sample_dt, period, f
         signals[c], units[c] = states[:, i].copy(), u
     names = stack.actuator_names
     for j, (a, u) in enumerate(zip(names, stack.command_units)):
-        signals[a], units[a] = states[:, 12 + j].copy(), u
+        signals[a], units[a] = states[:, ACTUATORS_START + j].copy(), u
     for j, (a, u) in enumerate(zip(names, stack.command_units)):
         signals[f"cmd_{a}"] = commands[idx, j] if commands.shape[0] else np.zeros(rows)
         units[f"cmd_{a}"] = u
-    for i, (c, u) in enumerate(zip(("u_d", "psi_d", "z_d"), ("m/s", "rad", "m"))):
+    for i, (c, u) in enumerate(zip(REFERENCE_NAMES, REFERENCE_UNITS)):
         signals[c] = refs[idx, i] if refs.shape[0] else np.zeros(rows)
         units[c] = u
     for i, (c, u) in enumerate(zip(stack.info_names, stack.info_units)):

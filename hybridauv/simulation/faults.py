@@ -43,9 +43,8 @@ from pydantic import Field, model_validator
 
 from ..core.config import FrozenModel
 from ..core.errors import ConfigError
+from ..core.state import CHANNELS, N_MEAS
 
-#: Measured channels, in the order of the measurement vector [eta, nu].
-CHANNELS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 #: Channels that are angles or angular rates (``bias_deg`` / ``std_deg`` accepted).
 ANGLE_CHANNELS = ("phi", "theta", "psi", "p", "q", "r")
 
@@ -182,8 +181,8 @@ class FaultTables(NamedTuple):
 def no_faults(n_control: int, n_act: int) -> FaultTables:
     """Tables of a fault-free run."""
     return FaultTables(np.zeros((n_control, n_act), dtype=np.int64), np.zeros((n_control, n_act)),
-                       np.ones((n_control, n_act)), np.zeros((n_control, 12), dtype=np.int64),
-                       np.zeros((n_control, 12)))
+                       np.ones((n_control, n_act)), np.zeros((n_control, N_MEAS), dtype=np.int64),
+                       np.zeros((n_control, N_MEAS)))
 
 
 def check_faults(faults, vehicle, where: str = "faults") -> None:

@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 
 from ..core.files import atomic_write
+from ..core.state import CHANNEL_UNITS, CHANNELS
 
 #: The first columns of every log, in order (SI, rad, NED).
-STATE_COLUMNS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
-STATE_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+STATE_COLUMNS = CHANNELS
+STATE_UNITS = CHANNEL_UNITS
 
 
 @dataclass(frozen=True)

@@ -121,7 +121,7 @@ def prepare_open_loop(vehicle: Vehicle, plant: PlantArrays, commands: dict[str, 
     for name, value in commands.items():
         cmd[vehicle.actuator_index(name)] = value
     cmd = np.clip(cmd, plant.act.cmd_min, plant.act.cmd_max)
-    n_steps, every = _steps(duration, h, sample_dt, 12 + plant.n_act)
+    n_steps, every = _steps(duration, h, sample_dt, ACTUATORS_START + plant.n_act)
     x0 = initial_state(plant, eta=eta0, nu=[speed, 0.0, 0.0, 0.0, 0.0, 0.0], actuators=cmd)
     out = np.empty((n_steps // every + 1, x0.shape[0]))
     return cmd, x0, out, n_steps, every

@@ -1,8 +1,8 @@
 """The onboard control stack: measurement + reference -> actuator commands, every period.
 
-One control step (:func:`stack_step_kernel`):
+One control step (:func:`_stack_step_kernel`, behind the checked door :meth:`ControlStack.step`):
 
-1. check the measurement (12,) ``[eta, nu]`` and reference (3,) ``(u_d, psi_d, z_d)``:
+1. check the measurement (N_MEAS,) ``[eta, nu]`` and reference (3,) ``(u_d, psi_d, z_d)``:
    anything non-finite -> hold the last command, set a flag, leave the state as it was;
 2. switching weight eps(u) (eq. 2) at the measured surge speed;
 3. guidance: theta_d = eps(u) * eq. 1 (level trim at low speed, where depth is held by the
@@ -10,8 +10,9 @@ One control step (:func:`stack_step_kernel`):
 4. errors and rates per controlled DOF (surge speed, depth, pitch, heading wrapped to
    (-pi, pi]); rates from the measured velocities through the kinematics (derivative on
    the measurement; the surge acceleration by a backward difference);
-5. the law of the configuration (S-plane eq. 3, MSC eq. 4-6/17, PID) -> f_i percent
-   -> demand tau_i = f_i / 100 * force_scale_i;
+5. the law of the configuration (any registered law, :mod:`hybridauv.control.laws`: S-plane
+   eq. 3, MSC eq. 4-6/17, PID) -> a feedback part (% of the DOF's authority at this speed)
+   and a static part (% of force_scale) -> demand tau_i, N or N m;
 6. thrust distribution (:mod:`hybridauv.allocation.distribution`) -> efforts -> commands.
 
 A *fault-aware* stack (``ControlStack(..., fault_tolerant=True)``, the ``<law>_aware``
@@ -22,7 +23,7 @@ distributes with the fault-tolerant form (:mod:`hybridauv.allocation.tolerant`):
 detector's health mask, its stuck positions as known disturbances, the controller file's
 priority orders when saturated. While nothing is known faulty it runs the plain
 distribution first and keeps it when it meets the demand (the rule of
-:func:`~hybridauv.allocation.tolerant.allocate_fault_aware_kernel`), so a fault-free,
+:func:`~hybridauv.allocation.tolerant.distribute_fault_aware_kernel`), so a fault-free,
 unsaturated step costs today's distribution plus the detector. Its state carries the detector's state after the
 fixed part; its info adds ``health_<actuator>``, ``stuck_position_<actuator>`` (command
 units, NaN when not stuck), ``channel_<x..r>`` (the detector's channel bits) and
@@ -30,12 +31,12 @@ units, NaN when not stuck), ``channel_<x..r>`` (the detector's channel bits) and
 
 The stack needs the nominal vehicle's actuator arrays (for the effectiveness and the
 inverse models) and nothing else of the plant. Its state is an explicit float64 vector
-(layout ``S_*``) returned by :meth:`ControlStack.reset` and by every
-:meth:`ControlStack.step`; the internals of a step are an info vector (layout ``I_*``).
+(:mod:`.layout`) returned by :meth:`ControlStack.reset` and by every
+:meth:`ControlStack.step`; the internals of a step are an info vector (:mod:`.layout`).
+Its kernel is compiled once per law (the type of the law's gains picks its step).
 
 The stack is its own stage (``hybridauv/stack/``, after ``allocation``): it composes the
-control laws (stage ``control``, per-law kernels in :mod:`.laws`) with the thrust
-distribution (stage ``allocation``).
+control laws (stage ``control``) with the thrust distribution (stage ``allocation``).
 """
 
 from __future__ import annotations
@@ -49,81 +50,54 @@ from numba import njit
 from ..actuators.models import ActuatorArrays, build_actuators, command_to_effort, command_units, effort_units
 from ..allocation.distribution import (
     allocate_kernel,
+    distribute_kernel,
     allocation_masks,
     authority_kernel,
-    distribute_kernel,
     dof_authority_kernel,
     effectiveness_matrix,
     efforts_to_commands_kernel,
 )
 from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
-from ..allocation.tolerant import allocate_tolerant_kernel, nothing_known_faulty, plain_is_enough
-from ..detection.monitor import Detector, DetectorArrays, build_detector, detector_reset_kernel, detector_step_kernel
-from ..detection.monitor import CHANNELS as MEASURED_CHANNELS
-from ..detection.monitor import state_size as detector_state_size
-from ..control.config import (
-    CONTROLLED_DOFS,
-    ControllerConfig,
-    MscConfig,
-    PidConfig,
-    SplaneConfig,
-    check_against_vehicle,
-)
-from ..control.laws import depth_to_pitch_kernel
+from ..allocation.tolerant import distribute_fault_aware_kernel
+from ..control.config import ControllerBase
+from ..control.laws import check_against_vehicle, law_module, law_step, law_trim_memory
+from ..control.shapes import _clip, _depth_to_pitch_kernel
 from ..core.frames import wrap_to_pi
 from ..vehicle.envelope import PlausibilityEnvelope
-from .laws import (
-    CONTROLLED_INDEX,
-    LAW_MSC,
-    LAW_PID,
-    LAW_SPLANE,
-    MscGains,
-    PidGains,
-    SplaneGains,
-    empty_msc,
-    empty_pid,
-    empty_splane,
-    law_step_kernel,
-    msc_gains,
-    pid_gains,
-    splane_gains,
-    trim_memory_kernel,
+from ..core.state import CONTROLLED_DOFS, CONTROLLED_INDEX, DOF_LABELS, N_DOF, N_MEAS, N_REF, NU_START
+from ..detection.monitor import Detector, DetectorArrays, build_detector, detector_reset_kernel, detector_step_kernel
+from ..detection.monitor import state_size as detector_state_size
+from .layout import (
+    I_ACHIEVED,
+    I_AUTHORITY,
+    I_DEMAND,
+    I_DT,
+    I_E,
+    I_EDOT,
+    I_EPS,
+    I_F,
+    I_FLAGS,
+    I_MEMORY,
+    I_RESIDUAL,
+    I_THETA_D,
+    I_U_N,
+    S_CMD,
+    S_HAS_PREV,
+    S_HOLDS,
+    S_MEMORY,
+    S_REF_PREV,
+    S_T_PREV,
+    S_U_PREV,
+    StackLayout,
+    info_names,
+    info_units,
+    stack_layout,
 )
 
-__all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_step_kernel",
-           "LAW_MSC", "LAW_PID", "LAW_SPLANE"]
-
-# State vector layout.
-S_HAS_PREV = 0  # 1 after the first valid step
-S_T_PREV = 1  # s, time of the last valid step
-S_U_PREV = 2  # m/s, surge speed of the last valid step
-S_HOLDS = 3  # number of steps held because of a bad measurement or reference
-S_MEMORY = 4  # (6,) per DOF: surge accumulator (%), S-plane dOmega, PID integral term (%)
-S_REF_PREV = 10  # (6,) per DOF: the reference of the last valid step (u_d, -, z_d, -, theta_d, psi_d)
-S_CMD = 16  # (n_act,) last commands
-N_STATE_FIXED = 16
-
-# Info vector layout.
-I_FLAGS = 0  # bit set of FLAG_*
-I_EPS = 1  # surface share eps(u)
-I_THETA_D = 2  # rad, desired pitch
-I_U_N = 3  # normalised speed u / u_ref
-I_DT = 4  # s, period used
-I_E = 5  # (6,) errors (SI)
-I_EDOT = 11  # (6,) error rates (SI)
-I_S = 17  # (6,) sliding variable / S-plane argument (dimensionless; PID: 0)
-I_H = 23  # (6,) S-curve value h(s) (dimensionless; PID: 0)
-I_F = 29  # (6,) law output, the demand in % of force_scale
-I_DEMAND = 35  # (6,) demand, N / N m
-I_RESIDUAL = 41  # (6,) unmet demand, N / N m
-I_ACHIEVED = 47  # (6,) linearised force of the efforts, N / N m
-I_MEMORY = 53  # (6,) accumulator / offset / integral term after the step
-I_P = 59  # (6,) PID proportional term, % (other laws: 0)
-I_I = 65  # (6,) PID integral term Ki int e, %
-I_D = 71  # (6,) PID derivative term, %
-I_AUTHORITY = 77  # (6,) N / N m: 100 % of a law's feedback part at this step (the DOF's authority)
-I_EFFORT = 83  # (n_act,) efforts, N or rad
-N_INFO_FIXED = 83
+__all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_layout_for", "DOF_LABELS",
+           "FLAG_MEASUREMENT_INVALID", "FLAG_REFERENCE_INVALID", "FLAG_RESIDUAL", "FLAG_OUTPUT_LIMITED",
+           "FLAG_COMMAND_INVALID", "FLAG_TIME_INVALID", "FLAG_DT_TOO_SHORT", "FLAG_DT_FALLBACK",
+           "MIN_DT_FRACTION", "MAX_DT_PERIODS", "S_CMD", "S_MEMORY"]
 
 FLAG_MEASUREMENT_INVALID = 1
 FLAG_REFERENCE_INVALID = 2
@@ -142,17 +116,14 @@ MIN_DT_FRACTION = 0.1
 #: integrated as it is: dt falls back to the nominal period, flagged FLAG_DT_FALLBACK.
 MAX_DT_PERIODS = 10.0
 
-DOF_LABELS = ("X", "Y", "Z", "K", "M", "N")
-
 
 class ControlArrays(NamedTuple):
-    """A controller configuration as kernel-ready arrays (see :func:`build_control_arrays`).
+    """A controller configuration as kernel-ready arrays (see :func:`build_control_arrays`):
+    the common settings (timing, switching, guidance, scales, allocation), the law's own
+    gains (its module's ``Gains``: the type the stack's kernel is compiled for) and the
+    layout of the state and info vectors."""
 
-    Common settings (timing, switching, guidance, scales, allocation) plus one small gain
-    tuple per law; only the tuple of ``law`` is used (the others are zeros).
-    """
-
-    law: int
+    gains: tuple  # the law's Gains
     period: float  # s
     u_ref: float  # m/s
     switch_mode: int
@@ -167,71 +138,62 @@ class ControlArrays(NamedTuple):
     error_scale: np.ndarray  # (6,)
     rate_scale: np.ndarray  # (6,)
     output_limit: np.ndarray  # (6,) %
-    msc: MscGains
-    splane: SplaneGains
-    pid: PidGains
     thr_mask: np.ndarray  # (6, n_act)
     srf_mask: np.ndarray  # (6, n_act)
     regularisation: float
     max_iterations: int
     act: ActuatorArrays  # nominal vehicle's actuators
     n_act: int
-    tolerant: int  # 1: fault-aware (detector + fault-tolerant distribution), 0: not
+    layout: StackLayout
     thr_priority: np.ndarray  # (k,) int64 DOF indices, highest first, thruster group (fault-aware only)
     srf_priority: np.ndarray  # (k,) int64, surface group
     det: DetectorArrays  # detector thresholds (fault-aware only)
 
 
-def build_control_arrays(vehicle, cfg: ControllerConfig, fault_tolerant: bool = False) -> ControlArrays:
-    """Kernel arrays for ``cfg`` on the nominal ``vehicle`` (checked against it first)."""
-    check_against_vehicle(cfg, vehicle)
+def stack_layout_for(cfg: ControllerBase, n_act: int, fault_tolerant: bool = False) -> StackLayout:
+    """The state and info layout of a stack of ``cfg``'s law over ``n_act`` actuators."""
+    return stack_layout(n_act, len(law_module(cfg).INTERNALS) * N_DOF, fault_tolerant, detector_state_size(n_act))
+
+
+def build_control_arrays(vehicle, cfg: ControllerBase, fault_tolerant: bool = False) -> ControlArrays:
+    """Kernel arrays for ``cfg`` on the nominal ``vehicle`` (checked against it by the caller:
+    :class:`ControlStack` does it once)."""
+    law = law_module(cfg)
     act = build_actuators(vehicle)
     n_act = int(act.kind.shape[0])
-    force_scale, error_scale, rate_scale = np.ones(6), np.ones(6), np.ones(6)
-    output_limit = np.full(6, 100.0)
-    msc, splane, pid = empty_msc(), empty_splane(), empty_pid()
-    if isinstance(cfg, MscConfig):
-        law, msc = LAW_MSC, msc_gains(cfg)
-    elif isinstance(cfg, SplaneConfig):
-        law, splane = LAW_SPLANE, splane_gains(cfg)
-    elif isinstance(cfg, PidConfig):
-        law, pid = LAW_PID, pid_gains(cfg)
-    else:  # pragma: no cover
-        raise TypeError(type(cfg).__name__)
+    force_scale, error_scale, rate_scale = np.ones(N_DOF), np.ones(N_DOF), np.ones(N_DOF)
+    output_limit = np.full(N_DOF, 100.0)
     for name, i in CONTROLLED_DOFS.items():
         d = cfg.dof(name)
         force_scale[i], error_scale[i], rate_scale[i] = d.force_scale, d.error_scale, d.rate_scale
         output_limit[i] = d.output_limit
     thr, srf = allocation_masks(vehicle, cfg.allocation)
     sw, g = cfg.switching, cfg.guidance
+    layout = stack_layout_for(cfg, n_act, fault_tolerant)
     return ControlArrays(
-        law=law, period=float(cfg.controller.control_period), u_ref=float(cfg.controller.reference_speed),
+        gains=law.gains(cfg), period=float(cfg.controller.control_period),
+        u_ref=float(cfg.controller.reference_speed),
         switch_mode=SWITCH_SMOOTH if sw.mode == "smooth" else SWITCH_HARD,
         u1=float(sw.u1), u2=float(sw.u2), u_switch=float(sw.switch_speed),
         mu=float(g.mu), max_pitch=float(g.max_pitch), min_speed=float(g.min_speed),
         pitch_by_eps=int(g.scale_by_switching),
         force_scale=force_scale, error_scale=error_scale, rate_scale=rate_scale,
-        output_limit=output_limit, msc=msc, splane=splane, pid=pid, thr_mask=thr, srf_mask=srf,
+        output_limit=output_limit, thr_mask=thr, srf_mask=srf,
         regularisation=float(cfg.allocation.regularisation),
-        max_iterations=int(cfg.allocation.max_iterations), act=act, n_act=n_act,
-        tolerant=int(bool(fault_tolerant)),
+        max_iterations=int(cfg.allocation.max_iterations), act=act, n_act=n_act, layout=layout,
         thr_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.thruster_priority], dtype=np.int64),
         srf_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.surface_priority], dtype=np.int64),
         det=build_detector(vehicle, cfg.detection, cfg.controller.control_period))
 
 
 @njit(cache=True)
-def _clip(x, lo, hi):
-    return lo if x < lo else (hi if x > hi else x)
-
-
-@njit(cache=True)
-def stack_reset_kernel(ctrl, state):
+def _stack_reset_kernel(ctrl, state):
     """Zero the stack state (no history, zero memories, zero last command); a fresh detector."""
     for i in range(state.shape[0]):
         state[i] = 0.0
-    if ctrl.tolerant != 0:
-        detector_reset_kernel(ctrl.n_act, state[N_STATE_FIXED + ctrl.n_act:])
+    L = ctrl.layout
+    if L.tolerant != 0:
+        detector_reset_kernel(ctrl.n_act, state[L.s_detector:])
 
 
 @njit(cache=True)
@@ -252,17 +214,17 @@ def _hold(ctrl, state, info, cmd_out, flag):
 @njit(cache=True)
 def _invalid_input(meas, ref):
     """FLAG_* of the first non-finite input (0 = all finite)."""
-    for i in range(12):
+    for i in range(N_MEAS):
         if not math.isfinite(meas[i]):
             return FLAG_MEASUREMENT_INVALID
-    for i in range(3):
+    for i in range(N_REF):
         if not math.isfinite(ref[i]):
             return FLAG_REFERENCE_INVALID
     return 0
 
 
 @njit(cache=True)
-def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
+def _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     """Guidance (eq. 1, D1/D5), errors and error rates of the controlled DOFs (SI).
 
     e = r - y per DOF (speed, depth, pitch, heading wrapped to (-pi, pi]); the error rate
@@ -293,17 +255,17 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     eps = switching_weight_kernel(u, ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
     u_n = _clip(u / ctrl.u_ref, -2.0, 2.0)
     depth_error = ref[2] - z
-    theta_d = depth_to_pitch_kernel(depth_error, u, ctrl.mu, ctrl.max_pitch, ctrl.min_speed)
+    theta_d = _depth_to_pitch_kernel(depth_error, u, ctrl.mu, ctrl.max_pitch, ctrl.min_speed)
     if ctrl.pitch_by_eps != 0:
         theta_d *= eps
-    for i in range(6):
+    for i in range(N_DOF):
         e[i] = 0.0
         ed[i] = 0.0
         dof_ref[i] = 0.0
     dof_ref[0], dof_ref[2], dof_ref[4], dof_ref[5] = ref[0], ref[2], theta_d, ref[1]
-    ref_rate = np.zeros(6)
+    ref_rate = np.zeros(N_DOF)
     if has_prev:
-        for i in range(6):
+        for i in range(N_DOF):
             ref_rate[i] = (dof_ref[i] - state[S_REF_PREV + i]) / dt
         ref_rate[5] = wrap_to_pi(dof_ref[5] - state[S_REF_PREV + 5]) / dt
     e[0], ed[0] = ref[0] - u, ref_rate[0] - u_dot
@@ -317,49 +279,33 @@ def errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
 def _detect(ctrl, state, t, meas, feedback, info):
     """The detector's step (fault-aware stack): health, stuck positions, channel bits written
     straight into their places in info (no temporary arrays: this runs every step)."""
-    n = ctrl.n_act
-    h0 = N_INFO_FIXED + n
-    detector_step_kernel(ctrl.det, state[N_STATE_FIXED + n:], t, state[S_CMD:S_CMD + n], feedback, meas,
-                         info[h0:h0 + n], info[h0 + n:h0 + 2 * n], info[h0 + 2 * n:h0 + 2 * n + 12])
+    n, L = ctrl.n_act, ctrl.layout
+    detector_step_kernel(ctrl.det, state[L.s_detector:], t, state[S_CMD:S_CMD + n], feedback, meas,
+                         info[L.i_health:L.i_health + n], info[L.i_stuck:L.i_stuck + n],
+                         info[L.i_channel:L.i_channel + N_MEAS])
 
 
 @njit(cache=True)
-def _allocate_fault_tolerant(ctrl, nu_r, demand, eps, info, efforts, residual, achieved):
-    """The fault-tolerant distribution with the detector's outputs (read from info)."""
-    n = ctrl.n_act
-    h0 = N_INFO_FIXED + n
-    stuck_effort = np.full(n, np.nan)
-    for j in range(n):
-        stuck = info[h0 + n + j]
-        if math.isfinite(stuck):
-            stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck)
-    u0 = h0 + 2 * n + 12
-    allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                             ctrl.max_iterations, nu_r, demand, eps, info[h0:h0 + n], stuck_effort,
-                             ctrl.thr_priority, ctrl.srf_priority, efforts, residual, achieved, info[u0:u0 + 6])
-
-
-@njit(cache=True)
-def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
-    """One control step (module doc); ``state`` is updated in place.
+def _stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
+    """One control step (module doc); ``state`` is updated in place. Unchecked: the shapes
+    must be those of ``ctrl.layout`` (:meth:`ControlStack.step` is the checked door).
 
     Parameters
     ----------
     ctrl : ControlArrays
-    state : (N_STATE_FIXED + n_act [+ detector state],) float64, stack state, updated in place
+    state : (layout.state_size,) float64, stack state, updated in place
     t : float, time of the measurement, s
-    meas : (12,) float64, measured [x, y, z, phi, theta, psi, u, v, w, p, q, r] (SI, NED/body)
-    ref : (3,) float64, (u_d m/s, psi_d rad, z_d m)
+    meas : (N_MEAS,) float64, measured [x, y, z, phi, theta, psi, u, v, w, p, q, r] (SI, NED/body)
+    ref : (N_REF,) float64, (u_d m/s, psi_d rad, z_d m)
     cmd_out : (n_act,) float64, commands written (rpm, N, rad)
-    info : (N_INFO_FIXED + n_act [+ 2 n_act + 18],) float64, internals written (layout I_*;
-        fault-aware: health, stuck position per actuator, channel bits, uncontrollable DOFs)
+    info : (layout.info_size,) float64, internals written (:mod:`.layout`)
     feedback : (n_act,) float64, fed-back actuator positions (rpm, N, rad), NaN where not
         sent (read by a fault-aware stack only)
     """
     for i in range(info.shape[0]):
         info[i] = 0.0
-    n = ctrl.n_act
-    if ctrl.tolerant != 0:
+    n, L = ctrl.n_act, ctrl.layout
+    if L.tolerant != 0:
         _detect(ctrl, state, t, meas, feedback, info)
     bad_input = _invalid_input(meas, ref)
     if bad_input == 0 and not math.isfinite(t):
@@ -374,27 +320,25 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     if bad_input != 0:
         _hold(ctrl, state, info, cmd_out, bad_input)
         return
-    e, ed, dof_ref = np.zeros(6), np.zeros(6), np.zeros(6)
-    dt, eps, u_n, theta_d = errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
-    e_n, ed_n = np.zeros(6), np.zeros(6)
-    for i in range(6):
+    e, ed, dof_ref = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
+    dt, eps, u_n, theta_d = _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
+    e_n, ed_n = np.zeros(N_DOF), np.zeros(N_DOF)
+    for i in range(N_DOF):
         e_n[i] = e[i] / ctrl.error_scale[i]
         ed_n[i] = ed[i] / ctrl.rate_scale[i]
-    mem = state[S_MEMORY:S_MEMORY + 6].copy()
-    fb, static, mem_new = np.zeros(6), np.zeros(6), np.zeros(6)
-    s_val, h_val = np.zeros(6), np.zeros(6)
-    p_term, i_term, d_term = np.zeros(6), np.zeros(6), np.zeros(6)
-    law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, e_n, ed_n, u_n, dt, ctrl.output_limit,
-                    mem, fb, static, mem_new, s_val, h_val, p_term, i_term, d_term)
-    nu_r = meas[6:12].copy()
+    mem = state[S_MEMORY:S_MEMORY + N_DOF].copy()
+    fb, static, mem_new = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
+    internals = np.zeros(L.n_internals)
+    law_step(ctrl.gains, e_n, ed_n, u_n, dt, ctrl.output_limit, mem, fb, static, mem_new, internals)
+    nu_r = meas[NU_START:N_MEAS].copy()
     # The actuators' effectiveness once, for the authority and the distribution.
-    B, lo, hi = np.zeros((6, n)), np.zeros(n), np.zeros(n)
+    B, lo, hi = np.zeros((N_DOF, n)), np.zeros(n), np.zeros(n)
     effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
-    authority = np.zeros(6)
+    authority = np.zeros(N_DOF)
     authority_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, eps, authority)
     flags = dt_flag
-    demand = np.zeros(6)
-    f_pct = np.zeros(6)
+    demand = np.zeros(N_DOF)
+    f_pct = np.zeros(N_DOF)
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
         lim = ctrl.output_limit[i]
@@ -406,17 +350,14 @@ def stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags)
     if info[I_FLAGS] == float(FLAG_COMMAND_INVALID):
         return
-    for i in range(6):
+    for i in range(N_DOF):
         state[S_REF_PREV + i] = dof_ref[i]
         info[I_E + i] = e[i]
         info[I_EDOT + i] = ed[i]
-        info[I_S + i] = s_val[i]
-        info[I_H + i] = h_val[i]
         info[I_F + i] = f_pct[i]
-        info[I_P + i] = p_term[i]
-        info[I_I + i] = i_term[i]
-        info[I_D + i] = d_term[i]
         info[I_AUTHORITY + i] = authority[i]
+    for k in range(L.n_internals):
+        info[L.i_internals + k] = internals[k]
     info[I_EPS] = eps
     info[I_THETA_D] = theta_d
     info[I_U_N] = u_n
@@ -431,31 +372,38 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
     """Thrust distribution of ``demand``, commands, and the state/info that go with them.
 
     ``B``, ``lo``, ``hi``: the actuators' effectiveness (6, n_act) and effort limits at
-    ``nu_r`` (:func:`~hybridauv.allocation.distribution.effectiveness_matrix`).
+    ``nu_r`` (:func:`~hybridauv.allocation.distribution.effectiveness_matrix`). The unaware
+    stack distributes plainly; the fault-aware one by the rule of
+    :func:`~hybridauv.allocation.tolerant.distribute_fault_aware_kernel` with the
+    detector's health and stuck positions (read from info).
 
     A non-finite intermediate (absurd but finite inputs can overflow) holds the last command
     and keeps the previous memories, as for an invalid measurement (flag COMMAND_INVALID).
     """
-    n = ctrl.n_act
+    n, L = ctrl.n_act, ctrl.layout
     efforts = np.zeros(n)
-    residual = np.zeros(6)
-    achieved = np.zeros(6)
-    # The fault-aware stack's rule (allocation.tolerant.allocate_fault_aware_kernel): the plain
-    # distribution while nothing is known faulty and it meets the demand, else the tolerant one.
-    h0 = N_INFO_FIXED + n
-    plain = ctrl.tolerant == 0 or nothing_known_faulty(info[h0:h0 + n], info[h0 + n:h0 + 2 * n])
-    if plain:
+    residual = np.zeros(N_DOF)
+    achieved = np.zeros(N_DOF)
+    if L.tolerant != 0:
+        stuck_effort = np.full(n, np.nan)
+        for j in range(n):
+            stuck = info[L.i_stuck + j]
+            if math.isfinite(stuck):
+                stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck)
+        distribute_fault_aware_kernel(B, lo, hi, ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale,
+                                      ctrl.regularisation, ctrl.max_iterations, nu_r, demand, eps,
+                                      info[L.i_health:L.i_health + n], stuck_effort, ctrl.thr_priority,
+                                      ctrl.srf_priority, efforts, residual, achieved,
+                                      info[L.i_uncontrollable:L.i_uncontrollable + N_DOF])
+    else:
         distribute_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
                           ctrl.max_iterations, demand, eps, efforts, residual, achieved)
-    if ctrl.tolerant != 0 and not (plain and plain_is_enough(ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, residual,
-                                                             info[h0 + 2 * n + 12:h0 + 2 * n + 18])):
-        _allocate_fault_tolerant(ctrl, nu_r, demand, eps, info, efforts, residual, achieved)
     efforts_to_commands_kernel(ctrl.act, nu_r, efforts, cmd_out)
     bad = False
     for j in range(n):
         if not math.isfinite(cmd_out[j]):
             bad = True
-    for i in range(6):
+    for i in range(N_DOF):
         if not math.isfinite(mem_new[i]) or not math.isfinite(demand[i]):
             bad = True
     if bad:
@@ -464,8 +412,8 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
     for j in range(n):
         cmd_out[j] = _clip(cmd_out[j], ctrl.act.cmd_min[j], ctrl.act.cmd_max[j])
         state[S_CMD + j] = cmd_out[j]
-        info[I_EFFORT + j] = efforts[j]
-    for i in range(6):
+        info[L.i_effort + j] = efforts[j]
+    for i in range(N_DOF):
         state[S_MEMORY + i] = mem_new[i]
         if abs(residual[i]) > 0.01 * ctrl.force_scale[i]:
             flags |= FLAG_RESIDUAL
@@ -477,79 +425,50 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
 
 
 @njit(cache=True)
-def stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
+def _stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
     """A stack state as after cruising at trim: memories from the trim force, the trim's
     commands as the last command, the measurement and references as the previous sample.
 
     ``trim_force`` (6,): the generalised force (N, N m) that holds the nominal vehicle in
     its initial condition (:func:`hybridauv.simulation.trim.trim_force`). Each law's
-    memories are set by :func:`~.laws.trim_memory_kernel` (the same rule for every law);
+    memories are set by its trim rule (:func:`~hybridauv.control.laws.law_trim_memory`);
     the commands are the allocation of the demand the law then gives at zero error.
     """
-    stack_reset_kernel(ctrl, state)  # a fresh detector too (fault-aware)
-    trim_pct = np.zeros(6)
-    for i in range(6):
+    _stack_reset_kernel(ctrl, state)  # a fresh detector too (fault-aware)
+    L = ctrl.layout
+    trim_pct = np.zeros(N_DOF)
+    for i in range(N_DOF):
         trim_pct[i] = 100.0 * trim_force[i] / ctrl.force_scale[i]
-    mem = np.zeros(6)
-    trim_memory_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, trim_pct, mem)
-    zeros = np.zeros(6)
-    fb, static, mem_new = np.zeros(6), np.zeros(6), np.zeros(6)
-    s_val, h_val = np.zeros(6), np.zeros(6)
-    p_term, i_term, d_term = np.zeros(6), np.zeros(6), np.zeros(6)
+    mem = np.zeros(N_DOF)
+    law_trim_memory(ctrl.gains, trim_pct, mem)
+    zeros = np.zeros(N_DOF)
+    fb, static, mem_new = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
+    internals = np.zeros(L.n_internals)
     u_n = _clip(meas[6] / ctrl.u_ref, -2.0, 2.0)
     # One law evaluation at zero error with dt -> 0 leaves every memory where it is.
-    law_step_kernel(ctrl.law, ctrl.msc, ctrl.splane, ctrl.pid, zeros, zeros, u_n, 1e-300,
-                    ctrl.output_limit, mem, fb, static, mem_new, s_val, h_val, p_term, i_term, d_term)
-    demand = np.zeros(6)
+    law_step(ctrl.gains, zeros, zeros, u_n, 1e-300, ctrl.output_limit, mem, fb, static, mem_new, internals)
+    demand = np.zeros(N_DOF)
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
         demand[i] = static[i] / 100.0 * ctrl.force_scale[i]
-    nu_r = meas[6:12].copy()
+    nu_r = meas[NU_START:N_MEAS].copy()
     eps = switching_weight_kernel(meas[6], ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
     n = ctrl.n_act
-    info = np.zeros(N_INFO_FIXED + n + ((2 * n + 18) if ctrl.tolerant != 0 else 0))
-    if ctrl.tolerant != 0:  # before any feedback: every actuator healthy, none stuck
+    info = np.zeros(L.info_size)
+    if L.tolerant != 0:  # before any feedback: every actuator healthy, none stuck
         for j in range(n):
-            info[N_INFO_FIXED + n + j] = 1.0
-            info[N_INFO_FIXED + 2 * n + j] = np.nan
-    B, lo, hi = np.zeros((6, n)), np.zeros(n), np.zeros(n)
+            info[L.i_health + j] = 1.0
+            info[L.i_stuck + j] = np.nan
+    B, lo, hi = np.zeros((N_DOF, n)), np.zeros(n), np.zeros(n)
     effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
     _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem, cmd_out, info, 0)
-    e, ed, dof_ref = np.zeros(6), np.zeros(6), np.zeros(6)
-    errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
-    for i in range(6):
+    e, ed, dof_ref = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
+    _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
+    for i in range(N_DOF):
         state[S_REF_PREV + i] = dof_ref[i]
     state[S_HAS_PREV] = 1.0
     state[S_T_PREV] = t - ctrl.period
     state[S_U_PREV] = meas[6]
-
-
-def info_names(actuator_names, fault_tolerant: bool = False) -> list[str]:
-    """Names of the info vector's entries, in order (used as log signal names)."""
-    names = ["flags", "eps", "theta_d", "u_n", "dt"]
-    for prefix in ("e", "e_dot", "s", "h", "f_pct", "demand", "residual", "achieved", "memory",
-                   "pid_p", "pid_i", "pid_d", "authority"):
-        names += [f"{prefix}_{d}" for d in DOF_LABELS]
-    names += [f"effort_{a}" for a in actuator_names]
-    if fault_tolerant:
-        names += [f"health_{a}" for a in actuator_names]
-        names += [f"stuck_position_{a}" for a in actuator_names]
-        names += [f"channel_{c}" for c in MEASURED_CHANNELS]
-        names += [f"uncontrollable_{d}" for d in DOF_LABELS]
-    return names
-
-
-def info_units(actuator_units, fault_tolerant: bool = False, command_units=None) -> list[str]:
-    """Units of the info entries (same order as :func:`info_names`)."""
-    force = ["N", "N", "N", "N m", "N m", "N m"]
-    units = ["1", "1", "rad", "1", "s"]
-    units += ["m/s", "m", "m", "rad", "rad", "rad"]  # e (X: speed, Z: depth, M: pitch, N: heading)
-    units += ["m/s^2", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
-    units += ["1"] * 12 + ["%"] * 6 + force * 3 + ["law"] * 6 + ["%"] * 18 + force
-    units += list(actuator_units)
-    if fault_tolerant:
-        units += ["1"] * len(actuator_units) + list(command_units or actuator_units) + ["bits"] * 12 + ["1"] * 6
-    return units
 
 
 def _real_vector(value, what: str, shape: tuple[int, ...], meaning: str = "") -> np.ndarray:
@@ -575,8 +494,9 @@ class ControlStack:
     vehicle : Vehicle
         The *nominal* vehicle: the stack uses its actuator data (effectiveness, limits,
         inverse models) and nothing else of the plant.
-    config : ControllerConfig
-        A validated controller (:func:`hybridauv.control.config.load_controller`).
+    config : a law's Config
+        A validated controller (:func:`hybridauv.control.laws.load_controller`); it is
+        checked against ``vehicle`` here, once.
     fault_tolerant : bool
         Fault-aware: detection on the actuator feedback and measurement, and the
         fault-tolerant distribution (module doc). False: today's stack.
@@ -588,17 +508,20 @@ class ControlStack:
     >>> cmd, state, info = stack.step(state, 0.0, measurement, (2.0, 0.0, 5.0))  # doctest: +SKIP
     """
 
-    def __init__(self, vehicle, config: ControllerConfig, fault_tolerant: bool = False):
+    def __init__(self, vehicle, config: ControllerBase, fault_tolerant: bool = False):
+        check_against_vehicle(config, vehicle)
         self.vehicle = vehicle
         self.config = config
+        self.law = law_module(config)
         self.fault_tolerant = bool(fault_tolerant)
         self.arrays = build_control_arrays(vehicle, config, fault_tolerant)
         self.envelope = PlausibilityEnvelope.of(vehicle)
+        self.layout = self.arrays.layout
         self.detector = Detector(vehicle, config.detection) if self.fault_tolerant else None
         self.actuator_names = [a.name for a in vehicle.actuators]
         self.command_units = command_units(self.arrays.act)
-        self.info_names = info_names(self.actuator_names, self.fault_tolerant)
-        self.info_units = info_units(effort_units(self.arrays.act), self.fault_tolerant, self.command_units)
+        self.info_names = info_names(self.layout, self.law.INTERNALS, self.actuator_names)
+        self.info_units = info_units(self.layout, self.law.INTERNALS, effort_units(self.arrays.act), self.command_units)
 
     @property
     def n_act(self) -> int:
@@ -611,17 +534,16 @@ class ControlStack:
 
     @property
     def state_size(self) -> int:
-        extra = detector_state_size(self.n_act) if self.fault_tolerant else 0
-        return N_STATE_FIXED + self.n_act + extra
+        return self.layout.state_size
 
     @property
     def info_size(self) -> int:
-        return N_INFO_FIXED + self.n_act + ((2 * self.n_act + 18) if self.fault_tolerant else 0)
+        return self.layout.info_size
 
     def reset(self) -> np.ndarray:
         """A fresh stack state: no history, zero accumulators/offsets/integrals, zero command."""
         state = np.zeros(self.state_size)
-        stack_reset_kernel(self.arrays, state)
+        _stack_reset_kernel(self.arrays, state)
         return state
 
     def _with_detector_state(self, state, change):
@@ -630,7 +552,7 @@ class ControlStack:
         new = np.array(state, dtype=np.float64, copy=True)
         if new.shape != (self.state_size,):
             raise ValueError(f"state has shape {new.shape}, expected ({self.state_size},)")
-        start = N_STATE_FIXED + self.n_act
+        start = self.layout.s_detector
         new[start:] = change(new[start:])
         return new
 
@@ -660,9 +582,9 @@ class ControlStack:
             valid step (or earlier): held (``info["dt_too_short"]``). ``MAX_DT_PERIODS``
             periods or more after it: the step runs with dt = the nominal period,
             flagged ``info["dt_fallback"]``.
-        measurement : (12,) array_like or None
+        measurement : (N_MEAS,) array_like or None
             ``[x, y, z, phi, theta, psi, u, v, w, p, q, r]`` (m, rad, m/s, rad/s; NED and
-            body), real, exactly of shape (12,) (ValueError otherwise). ``None`` or any
+            body), real, exactly of shape (N_MEAS,) (ValueError otherwise). ``None`` or any
             non-finite entry: the last command is held and ``info["measurement_invalid"]``
             is True (the state only counts the hold).
         reference : (3,) array_like or mapping
@@ -690,12 +612,12 @@ class ControlStack:
         """
         new_state = _real_vector(state, "state", (self.state_size,))
         if measurement is None:
-            meas = np.full(12, np.nan)
+            meas = np.full(N_MEAS, np.nan)
         else:
-            meas = _real_vector(measurement, "measurement", (12,))
+            meas = _real_vector(measurement, "measurement", (N_MEAS,))
         if isinstance(reference, dict):
             reference = [reference["u_d"], reference["psi_d"], reference["z_d"]]
-        ref = _real_vector(reference, "reference", (3,), " = (u_d, psi_d, z_d)")
+        ref = _real_vector(reference, "reference", (N_REF,), " = (u_d, psi_d, z_d)")
         if isinstance(t, (complex, np.complexfloating)) or isinstance(t, (str, bytes)):
             raise TypeError(f"t = {t!r}: must be a real number, s")
         if feedback is None:
@@ -706,7 +628,7 @@ class ControlStack:
         cmd = np.zeros(self.n_act)
         info = np.zeros(self.info_size)
         meas, ref = self.envelope.screened(meas, ref)  # outside the vehicle's envelope: held, as non-finite
-        stack_step_kernel(self.arrays, new_state, float(t), meas, ref, cmd, info, fb)
+        _stack_step_kernel(self.arrays, new_state, float(t), meas, ref, cmd, info, fb)
         return cmd, new_state, self.decode_info(info)
 
     def authority(self, measurement) -> np.ndarray:
@@ -717,7 +639,7 @@ class ControlStack:
                                       self.arrays.switch_mode, self.arrays.u_switch)
         out = np.zeros(6)
         dof_authority_kernel(self.arrays.act, self.arrays.thr_mask, self.arrays.srf_mask,
-                             np.ascontiguousarray(meas[6:12]), eps, out)
+                             np.ascontiguousarray(meas[NU_START:N_MEAS]), eps, out)
         return out
 
     def allocate(self, measurement, demand) -> np.ndarray:
@@ -730,7 +652,7 @@ class ControlStack:
         a = self.arrays
         eps = switching_weight_kernel(float(meas[6]), a.u1, a.u2, a.switch_mode, a.u_switch)
         efforts, residual, achieved, cmd = np.zeros(self.n_act), np.zeros(6), np.zeros(6), np.zeros(self.n_act)
-        nu_r = np.ascontiguousarray(meas[6:12])
+        nu_r = np.ascontiguousarray(meas[NU_START:N_MEAS])
         allocate_kernel(a.act, a.thr_mask, a.srf_mask, a.force_scale, a.regularisation, a.max_iterations,
                         nu_r, np.ascontiguousarray(dem), eps, efforts, residual, achieved)
         efforts_to_commands_kernel(a.act, nu_r, efforts, cmd)
@@ -743,7 +665,7 @@ class ControlStack:
         ----------
         t : float
             Time of the first step, s.
-        measurement : (12,) array_like
+        measurement : (N_MEAS,) array_like
             The initial condition [eta, nu].
         reference : (3,) array_like
             The references at ``t`` (u_d, psi_d, z_d).
@@ -764,14 +686,14 @@ class ControlStack:
             raise ValueError("reference must be 3 and trim_force 6 finite values")
         state = np.zeros(self.state_size)
         cmd = np.zeros(self.n_act)
-        stack_trim_kernel(self.arrays, state, float(t), meas, ref, np.ascontiguousarray(tf), cmd)
+        _stack_trim_kernel(self.arrays, state, float(t), meas, ref, np.ascontiguousarray(tf), cmd)
         return state, cmd
 
     @staticmethod
     def _measurement(measurement) -> np.ndarray:
-        meas = _real_vector(measurement, "measurement", (12,), " = [eta, nu]")
+        meas = _real_vector(measurement, "measurement", (N_MEAS,), " = [eta, nu]")
         if not np.all(np.isfinite(meas)):
-            raise ValueError("measurement must be 12 finite values [eta, nu]")
+            raise ValueError(f"measurement must be {N_MEAS} finite values [eta, nu]")
         return meas
 
     def decode_info(self, info: np.ndarray) -> dict:
@@ -790,10 +712,10 @@ class ControlStack:
         d["output_limited"] = bool(flags & FLAG_OUTPUT_LIMITED)
         d["demand"] = info[I_DEMAND:I_DEMAND + 6].copy()
         d["residual"] = info[I_RESIDUAL:I_RESIDUAL + 6].copy()
-        d["efforts"] = info[I_EFFORT:I_EFFORT + self.n_act].copy()
+        L, n = self.layout, self.n_act
+        d["efforts"] = info[L.i_effort:L.i_effort + n].copy()
         if self.fault_tolerant:
-            n = self.n_act
-            d["health"] = info[N_INFO_FIXED + n:N_INFO_FIXED + 2 * n].copy()
-            d["stuck_position"] = info[N_INFO_FIXED + 2 * n:N_INFO_FIXED + 3 * n].copy()
-            d["uncontrollable"] = info[N_INFO_FIXED + 3 * n + 12:N_INFO_FIXED + 3 * n + 18] > 0.5
+            d["health"] = info[L.i_health:L.i_health + n].copy()
+            d["stuck_position"] = info[L.i_stuck:L.i_stuck + n].copy()
+            d["uncontrollable"] = info[L.i_uncontrollable:L.i_uncontrollable + N_DOF] > 0.5
         return d

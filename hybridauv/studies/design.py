@@ -1,9 +1,11 @@
 """The gain procedure: one design rule for every law and every vehicle (docs/control.md, "Gains").
 
-:func:`design` applies it to a vehicle file (matrix or coefficient form) and gives the
-three controllers (MSC, S-plane, PID) as validated configurations; :func:`write_design`
-writes them as ``msc_<vehicle>.toml``, ``splane_<vehicle>.toml``, ``pid_<vehicle>.toml``
-(the CLI's ``hybridauv design``). The shipped controllers are its output (a test checks it).
+:func:`design` applies it to a vehicle file (any form) and gives one controller per
+registered law (:mod:`hybridauv.control.laws`: MSC, S-plane, PID and any law registered
+from outside) as validated configurations; :func:`write_design` writes them as
+``<kind>_<vehicle>.toml`` (the CLI's ``hybridauv design``). The procedure derives the same
+quantities for every law (:func:`design_inputs`); each law maps them onto its own keys
+(its module's ``design_section``). The shipped controllers are its output (a test checks it).
 
 The same for every law:
 
@@ -37,9 +39,11 @@ import numpy as np
 from ..actuators.models import PROPELLER, SURFACE, TUNNEL_THRUSTER, actuator_effectiveness, build_actuators
 from ..allocation.distribution import allocation_masks, dof_authority_kernel
 from ..allocation.switching import SWITCH_SMOOTH, switching_weight_kernel
-from ..control.config import Allocation, ControllerConfig, controller_from_mapping
+from ..control.config import Allocation, ControllerBase, DesignInputs
+from ..control.laws import controller_from_mapping, law_kinds, law_module
 from ..core.errors import ConfigError
 from ..core.files import atomic_write_text
+from ..core.state import ACTUATORS_START, CONTROLLED_DOFS, NU_START
 from ..simulation.plant import build_plant, initial_state, make_workspace, plant_rhs
 from .tuning import controller_to_toml
 
@@ -62,7 +66,7 @@ STIFFNESS_RATIO = 2.0  # pitch stiffness = 2 x the hull's pitch-moment slope
 LINEAR_H = 0.5  # integrate while |h(k1 e)| <= 0.5: the near-linear part of the S curve
 #: A DOF's actuator counts when it gives at least this share of the DOF's largest one.
 MIN_SHARE = 1e-3
-DOF_INDEX = {"surge": 0, "heave": 2, "pitch": 4, "yaw": 5}
+DOF_INDEX = CONTROLLED_DOFS
 
 
 @dataclass(frozen=True)
@@ -181,14 +185,14 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
     u1, u2 = PAPER["u1"], PAPER["u2"]
     plant = build_plant(vehicle)
     M = np.linalg.inv(plant.body.M_inv)
-    ws = make_workspace(12 + plant.n_act)
-    xdot = np.zeros(12 + plant.n_act)
+    ws = make_workspace(ACTUATORS_START + plant.n_act)
+    xdot = np.zeros(ACTUATORS_START + plant.n_act)
     cmd0 = np.zeros(plant.n_act)
 
     def force(nu):  # hull + restoring generalised force (N, N m), actuators at rest
         x = initial_state(plant, eta=[0, 0, 10.0, 0, 0, 0], nu=nu, actuators=cmd0)
         plant_rhs(plant, x, cmd0, np.zeros(3), ws, xdot)
-        return M @ xdot[6:12]
+        return M @ xdot[NU_START:ACTUATORS_START]
 
     static = -force(np.zeros(6))
     du = 1e-3 * u
@@ -300,55 +304,50 @@ def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFact
     return k1 / (2.0 * integral_time), band
 
 
-def design_mappings(vehicle, design_speed: float | None = None,
-                    factors: DerivedFactors = DerivedFactors()) -> dict[str, dict]:
-    """The three controllers as TOML-ready mappings: {"msc": ..., "splane": ..., "pid": ...}."""
-    facts = vehicle_facts(vehicle, design_speed)
+def design_inputs(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) -> dict[str, DesignInputs]:
+    """What the procedure hands every law for each DOF section (the same for every law)."""
     surf = surfaces(facts, factors)
-    u_star = facts.design_speed
     out = {}
-    msc = _common(vehicle, facts, "msc", f"MSC (eq. 4-6, 17) for {vehicle.name}: the paper's gains, "
-                  f"the rest by the gain procedure at u* = {u_star:.4g} m/s")
-    spl = _common(vehicle, facts, "splane", f"S-plane (eq. 3) for {vehicle.name}: the MSC's surfaces without "
-                  f"its two modifications (adaptive offset instead of G_hat, no speed factor)")
-    pid = _common(vehicle, facts, "pid", f"PID for {vehicle.name}: the S-plane surface linearised at e = 0, "
-                  f"the same integral")
     for dof in DOF_INDEX:
-        base = {"force_scale": facts.force_scale[dof], "error_scale": 1.0, "rate_scale": 1.0}
         s = surf[dof]
+        base = {"force_scale": facts.force_scale[dof], "error_scale": 1.0, "rate_scale": 1.0}
         if dof == "surge":
             base["rate_scale"] = s["rate_scale"]
-            acc = {"ks": s["ks"], "k1": s["k1"], "k2": s["k2"], "accumulation_time": s["accumulation_time"],
-                   "output_limit": 100.0}
-            msc[dof] = dict(base, **acc)
-            spl[dof] = dict(base, **acc)
-            k_acc = s["ks"] / (2.0 * s["accumulation_time"])
-            ratio = facts.force_scale[dof] / facts.authority_design[dof]
-            kp = k_acc * s["k2"] / s["rate_scale"] * ratio
-            pid[dof] = dict(base, kp=kp, ki=k_acc * s["k1"], kd=0.0, integral_limit=100.0,
-                            integral_band=math.inf, output_limit=100.0)  # the accumulator has no band
-            continue
-        rate, band = _integral(dof, s, facts, factors)
-        msc[dof] = dict(base, ks=s["ks"], k1=s["k1"], k2=s["k2"], alpha=s["alpha"], g_hat=s["g_hat"],
-                        output_limit=300.0)
-        spl[dof] = dict(base, ks=s["ks"], k1=s["k1"], k2=s["k2"], offset_rate=rate, offset_band=band,
-                        offset_max=1.0, output_limit=300.0)
-        pid[dof] = dict(base, kp=s["ks"] * s["k1"] / 2.0, ki=s["ks"] * rate, kd=s["ks"] * s["k2"] / 2.0,
-                        integral_limit=100.0, integral_band=band, output_limit=300.0)
-    out["msc"], out["splane"], out["pid"] = msc, spl, pid
+            rate, band = 0.0, math.inf
+        else:
+            rate, band = _integral(dof, s, facts, factors)
+        out[dof] = DesignInputs(dof=dof, base=base, ks=s["ks"], k1=s["k1"], k2=s["k2"], alpha=s.get("alpha", 0.0),
+                                g_hat=s.get("g_hat", 0.0), accumulation_time=s.get("accumulation_time", 0.0),
+                                integral_rate=rate, integral_band=band, force_scale=facts.force_scale[dof],
+                                authority=facts.authority_design[dof])
+    return out
+
+
+def design_mappings(vehicle, design_speed: float | None = None,
+                    factors: DerivedFactors = DerivedFactors()) -> dict[str, dict]:
+    """Every registered law's controller as a TOML-ready mapping: {"splane": ..., "msc": ..., ...}."""
+    facts = vehicle_facts(vehicle, design_speed)
+    inputs = design_inputs(facts, factors)
+    out = {}
+    for kind in law_kinds():
+        law = law_module(kind)
+        data = _common(vehicle, facts, kind, law.design_description(vehicle.name, facts.design_speed))
+        for dof, d in inputs.items():
+            data[dof] = law.design_section(d)
+        out[kind] = data
     return out
 
 
 def design(vehicle, design_speed: float | None = None,
-           factors: DerivedFactors = DerivedFactors()) -> dict[str, ControllerConfig]:
-    """The procedure's controllers for ``vehicle``, validated: {"msc", "splane", "pid"}."""
+           factors: DerivedFactors = DerivedFactors()) -> dict[str, ControllerBase]:
+    """The procedure's controllers for ``vehicle``, validated: one per registered law, by kind."""
     maps = design_mappings(vehicle, design_speed, factors)
     return {k: controller_from_mapping(m, f"design of {vehicle.name} ({k})") for k, m in maps.items()}
 
 
 def design_texts(vehicle, design_speed: float | None = None,
                  factors: DerivedFactors = DerivedFactors()) -> dict[str, str]:
-    """File name -> TOML text of the three designed controllers."""
+    """File name -> TOML text of the designed controllers (one per registered law)."""
     facts = vehicle_facts(vehicle, design_speed)
     cfgs = design(vehicle, design_speed, factors)
     speed = "" if design_speed is None else f" --speed {design_speed:g}"
@@ -365,7 +364,8 @@ def design_texts(vehicle, design_speed: float | None = None,
 
 
 def write_design(vehicle, out: Path, design_speed: float | None = None) -> list[Path]:
-    """Write ``msc_/splane_/pid_<vehicle>.toml`` into ``out`` (atomically); returns the paths."""
+    """Write ``<kind>_<vehicle>.toml`` for every registered law into ``out`` (atomically);
+    returns the paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     return [atomic_write_text(out / name, text) for name, text in design_texts(vehicle, design_speed).items()]

@@ -42,9 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..stack.stack import ControlStack
+from ..core.state import CHANNELS, N_MEAS, N_POSE_VELOCITY
+from ..stack.stack import ControlStack, stack_layout_for
 from ..analysis.report import DOF_SIGNALS, dof_metrics
-from ..control.config import ControllerConfig, check_against_vehicle
+from ..control.config import ControllerBase
 from ..core.errors import ConfigError, SimulationDiverged
 from ..scenarios.runner import RunResult, control_timing, dof_actuators, start_state, variant_controller
 from ..analysis.health import run_health
@@ -101,7 +102,7 @@ class StudyController:
     """One controller of a study, with what its runs need precomputed."""
 
     label: str
-    config: ControllerConfig
+    config: ControllerBase
     references: np.ndarray  # (n_control, 3) u_d, psi_d, z_d per control step
     log_every: int | str
     current: np.ndarray | None = None  # (n_control, 3) m/s NED if the scenario's current varies
@@ -214,15 +215,16 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
     entries = []
     for v in sc.variants:
         cfg = variant_controller(sc, v, vehicle)
-        check_against_vehicle(cfg, vehicle)
         period, _ = control_timing(sc, cfg)
         n_control = int(round(duration / period))
         if n_control < 2:
             raise ConfigError(f"--duration {duration} s: shorter than two control periods ({period} s)")
         every = _log_every(sc)
         spc = int(round(period / sc.scenario.plant_step))
+        n_act = len(vehicle.actuators)
         check_run_memory(f"scenario '{sc.name}', {v.label}, {duration:g} s", n_control, spc,
-                         spc if every == "control" else every, len(vehicle.actuators))
+                         spc if every == "control" else every, N_POSE_VELOCITY + n_act,
+                         stack_layout_for(cfg, n_act, v.fault_tolerant), bool(sc.faults))
         refs = sc.reference_table(np.arange(n_control) * period)
         every = _log_every(sc)
         current = None
@@ -234,7 +236,7 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
     perturbations = check_perturbations(items, vehicle, sc)
     if trajectory_signals is None:
         trajectory_signals = tuple(DOF_TRAJECTORY[p] for p in dict.fromkeys(sc.scenario.panels))
-    known = {"x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"}
+    known = set(CHANNELS)
     bad = [s for s in trajectory_signals if s not in known]
     if bad:
         raise ConfigError(f"trajectory signals {bad}: must be state signals {sorted(known)}")
@@ -354,7 +356,7 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, reused: BatchO
         draws = study.perturbations.draw(rng)
         cond = study.perturbations.apply(study.vehicle, study.scenario, draws)
         n_noise = max(c.n_control for c in study.controllers)
-        noise = rng.standard_normal((n_noise, 12)) * cond.noise_std
+        noise = rng.standard_normal((n_noise, N_MEAS)) * cond.noise_std
         plant = build_plant(cond.vehicle)
     except Exception as err:  # a draw the checks let through but the plant refuses
         rows = [{**base, "controller": c.label, "status": RUN_ERROR, "message": f"perturbation: {err}"[:500],

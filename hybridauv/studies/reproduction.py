@@ -80,9 +80,10 @@ class SweepJob:
 
     def estimated_seconds(self) -> float:
         from ..simulation.closed_loop import DEFAULT_PLANT_STEP
-        from .sweep import DURATION, LAWS, SPEEDS
+        from ..control.laws import law_kinds
+        from .sweep import DURATION, SPEEDS
 
-        steps = len(SPEEDS) * len(LAWS) * sum(DURATION.values()) / DEFAULT_PLANT_STEP
+        steps = len(SPEEDS) * len(law_kinds()) * sum(DURATION.values()) / DEFAULT_PLANT_STEP
         return steps * SECONDS_PER_PLANT_STEP + SECONDS_PER_FIGURE_PANEL
 
     def run(self, formats, relative_to) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..analysis.report import claims_for_variants, evaluate_claims, run_metrics
-from ..control.config import controller_from_mapping
+from ..control.laws import controller_from_mapping, law_kinds
 from ..core.provenance import source_fingerprint
 from ..scenarios.runner import prepare, run_variant
 from ..scenarios.schema import builtin_scenarios, load_scenario
@@ -30,7 +30,6 @@ PROVENANCE = "sensitivity.json"
 #: The study as last measured by the project (``hybridauv sensitivity --out`` this folder),
 #: shown by ``reproduce`` when its output folder holds no study of its own.
 SHIPPED = Path(__file__).resolve().parent / "data" / "sensitivity"
-LAW_NAMES = ("msc", "splane", "pid")
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,7 @@ def _verdicts(scenarios, factors: DerivedFactors | None) -> dict[tuple[str, str]
             designed[vehicle.name] = design_mappings(vehicle, None, factors)
         results = []
         for variant, cfg in configs:
-            if factors is not None and variant.controller in LAW_NAMES:
+            if factors is not None and variant.controller in law_kinds():
                 data = dict(designed[vehicle.name][cfg.kind])
                 data["switching"] = cfg.switching.model_dump()
                 data["controller"] = cfg.controller.model_dump()

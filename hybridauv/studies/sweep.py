@@ -28,6 +28,7 @@ from ..analysis.metrics import angle_error, iae, step_metrics
 from ..analysis.outputs import ExperimentOutput
 from ..analysis.report import ClaimResult, MetricRow
 from ..core.errors import SimulationDiverged
+from ..control.laws import law_kinds
 from ..scenarios.runner import dof_actuators, resolve_controller
 from ..scenarios.schema import Claim
 from ..simulation.closed_loop import run_closed_loop
@@ -41,7 +42,6 @@ from ..vehicle.forms import load_vehicle
 NAME = "speed_sweep"
 #: m/s: 0.65 is inside the 0.5-0.8 m/s switching band; 3.0 is 83 % of oid1's 3.6 m/s top.
 SPEEDS = (0.65, 1.0, 1.5, 2.0, 2.5, 3.0)
-LAWS = ("msc", "splane", "pid")
 DEPTH = 5.0  # m, the depth the runs start at
 DEPTH_STEP = 2.0  # m, deeper
 HEADING_STEP = math.radians(30.0)
@@ -106,9 +106,10 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | Non
             "settling_time": sm.settling_time, "settled_error": float(np.abs(err[late]).max())}
 
 
-def run_sweep(vehicle_name: str = "oid1", speeds=SPEEDS, laws=LAWS, health: list | None = None) -> list[SweepRecord]:
+def run_sweep(vehicle_name: str = "oid1", speeds=SPEEDS, laws=None, health: list | None = None) -> list[SweepRecord]:
     """Every (speed, law, DOF) run of the sweep, as long-format records (and each run's
-    health checks appended to ``health``)."""
+    health checks appended to ``health``); ``laws``: kinds, default every registered law."""
+    laws = law_kinds() if laws is None else laws
     vehicle = load_vehicle(vehicle_name)
     plant = build_plant(vehicle)
     out = []

@@ -39,21 +39,15 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.report import DOF_SIGNALS
-from ..control.config import ControllerConfig, controller_from_mapping
+from ..control.config import ControllerBase
+from ..control.laws import controller_from_mapping, law_module
+from ..core.state import CONTROLLED_DOFS
 from ..core.config import FrozenModel, toml_document
 from ..core.errors import ConfigError
 from ..core.files import atomic_write
 from .montecarlo import COMPLETED, MonteCarloStudy, make_study, run_seeds, simulate_run
 
-#: Gains tuned by default, per controller kind (DOF section . key); zero-valued ones are skipped.
-DEFAULT_GAINS = {
-    "msc": tuple(f"{d}.{k}" for d in ("surge", "heave", "pitch", "yaw") for k in ("ks", "k1", "k2")),
-    "splane": tuple(f"{d}.{k}" for d in ("surge", "heave", "pitch", "yaw") for k in ("k1", "k2")),
-    "pid": tuple(f"{d}.{k}" for d in ("surge", "heave", "pitch", "yaw") for k in ("kp", "ki", "kd")),
-}
-#: Keys of a DOF section that are gains (others, such as force_scale, are not searched).
-GAIN_KEYS = {"ks", "k1", "k2", "g_hat", "alpha", "kp", "ki", "kd", "offset_rate", "accumulation_time"}
-DOF_SECTIONS = ("surge", "heave", "pitch", "yaw")
+DOF_SECTIONS = tuple(CONTROLLED_DOFS)
 
 
 class TuneCost(FrozenModel):
@@ -99,15 +93,15 @@ class GainRange:
     log: bool
 
 
-def _get_gain(cfg: ControllerConfig, name: str) -> float:
+def _get_gain(cfg: ControllerBase, name: str) -> float:
     section, _, key = name.partition(".")
     return float(getattr(getattr(cfg, section), key))
 
 
-def parse_gains(text: str | None, cfg: ControllerConfig, factor: float) -> tuple[GainRange, ...]:
+def parse_gains(text: str | None, cfg: ControllerBase, factor: float) -> tuple[GainRange, ...]:
     """``--gains`` (comma-separated ``section.key`` or ``section.key=LOW:HIGH``) into ranges.
 
-    Default: the kind's :data:`DEFAULT_GAINS` whose start value is > 0. A gain without
+    Default: the law's ``TUNED`` gains (:mod:`hybridauv.control.laws`) whose start value is > 0. A gain without
     a range searches ``[start / factor, start * factor]`` log-uniformly (start > 0 needed).
     """
     if factor <= 1.0:
@@ -115,7 +109,7 @@ def parse_gains(text: str | None, cfg: ControllerConfig, factor: float) -> tuple
     if text:
         items = [t.strip() for t in text.split(",") if t.strip()]
     else:
-        items = [g for g in DEFAULT_GAINS[cfg.kind] if _get_gain(cfg, g) > 0]
+        items = [g for g in law_module(cfg).TUNED if _get_gain(cfg, g) > 0]
     out, seen = [], set()
     for item in items:
         m = re.match(r"^([a-z]+)\.([a-z_0-9]+)(?:=([^:]+):(.+))?$", item)
@@ -127,8 +121,9 @@ def parse_gains(text: str | None, cfg: ControllerConfig, factor: float) -> tuple
         if section not in DOF_SECTIONS:
             raise ConfigError(f"--gains '{item}': section '{section}' is not one of {list(DOF_SECTIONS)}")
         dof = getattr(cfg, section)
-        if key not in type(dof).model_fields or key not in GAIN_KEYS:
-            keys = sorted(k for k in type(dof).model_fields if k in GAIN_KEYS)
+        gain_keys = law_module(cfg).GAIN_KEYS
+        if key not in type(dof).model_fields or key not in gain_keys:
+            keys = sorted(k for k in type(dof).model_fields if k in gain_keys)
             raise ConfigError(f"--gains '{item}': '{key}' is not a gain of a {cfg.kind} {section} section "
                               f"(gains: {keys})")
         if name in seen:
@@ -156,7 +151,7 @@ def parse_gains(text: str | None, cfg: ControllerConfig, factor: float) -> tuple
     return tuple(out)
 
 
-def with_gains(cfg: ControllerConfig, gains: dict[str, float], description: str | None = None) -> ControllerConfig:
+def with_gains(cfg: ControllerBase, gains: dict[str, float], description: str | None = None) -> ControllerBase:
     """A copy of ``cfg`` with ``gains`` (``section.key`` -> value), validated."""
     data = cfg.model_dump()
     for name, value in gains.items():
@@ -168,7 +163,7 @@ def with_gains(cfg: ControllerConfig, gains: dict[str, float], description: str 
 
 
 # --------------------------------------------------------------------------- TOML
-def controller_to_toml(cfg: ControllerConfig, header: list[str] = ()) -> str:
+def controller_to_toml(cfg: ControllerBase, header: list[str] = ()) -> str:
     """A controller file (TOML) that :func:`~hybridauv.control.config.load_controller` reads back
     to an equal configuration."""
     return toml_document(cfg.model_dump(), header)
@@ -179,7 +174,7 @@ def controller_to_toml(cfg: ControllerConfig, header: list[str] = ()) -> str:
 class TuneTask:
     """What a worker needs to evaluate a set of gains (sent once)."""
 
-    base: ControllerConfig
+    base: ControllerBase
     gains: tuple[GainRange, ...]
     studies: tuple[MonteCarloStudy, ...]  # one per scenario, single controller (the base)
     draws: tuple[tuple[int, int], ...]  # (run, run_seed) of every draw
@@ -279,7 +274,7 @@ class TuneResult:
     trials: list  # TrialResult, in trial order
     best: TrialResult
     start: TrialResult
-    best_config: ControllerConfig
+    best_config: ControllerBase
     wall_time: float = 0.0
     #: why the search stopped before its budget (Ctrl-C, SIGTERM); "" if it did not
     interrupted: str = ""
