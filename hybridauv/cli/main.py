@@ -29,6 +29,7 @@ from ..core.interrupts import stop_on_sigterm
 from ..control.laws import law_kinds
 from .common import echo_health, exit_if_unhealthy
 from .common import fail as _fail
+from .options import formats_option, progress_option
 
 #: The registered laws' kinds, for the options' help.
 _KINDS = ", ".join(law_kinds())
@@ -95,6 +96,23 @@ def parse_settings(vehicle, settings: tuple[str, ...]) -> dict[str, float]:
 class _Group(click.Group):
     """Turn every error into one clear line and its exit code (``docs/errors.md``), never a traceback."""
 
+    def main(self, *args, standalone_mode: bool = True, **kwargs):
+        """Bad options and arguments as one line too (click's own report is four), exit 2."""
+        try:
+            code = super().main(*args, standalone_mode=False, **kwargs)
+        except click.ClickException as err:
+            where = err.ctx.command_path if getattr(err, "ctx", None) is not None else "hybridauv"
+            message = err.format_message().replace("\n", " ")
+            if isinstance(err, click.UsageError):
+                _fail(f"{where}: {message} (see {where} --help)", ExitCode.BAD_INPUT)
+            _fail(f"{where}: {message}", ExitCode(err.exit_code) if err.exit_code in set(ExitCode) else
+                  ExitCode.INTERNAL)
+        except click.exceptions.Abort:
+            _fail("interrupted", ExitCode.INTERRUPTED)
+        if not standalone_mode:
+            return code
+        sys.exit(code if isinstance(code, int) else 0)
+
     def invoke(self, ctx):
         # SIGTERM stops a command as Ctrl-C does (exit 130, what was computed so far kept).
         signal.signal(signal.SIGTERM, stop_on_sigterm)
@@ -158,7 +176,8 @@ def vehicles_cmd(vehicle_files):
 @click.option("--rudder", default=None, help="rudder angle for turning-circle/zigzag (rad or NNdeg)")
 @click.option("--switch", "switch_heading", default="20deg", show_default=True,
               help="zig-zag heading change that reverses the rudder")
-@click.option("--rudder-name", default="rudder", show_default=True)
+@click.option("--rudder-name", default="rudder", show_default=True,
+              help="the actuator --rudder sets (turning-circle, zigzag)")
 @click.option("--plant-step", type=float, default=0.02, show_default=True, help="RK4 step, s")
 @click.option("--sample-dt", type=float, default=0.1, show_default=True, help="log interval, s")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
@@ -355,7 +374,8 @@ def design_cmd(vehicle, out, speed):
 
 
 @main.command("sensitivity")
-@click.option("--out", type=click.Path(file_okay=False), default="results/sensitivity", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False), default="results/sensitivity", show_default=True,
+              help="results folder")
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s")
 def sensitivity_cmd(out, duration):
     """Every claim of the figure experiments judged again with each derived constant of the
@@ -389,7 +409,7 @@ def scenarios_cmd():
               help=f"run only this controller (a law's kind: {_KINDS}; or a TOML file)")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
-@click.option("--formats", default="png,svg", show_default=True, help="figure formats")
+@formats_option
 @vehicle_option
 @strict_option
 def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
@@ -408,7 +428,7 @@ def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
               help="comma-separated controllers to run on the same scenario")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
-@click.option("--formats", default="png,svg", show_default=True)
+@formats_option
 @vehicle_option
 @strict_option
 def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
@@ -424,10 +444,10 @@ def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
 
 
 @main.command("reproduce")
-@click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True,
+              help="results folder (one subfolder per experiment)")
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s (for a quick look)")
-@click.option("--formats", default="png", show_default=True,
-              help="figure formats, e.g. png,svg for vector figures too (about a fifth more time)")
+@formats_option
 @strict_option
 def reproduce_cmd(out, duration, formats, strict):
     """Reproduce the paper's experiments (figures 2 and 4-7), the speed sweep and the fault experiments."""
@@ -518,8 +538,8 @@ def reproduce_cmd(out, duration, formats, strict):
                    "heading=45deg, speed=1; repeatable)")
 @click.option("--saturation-threshold", type=float, default=0.2, show_default=True,
               help="fraction of the run with a command at its limit that marks a run 'saturated'")
-@click.option("--formats", default="png", show_default=True, help="figure formats")
-@click.option("--progress/--no-progress", default=True, show_default=True)
+@formats_option
+@progress_option
 @click.option("--list-parameters", is_flag=True, help="list the parameters --vary accepts and exit")
 @strict_option
 def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, scheduler, out, resume, overwrite,
@@ -587,7 +607,7 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
 @click.option("--controller", "controller", required=True,
               help=f"starting controller: a law's kind ({_KINDS}) or a controller TOML file")
 @click.option("--budget", type=int, default=100, show_default=True, help="number of trials (gain sets evaluated)")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True, help="seed of the search and of the draws")
 @click.option("--gains", default=None, metavar="LIST",
               help="comma-separated SECTION.KEY[=LOW:HIGH] to tune (default: the kind's main gains)")
 @click.option("--range", "factor", type=float, default=4.0, show_default=True,
@@ -604,8 +624,8 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
 @click.option("--workers", type=int, default=None, help="embedded Dask cluster size (default: one per core; 0: no Dask)")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask cluster")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="folder (default results/tune/CONTROLLER)")
-@click.option("--formats", default="png", show_default=True)
-@click.option("--progress/--no-progress", default=True, show_default=True)
+@formats_option
+@progress_option
 def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, duration, effort_weight, scales,
              batch, workers, scheduler, out, formats, progress):
     """Search CONTROLLER's gains minimising tracking error + effort over SCENARIOS (Optuna, seeded)."""

@@ -20,6 +20,7 @@ import click
 from ..control.laws import law_kinds
 from ..core.errors import ConfigError, ExitCode
 from ..core.interrupts import die_with_parent_if_asked
+from .options import formats_option
 
 #: The default endpoint of the two-terminal bench: the onboard node listens, the
 #: simulator connects.
@@ -91,15 +92,20 @@ def _endpoints(listen, connect, default_listen: bool):
     return tuple(listen), tuple(connect)
 
 
-def _check_id(ctx, param, value: str) -> str:
-    if not re.fullmatch(r"[A-Za-z0-9_\-]+", value):
+def _check_id(ctx, param, value: str | None) -> str | None:
+    if value is not None and not re.fullmatch(r"[A-Za-z0-9_\-]+", value):
         raise click.BadParameter(f"'{value}': letters, digits, '_' and '-' only (it is part of the Zenoh keys)")
     return value
 
 
 def _id_option(f):
-    return click.option("--id", "node_id", default="oid1", show_default=True, callback=_check_id,
-                        help="vehicle id: the <id> of the topics hybridauv/<id>/...")(f)
+    return click.option("--id", "node_id", default=None, callback=_check_id,
+                        help="vehicle id: the <id> of the topics hybridauv/<id>/... (default: the vehicle's name)")(f)
+
+
+def _node_id(node_id: str | None, vehicle) -> str:
+    """The --id given, or the vehicle's name made a key part (letters, digits, '_', '-')."""
+    return node_id if node_id is not None else re.sub(r"[^A-Za-z0-9_\-]", "_", vehicle.name)
 
 
 def _endpoint_options(f):
@@ -201,6 +207,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     logger = logging.getLogger("hybridauv.onboard")
     die_with_parent_if_asked()
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
+    node_id = _node_id(node_id, veh)
     cfg, stack, start = node_start(sc, veh, controller)
     safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
     node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None, start)
@@ -277,6 +284,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
     logger = logging.getLogger("hybridauv.vehicle_sim")
     die_with_parent_if_asked()
     sc, veh = _scenario_and_vehicle(scenario, vehicle)
+    node_id = _node_id(node_id, veh)
     check_rate(rate)
     if not (stop_after == 0 or (stop_after > watchdog and math.isfinite(stop_after))):
         raise ConfigError(f"--stop-after {stop_after}: must be 0 (never) or a finite number of s > --watchdog "
@@ -345,9 +353,9 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
 @click.option("--controller", required=True, help=f"controller: a law's kind ({', '.join(law_kinds())}) or a TOML file")
 @click.option("--duration", type=float, default=None, help="s simulated (default: the scenario's)")
 @click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="results folder")
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/sil/SCENARIO)")
 @_foxglove_options
-@click.option("--formats", default="png", show_default=True, help="figure formats")
+@formats_option
 @click.option("--rosbag", is_flag=True, help="also write the recording as a ROS 2 bag (rosbag2, MCAP, CDR) in OUT/rosbag")
 @click.option("--strict", is_flag=True, default=False,
               help="exit 6 when a run fails a health check (docs/health.md)")
@@ -371,6 +379,7 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
     on_vehicle = on_vehicle.with_duration(duration)
     sc = on_vehicle.with_controllers([controller])
     sil_plan(sc, rate)  # everything checked before a process starts
+    out = out or str(Path("results") / "sil" / sc.name)
     fmt = check_formats(formats)
     if foxglove:
         _check_foxglove(foxglove_port)
