@@ -34,7 +34,10 @@ except ImportError:  # an older installation measured as the baseline (--baselin
     from hybridauv.simulation.closed_loop import closed_loop_kernel, run_closed_loop
     from hybridauv.stack.stack import stack_step_kernel
 from hybridauv.simulation.faults import no_faults
-from hybridauv.simulation.open_loop import simulate_constant_input
+try:
+    from hybridauv.simulation.open_loop import _simulate_constant_input
+except ImportError:  # an older installation (--baseline)
+    from hybridauv.simulation.open_loop import simulate_constant_input as _simulate_constant_input
 from hybridauv.simulation.plant import build_plant
 from hybridauv.vehicle.forms import load_vehicle
 
@@ -80,7 +83,7 @@ def main(quiet: bool = False) -> dict:
     cur = np.zeros(3)
 
     def open_loop():
-        return simulate_constant_input(plant, x0, cmd, cur, H, n_steps, 25, out)
+        return _simulate_constant_input(plant, x0, cmd, cur, H, n_steps, 25, out)
 
     open_loop()
     us_open = best_of(open_loop) / n_steps * 1e6

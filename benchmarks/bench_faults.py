@@ -27,10 +27,10 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(os.path.dirname(__file__),
 import numpy as np
 from numba import njit
 
-from hybridauv.allocation.distribution import allocate_kernel
-from hybridauv.allocation.tolerant import allocate_tolerant_kernel
+from hybridauv.allocation.distribution import _allocate_kernel
+from hybridauv.allocation.tolerant import _allocate_tolerant_kernel
 from hybridauv.control.laws import load_controller
-from hybridauv.detection.monitor import detector_step_kernel
+from hybridauv.detection.monitor import _detector_step_kernel
 from hybridauv.simulation.closed_loop import _closed_loop_kernel as closed_loop_kernel
 from hybridauv.simulation.faults import ACT_HOLD_VALUE, no_faults
 from hybridauv.simulation.plant import build_plant
@@ -61,7 +61,7 @@ def _detector_loop(det, start, meas_table, fb_table, period, n_act):
     state = start.copy()
     health, stuck, channels = np.ones(n_act), np.full(n_act, np.nan), np.zeros(12)
     for k in range(meas_table.shape[0]):
-        detector_step_kernel(det, state, period * k, fb_table[k], fb_table[k], meas_table[k], health, stuck,
+        _detector_step_kernel(det, state, period * k, fb_table[k], fb_table[k], meas_table[k], health, stuck,
                              channels)
     return health[0]
 
@@ -74,11 +74,11 @@ def _alloc_loop(ctrl, nus, demands, eps, health, stuck, tolerant, n):
     for k in range(n):
         m = k % nus.shape[0]
         if tolerant:
-            allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale,
+            _allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale,
                                      ctrl.regularisation, ctrl.max_iterations, nus[m], demands[m], eps[m],
                                      health, stuck, ctrl.thr_priority, ctrl.srf_priority, e, r, a, unc)
         else:
-            allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
+            _allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
                             ctrl.max_iterations, nus[m], demands[m], eps[m], e, r, a)
         acc += e[0]
     return acc

@@ -1,10 +1,10 @@
-"""command_to_effort and effort_to_command agree with the plant's actuator forces.
+"""_command_to_effort and _effort_to_command agree with the plant's actuator forces.
 
 For every actuator kind (propeller, table propeller, tunnel thruster, surface, linear fin)
-and every propeller inflow mode ("axial", "speed"): the effort that ``command_to_effort``
+and every propeller inflow mode ("axial", "speed"): the effort that ``_command_to_effort``
 gives at a command, times the actuator's effectiveness column, is the force the plant's
-``actuator_forces`` gives at that command (the linear rows for surfaces); and
-``effort_to_command`` takes that effort back to the command.
+``_actuator_forces`` gives at that command (the linear rows for surfaces); and
+``_effort_to_command`` takes that effort back to the command.
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ from hybridauv.actuators.models import (
     PROPELLER,
     SURFACE,
     TUNNEL_THRUSTER,
-    actuator_effectiveness,
-    actuator_forces,
+    _actuator_effectiveness,
+    _actuator_forces,
     build_actuators,
-    command_to_effort,
-    effort_to_command,
+    _command_to_effort,
+    _effort_to_command,
 )
 from hybridauv.vehicle.forms import builtin_vehicles, load_vehicle
 
@@ -69,7 +69,7 @@ def _plant_force(act, j, nu_r, command):
     efficiency = np.zeros(act.kind.size)
     efficiency[j] = 1.0
     out = np.zeros(6)
-    actuator_forces(act, states, nu_r, out, efficiency)
+    _actuator_forces(act, states, nu_r, out, efficiency)
     return out
 
 
@@ -86,9 +86,9 @@ def test_forward_and_inverse_agree_with_the_plant(case, data, fraction, nu):
     j = data.draw(st.integers(0, act.kind.size - 1), label="actuator")
     nu_r = np.array(nu)
     command = fraction * act.cmd_max[j]
-    effort = command_to_effort(act, j, nu_r, command)
+    effort = _command_to_effort(act, j, nu_r, command)
     b = np.zeros(6)
-    actuator_effectiveness(act, j, nu_r, b)
+    _actuator_effectiveness(act, j, nu_r, b)
     force = _plant_force(act, j, nu_r, command)
     kind, model = act.kind[j], act.force_model[j]
     scale = 1e-9 * (1.0 + np.abs(force).max() + np.abs(b * effort).max())
@@ -111,7 +111,7 @@ def test_forward_and_inverse_agree_with_the_plant(case, data, fraction, nu):
     # branch ahead, its reverse branch astern).
     if kind == PROPELLER:
         assume((command >= 0.0) == (effort >= 0.0) and abs(effort) > 1e-9)
-    assert effort_to_command(act, j, nu_r, effort) == pytest.approx(command, rel=1e-7, abs=1e-7 * act.cmd_max[j])
+    assert _effort_to_command(act, j, nu_r, effort) == pytest.approx(command, rel=1e-7, abs=1e-7 * act.cmd_max[j])
 
 
 @pytest.mark.parametrize("case", [c for c in CASES if c[1] is None])
@@ -120,7 +120,7 @@ def test_surface_columns_are_the_plants_slope_in_straight_flight(case):
     nu_r = np.array([1.7, 0.0, 0.0, 0.0, 0.0, 0.0])
     for j in np.flatnonzero((act.kind == SURFACE) & (act.force_model != FORCE_TABLE)):
         b = np.zeros(6)
-        actuator_effectiveness(act, j, nu_r, b)
+        _actuator_effectiveness(act, j, nu_r, b)
         h = 1e-6
         slope = (_plant_force(act, j, nu_r, h) - _plant_force(act, j, nu_r, -h)) / (2 * h)
         np.testing.assert_allclose(slope, b, rtol=1e-5, atol=1e-6 * np.abs(b).max())
@@ -133,7 +133,7 @@ def test_speed_inflow_propeller_is_the_plants_thrust():
     assert act.par[j, P_INFLOW] == INFLOW_SPEED
     nu_r = np.array([1.5, 0.3, 0.2, 0.0, 0.0, 0.0])
     thrust = _plant_force(act, j, nu_r, 1000.0)[:3] @ act.direction[j] / (1.0 - act.par[j, P_DEDUCTION])
-    assert command_to_effort(act, j, nu_r, 1000.0) == pytest.approx(thrust, rel=1e-12)
+    assert _command_to_effort(act, j, nu_r, 1000.0) == pytest.approx(thrust, rel=1e-12)
     # The axial-flow estimate (the old allocation copy) differs by several per cent.
     axial = _arrays("remus100", INFLOW_AXIAL)
-    assert not math.isclose(command_to_effort(axial, j, nu_r, 1000.0), thrust, rel_tol=0.01)
+    assert not math.isclose(_command_to_effort(axial, j, nu_r, 1000.0), thrust, rel_tol=0.01)

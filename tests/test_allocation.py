@@ -13,11 +13,11 @@ from hybridauv.actuators.models import (
     PROPELLER,
     SURFACE,
     TUNNEL_THRUSTER,
-    actuator_forces,
+    _actuator_forces,
     build_actuators,
-    effort_to_command,
+    _effort_to_command,
 )
-from hybridauv.allocation.distribution import allocate, allocation_masks, effectiveness_matrix
+from hybridauv.allocation.distribution import allocate, allocation_masks, _effectiveness_matrix
 from hybridauv.allocation.switching import (
     hard_switching_weight,
     switching_weight,
@@ -94,7 +94,7 @@ def _feasible_demand(act, thr, srf, u, eps, x_thr):
     """A demand whose thruster share is made by efforts ``x_thr`` (propellers, tunnels)."""
     B = np.zeros((6, act.kind.shape[0]))
     lo, hi = np.zeros(act.kind.shape[0]), np.zeros(act.kind.shape[0])
-    effectiveness_matrix(act, _nu(u), B, lo, hi)
+    _effectiveness_matrix(act, _nu(u), B, lo, hi)
     tau_t = B @ x_thr
     demand = np.zeros(6)
     demand[0] = tau_t[0]
@@ -112,7 +112,7 @@ def test_allocation_reproduces_feasible_demand_through_forward_models(oid1, u, f
     n = act.kind.shape[0]
     B = np.zeros((6, n))
     lo, hi = np.zeros(n), np.zeros(n)
-    effectiveness_matrix(act, _nu(u), B, lo, hi)
+    _effectiveness_matrix(act, _nu(u), B, lo, hi)
     # Thruster efforts: propellers (0, 1) and tunnel thrusters (2, 3) inside their limits.
     x = np.zeros(n)
     for j, f in zip(range(4), frac):
@@ -128,7 +128,7 @@ def test_allocation_reproduces_feasible_demand_through_forward_models(oid1, u, f
     assert np.all(cmd >= act.cmd_min) and np.all(cmd <= act.cmd_max)
     # Forward models (actuator states = commands): Z, M, N from all actuators.
     tau = np.zeros(6)
-    actuator_forces(act, cmd, _nu(u), tau)
+    _actuator_forces(act, cmd, _nu(u), tau)
     x_all = tau[0]
     for i in (2, 4, 5):
         assert tau[i] == pytest.approx(demand[i], abs=1e-6 * scale[i] + 1e-6 * abs(demand[i]))
@@ -136,8 +136,8 @@ def test_allocation_reproduces_feasible_demand_through_forward_models(oid1, u, f
     # propellers' share, all forces minus those with the propellers at zero thrust.
     no_prop = cmd.copy()
     for j in np.flatnonzero(act.kind == PROPELLER):
-        no_prop[j] = effort_to_command(act, j, _nu(u), 0.0)
-    actuator_forces(act, no_prop, _nu(u), tau)
+        no_prop[j] = _effort_to_command(act, j, _nu(u), 0.0)
+    _actuator_forces(act, no_prop, _nu(u), tau)
     assert x_all - tau[0] == pytest.approx(demand[0], abs=1e-6 * scale[0])
     assert np.all(np.abs(res["residual"][[0, 2, 4, 5]]) < 1e-6 * scale[[0, 2, 4, 5]])
 

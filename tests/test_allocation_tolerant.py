@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hybridauv.actuators.models import build_actuators
-from hybridauv.allocation.distribution import allocate, allocation_masks, effectiveness_matrix
+from hybridauv.allocation.distribution import allocate, allocation_masks, _effectiveness_matrix
 from hybridauv.allocation.switching import switching_weight
 from hybridauv.allocation.tolerant import allocate_tolerant
 from hybridauv.control.laws import load_controller
@@ -32,7 +32,7 @@ def _nu(u):
 
 def _B(u):
     B, lo, hi = np.zeros((6, N)), np.zeros(N), np.zeros(N)
-    effectiveness_matrix(ACT, _nu(u), B, lo, hi)
+    _effectiveness_matrix(ACT, _nu(u), B, lo, hi)
     return B, lo, hi
 
 

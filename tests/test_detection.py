@@ -15,7 +15,7 @@ from hybridauv.detection.monitor import (
     CHANNELS,
     DetectionConfig,
     Detector,
-    lag_advance,
+    _lag_advance,
 )
 from hybridauv.scenarios.runner import run_scenario, sensor_noise
 from hybridauv.scenarios.schema import Noise, load_scenario
@@ -66,7 +66,7 @@ def _sustained_departure_time(det, log, j, t_fault):
     cmd = log[f"cmd_{det.actuator_names[j]}"]
     since = None
     for k in range(k0 + 1, len(t)):
-        model = lag_advance(model, cmd[k - 1], a.time_constant[j], a.rate_limit[j], t[k] - t[k - 1])
+        model = _lag_advance(model, cmd[k - 1], a.time_constant[j], a.rate_limit[j], t[k] - t[k - 1])
         if abs(model - stuck) > a.threshold[j]:
             since = t[k - 1] if since is None else since
             if t[k] - since >= a.persistence - 1e-9:
@@ -175,7 +175,7 @@ def test_lag_model_matches_the_plant_actuator():
         a, h = a0, 1e-5
         for _ in range(int(0.5 / h)):
             a += h * min(max((c - a) / T, -rate), rate)
-        assert lag_advance(a0, c, T, rate, 0.5) == pytest.approx(a, abs=1e-4 * max(1.0, abs(c)))
+        assert _lag_advance(a0, c, T, rate, 0.5) == pytest.approx(a, abs=1e-4 * max(1.0, abs(c)))
 
 
 def test_thresholds_are_validated():

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from conftest import make_test_vehicle_dict
 from hybridauv.core.config import toml_document, validate_mapping
 from hybridauv.core.errors import ConfigError, SimulationDiverged
-from hybridauv.core.frames import attitude_transform, eta_dot, rotation
-from hybridauv.simulation.open_loop import run_open_loop, simulate_constant_input
+from hybridauv.core.frames import attitude_transform, _eta_dot, rotation
+from hybridauv.simulation.open_loop import run_open_loop, _simulate_constant_input
 from hybridauv.simulation.plant import TERM_ALL, TERM_DAMPING, TERM_RESTORING, build_plant, initial_state
 from hybridauv.vehicle.dynamics import coriolis_matrix
 from hybridauv.vehicle.params import Vehicle
@@ -36,7 +36,7 @@ def _vehicle(**changes) -> Vehicle:
 def _simulate(plant, x0, cmd, h, duration, current=(0.0, 0.0, 0.0)):
     n = int(round(duration / h))
     out = np.empty((n + 1, x0.shape[0]))
-    status, rows = simulate_constant_input(plant, x0, cmd, np.asarray(current, float), h, n, 1, out)
+    status, rows = _simulate_constant_input(plant, x0, cmd, np.asarray(current, float), h, n, 1, out)
     assert status == 0
     return out[:rows]
 
@@ -67,16 +67,16 @@ def test_coriolis_is_skew_symmetric(nu, nu_r):
 
 @pytest.mark.parametrize("munk", [1.0, 0.3, 0.0])
 def test_coriolis_kernels_match_matrix_form(munk, rng):
-    from hybridauv.vehicle.dynamics import coriolis_added_mass_times_nu
-    from hybridauv.vehicle.rigid_body import coriolis_rigid_body_times_nu
+    from hybridauv.vehicle.dynamics import _coriolis_added_mass_times_nu
+    from hybridauv.vehicle.rigid_body import _coriolis_rigid_body_times_nu
 
     plant = build_plant(_vehicle(added_mass={"diagonal": [2.0, 70.0, 70.0, 0.1, 18.0, 18.0],
                                              "munk_moment_factor": munk}))
     for _ in range(5):
         nu = rng.normal(size=6)
         a, b = np.zeros(6), np.zeros(6)
-        coriolis_rigid_body_times_nu(plant.body, nu, a)
-        coriolis_added_mass_times_nu(plant.hydro.M_A, plant.hydro.munk_factor, nu, b)
+        _coriolis_rigid_body_times_nu(plant.body, nu, a)
+        _coriolis_added_mass_times_nu(plant.hydro.M_A, plant.hydro.munk_factor, nu, b)
         both = a + b
         assert np.allclose(both, coriolis_matrix(plant.body, plant.hydro, nu) @ nu, atol=1e-10)
 
@@ -131,7 +131,7 @@ def test_frame_transforms_invert(angles, nu):
     T = attitude_transform(eta)
     nu = np.asarray(nu)
     d = np.zeros(6)
-    eta_dot(eta, nu, d)
+    _eta_dot(eta, nu, d)
     assert np.allclose(d[:3], R @ nu[:3])
     assert np.allclose(d[3:], T @ nu[3:])
     # Back from earth-frame rates to body rates.

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from hybridauv.actuators.models import actuator_forces, build_actuators
+from hybridauv.actuators.models import _actuator_forces, build_actuators
 from hybridauv.control.laws import load_controller
 from hybridauv.core.errors import ConfigError
 from hybridauv.scenarios.schema import load_scenario
@@ -48,19 +48,19 @@ def test_efficiency_scales_each_actuators_force_exactly(oid1):
     states = np.array([900.0, 700.0, 100.0, -80.0, 0.1, -0.2, 0.15])
     nu_r = np.array([1.6, 0.05, 0.02, 0.0, 0.01, 0.02])
     full = np.zeros(6)
-    actuator_forces(act, states, nu_r, full)
+    _actuator_forces(act, states, nu_r, full)
     for j in range(n):
         own, half = np.zeros(6), np.zeros(6)
         eff = np.ones(n)
         eff[j] = 0.0
-        actuator_forces(act, states, nu_r, own, eff)
+        _actuator_forces(act, states, nu_r, own, eff)
         own = full - own  # actuator j's own force
         eff[j] = 0.5
-        actuator_forces(act, states, nu_r, half, eff)
+        _actuator_forces(act, states, nu_r, half, eff)
         assert np.linalg.norm(own) > 1.0, oid1.actuators[j].name
         assert np.allclose(half, full - 0.5 * own, rtol=1e-12, atol=1e-9)
     none = np.zeros(6)
-    actuator_forces(act, states, nu_r, none, np.zeros(n))
+    _actuator_forces(act, states, nu_r, none, np.zeros(n))
     assert np.all(none == 0.0)
 
 

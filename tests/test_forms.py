@@ -14,7 +14,7 @@ import pytest
 
 from conftest import make_test_vehicle_dict
 from hybridauv.core.config import validate_mapping
-from hybridauv.simulation.open_loop import run_open_loop, simulate_constant_input
+from hybridauv.simulation.open_loop import run_open_loop, _simulate_constant_input
 from hybridauv.simulation.plant import TERM_ACTUATORS, TERM_RESTORING, build_plant, initial_state
 from hybridauv.vehicle import forms
 from hybridauv.vehicle.forms import load_vehicle
@@ -34,7 +34,7 @@ ONE_PER_FORM = [("testsub", "matrix"), ("nps_auv2", "coefficients"), ("remus100"
 def _simulate(plant, x0, cmd, h, duration):
     n = int(round(duration / h))
     out = np.empty((n + 1, x0.shape[0]))
-    status, rows = simulate_constant_input(plant, x0, cmd, np.zeros(3), h, n, 1, out)
+    status, rows = _simulate_constant_input(plant, x0, cmd, np.zeros(3), h, n, 1, out)
     assert status == 0
     return out[:rows]
 

@@ -76,9 +76,9 @@ def test_oid1_full_thrust_gives_about_7_knots_and_cruise_needs_less():
     cruise = run_open_loop(vehicle, {"propeller_port": 985.0, "propeller_starboard": 985.0}, 600.0, speed=2.57)
     assert cruise["u"][-1] == pytest.approx(2.57, rel=0.05)
     # Cruise needs well under full thrust: thrust at 985 rpm over thrust at 1350 rpm, same inflow.
-    from hybridauv.actuators.models import build_actuators, propeller_thrust
+    from hybridauv.actuators.models import build_actuators, _propeller_thrust
 
     act = build_actuators(vehicle)
     j = vehicle.actuator_index("propeller_port")
-    ratio = propeller_thrust(act.par[j], act.rho, 985.0, 2.57) / propeller_thrust(act.par[j], act.rho, 1350.0, 2.57)
+    ratio = _propeller_thrust(act.par[j], act.rho, 985.0, 2.57) / _propeller_thrust(act.par[j], act.rho, 1350.0, 2.57)
     assert ratio < 0.6

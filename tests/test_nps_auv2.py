@@ -23,9 +23,9 @@ from conftest import make_test_vehicle_dict
 from hybridauv.actuators.models import (
     PROPELLER,
     SURFACE,
-    actuator_effectiveness,
-    actuator_forces,
-    effort_to_command,
+    _actuator_effectiveness,
+    _actuator_forces,
+    _effort_to_command,
 )
 from hybridauv.analysis.maneuvers import turning_circle_metrics
 from hybridauv.core.config import toml_document, validate_mapping
@@ -35,14 +35,14 @@ from hybridauv.simulation.plant import (
     TERM_ALL,
     build_plant,
     plant_derivative,
-    rk4_step,
+    _rk4_step,
 )
 from hybridauv.vehicle.coefficients import (
     CoefficientArrays,
     CoefficientVehicle,
     coefficient_forces,
     parse_coefficient_name,
-    propeller_u_epsilon,
+    _propeller_u_epsilon,
 )
 from hybridauv.vehicle.dynamics import MatrixHydro
 from hybridauv.vehicle.forms import load_vehicle
@@ -218,20 +218,20 @@ def test_u_epsilon_is_the_published_epsilon_times_u(nps_plant, u, rpm):
     prop = pm["advance_gain"] * n / u
     ct, ct1 = pm["ct_gain"] * L**2 * prop * prop / 2, pm["ct_gain"] * L**2 / 2
     eps = -1 + (math.sqrt(ct + 1) - 1) / (math.sqrt(ct1 + 1) - 1)
-    assert propeller_u_epsilon(nps_plant.hydro, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
+    assert _propeller_u_epsilon(nps_plant.hydro, u, rpm) == pytest.approx(u * eps, rel=1e-10, abs=1e-12)
 
 
 def test_epsilon_vanishes_at_the_self_propelled_point_and_is_finite_at_rest(nps_plant):
     coef = nps_plant.hydro
     rpm = 1200.0
     u_sp = 0.012 * rpm * 2 * math.pi / 60  # prop = 1
-    assert propeller_u_epsilon(coef, u_sp, rpm) == pytest.approx(0.0, abs=1e-12)
-    at_rest = propeller_u_epsilon(coef, 0.0, rpm)
+    assert _propeller_u_epsilon(coef, u_sp, rpm) == pytest.approx(0.0, abs=1e-12)
+    at_rest = _propeller_u_epsilon(coef, 0.0, rpm)
     assert math.isfinite(at_rest) and at_rest > 0.0
     # Continuous through u = 0 and for reversed shaft speed (where the printed formula is complex).
-    assert propeller_u_epsilon(coef, 1e-9, rpm) == pytest.approx(at_rest, rel=1e-6)
-    assert math.isfinite(propeller_u_epsilon(coef, 1.5, -1500.0))
-    assert propeller_u_epsilon(coef, 1.0, 0.0) == -1.0  # no propeller: epsilon = -1
+    assert _propeller_u_epsilon(coef, 1e-9, rpm) == pytest.approx(at_rest, rel=1e-6)
+    assert math.isfinite(_propeller_u_epsilon(coef, 1.5, -1500.0))
+    assert _propeller_u_epsilon(coef, 1.0, 0.0) == -1.0  # no propeller: epsilon = -1
 
 
 def test_self_propelled_speed_at_full_rpm(nps):
@@ -329,7 +329,7 @@ def test_dive_at_5deg_stern_plane(nps):
     c, L, rho = data["hydrodynamics"]["coefficients"], 5.3, 1025.0
     u, w = log["u"][-1], log["w"][-1]
     r3 = 0.5 * rho * L**3
-    eps = propeller_u_epsilon(build_plant(nps).hydro, u, 1500.0) / u
+    eps = _propeller_u_epsilon(build_plant(nps).hydro, u, 1500.0) / u
     d = math.radians(5.0)
     plane_and_munk = r3 * u * u * d * (c["Mds"] + eps * c["Mdsn"]) + r3 * u * w * (c["Muw"] + eps * c["Mwn"])
     restoring = -0.061 * 53400.0 * math.sin(theta)
@@ -338,7 +338,7 @@ def test_dive_at_5deg_stern_plane(nps):
 
 # --------------------------------------------------------------------------- allocation API
 def test_surface_effectiveness_matches_the_table(nps, nps_plant):
-    """dtau/d(delta) from actuator_effectiveness = finite difference of the table at straight flight."""
+    """dtau/d(delta) from _actuator_effectiveness = finite difference of the table at straight flight."""
     act, coef = nps_plant.act, nps_plant.hydro
     u = 1.8
     nu_r = np.array([u, 0, 0, 0, 0, 0.0])
@@ -346,7 +346,7 @@ def test_surface_effectiveness_matches_the_table(nps, nps_plant):
     for j in (RUDDER, STERN, BOW_P, BOW_S):
         assert act.kind[j] == SURFACE
         b = np.zeros(6)
-        lo, hi = actuator_effectiveness(act, j, nu_r, b)
+        lo, hi = _actuator_effectiveness(act, j, nu_r, b)
         assert (lo, hi) == pytest.approx((-math.radians(20), math.radians(20)))
         s_plus = np.array([0, 0, 0, 0, rpm_sp])
         s_minus = s_plus.copy()
@@ -355,13 +355,13 @@ def test_surface_effectiveness_matches_the_table(nps, nps_plant):
         assert np.allclose(b, fd, rtol=1e-5, atol=1e-6)
         assert np.dot(b[:3], act.direction[j]) > 0.0  # along the nominal lift direction
     b = np.zeros(6)
-    actuator_effectiveness(act, RUDDER, nu_r, b)
+    _actuator_effectiveness(act, RUDDER, nu_r, b)
     assert b[5] > 0.0  # positive rudder: bow to starboard
-    actuator_effectiveness(act, STERN, nu_r, b)
+    _actuator_effectiveness(act, STERN, nu_r, b)
     assert b[4] < 0.0 and b[2] < 0.0  # stern plane: lift at the tail, nose down
-    actuator_effectiveness(act, BOW_P, nu_r, b)
+    _actuator_effectiveness(act, BOW_P, nu_r, b)
     assert b[4] > 0.0  # bow plane: nose up
-    actuator_effectiveness(act, STERN, np.zeros(6), b)
+    _actuator_effectiveness(act, STERN, np.zeros(6), b)
     assert np.all(b == 0.0)  # no authority at rest
 
 
@@ -370,18 +370,18 @@ def test_propeller_effort_round_trip(nps_plant):
     assert act.kind[PROP] == PROPELLER
     nu_r = np.array([1.5, 0, 0, 0, 0, 0.0])
     b = np.zeros(6)
-    lo, hi = actuator_effectiveness(act, PROP, nu_r, b)
+    lo, hi = _actuator_effectiveness(act, PROP, nu_r, b)
     assert np.allclose(b, [1, 0, 0, 0, 0, 0])
     c_t = 0.5 * 1025 * 5.3**2 * 0.00385 * 0.012**2
     assert hi == pytest.approx(c_t * (1500 * 2 * math.pi / 60) ** 2, rel=1e-12) and lo == -hi
     for thrust in (-150.0, 0.0, 20.0, 150.0):
-        rpm = effort_to_command(act, PROP, nu_r, thrust)
+        rpm = _effort_to_command(act, PROP, nu_r, thrust)
         states = np.zeros(5)
         states[PROP] = rpm
         tau = np.zeros(6)
-        actuator_forces(act, states, nu_r, tau)
+        _actuator_forces(act, states, nu_r, tau)
         assert tau[0] == pytest.approx(thrust, abs=1e-9)
-    assert effort_to_command(act, PROP, nu_r, 1e6) == 1500.0  # clamped
+    assert _effort_to_command(act, PROP, nu_r, 1e6) == 1500.0  # clamped
 
 
 # --------------------------------------------------------------------------- exactness
@@ -701,7 +701,7 @@ def test_without_speed_the_stack_knows_what_the_surfaces_can_give(nps, nps_confi
     full = {"Z": 0.0, "N": 0.0}
     for label, dof, group in (("Z", 2, PLANES), ("N", 5, ("rudder",))):
         for n in group:
-            lo, hi = actuator_effectiveness(act, names.index(n), np.array([speed, 0, 0, 0, 0, 0.0]), b)
+            lo, hi = _actuator_effectiveness(act, names.index(n), np.array([speed, 0, 0, 0, 0, 0.0]), b)
             full[label] += abs(b[dof]) * hi
     for label in ("Z", "N"):
         assert d[f"authority_{label}"] == pytest.approx(full[label], rel=1e-9, abs=1e-12)

@@ -4,8 +4,9 @@
   no numerical library by itself (the CLI sets its threading before numpy is imported);
 - every name a module lists in ``__all__`` exists and every public function or class there
   is documented;
-- no raw Numba kernel is public in the stages that have their checked doors (a kernel reads
-  out of bounds on wrong shapes; the door refuses them): such kernels carry a ``_`` prefix.
+- no raw Numba kernel is public anywhere (a kernel reads out of bounds on wrong shapes; its
+  checked door refuses them): kernels carry a ``_`` prefix, and every module with public
+  names lists them in ``__all__``.
 """
 
 from __future__ import annotations
@@ -21,10 +22,9 @@ from numba.core.registry import CPUDispatcher
 
 import hybridauv
 
-#: Stages whose raw kernels are private behind checked entry points (the law modules'
-#: contract kernels ``step`` and ``trim_memory`` are reached through the registry only).
-PRIVATE_KERNEL_STAGES = ("control", "stack")
-CONTRACT_KERNELS = {"step", "trim_memory"}
+#: Contract kernels reached through a registry only: a law's ``step`` and ``trim_memory``, a
+#: form's ``forces``.
+CONTRACT_KERNELS = {"step", "trim_memory", "forces"}
 MODULES = sorted(m.name for m in pkgutil.walk_packages(hybridauv.__path__, "hybridauv."))
 
 
@@ -55,7 +55,7 @@ def test_every_listed_public_name_exists_and_is_documented(module_name):
             assert inspect.getdoc(value), f"{module_name}.{name} has no docstring"
 
 
-@pytest.mark.parametrize("module_name", [m for m in MODULES if m.split(".")[1] in PRIVATE_KERNEL_STAGES])
+@pytest.mark.parametrize("module_name", MODULES)
 def test_raw_kernels_are_private_and_modules_list_their_public_names(module_name):
     module = importlib.import_module(module_name)
     public_kernels = [name for name, value in vars(module).items()

@@ -16,11 +16,11 @@ Three kinds, chosen by an integer code per actuator (no string dispatch in kerne
 Every actuator follows a first-order lag with a rate limit:
 a_dot = clip((clip(cmd) - a) / T, -rate, rate); T = 0 means instantaneous.
 
-For allocation, :func:`actuator_effectiveness` gives the generalised force per unit of
+For allocation, :func:`_actuator_effectiveness` gives the generalised force per unit of
 *effort* (N of thrust for propellers and tunnel thrusters, rad for surfaces) at the current
-flow, with the effort limits there; :func:`effort_to_command` inverts the effort to a
-command (thrust -> rpm for a propeller) and :func:`command_to_effort` is its forward map,
-on the same inflow model as the plant (:func:`propeller_inflow`).
+flow, with the effort limits there; :func:`_effort_to_command` inverts the effort to a
+command (thrust -> rpm for a propeller) and :func:`_command_to_effort` is its forward map,
+on the same inflow model as the plant (:func:`_propeller_inflow`).
 """
 
 from __future__ import annotations
@@ -35,12 +35,20 @@ from ..vehicle.actuator_schema import ControlSurface, LinearFin, Propeller, Tunn
 from ..vehicle.forms import table_actuator
 from ..vehicle.params import Vehicle
 
+__all__ = ["PROPELLER", "TUNNEL_THRUSTER", "SURFACE", "COMMAND_UNITS", "EFFORT_UNITS", "P_DIAMETER",
+           "P_KT0", "P_KT_SLOPE", "P_KQ0", "P_KQ_SLOPE", "P_WAKE", "P_REVERSE", "P_TORQUE_SIGN",
+           "P_DEDUCTION", "P_INFLOW", "INFLOW_AXIAL", "INFLOW_SPEED", "T_MAX_THRUST", "T_SPEED_LOSS",
+           "S_AREA", "S_CL_ALPHA", "S_CD0", "S_ASPECT", "S_STALL", "F_AREA", "F_LIFT_SLOPE", "N_PAR",
+           "FORCE_PHYSICAL", "FORCE_TABLE", "FORCE_LINEAR_FIN", "TS_U2", "TS_UABSU", "TP_THRUST",
+           "SURFACE_OSWALD_EFFICIENCY", "ActuatorArrays", "build_actuators", "command_units",
+           "effort_units", "command_limits"]
+
 PROPELLER = 0
 TUNNEL_THRUSTER = 1
 SURFACE = 2
 #: Unit of the command (and state) of each kind, indexed by the kind code.
 COMMAND_UNITS = ("rpm", "N", "rad")
-#: Unit of the effort of each kind (what allocation solves for, :func:`actuator_effectiveness`):
+#: Unit of the effort of each kind (what allocation solves for, :func:`_actuator_effectiveness`):
 #: N of thrust, N, rad.
 EFFORT_UNITS = ("N", "N", "rad")
 
@@ -157,7 +165,7 @@ def command_limits(vehicle: Vehicle, act: ActuatorArrays | None = None) -> dict[
 
 
 @hot_kernel
-def table_propeller_thrust(par, rpm):
+def _table_propeller_thrust(par, rpm):
     """Thrust (N) of a table propeller: par[TP_THRUST] n|n|, n = rpm 2 pi / 60 rad/s."""
     n = rpm * (2.0 * math.pi / 60.0)
     return par[TP_THRUST] * n * abs(n)
@@ -173,7 +181,7 @@ def _local_velocity(nu_r, pos):
 
 
 @hot_kernel
-def propeller_inflow(par, nu_r, pos, d):
+def _propeller_inflow(par, nu_r, pos, d):
     """The speed u_a (m/s) of V_a = (1 - w) u_a: the axial flow at the propeller, or |nu_r[:3]|."""
     if par[P_INFLOW] == INFLOW_SPEED:
         return math.sqrt(nu_r[0] * nu_r[0] + nu_r[1] * nu_r[1] + nu_r[2] * nu_r[2])
@@ -182,7 +190,7 @@ def propeller_inflow(par, nu_r, pos, d):
 
 
 @hot_kernel
-def fin_plane_dynamic_pressure(rho, nu_r, d):
+def _fin_plane_dynamic_pressure(rho, nu_r, d):
     """1/2 rho U^2 with U^2 = u_r^2 + (nu_r[:3] . d)^2, the flow of CO in a fin's plane (Pa)."""
     vn = nu_r[1] * d[1] + nu_r[2] * d[2]
     return 0.5 * rho * (nu_r[0] * nu_r[0] + vn * vn)
@@ -214,19 +222,19 @@ def _propeller_load(par, rpm, advance_speed, k0, k_slope, scale):
 
 
 @hot_kernel
-def propeller_thrust(par, rho, rpm, advance_speed):
+def _propeller_thrust(par, rho, rpm, advance_speed):
     """Propeller thrust (N) at ``rpm`` and axial inflow ``advance_speed`` (m/s) (see module doc)."""
     return _propeller_load(par, rpm, advance_speed, par[P_KT0], par[P_KT_SLOPE], rho * par[P_DIAMETER] ** 4)
 
 
 @hot_kernel
-def propeller_torque(par, rho, rpm, advance_speed):
+def _propeller_torque(par, rho, rpm, advance_speed):
     """Propeller shaft torque (N m), same form as the thrust with K_Q."""
     return _propeller_load(par, rpm, advance_speed, par[P_KQ0], par[P_KQ_SLOPE], rho * par[P_DIAMETER] ** 5)
 
 
 @hot_kernel
-def surface_lift_coefficient(alpha, cl_alpha, stall):
+def _surface_lift_coefficient(alpha, cl_alpha, stall):
     """C_L(alpha): linear to ``stall`` (rad), then falling linearly to 0 at twice the stall."""
     a = abs(alpha)
     if a <= stall:
@@ -239,13 +247,13 @@ def surface_lift_coefficient(alpha, cl_alpha, stall):
 
 
 @hot_kernel
-def tunnel_thrust_factor(par, surge_speed):
+def _tunnel_thrust_factor(par, surge_speed):
     """Fraction of static thrust a tunnel thruster keeps at forward speed: exp(-c u^2)."""
     return math.exp(-par[T_SPEED_LOSS] * surge_speed * surge_speed)
 
 
 @hot_kernel
-def actuator_forces(act, states, nu_r, out, efficiency=None):
+def _actuator_forces(act, states, nu_r, out, efficiency=None):
     """Generalised force tau (6,) of all actuators at states ``states`` (n,), into ``out``.
 
     ``efficiency`` (n,), optional: each actuator's force factor (1 healthy, 0 no force: an
@@ -268,25 +276,25 @@ def actuator_forces(act, states, nu_r, out, efficiency=None):
             # Table actuators: a surface's force is in the coefficient table (added by the
             # vehicle form); a table propeller gives its thrust here.
             if k == PROPELLER:
-                t = gain * table_propeller_thrust(par, states[j])
+                t = gain * _table_propeller_thrust(par, states[j])
                 _add_force(out, pos, t * d[0], t * d[1], t * d[2])
             continue
         if model == FORCE_LINEAR_FIN:
             delta = states[j]
-            qa = gain * fin_plane_dynamic_pressure(rho, nu_r, d) * par[F_AREA] * par[F_LIFT_SLOPE]
+            qa = gain * _fin_plane_dynamic_pressure(rho, nu_r, d) * par[F_AREA] * par[F_LIFT_SLOPE]
             lift = qa * delta
             _add_force(out, pos, -qa * delta * delta, lift * d[1], lift * d[2])
             continue
         if k == PROPELLER:
-            ua = propeller_inflow(par, nu_r, pos, d)
-            t = gain * (1.0 - par[P_DEDUCTION]) * propeller_thrust(par, rho, states[j], ua)
+            ua = _propeller_inflow(par, nu_r, pos, d)
+            t = gain * (1.0 - par[P_DEDUCTION]) * _propeller_thrust(par, rho, states[j], ua)
             _add_force(out, pos, t * d[0], t * d[1], t * d[2])
-            qk = -gain * par[P_TORQUE_SIGN] * propeller_torque(par, rho, states[j], ua)
+            qk = -gain * par[P_TORQUE_SIGN] * _propeller_torque(par, rho, states[j], ua)
             out[3] += qk * d[0]
             out[4] += qk * d[1]
             out[5] += qk * d[2]
         elif k == TUNNEL_THRUSTER:
-            t = gain * states[j] * tunnel_thrust_factor(par, nu_r[0])
+            t = gain * states[j] * _tunnel_thrust_factor(par, nu_r[0])
             _add_force(out, pos, t * d[0], t * d[1], t * d[2])
         else:
             ux, uy, uz = _local_velocity(nu_r, pos)
@@ -297,7 +305,7 @@ def actuator_forces(act, states, nu_r, out, efficiency=None):
                 continue
             speed = math.sqrt(speed2)
             alpha = states[j] - math.atan2(vn, abs(ux))
-            cl = surface_lift_coefficient(alpha, par[S_CL_ALPHA], par[S_STALL])
+            cl = _surface_lift_coefficient(alpha, par[S_CL_ALPHA], par[S_STALL])
             cd = par[S_CD0] + cl * cl / (math.pi * SURFACE_OSWALD_EFFICIENCY * par[S_ASPECT])
             qa = gain * 0.5 * rho * par[S_AREA] * speed2
             # Unit vectors in the (x, n) plane: flow direction and its normal.
@@ -309,7 +317,7 @@ def actuator_forces(act, states, nu_r, out, efficiency=None):
 
 
 @hot_kernel
-def actuator_rates(act, states, cmd, out):
+def _actuator_rates(act, states, cmd, out):
     """First-order lag with rate limit: a_dot for every actuator, into ``out`` (n,)."""
     for j in range(act.kind.shape[0]):
         c = min(max(cmd[j], act.cmd_min[j]), act.cmd_max[j])
@@ -323,7 +331,7 @@ def actuator_rates(act, states, cmd, out):
 
 
 @hot_kernel
-def actuator_effectiveness(act, j, nu_r, b_out):
+def _actuator_effectiveness(act, j, nu_r, b_out):
     """Generalised force per unit effort of actuator ``j`` and its effort limits.
 
     Parameters
@@ -351,26 +359,26 @@ def actuator_effectiveness(act, j, nu_r, b_out):
     par = act.par[j]
     k = act.kind[j]
     if act.force_model[j] == FORCE_LINEAR_FIN:
-        g = fin_plane_dynamic_pressure(act.rho, nu_r, d) * par[F_AREA] * par[F_LIFT_SLOPE]
+        g = _fin_plane_dynamic_pressure(act.rho, nu_r, d) * par[F_AREA] * par[F_LIFT_SLOPE]
         _add_force(b_out, pos, 0.0, g * d[1], g * d[2])
         return act.cmd_min[j], act.cmd_max[j]
     if act.force_model[j] == FORCE_TABLE:
         if k == PROPELLER:
             _add_force(b_out, pos, d[0], d[1], d[2])
-            return table_propeller_thrust(par, act.cmd_min[j]), table_propeller_thrust(par, act.cmd_max[j])
+            return _table_propeller_thrust(par, act.cmd_min[j]), _table_propeller_thrust(par, act.cmd_max[j])
         u = nu_r[0]
         for i in range(6):
             b_out[i] = par[TS_U2 + i] * u * u + par[TS_UABSU + i] * u * abs(u)
         return act.cmd_min[j], act.cmd_max[j]
     if k == PROPELLER:
-        ua = propeller_inflow(par, nu_r, pos, d)
+        ua = _propeller_inflow(par, nu_r, pos, d)
         ded = 1.0 - par[P_DEDUCTION]
         _add_force(b_out, pos, ded * d[0], ded * d[1], ded * d[2])
-        t_max = propeller_thrust(par, act.rho, act.cmd_max[j], ua)
-        t_min = propeller_thrust(par, act.rho, act.cmd_min[j], ua)
+        t_max = _propeller_thrust(par, act.rho, act.cmd_max[j], ua)
+        t_min = _propeller_thrust(par, act.rho, act.cmd_min[j], ua)
         return min(t_min, 0.0), max(t_max, 0.0)
     if k == TUNNEL_THRUSTER:
-        f = tunnel_thrust_factor(par, nu_r[0])
+        f = _tunnel_thrust_factor(par, nu_r[0])
         _add_force(b_out, pos, f * d[0], f * d[1], f * d[2])
         return act.cmd_min[j], act.cmd_max[j]
     ux, uy, uz = _local_velocity(nu_r, pos)
@@ -382,7 +390,7 @@ def actuator_effectiveness(act, j, nu_r, b_out):
 
 
 @hot_kernel
-def effort_to_command(act, j, nu_r, effort):
+def _effort_to_command(act, j, nu_r, effort):
     """Invert an effort (N or rad) into actuator ``j``'s command (rpm, N or rad), clamped."""
     k = act.kind[j]
     if k == PROPELLER and act.force_model[j] == FORCE_TABLE:
@@ -392,7 +400,7 @@ def effort_to_command(act, j, nu_r, effort):
         cmd = n * (60.0 / (2.0 * math.pi))
     elif k == PROPELLER:
         par = act.par[j]
-        ua = propeller_inflow(par, nu_r, act.position[j], act.direction[j])
+        ua = _propeller_inflow(par, nu_r, act.position[j], act.direction[j])
         D = par[P_DIAMETER]
         c = act.rho * D ** 4
         if effort >= 0.0:
@@ -410,19 +418,19 @@ def effort_to_command(act, j, nu_r, effort):
 
 
 @hot_kernel
-def command_to_effort(act, j, nu_r, command):
+def _command_to_effort(act, j, nu_r, command):
     """Actuator ``j``'s effort (N of thrust, or rad) at ``command`` (rpm, N or rad).
 
-    The forward map of :func:`effort_to_command`, on the plant's own models: a propeller's
-    thrust T before the deduction (the hull sees (1 - t) T, in :func:`actuator_effectiveness`)
-    at the inflow :func:`propeller_inflow` gives (its ``inflow`` mode honoured), a table
+    The forward map of :func:`_effort_to_command`, on the plant's own models: a propeller's
+    thrust T before the deduction (the hull sees (1 - t) T, in :func:`_actuator_effectiveness`)
+    at the inflow :func:`_propeller_inflow` gives (its ``inflow`` mode honoured), a table
     propeller's c n|n|; a tunnel thruster's effort is its static thrust (N) and a surface's
     its deflection (rad), as commanded.
     """
     if act.kind[j] == PROPELLER:
         par = act.par[j]
         if act.force_model[j] == FORCE_TABLE:
-            return table_propeller_thrust(par, command)
-        ua = propeller_inflow(par, nu_r, act.position[j], act.direction[j])
-        return propeller_thrust(par, act.rho, command, ua)
+            return _table_propeller_thrust(par, command)
+        ua = _propeller_inflow(par, nu_r, act.position[j], act.direction[j])
+        return _propeller_thrust(par, act.rho, command, ua)
     return command

@@ -14,7 +14,7 @@ The paper's "thrust distribution" with its "equilibrium strategy", made explicit
        min || W_f (B x - tau_g) ||^2 + lambda || W_x x ||^2
 
    with B the actuators' effectiveness at the measured velocity
-   (:func:`~hybridauv.actuators.models.actuator_effectiveness`), W_f = 1 / force_scale
+   (:func:`~hybridauv.actuators.models._actuator_effectiveness`), W_f = 1 / force_scale
    (DOF weights) and W_x = effort range (actuator weights), i.e. a weighted
    pseudo-inverse in normalised units: actuators share the work in proportion to what
    they can give ("balanced"). Only actuators assigned to a DOF with a non-zero share
@@ -25,7 +25,7 @@ The paper's "thrust distribution" with its "equilibrium strategy", made explicit
 4. **Residual.** demand minus the force the clamped efforts give (linearised, all
    actuators) is reported per DOF: what nothing could give.
 5. **Inverse models.** Efforts become commands through
-   :func:`~hybridauv.actuators.models.effort_to_command` (thrust -> rpm; N and rad as is).
+   :func:`~hybridauv.actuators.models._effort_to_command` (thrust -> rpm; N and rad as is).
 
 All kernels are pure: demand in, efforts / commands / residual out.
 """
@@ -35,16 +35,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..actuators.models import actuator_effectiveness, effort_to_command
+from ..actuators.models import _actuator_effectiveness, _effort_to_command
 from ..core.state import CONTROLLED_DOFS, CONTROLLED_INDEX
-from .switching import SWITCH_SMOOTH, switching_weight_kernel
+from .switching import SWITCH_SMOOTH, _switching_weight_kernel
+
+__all__ = ["CONTROLLED", "allocation_masks", "allocate"]
 
 #: The controlled DOFs (indices into the 6-DOF generalised force X, Y, Z, K, M, N).
 CONTROLLED = CONTROLLED_INDEX  # the controlled DOFs, surge first (core.state)
 
 
 @njit(cache=True)
-def solve_linear_system(A, b, n, x_out):
+def _solve_linear_system(A, b, n, x_out):
     """Solve A[:n,:n] x = b[:n] by Gaussian elimination with partial pivoting (in place).
 
     ``A`` and ``b`` are overwritten. A (near-)singular pivot gives 0 for that unknown.
@@ -81,11 +83,11 @@ def solve_linear_system(A, b, n, x_out):
 
 
 @njit(cache=True)
-def effectiveness_matrix(act, nu_r, B_out, lo_out, hi_out):
+def _effectiveness_matrix(act, nu_r, B_out, lo_out, hi_out):
     """B (6, n_act): force per unit effort of every actuator at ``nu_r``; effort limits."""
     b = np.zeros(6)
     for j in range(act.kind.shape[0]):
-        lo, hi = actuator_effectiveness(act, j, nu_r, b)
+        lo, hi = _actuator_effectiveness(act, j, nu_r, b)
         lo_out[j] = lo
         hi_out[j] = hi
         for i in range(6):
@@ -93,7 +95,7 @@ def effectiveness_matrix(act, nu_r, B_out, lo_out, hi_out):
 
 
 @njit(cache=True)
-def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg, max_iter,
+def _solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg, max_iter,
                 efforts_out):
     """Saturation-redistributing weighted pseudo-inverse for one actuator group.
 
@@ -170,7 +172,7 @@ def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
             for q in range(nf):
                 Nc[p, q] = N[p, q]
             rhs0[p] = rhs[p]
-        solve_linear_system(N, rhs, nf, sol)
+        _solve_linear_system(N, rhs, nf, sol)
         for _r in range(2):
             for p in range(nf):
                 acc = rhs0[p]
@@ -179,7 +181,7 @@ def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
                 corr_rhs[p] = acc
                 for q in range(nf):
                     N[p, q] = Nc[p, q]
-            solve_linear_system(N, corr_rhs, nf, corr)
+            _solve_linear_system(N, corr_rhs, nf, corr)
             for p in range(nf):
                 sol[p] += corr[p]
         violated = False
@@ -205,7 +207,7 @@ def solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg,
 
 
 @njit(cache=True)
-def group_share(mask, other, usable, i, g, eps):
+def _group_share(mask, other, usable, i, g, eps):
     """(served, share) of group ``g`` (0 thrusters, 1 surfaces) on DOF ``i`` (step 1).
 
     ``served``: an actuator the group may use (``usable``, (n_act,) bool; None: every
@@ -231,7 +233,7 @@ def group_share(mask, other, usable, i, g, eps):
 
 
 @njit(cache=True)
-def allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
+def _allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
                     efforts_out, residual_out, achieved_out):
     """Distribute a demand (6,) over the actuators (steps 1-4 of the module doc).
 
@@ -253,16 +255,16 @@ def allocate_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, dem
     B = np.zeros((6, n_act))
     lo = np.zeros(n_act)
     hi = np.zeros(n_act)
-    effectiveness_matrix(act, nu_r, B, lo, hi)
-    distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
+    _effectiveness_matrix(act, nu_r, B, lo, hi)
+    _distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
                       residual_out, achieved_out)
 
 
 @njit(cache=True)
-def distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
+def _distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
                       residual_out, achieved_out):
-    """:func:`allocate_kernel` given the effectiveness ``B`` (6, n_act) and the effort limits
-    ``lo``, ``hi`` (n_act,) at the measured velocity (:func:`effectiveness_matrix`): for a
+    """:func:`_allocate_kernel` given the effectiveness ``B`` (6, n_act) and the effort limits
+    ``lo``, ``hi`` (n_act,) at the measured velocity (:func:`_effectiveness_matrix`): for a
     caller that needs them for something else too (the stack's authority)."""
     n_act = B.shape[1]
     for j in range(n_act):
@@ -280,7 +282,7 @@ def distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, d
         n_rows = 0
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
-            served, share = group_share(mask, other, None, i, g, eps)
+            served, share = _group_share(mask, other, None, i, g, eps)
             if not served:
                 continue
             target[i] = share * demand[i]
@@ -297,18 +299,18 @@ def distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, d
             if take:
                 members[n_mem] = j
                 n_mem += 1
-        solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg, max_iter,
+        _solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg, max_iter,
                     efforts_out)
     for i in range(6):
         acc = 0.0
         for j in range(n_act):
             acc += B[i, j] * efforts_out[j]
         achieved_out[i] = acc
-    controlled_residual(demand, achieved_out, residual_out)
+    _controlled_residual(demand, achieved_out, residual_out)
 
 
 @njit(cache=True)
-def controlled_residual(demand, achieved, residual_out):
+def _controlled_residual(demand, achieved, residual_out):
     """Unmet demand per DOF: demand - achieved in the controlled rows, 0 elsewhere (N, N m)."""
     for i in range(6):
         residual_out[i] = 0.0
@@ -318,7 +320,7 @@ def controlled_residual(demand, achieved, residual_out):
 
 
 @njit(cache=True)
-def dof_authority_kernel(act, thr_mask, srf_mask, nu_r, eps, out):
+def _dof_authority_kernel(act, thr_mask, srf_mask, nu_r, eps, out):
     """Authority of each controlled DOF at ``nu_r``: the force its actuators give at their
     effort limits, each group weighted by its share (step 1), N or N m.
 
@@ -332,14 +334,14 @@ def dof_authority_kernel(act, thr_mask, srf_mask, nu_r, eps, out):
     B = np.zeros((6, n_act))
     lo = np.zeros(n_act)
     hi = np.zeros(n_act)
-    effectiveness_matrix(act, nu_r, B, lo, hi)
-    authority_kernel(B, lo, hi, thr_mask, srf_mask, eps, out)
+    _effectiveness_matrix(act, nu_r, B, lo, hi)
+    _authority_kernel(B, lo, hi, thr_mask, srf_mask, eps, out)
 
 
 @njit(cache=True)
-def authority_kernel(B, lo, hi, thr_mask, srf_mask, eps, out):
-    """:func:`dof_authority_kernel` given the effectiveness ``B`` (6, n_act) and the effort
-    limits ``lo``, ``hi`` (n_act,) at the measured velocity (:func:`effectiveness_matrix`)."""
+def _authority_kernel(B, lo, hi, thr_mask, srf_mask, eps, out):
+    """:func:`_dof_authority_kernel` given the effectiveness ``B`` (6, n_act) and the effort
+    limits ``lo``, ``hi`` (n_act,) at the measured velocity (:func:`_effectiveness_matrix`)."""
     n_act = B.shape[1]
     thr = np.zeros(6)
     srf = np.zeros(6)
@@ -366,10 +368,10 @@ def authority_kernel(B, lo, hi, thr_mask, srf_mask, eps, out):
 
 
 @njit(cache=True)
-def efforts_to_commands_kernel(act, nu_r, efforts, commands_out):
+def _efforts_to_commands_kernel(act, nu_r, efforts, commands_out):
     """Inverse actuator models: efforts (N or rad) -> commands (rpm, N, rad), clamped."""
     for j in range(act.kind.shape[0]):
-        commands_out[j] = effort_to_command(act, j, nu_r, efforts[j])
+        commands_out[j] = _effort_to_command(act, j, nu_r, efforts[j])
 
 
 # --------------------------------------------------------------------------- Python API
@@ -415,13 +417,13 @@ def allocate(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps=None, u1=0.5,
     nu_r = np.ascontiguousarray(nu_r, dtype=np.float64)
     demand = np.ascontiguousarray(demand, dtype=np.float64)
     if eps is None:
-        eps = switching_weight_kernel(float(nu_r[0]), float(u1), float(u2), SWITCH_SMOOTH, 0.0)
+        eps = _switching_weight_kernel(float(nu_r[0]), float(u1), float(u2), SWITCH_SMOOTH, 0.0)
     n = act.kind.shape[0]
     efforts, residual, achieved, commands = np.zeros(n), np.zeros(6), np.zeros(6), np.zeros(n)
-    allocate_kernel(act, np.ascontiguousarray(thr_mask, dtype=np.float64),
+    _allocate_kernel(act, np.ascontiguousarray(thr_mask, dtype=np.float64),
                     np.ascontiguousarray(srf_mask, dtype=np.float64),
                     np.ascontiguousarray(dof_scale, dtype=np.float64), float(regularisation),
                     int(max_iterations), nu_r, demand, float(eps), efforts, residual, achieved)
-    efforts_to_commands_kernel(act, nu_r, efforts, commands)
+    _efforts_to_commands_kernel(act, nu_r, efforts, commands)
     return {"efforts": efforts, "commands": commands, "residual": residual,
             "achieved": achieved, "eps": float(eps)}

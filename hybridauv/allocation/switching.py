@@ -17,6 +17,9 @@ import math
 import numpy as np
 from numba import njit
 
+__all__ = ["SWITCH_SMOOTH", "SWITCH_HARD", "switching_weight", "switching_weight_slope",
+           "hard_switching_weight"]
+
 #: Smooth switching, eq. 2.
 SWITCH_SMOOTH = 0
 #: Hard switch at one speed (all-thruster below, all-surface at and above).
@@ -24,7 +27,7 @@ SWITCH_HARD = 1
 
 
 @njit(cache=True)
-def switching_weight_kernel(u, u1, u2, mode, u_switch):
+def _switching_weight_kernel(u, u1, u2, mode, u_switch):
     """Surface share eps(u) in [0, 1] (eq. 2); the thruster share is 1 - eps(u).
 
     Parameters
@@ -56,7 +59,7 @@ def switching_weight_kernel(u, u1, u2, mode, u_switch):
 
 
 @njit(cache=True)
-def switching_weight_slope_kernel(u, u1, u2):
+def _switching_weight_slope_kernel(u, u1, u2):
     """d eps / du of the smooth switching function (eq. 2), 1/(m/s); zero outside (u1, u2)."""
     if u <= u1 or u >= u2:
         return 0.0
@@ -87,12 +90,12 @@ def switching_weight(u, u1: float = 0.5, u2: float = 0.8):
     """
     _check_band(u1, u2)
     if np.ndim(u) == 0:
-        return switching_weight_kernel(float(u), float(u1), float(u2), SWITCH_SMOOTH, 0.0)
+        return _switching_weight_kernel(float(u), float(u1), float(u2), SWITCH_SMOOTH, 0.0)
     arr = np.asarray(u, dtype=np.float64)
     out = np.empty_like(arr)
     flat, oflat = arr.ravel(), out.ravel()
     for i in range(flat.size):
-        oflat[i] = switching_weight_kernel(flat[i], u1, u2, SWITCH_SMOOTH, 0.0)
+        oflat[i] = _switching_weight_kernel(flat[i], u1, u2, SWITCH_SMOOTH, 0.0)
     return out
 
 
@@ -100,14 +103,14 @@ def switching_weight_slope(u, u1: float = 0.5, u2: float = 0.8):
     """d eps / du of eq. 2 (1/(m/s)), for checks of smoothness."""
     _check_band(u1, u2)
     if np.ndim(u) == 0:
-        return switching_weight_slope_kernel(float(u), float(u1), float(u2))
+        return _switching_weight_slope_kernel(float(u), float(u1), float(u2))
     arr = np.asarray(u, dtype=np.float64)
-    return np.array([switching_weight_slope_kernel(x, u1, u2) for x in arr.ravel()]).reshape(arr.shape)
+    return np.array([_switching_weight_slope_kernel(x, u1, u2) for x in arr.ravel()]).reshape(arr.shape)
 
 
 def hard_switching_weight(u, u_switch: float = 0.65):
     """Hard switch: 0 below ``u_switch`` (m/s), 1 at and above (the Fig. 2 comparison)."""
     if np.ndim(u) == 0:
-        return switching_weight_kernel(float(u), 0.0, 1.0, SWITCH_HARD, float(u_switch))
+        return _switching_weight_kernel(float(u), 0.0, 1.0, SWITCH_HARD, float(u_switch))
     arr = np.asarray(u, dtype=np.float64)
     return np.where(arr >= u_switch, 1.0, 0.0)

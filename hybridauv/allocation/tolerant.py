@@ -43,8 +43,11 @@ import math
 import numpy as np
 from numba import njit
 
-from .distribution import (CONTROLLED, controlled_residual, distribute_kernel, effectiveness_matrix, group_share,
-                           solve_group)
+from .distribution import (CONTROLLED, _controlled_residual, _distribute_kernel, _effectiveness_matrix, _group_share,
+                           _solve_group)
+
+__all__ = ["PRIORITY_WEIGHT", "MET_TOLERANCE", "DEFAULT_SURFACE_PRIORITY", "DEFAULT_THRUSTER_PRIORITY",
+           "allocate_tolerant"]
 
 #: Weight ratio between consecutive priority levels (normalised units). Large enough that
 #: a pass is close to lexicographic, small enough that four levels keep the normal
@@ -75,7 +78,7 @@ def _solve_with_priority(B, lo, hi, rows, n_rows, members, n_mem, target, dof_sc
                          priority, efforts_out):
     """Solve one group (plain first; by priority levels if the plain result leaves a residual)."""
     n_act = B.shape[1]
-    solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg, max_iter, efforts_out)
+    _solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg, max_iter, efforts_out)
     x = np.zeros(n_act)
     for k in range(n_mem):
         x[members[k]] = efforts_out[members[k]]
@@ -129,7 +132,7 @@ def _solve_with_priority(B, lo, hi, rows, n_rows, members, n_mem, target, dof_sc
             sub_target[i] = target[i]
         for j in range(n_act):
             trial[j] = 0.0
-        solve_group(B, lo, hi, sub_rows, m, members, n_mem, sub_target, scale, reg, max_iter, trial)
+        _solve_group(B, lo, hi, sub_rows, m, members, n_mem, sub_target, scale, reg, max_iter, trial)
         _rows_achieved(B, trial, sub_rows, m, trial_got)
         ok = True
         for q in range(m):
@@ -175,7 +178,7 @@ def _flag_uncontrollable(thr_mask, srf_mask, usable, uncontrollable_out):
 
 
 @njit(cache=True)
-def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
+def _allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
                              stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
                              uncontrollable_out):
     """Distribute ``demand`` (6,) over the usable actuators (module doc, steps 1-4).
@@ -183,7 +186,7 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
     Parameters
     ----------
     act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps
-        As :func:`~hybridauv.allocation.distribution.allocate_kernel`.
+        As :func:`~hybridauv.allocation.distribution._allocate_kernel`.
     health : (n_act,) float64, known force factor of each actuator (1 healthy, 0 unusable)
     stuck_effort : (n_act,) float64, effort of a stuck actuator (N or rad), NaN if not stuck
     thr_priority, srf_priority : (k,) int64, DOF indices in priority order (highest first)
@@ -197,7 +200,7 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
     B = np.zeros((6, n_act))
     lo = np.zeros(n_act)
     hi = np.zeros(n_act)
-    effectiveness_matrix(act, nu_r, B, lo, hi)
+    _effectiveness_matrix(act, nu_r, B, lo, hi)
     usable = np.zeros(n_act, dtype=np.bool_)
     stuck_force = np.zeros(6)
     for j in range(n_act):
@@ -232,7 +235,7 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
         n_rows = 0
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
-            served, share = group_share(mask, other, usable, i, g, eps)
+            served, share = _group_share(mask, other, usable, i, g, eps)
             if not served:
                 continue
             if g == 0:
@@ -277,11 +280,11 @@ def allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, 
             elif math.isfinite(stuck_effort[j]):
                 acc += B[i, j] * efforts_out[j]
         achieved_out[i] = acc
-    controlled_residual(demand, achieved_out, residual_out)
+    _controlled_residual(demand, achieved_out, residual_out)
 
 
 @njit(cache=True)
-def nothing_known_faulty(health, stuck_effort):
+def _nothing_known_faulty(health, stuck_effort):
     """True when every actuator is known healthy (``health`` 1) and none is stuck."""
     for j in range(health.shape[0]):
         if health[j] != 1.0 or math.isfinite(stuck_effort[j]):
@@ -290,7 +293,7 @@ def nothing_known_faulty(health, stuck_effort):
 
 
 @njit(cache=True)
-def plain_is_enough(thr_mask, srf_mask, dof_scale, residual, uncontrollable_out):
+def _plain_is_enough(thr_mask, srf_mask, dof_scale, residual, uncontrollable_out):
     """True when a plain distribution's ``residual`` (6,) meets every controlled row (below
     ``MET_TOLERANCE`` of its force scale) and every controlled DOF has an actuator; writes
     ``uncontrollable_out`` (6,) as the tolerant form would for a healthy vehicle."""
@@ -306,42 +309,42 @@ def plain_is_enough(thr_mask, srf_mask, dof_scale, residual, uncontrollable_out)
 
 
 @njit(cache=True)
-def distribute_fault_aware_kernel(B, lo, hi, act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
+def _distribute_fault_aware_kernel(B, lo, hi, act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
                                   health, stuck_effort, thr_priority, srf_priority, efforts_out, residual_out,
                                   achieved_out, uncontrollable_out):
     """The fault-aware stack's distribution rule: the plain one while it is enough, else the
-    fault-tolerant one (arguments and outputs as :func:`allocate_tolerant_kernel`, plus the
+    fault-tolerant one (arguments and outputs as :func:`_allocate_tolerant_kernel`, plus the
     actuators' effectiveness ``B`` (6, n_act) and effort limits ``lo``, ``hi`` at ``nu_r``,
-    :func:`~hybridauv.allocation.distribution.effectiveness_matrix`).
+    :func:`~hybridauv.allocation.distribution._effectiveness_matrix`).
 
     With every actuator healthy (``health`` all 1), none stuck, every controlled DOF served
     and the demand met by the plain distribution
-    (:func:`~hybridauv.allocation.distribution.distribute_kernel`; every controlled row's
+    (:func:`~hybridauv.allocation.distribution._distribute_kernel`; every controlled row's
     residual below ``MET_TOLERANCE`` of its force scale), that result is used: nothing for
     the health mask, the stuck forces or the priorities to change (the tolerant form then
     meets the same demand). Otherwise, a fault known or a group saturated, the result is
-    :func:`allocate_tolerant_kernel`'s. The fault-free, unsaturated step (most of a run)
+    :func:`_allocate_tolerant_kernel`'s. The fault-free, unsaturated step (most of a run)
     then costs what the plain stack's distribution costs. The stack runs this kernel.
     """
-    if nothing_known_faulty(health, stuck_effort):
-        distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
+    if _nothing_known_faulty(health, stuck_effort):
+        _distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, demand, eps, efforts_out,
                           residual_out, achieved_out)
-        if plain_is_enough(thr_mask, srf_mask, dof_scale, residual_out, uncontrollable_out):
+        if _plain_is_enough(thr_mask, srf_mask, dof_scale, residual_out, uncontrollable_out):
             return
-    allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
+    _allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
                              stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
                              uncontrollable_out)
 
 
 @njit(cache=True)
-def allocate_fault_aware_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
+def _allocate_fault_aware_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps, health,
                                 stuck_effort, thr_priority, srf_priority, efforts_out, residual_out, achieved_out,
                                 uncontrollable_out):
-    """:func:`distribute_fault_aware_kernel` with the effectiveness computed at ``nu_r``."""
+    """:func:`_distribute_fault_aware_kernel` with the effectiveness computed at ``nu_r``."""
     n_act = act.kind.shape[0]
     B, lo, hi = np.zeros((6, n_act)), np.zeros(n_act), np.zeros(n_act)
-    effectiveness_matrix(act, nu_r, B, lo, hi)
-    distribute_fault_aware_kernel(B, lo, hi, act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
+    _effectiveness_matrix(act, nu_r, B, lo, hi)
+    _distribute_fault_aware_kernel(B, lo, hi, act, thr_mask, srf_mask, dof_scale, reg, max_iter, nu_r, demand, eps,
                                   health, stuck_effort, thr_priority, srf_priority, efforts_out, residual_out,
                                   achieved_out, uncontrollable_out)
 
@@ -364,7 +367,7 @@ def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, hea
     surface_priority, thruster_priority : DOF indices, highest first, per group (defaults:
         pitch, heave, yaw; heave, pitch, yaw, surge)
     plain_first : bool
-        The fault-aware stack's form (:func:`allocate_fault_aware_kernel`): the plain
+        The fault-aware stack's form (:func:`_allocate_fault_aware_kernel`): the plain
         distribution while nothing is known faulty and it meets the demand.
 
     Returns
@@ -393,7 +396,7 @@ def allocate_tolerant(act, thr_mask, srf_mask, dof_scale, nu_r, demand, eps, hea
             raise ValueError(f"{name} must list DOF indices 0..5, got {pr}")
         pris.append(a)
     efforts, residual, achieved, unc = np.zeros(n), np.zeros(6), np.zeros(6), np.zeros(6)
-    kernel = allocate_fault_aware_kernel if plain_first else allocate_tolerant_kernel
+    kernel = _allocate_fault_aware_kernel if plain_first else _allocate_tolerant_kernel
     kernel(act, thr, srf, scale, float(regularisation), int(max_iterations),
            vec(nu_r, (6,), 0.0, "nu_r"), vec(demand, (6,), 0.0, "demand"), float(eps),
            vec(health, (n,), 1.0, "health"), vec(stuck, (n,), np.nan, "stuck"), pris[0], pris[1], efforts, residual,

@@ -22,6 +22,10 @@ import numpy as np
 from ..core.errors import ConfigError
 from .maneuvers import fitted_circle_radius
 
+__all__ = ["TRAJECTORY_COLUMNS", "REQUIRED_COLUMNS", "STRAIGHT_RADIUS_FACTOR", "MIRRORED_COLUMNS",
+           "TrajectoryComparison", "read_trajectory_csv", "mirrored", "position_errors",
+           "compare_trajectories", "describe"]
+
 #: Columns a recorded trajectory may have, with their units.
 TRAJECTORY_COLUMNS = {"t": "s", "x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad",
                       "u": "m/s", "v": "m/s", "w": "m/s", "p": "rad/s", "q": "rad/s", "r": "rad/s"}

@@ -39,7 +39,7 @@ from ..actuators.models import (
     TUNNEL_THRUSTER,
     ActuatorArrays,
     T_MAX_THRUST,
-    propeller_torque,
+    _propeller_torque,
 )
 from ..scenarios.schema import ENERGY_METRIC_NAMES
 
@@ -71,7 +71,7 @@ def propeller_power(act: ActuatorArrays, j: int, rpm, advance_speed) -> np.ndarr
     rpm = np.asarray(rpm, dtype=np.float64)
     va = np.asarray(advance_speed, dtype=np.float64)
     par = act.par[j]
-    torque = np.array([propeller_torque(par, act.rho, float(n), float(v)) for n, v in zip(rpm, va)])
+    torque = np.array([_propeller_torque(par, act.rho, float(n), float(v)) for n, v in zip(rpm, va)])
     return np.maximum(torque * (2.0 * math.pi / 60.0) * rpm, 0.0)
 
 

@@ -10,7 +10,7 @@ For a scenario that injects faults or compares fault tolerance (``<law>_aware`` 
   injected fault, or a faulty one reported before its fault starts.
 - ``true_residual_rms_<DOF>`` (N or N m), after the first fault: RMS of the demand minus
   the force the actuators really gave, linearised as the stack linearises it
-  (:func:`~hybridauv.allocation.distribution.effectiveness_matrix` at the true velocity,
+  (:func:`~hybridauv.allocation.distribution._effectiveness_matrix` at the true velocity,
   each actuator's effort from its true state, times its injected efficiency). The stack's
   own ``residual_*`` is what it believes; an unaware stack believes a stuck plane obeys.
 - ``wrong_sign_pitch_steps`` (count): control steps whose true pitch moment has the
@@ -31,10 +31,13 @@ import math
 
 import numpy as np
 
-from ..actuators.models import build_actuators, command_to_effort
-from ..allocation.distribution import CONTROLLED, effectiveness_matrix
+from ..actuators.models import build_actuators, _command_to_effort
+from ..allocation.distribution import CONTROLLED, _effectiveness_matrix
 from ..simulation.faults import ACTUATOR_FAULTS, first_fault_time
 from .report import DOF_SIGNALS, MetricRow
+
+__all__ = ["DOF_LABELS", "VERDICT_MARGIN", "RESIDUAL_SHARE", "UNAFFECTED", "compares_faults",
+           "true_forces", "run_fault_metrics", "FAULT_UNITS", "fault_rows", "fault_section"]
 
 DOF_LABELS = ("X", "Y", "Z", "K", "M", "N")
 #: A run is "better" / "worse" than another when its error differs by more than this fraction.
@@ -46,6 +49,7 @@ UNAFFECTED = {"speed": 0.01, "heading": 0.005, "depth": 0.02}
 
 
 def compares_faults(scenario) -> bool:
+    """True when the scenario injects faults or compares fault-aware against unaware variants."""
     return bool(scenario.faults) or scenario.compares_fault_tolerance
 
 
@@ -70,8 +74,8 @@ def true_forces(log, vehicle) -> np.ndarray:
     out = np.zeros((rows.size, 6))
     for k in range(rows.size):
         nu_k = np.ascontiguousarray(nu[k])
-        effectiveness_matrix(act, nu_k, B, lo, hi)
-        e = np.array([command_to_effort(act, j, nu_k, states[k, j]) for j in range(n_act)])
+        _effectiveness_matrix(act, nu_k, B, lo, hi)
+        e = np.array([_command_to_effort(act, j, nu_k, states[k, j]) for j in range(n_act)])
         out[k] = B @ (e * eff[k])
     return out
 

@@ -14,6 +14,9 @@ from ..core.files import atomic_write
 from ..core.state import CHANNELS
 from ..simulation.log import SimulationLog
 
+__all__ = ["FIGURE_DPI", "save_figure", "plot_maneuver", "plot_comparison", "plot_experiment",
+           "plot_stability_margin"]
+
 #: PNG resolution (the SVG is resolution-free). 100 dpi keeps a CLI manoeuvre's plot cheap.
 FIGURE_DPI = 100
 

@@ -48,6 +48,9 @@ import numpy as np
 
 from ..core.config import FrozenModel
 
+__all__ = ["HealthLimits", "LIMITS", "HealthFailure", "RunHealth", "run_health", "result_health",
+           "unhealthy_count", "warning_lines", "health_section", "unhealthy_title"]
+
 
 class HealthLimits(FrozenModel):
     """Every threshold of the health checks (SI; fractions are of 1). See docs/health.md."""

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = ["TurningCircle", "fitted_circle_radius", "turning_circle_metrics", "ZigZag", "zigzag_metrics"]
+
 
 @dataclass(frozen=True)
 class TurningCircle:

@@ -31,6 +31,10 @@ from .report import (
     scenario_section,
 )
 
+__all__ = ["MANIFEST", "Timings", "ExperimentOutput", "health_column", "evaluate_reading",
+           "write_experiment", "experiment_health", "stability_margins", "margin_rows",
+           "write_reproduction"]
+
 MANIFEST = "manifest.json"
 
 

@@ -20,6 +20,11 @@ from ..scenarios.schema import Claim, Constant, Scenario, Sinusoid, Step
 from . import metrics as m
 from .energy import ENERGY_METRICS, run_energy
 
+__all__ = ["DOF_SIGNALS", "COMPARISON_TOLERANCE", "REVERSAL_DEADBAND", "MetricRow", "dof_metrics",
+           "metric_unit", "RUN_DOF", "run_metrics", "ClaimResult", "evaluate_claims",
+           "claims_for_variants", "markdown_metrics_table", "EQ16_NOTE", "SUMMARY_METRICS",
+           "second_reading_cell", "scenario_section", "report_markdown"]
+
 #: reference DOF -> (response signal, reference signal, is an angle, unit)
 DOF_SIGNALS = {
     "speed": ("u", "u_d", False, "m/s"),
@@ -114,6 +119,7 @@ def dof_metrics(scenario: Scenario, result, dof: str) -> dict[str, float]:
 
 
 def metric_unit(metric: str, dof: str) -> str:
+    """The unit of ``metric`` for ``dof`` (e.g. "m s" for a depth IAE, "J" for an energy)."""
     if metric in ENERGY_METRICS:
         return "J"
     base = DOF_SIGNALS[dof][3]

@@ -13,6 +13,8 @@ import click
 
 from ..core.errors import ExitCode
 
+__all__ = ["fail", "echo_health", "exit_if_unhealthy"]
+
 
 def fail(message: str, code: ExitCode):
     """``error: message`` on stderr, then exit with ``code`` (docs/errors.md); never a traceback."""

@@ -667,6 +667,10 @@ def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, du
 
 from .onboard_commands import register as _register_onboard_commands  # noqa: E402
 
+__all__ = ["parse_value", "check_command", "parse_settings", "main", "vehicles_cmd", "maneuver_cmd",
+           "design_cmd", "sensitivity_cmd", "scenarios_cmd", "run_cmd", "compare_cmd", "reproduce_cmd",
+           "montecarlo_cmd", "tune_cmd"]
+
 _register_onboard_commands(main)
 
 if __name__ == "__main__":  # pragma: no cover

@@ -22,6 +22,8 @@ from ..core.errors import ConfigError, ExitCode
 from ..core.interrupts import die_with_parent_if_asked
 from .options import formats_option
 
+__all__ = ["DEFAULT_ENDPOINT", "onboard_cmd", "vehicle_sim_cmd", "sil_cmd", "export_rosbag_cmd", "register"]
+
 #: The default endpoint of the two-terminal bench: the onboard node listens, the
 #: simulator connects.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"

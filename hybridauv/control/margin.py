@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..vehicle.forms import matrices
-from ..vehicle.rigid_body import restoring_forces
+from ..vehicle.rigid_body import _restoring_forces
 from .laws.msc import Config as MscConfig
 
 __all__ = ["eq16_margin"]
@@ -34,7 +34,7 @@ __all__ = ["eq16_margin"]
 _ROWS = {"heave": 2, "pitch": 4, "yaw": 5}
 
 
-def _damping_times(damping_forces, hydro, nu: np.ndarray, y: np.ndarray, step: float = 1e-5) -> np.ndarray:
+def _damping_times(_damping_forces, hydro, nu: np.ndarray, y: np.ndarray, step: float = 1e-5) -> np.ndarray:
     """D(nu) y for every row (n, 6): the directional derivative of the viscous forces
     (D(nu) = -d(viscous force)/d(nu)) along y, by a central difference of size ``step``
     (in nu's units) along y's direction."""
@@ -45,8 +45,8 @@ def _damping_times(damping_forces, hydro, nu: np.ndarray, y: np.ndarray, step: f
         if size == 0.0:
             continue
         h = step / size
-        damping_forces(hydro, nu[k] + h * y[k], fp)
-        damping_forces(hydro, nu[k] - h * y[k], fm)
+        _damping_forces(hydro, nu[k] + h * y[k], fp)
+        _damping_forces(hydro, nu[k] - h * y[k], fm)
         out[k] = -(fp - fm) / (2.0 * h)
     return out
 
@@ -99,7 +99,7 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
     nu = np.asarray(nu, dtype=float)
     errors = np.asarray(errors, dtype=float)
     n = t.shape[0]
-    body, hydro, damping_forces = model
+    body, hydro, _damping_forces = model
     M = body.M_RB + body.M_A
     u_ref = msc.controller.reference_speed
     y = np.zeros((n, 6))
@@ -114,8 +114,8 @@ def eq16_margin(vehicle, msc: MscConfig, t, eta, nu, errors) -> dict[str, np.nda
         g_hat[i] = d.g_hat / 100.0 * d.force_scale
     g = np.zeros((n, 6))
     for k in range(n):
-        restoring_forces(body, eta[k], g[k])
-    r = y_dot @ M.T + _coriolis_times(body, hydro, nu, y) + _damping_times(damping_forces, hydro, nu, y) + (g - g_hat)
+        _restoring_forces(body, eta[k], g[k])
+    r = y_dot @ M.T + _coriolis_times(body, hydro, nu, y) + _damping_times(_damping_forces, hydro, nu, y) + (g - g_hat)
     un2 = (nu[:, 0] / u_ref) ** 2
     ks_min = min(getattr(msc, k).ks / 100.0 for k in _ROWS)
     out = {}

@@ -16,6 +16,11 @@ from pathlib import Path
 
 from .errors import ConfigError
 
+__all__ = ["LOG_MEMORY_LIMIT", "WHOLE_STEPS_TOLERANCE", "WHOLE_STEPS_RELATIVE_TOLERANCE", "MAX_STEPS",
+           "FIGURE_FORMATS", "finite_number", "positive_number", "whole_steps", "check_log_memory",
+           "check_formats", "LOCK_FILE", "lock_output_folder", "check_output_folder", "check_output_file",
+           "distinct"]
+
 #: Largest in-memory log a single run may allocate, bytes (1 GiB). A 24 h mission at the
 #: default control period needs ~0.1 GiB; beyond the limit a run is refused up front with
 #: the memory it would need (the log is kept whole in memory for metrics and figures).

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+__all__ = ["ExitCode", "ConfigError", "ClusterUnreachable", "SimulationDiverged", "RunInterrupted"]
+
 
 class ExitCode(IntEnum):
     """Exit status of the ``hybridauv`` command (see ``docs/errors.md``)."""

@@ -10,6 +10,8 @@ import os
 import tempfile
 from pathlib import Path
 
+__all__ = ["current_umask", "atomic_write", "atomic_write_text"]
+
 
 def current_umask() -> int:
     """The process umask, read without changing it where the system allows (Linux)."""

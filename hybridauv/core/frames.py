@@ -14,12 +14,14 @@ from numba import vectorize
 
 from .kernels import hot_kernel
 
+__all__ = ["PITCH_SINGULARITY_MARGIN", "rotation", "attitude_transform", "wrap_to_pi"]
+
 #: |theta| may not come closer than this to pi/2 (rad): the simulator stops there.
 PITCH_SINGULARITY_MARGIN = math.radians(5.0)
 
 
 @hot_kernel
-def rotation_matrix(phi, theta, psi, out):
+def _rotation_matrix(phi, theta, psi, out):
     """Body-to-NED rotation R(Theta) (Fossen 2021, eq. 2.18), written into ``out`` (3,3)."""
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
@@ -36,21 +38,21 @@ def rotation_matrix(phi, theta, psi, out):
 
 
 @hot_kernel
-def eta_dot(eta, nu, out):
-    """eta_dot = J(eta) nu (Fossen 2021, eq. 2.40); ``out`` (6,).
+def _eta_dot(eta, nu, out):
+    """_eta_dot = J(eta) nu (Fossen 2021, eq. 2.40); ``out`` (6,).
 
     Parameters
     ----------
     eta : (6,) float64, NED position (m) and ZYX Euler angles (rad)
     nu : (6,) float64, body-frame linear (m/s) and angular (rad/s) velocity
     """
-    eta_dot_trig(math.cos(eta[3]), math.sin(eta[3]), math.cos(eta[4]), math.sin(eta[4]),
+    _eta_dot_trig(math.cos(eta[3]), math.sin(eta[3]), math.cos(eta[4]), math.sin(eta[4]),
                  math.cos(eta[5]), math.sin(eta[5]), nu, out)
 
 
 @hot_kernel
-def eta_dot_trig(cphi, sphi, cth, sth, cpsi, spsi, nu, out):
-    """:func:`eta_dot` from the cosines and sines of (phi, theta, psi), for callers that have them."""
+def _eta_dot_trig(cphi, sphi, cth, sth, cpsi, spsi, nu, out):
+    """:func:`_eta_dot` from the cosines and sines of (phi, theta, psi), for callers that have them."""
     u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
     out[0] = cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v + (spsi * sphi + cpsi * cphi * sth) * w
     out[1] = spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v + (-cpsi * sphi + sth * spsi * cphi) * w
@@ -65,10 +67,10 @@ def eta_dot_trig(cphi, sphi, cth, sth, cpsi, spsi, nu, out):
 
 
 def rotation(eta: np.ndarray) -> np.ndarray:
-    """R(Theta) (3,3) for an ``eta`` (6,) (Python wrapper of :func:`rotation_matrix`)."""
+    """R(Theta) (3,3) for an ``eta`` (6,) (Python wrapper of :func:`_rotation_matrix`)."""
     eta = np.asarray(eta, dtype=np.float64)
     out = np.empty((3, 3))
-    rotation_matrix(eta[3], eta[4], eta[5], out)
+    _rotation_matrix(eta[3], eta[4], eta[5], out)
     return out
 
 

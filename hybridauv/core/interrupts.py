@@ -15,6 +15,9 @@ import signal
 import threading
 from contextlib import contextmanager
 
+__all__ = ["CHUNK_PLANT_STEPS", "InterruptFlag", "stop_on_sigterm", "sigint_flag", "die_with_parent",
+           "DIE_WITH_ENV", "die_with_parent_if_asked"]
+
 #: Plant steps per chunk of a jitted loop: ~0.1 s of wall time at ~500k steps/s, so a
 #: Ctrl-C is acted on within a fraction of a second.
 CHUNK_PLANT_STEPS = 50_000

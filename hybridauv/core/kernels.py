@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from numba import njit
 
+__all__ = ["FAST_MATH", "hot_kernel"]
+
 #: LLVM fast-math flags of hot kernels: contraction (FMA), reciprocal and signed-zero
 #: relaxations. Not 'reassoc': a reassociated (vectorised) reduction depends on the arrays'
 #: memory alignment, so two processes would disagree in the last bits (a Dask study must

@@ -10,6 +10,8 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+__all__ = ["PACKAGE", "FINGERPRINTED", "STORED_RESULTS", "source_fingerprint"]
+
 PACKAGE = Path(__file__).resolve().parent.parent
 #: What decides a simulated result: the code and every data file (vehicles, controllers,
 #: scenarios). Stored results themselves are left out, or storing one would change it.

@@ -6,7 +6,7 @@ Three sources, each with a stated rule (thresholds in the controller file's
 
 - **Actuators: commanded vs fed-back position / rpm.** The detector runs the nominal
   actuator model (first-order lag with rate limit, the model the stack itself assumes:
-  :func:`~hybridauv.actuators.models.actuator_rates`) on the commands it sent, in closed
+  :func:`~hybridauv.actuators.models._actuator_rates`) on the commands it sent, in closed
   form over each control period, and compares it with the feedback. A mismatch above
   ``actuator_threshold`` (fraction of the command range) that persists for
   ``actuator_persistence`` s flags the actuator: it does not do what it is told (a stuck
@@ -33,7 +33,7 @@ Three sources, each with a stated rule (thresholds in the controller file's
 
 The detector's state is an explicit float64 vector (layout ``D_*`` per actuator and
 ``C_*`` per channel) returned by :meth:`Detector.reset` and by every step; its kernel
-:func:`detector_step_kernel` is pure apart from writing that state and its outputs.
+:func:`_detector_step_kernel` is pure apart from writing that state and its outputs.
 Actuator feedback has the shape of the onboard measurement message's optional actuator
 feedback: one value per actuator in command units (rpm, N, rad), NaN when not sent.
 """
@@ -49,6 +49,12 @@ from numba import njit
 from ..actuators.models import ActuatorArrays, build_actuators
 from ..control.config import Detection as DetectionConfig
 from ..core.state import CHANNELS, N_MEAS, NU_START
+
+__all__ = ["D_MODEL", "D_TIMER", "D_FLAG", "D_T_DETECT", "D_DECLARED", "D_DECLARED_VALUE",
+           "D_LAST_FEEDBACK", "N_ACT_STATE", "C_PREV", "C_REPEATS", "C_ALIVE", "C_FLAGS", "C_T_DETECT",
+           "N_CH_STATE", "H_HAS_PREV", "H_T_PREV", "H_PREV_NU", "N_HEADER", "DECLARED_NONE",
+           "DECLARED_LOST", "DECLARED_STUCK", "DECLARED_DEGRADED", "CHANNEL_MISSING", "CHANNEL_FROZEN",
+           "CHANNEL_JUMP", "DetectorArrays", "build_detector", "state_size", "Detector"]
 
 # Per-actuator state block (n_act blocks of N_ACT_STATE).
 D_MODEL = 0  # nominal model's position (command units)
@@ -126,7 +132,7 @@ def state_size(n_act: int) -> int:
 
 
 @njit(cache=True)
-def lag_advance(a, command, time_constant, rate_limit, dt, decay_dt=math.nan):
+def _lag_advance(a, command, time_constant, rate_limit, dt, decay_dt=math.nan):
     """Position after ``dt`` s of a_dot = clip((command - a) / T, -rate, rate) (exact).
 
     Linear at the rate limit while |command - a| > rate T, then exponential.
@@ -151,7 +157,7 @@ def lag_advance(a, command, time_constant, rate_limit, dt, decay_dt=math.nan):
 
 
 @njit(cache=True)
-def detector_reset_kernel(n_act, state):
+def _detector_reset_kernel(n_act, state):
     for i in range(state.shape[0]):
         state[i] = 0.0
     for j in range(n_act):
@@ -194,7 +200,7 @@ def _predicted_changes(meas, prev_nu, dt, out):
 
 
 @njit(cache=True)
-def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_out, stuck_out,
+def _detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_out, stuck_out,
                          channel_out):
     """One detection step at time ``t`` (module doc); ``state`` is updated in place.
 
@@ -227,7 +233,7 @@ def detector_step_kernel(det, state, t, commands_sent, feedback, meas, health_ou
             model = fb  # the model starts at the first feedback
         elif dt > 0.0:
             c = min(max(commands_sent[j], det.cmd_min[j]), det.cmd_max[j])
-            model = lag_advance(model, c, det.time_constant[j], det.rate_limit[j], dt,
+            model = _lag_advance(model, c, det.time_constant[j], det.rate_limit[j], dt,
                                 det.decay[j] if dt == det.period else math.nan)
         state[b + D_MODEL] = model
         if math.isfinite(fb) and math.isfinite(model) and state[b + D_FLAG] == 0.0:
@@ -323,7 +329,7 @@ class Detector:
     def reset(self) -> np.ndarray:
         """A fresh detector state: nothing flagged, nothing declared."""
         state = np.zeros(self.state_size)
-        detector_reset_kernel(self.arrays.n_act, state)
+        _detector_reset_kernel(self.arrays.n_act, state)
         return state
 
     def _index(self, actuator: str) -> int:
@@ -377,7 +383,7 @@ class Detector:
             if a.shape != (size,):
                 raise ValueError(f"{name} has shape {a.shape}, expected ({size},)")
         health, stuck, channels = np.ones(n), np.full(n, np.nan), np.zeros(N_MEAS)
-        detector_step_kernel(self.arrays, new, float(t), cmd, fb, meas, health, stuck, channels)
+        _detector_step_kernel(self.arrays, new, float(t), cmd, fb, meas, health, stuck, channels)
         return new, self.decode(new, health, stuck, channels)
 
     def decode(self, state, health, stuck, channels) -> dict:

@@ -30,6 +30,8 @@ import numpy as np
 
 from .messages import MessageError
 
+__all__ = ["CLOCK_SLACK", "EPOCH_SILENCE", "WallClock", "SimClock", "PeriodicSchedule", "DeadlineStats"]
+
 #: s of wall time added to the elapsed time when judging a clock jump (messages bunch up
 #: on a loaded machine or after a simulator's catch-up).
 CLOCK_SLACK = 1.0

@@ -15,6 +15,8 @@ import numpy as np
 
 from ..stack.stack import ControlStack
 
+__all__ = ["VehicleInterface", "ControlLoop"]
+
 
 class VehicleInterface(Protocol):
     """What the loop needs from a vehicle."""

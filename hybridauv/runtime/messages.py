@@ -36,6 +36,10 @@ import json
 import math
 from typing import Any
 
+__all__ = ["SCHEMA_VERSION", "MALFORMED_REASONS", "MAX_MESSAGE_BYTES", "MAX_INTEGER_DIGITS", "MAX_NUMBER",
+           "MAX_STAMP", "MAX_RATE", "MAX_ACTUATORS", "SCHEMAS", "KINDS", "MessageError", "topic",
+           "schema_errors", "decode", "encode"]
+
 #: The version every message of this package carries (and the only one it accepts).
 SCHEMA_VERSION = 1
 

@@ -22,6 +22,8 @@ from .clock import DeadlineStats, PeriodicSchedule, SimClock
 from .messages import MAX_MESSAGE_BYTES, MessageError, decode, encode
 from .onboard import OnboardNode
 
+__all__ = ["POLL", "WAITING_STATUS_INTERVAL", "warm_up", "Inbox", "run_onboard"]
+
 #: Longest wait between checks of ``stop`` (s, wall clock).
 POLL = 0.05
 #: Status interval while waiting for a simulated clock to start (s, wall clock).

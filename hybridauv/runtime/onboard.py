@@ -40,6 +40,9 @@ from ..core.errors import ConfigError
 from ..vehicle.envelope import PlausibilityEnvelope
 from .messages import MALFORMED_REASONS, MessageError, decode
 
+__all__ = ["IMPLAUSIBLE_REASONS", "MODE_CONTROL", "MODE_HOLD", "MODE_RESUMING", "MODE_SAFE",
+           "MODE_SHUTDOWN", "SafetySettings", "safe_command_vector", "check_actuator_values", "OnboardNode"]
+
 #: Refusal reasons that raise the ``implausible`` flag (values, not form).
 IMPLAUSIBLE_REASONS = ("envelope", "out_of_range", "non_finite", "too_large")
 

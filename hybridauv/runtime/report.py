@@ -19,6 +19,8 @@ from __future__ import annotations
 import logging
 import time
 
+__all__ = ["STATUS_INTERVAL", "mode_reason", "NodeReport", "SimulatorReport", "configure_logging"]
+
 #: s of wall time between two status lines.
 STATUS_INTERVAL = 1.0
 

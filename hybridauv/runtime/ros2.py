@@ -30,6 +30,9 @@ import numpy as np
 
 from .ros_frames import BODY_FRAME, WORLD_FRAME, ned_frd_to_enu_flu
 
+__all__ = ["MSG_PACKAGE", "MSG_DIR", "DIAGNOSTIC_LEVEL", "typestore", "ros_topic", "RosMessages",
+           "stamp_seq", "WIRE_INPUTS", "from_ros"]
+
 #: The package of our message definitions and where their ``.msg`` files are.
 MSG_PACKAGE = "hybridauv_msgs"
 MSG_DIR = Path(__file__).resolve().parent / "msg"
@@ -51,6 +54,7 @@ def typestore():
 
 
 def ros_topic(node_id: str, name: str) -> str:
+    """The ROS 2 topic of ``name`` for the node ``node_id``: ``/hybridauv/<node_id>/<name>``."""
     return f"/hybridauv/{node_id}/{name}"
 
 

@@ -18,6 +18,8 @@ from .messages import MAX_MESSAGE_BYTES, SCHEMAS, MessageError, decode, encode
 from .ros2 import MSG_PACKAGE, WIRE_INPUTS, RosMessages, from_ros, ros_topic
 from .transport import Link
 
+__all__ = ["ros2_key", "Ros2Link"]
+
 
 def ros2_key(ros_topic_name: str) -> str:
     """The Zenoh key zenoh-bridge-ros2dds uses for a ROS 2 topic (no leading slash)."""

@@ -17,6 +17,9 @@ import numpy as np
 
 from ..core.frames import rotation
 
+__all__ = ["WORLD_FRAME", "BODY_FRAME", "NED_TO_ENU", "FRD_TO_FLU", "matrix_to_quaternion",
+           "quaternion_to_matrix", "ned_frd_to_enu_flu", "enu_flu_to_ned_frd"]
+
 #: REP-105 frame names: the earth-fixed frame (ENU) and the vehicle's body frame (FLU).
 WORLD_FRAME, BODY_FRAME = "map", "base_link"
 #: NED -> ENU (x <-> y, z flipped); its own inverse.

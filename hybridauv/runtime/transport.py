@@ -16,6 +16,8 @@ import threading
 from ..core.errors import ConfigError
 from .messages import MAX_MESSAGE_BYTES, encode, topic
 
+__all__ = ["check_endpoint", "session_config", "open_session", "report_unreachable", "free_tcp_port", "Link"]
+
 _ENDPOINT = re.compile(r"^(tcp|udp|quic|tls|ws|unixsock-stream)/.+$")
 
 

@@ -21,6 +21,10 @@ from ..vehicle.forms import load_vehicle
 from ..vehicle.params import Vehicle
 from .schema import Scenario, Variant
 
+__all__ = ["RunResult", "resolve_controller", "variant_controller", "control_timing", "sensor_noise",
+           "check_references_in_envelope", "prepare", "run_variant", "start_state", "node_start",
+           "dof_actuators", "run_scenario"]
+
 
 @dataclass(frozen=True)
 class RunResult:

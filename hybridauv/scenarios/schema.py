@@ -28,6 +28,11 @@ from ..core.config import FrozenModel, builtin_names, read_toml, resolve_data_fi
 from ..core.errors import ConfigError
 from ..simulation.faults import ANGLE_CHANNELS, Fault
 
+__all__ = ["Pos", "NonNeg", "Constant", "Step", "Ramp", "Sinusoid", "Reference", "ANGLE_KEYS",
+           "References", "StartMode", "Initial", "Current", "Noise", "Variant", "METRIC_NAMES",
+           "ENERGY_METRIC_NAMES", "Claim", "ScenarioInfo", "Scenario", "FAULT_ANGLE_KEYS",
+           "builtin_scenarios", "scenario_path", "load_scenario"]
+
 Pos = Annotated[float, Field(gt=0.0)]
 NonNeg = Annotated[float, Field(ge=0.0)]
 
@@ -462,10 +467,12 @@ def _paths_beside(data: dict, folder: Path) -> None:
 
 
 def builtin_scenarios() -> list[str]:
+    """Names of the scenario files shipped with hybridauv (``fig7_depth_sine``, ...)."""
     return builtin_names("hybridauv.scenarios")
 
 
 def scenario_path(name_or_path: str | Path) -> Path:
+    """A built-in scenario name (``fig7_depth_sine``) or a path to a TOML file."""
     return resolve_data_file("scenario", "hybridauv.scenarios", name_or_path)
 
 

@@ -25,6 +25,8 @@ from pathlib import Path
 from ..runtime.messages import KINDS, SCHEMAS, encode, topic
 from ..runtime.ros_frames import BODY_FRAME, WORLD_FRAME, ned_frd_to_enu_flu
 
+__all__ = ["LAYOUT", "FOXGLOVE_SCHEMAS", "ChannelDef", "stamp_time", "layout_for", "ChannelSet", "LiveView"]
+
 #: The Foxglove layout shipped with the package (for vehicle id ``sil``; :func:`layout_for`):
 #: depth, heading and speed against their references, actuator commands, mode and health,
 #: the vehicle in the 3D panel.

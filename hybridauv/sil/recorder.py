@@ -27,6 +27,8 @@ from ..runtime.messages import KINDS, MessageError, decode
 from ..core.files import current_umask
 from .channels import ChannelSet, LiveView
 
+__all__ = ["CHUNK_BYTES", "Recorder"]
+
 
 #: Bytes per MCAP chunk: what a kill -9 may lose (~1.5 s of a SIL run at 20x).
 CHUNK_BYTES = 32 * 1024

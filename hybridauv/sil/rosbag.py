@@ -20,6 +20,8 @@ from ..core.errors import ConfigError
 from ..runtime.messages import KINDS, MessageError, decode
 from ..runtime.ros2 import RosMessages
 
+__all__ = ["export_rosbag"]
+
 
 def export_rosbag(recording: Path, out: Path) -> tuple[Path, int]:
     """Write the bag of ``recording`` to the folder ``out`` (replaced if it exists).

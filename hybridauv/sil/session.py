@@ -50,6 +50,11 @@ from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog
 from .channels import layout_for
 from .recorder import Recorder
 
+__all__ = ["SIL_ID", "STARTUP_ALLOWANCE", "STOP_ALLOWANCE", "MIN_PERIODS_SHARE", "MAX_MISSES_SHARE",
+           "RECORDED_BYTES_PER_MESSAGE", "SilResult", "sil_plan", "run_sil", "recording_metadata",
+           "recording_problem", "missed_periods", "within_run", "sil_run_log", "state_columns",
+           "largest_differences", "state_differences", "timing_summary"]
+
 #: The vehicle id of a SIL run's topics.
 SIL_ID = "sil"
 #: s (wall) allowed for both processes to start (imports, numba cache load).

@@ -33,7 +33,10 @@ from .faults import (
     fault_tables,
     no_faults,
 )
-from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
+from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, _check_state, initial_state, _make_workspace, _rk4_step
+
+__all__ = ["DEFAULT_PLANT_STEP", "closed_loop_log_bytes", "log_signal_count", "check_run_memory",
+           "reference_table", "current_table", "run_closed_loop", "eq16_margin_of_log"]
 
 #: Default plant step (s): 50 Hz.
 DEFAULT_PLANT_STEP = 0.02
@@ -79,7 +82,7 @@ def _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_n
         since the start of the run.
     """
     n_act = ctrl.n_act
-    ws = make_workspace(x.shape[0])
+    ws = _make_workspace(x.shape[0])
     cmd = np.zeros(n_act)
     plant_cmd = np.zeros(n_act)
     info = np.empty(info_log.shape[1])
@@ -111,9 +114,9 @@ def _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_n
                 plant_cmd[j] = cmd[j]
             ws.efficiency[j] = faults.act_efficiency[k, j]
         for _ in range(steps_per_control):
-            rk4_step(plant, x, plant_cmd, current_ned[k], h, ws, x)
+            _rk4_step(plant, x, plant_cmd, current_ned[k], h, ws, x)
             step += 1
-            status = check_state(plant, x)
+            status = _check_state(plant, x)
             if status != STATUS_OK:
                 return status, step, k + 1, row
             if step % log_every == 0:

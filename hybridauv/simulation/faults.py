@@ -45,6 +45,12 @@ from ..core.config import FrozenModel
 from ..core.errors import ConfigError
 from ..core.state import CHANNELS, N_MEAS
 
+__all__ = ["ANGLE_CHANNELS", "ACT_FREE", "ACT_HOLD_HERE", "ACT_HOLD_VALUE", "MEAS_NORMAL", "MEAS_FROZEN",
+           "MEAS_DROPOUT", "NonNeg", "Pos", "StuckFault", "LossFault", "DegradedFault", "BiasFault",
+           "FreezeFault", "DropoutFault", "NoiseFault", "Fault", "ACTUATOR_FAULTS", "FAULT_MODELS",
+           "FAULT_KINDS", "COMMON_FAULT_KEYS", "kind_fields", "acts_on_actuator", "FaultTables",
+           "no_faults", "check_faults", "fault_tables", "first_fault_time"]
+
 #: Channels that are angles or angular rates (``bias_deg`` / ``std_deg`` accepted).
 ANGLE_CHANNELS = ("phi", "theta", "psi", "p", "q", "r")
 

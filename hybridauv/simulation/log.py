@@ -10,6 +10,8 @@ import numpy as np
 from ..core.files import atomic_write
 from ..core.state import CHANNEL_UNITS, CHANNELS
 
+__all__ = ["STATE_COLUMNS", "STATE_UNITS", "SimulationLog", "CSV_BLOCK_ROWS", "nine_significant_digits"]
+
 #: The first columns of every log, in order (SI, rad, NED).
 STATE_COLUMNS = CHANNELS
 STATE_UNITS = CHANNEL_UNITS

@@ -9,7 +9,9 @@ from numba import njit
 
 from ..vehicle.params import Vehicle
 from .open_loop import DEFAULT_PLANT_STEP, finish_open_loop, prepare_open_loop, run_chunked, run_open_loop
-from .plant import STATUS_OK, build_plant, check_state, make_workspace, rk4_step
+from .plant import STATUS_OK, build_plant, _check_state, _make_workspace, _rk4_step
+
+__all__ = ["turning_circle", "zigzag"]
 
 
 def turning_circle(vehicle: Vehicle, rudder: float, commands: dict[str, float], speed: float,
@@ -27,12 +29,12 @@ def _zigzag_chunk(x, k_start, k_end, out, row, plant, c, rudder_index, rudder_an
     """Plant steps ``k_start .. k_end - 1`` of a zig-zag; ``x``, the commands ``c`` and the
     rudder ``direction`` (1,) carry the manoeuvre between chunks (c starts with the rudder at
     +rudder_angle, direction at +1). Returns (status, steps done, rows written)."""
-    ws = make_workspace(x.shape[0])
+    ws = _make_workspace(x.shape[0])
     # Heading change counted positive in the sense the first rudder turns the vehicle.
-    sense = math.copysign(1.0, rudder_angle) * turn_sign(plant, rudder_index)
+    sense = math.copysign(1.0, rudder_angle) * _turn_sign(plant, rudder_index)
     for k in range(k_start, k_end):
-        rk4_step(plant, x, c, np.zeros(3), h, ws, x)
-        status = check_state(plant, x)
+        _rk4_step(plant, x, c, np.zeros(3), h, ws, x)
+        status = _check_state(plant, x)
         if status != STATUS_OK:
             return status, k, row
         turned = (x[5] - psi0) * sense
@@ -49,7 +51,7 @@ def _zigzag_chunk(x, k_start, k_end, out, row, plant, c, rudder_index, rudder_an
 
 
 @njit(cache=True)
-def turn_sign(plant, j):
+def _turn_sign(plant, j):
     """+1 if a positive deflection of surface ``j`` yaws the vehicle to starboard (N > 0)."""
     pos = plant.act.position[j]
     d = plant.act.direction[j]

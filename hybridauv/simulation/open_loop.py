@@ -16,36 +16,38 @@ from .plant import (
     STATUS_OK,
     PlantArrays,
     build_plant,
-    check_state,
+    _check_state,
     initial_state,
-    make_workspace,
-    rk4_step,
+    _make_workspace,
+    _rk4_step,
 )
+
+__all__ = ["DEFAULT_PLANT_STEP", "run_chunked", "run_open_loop", "prepare_open_loop", "finish_open_loop"]
 
 #: Default plant step (s): 50 Hz.
 DEFAULT_PLANT_STEP = 0.02
 
 
 @njit(cache=True)
-def simulate_constant_input(plant, x0, cmd, current_ned, h, n_steps, sample_every, out):
+def _simulate_constant_input(plant, x0, cmd, current_ned, h, n_steps, sample_every, out):
     """Integrate ``n_steps`` RK4 steps with ``cmd`` held; log every ``sample_every`` steps.
 
     ``out`` (n_samples, n_state) is preallocated; row 0 is x0. Returns (status, rows written).
     """
     x = x0.copy()
     out[0, :] = x
-    status, _, row = constant_input_chunk(plant, x, cmd, current_ned, h, 1, n_steps + 1, sample_every, out, 1)
+    status, _, row = _constant_input_chunk(plant, x, cmd, current_ned, h, 1, n_steps + 1, sample_every, out, 1)
     return status, row
 
 
 @njit(cache=True)
-def constant_input_chunk(plant, x, cmd, current_ned, h, k_start, k_end, sample_every, out, row):
-    """Plant steps ``k_start .. k_end - 1`` (1-based) of :func:`simulate_constant_input`;
+def _constant_input_chunk(plant, x, cmd, current_ned, h, k_start, k_end, sample_every, out, row):
+    """Plant steps ``k_start .. k_end - 1`` (1-based) of :func:`_simulate_constant_input`;
     ``x`` carries the state between chunks. Returns (status, steps done, rows written)."""
-    ws = make_workspace(x.shape[0])
+    ws = _make_workspace(x.shape[0])
     for k in range(k_start, k_end):
-        rk4_step(plant, x, cmd, current_ned, h, ws, x)
-        status = check_state(plant, x)
+        _rk4_step(plant, x, cmd, current_ned, h, ws, x)
+        status = _check_state(plant, x)
         if status != STATUS_OK:
             return status, k, row
         if k % sample_every == 0:
@@ -105,7 +107,7 @@ def run_open_loop(
     current = np.asarray(current_ned, dtype=float)
 
     def chunk(x, k0, k1, out, row):
-        return constant_input_chunk(plant, x, cmd, current, h, k0, k1, every, out, row)
+        return _constant_input_chunk(plant, x, cmd, current, h, k0, k1, every, out, row)
 
     status, rows, interrupted = run_chunked(chunk, x0, n_steps, out)
     return finish_open_loop(vehicle, out, rows, sample_dt, status, "run", interrupted)

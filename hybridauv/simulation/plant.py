@@ -14,13 +14,17 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..actuators.models import ActuatorArrays, actuator_forces, actuator_rates, build_actuators
-from ..core.frames import PITCH_SINGULARITY_MARGIN, eta_dot_trig
+from ..actuators.models import ActuatorArrays, _actuator_forces, _actuator_rates, build_actuators
+from ..core.frames import PITCH_SINGULARITY_MARGIN, _eta_dot_trig
 from ..core.kernels import hot_kernel
 from ..core.state import ACTUATORS_START, ETA_START, NU_START  # noqa: F401 (the state layout, re-exported)
 from ..vehicle.forms import SCRATCH_SIZE, build_form, hydrodynamic_forces
-from ..vehicle.rigid_body import RigidBodyArrays, coriolis_rigid_body_times_nu, restoring_forces
+from ..vehicle.rigid_body import RigidBodyArrays, _coriolis_rigid_body_times_nu, _restoring_forces
 from ..vehicle.terms import TERM_ACTUATORS, TERM_ALL, TERM_DAMPING, TERM_RESTORING  # noqa: F401 (TERM_ALL, TERM_DAMPING re-exported)
+
+__all__ = ["STATUS_OK", "STATUS_NONFINITE", "STATUS_SPEED", "STATUS_RATE", "STATUS_DEPTH", "STATUS_PITCH",
+           "STATUS_MESSAGES", "PlantArrays", "build_plant", "Workspace", "checked_inputs",
+           "plant_derivative", "plant_step", "initial_state"]
 
 # Divergence status codes returned by kernels.
 STATUS_OK = 0
@@ -90,14 +94,14 @@ class Workspace(NamedTuple):
 
 
 @njit(cache=True)
-def make_workspace(n_state):
+def _make_workspace(n_state):
     return Workspace(np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(n_state), np.zeros(n_state),
                      np.zeros(n_state), np.zeros(n_state), np.zeros(n_state), np.zeros(SCRATCH_SIZE),
                      np.ones(n_state - 12))
 
 
 @hot_kernel
-def plant_rhs(plant, x, cmd, current_ned, ws, out):
+def _plant_rhs(plant, x, cmd, current_ned, ws, out):
     """x_dot of the plant (eq. 7 solved for nu_dot, kinematics, actuator lags) into ``out``.
 
     tau = -C_RB(nu) nu + (the form's hydrodynamic forces) - M_A [omega x v_c^b; 0] - g(eta)
@@ -124,7 +128,7 @@ def plant_rhs(plant, x, cmd, current_ned, ws, out):
     nu_r[5] = nu[5]
     tau = ws.tau
     f = ws.f
-    coriolis_rigid_body_times_nu(body, nu, f)
+    _coriolis_rigid_body_times_nu(body, nu, f)
     for i in range(6):
         tau[i] = -f[i]
     hydrodynamic_forces(plant.hydro, nu, nu_r, states, plant.terms, ws.z, f, tau)
@@ -136,24 +140,24 @@ def plant_rhs(plant, x, cmd, current_ned, ws, out):
     for i in range(6):
         tau[i] -= body.M_A[i, 0] * wx0 + body.M_A[i, 1] * wx1 + body.M_A[i, 2] * wx2
     if plant.terms & TERM_RESTORING:
-        restoring_forces(body, eta, f)
+        _restoring_forces(body, eta, f)
         for i in range(6):
             tau[i] -= f[i]
     if plant.terms & TERM_ACTUATORS:
-        actuator_forces(plant.act, states, nu_r, f, ws.efficiency)
+        _actuator_forces(plant.act, states, nu_r, f, ws.efficiency)
         for i in range(6):
             tau[i] += f[i]
-    eta_dot_trig(cphi, sphi, cth, sth, cpsi, spsi, nu, out[ETA_START:NU_START])
+    _eta_dot_trig(cphi, sphi, cth, sth, cpsi, spsi, nu, out[ETA_START:NU_START])
     for i in range(6):
         acc = 0.0
         for j in range(6):
             acc += body.M_inv[i, j] * tau[j]
         out[NU_START + i] = acc
-    actuator_rates(plant.act, states, cmd, out[ACTUATORS_START:])
+    _actuator_rates(plant.act, states, cmd, out[ACTUATORS_START:])
 
 
 @hot_kernel
-def rk4_step(plant, x, cmd, current_ned, h, ws, x_out):
+def _rk4_step(plant, x, cmd, current_ned, h, ws, x_out):
     """One classical RK4 step of length ``h`` (s) with ``cmd`` and the current held.
 
     Actuators with zero time constant take their (clamped) command at the start of the step.
@@ -168,22 +172,22 @@ def rk4_step(plant, x, cmd, current_ned, h, ws, x_out):
         if act.time_constant[j] <= 0.0:
             xs[ACTUATORS_START + j] = min(max(cmd[j], act.cmd_min[j]), act.cmd_max[j])
     k1, k2, k3, k4 = ws.k1, ws.k2, ws.k3, ws.k4
-    plant_rhs(plant, xs, cmd, current_ned, ws, k1)
+    _plant_rhs(plant, xs, cmd, current_ned, ws, k1)
     for i in range(n):
         x_out[i] = xs[i] + 0.5 * h * k1[i]
-    plant_rhs(plant, x_out, cmd, current_ned, ws, k2)
+    _plant_rhs(plant, x_out, cmd, current_ned, ws, k2)
     for i in range(n):
         x_out[i] = xs[i] + 0.5 * h * k2[i]
-    plant_rhs(plant, x_out, cmd, current_ned, ws, k3)
+    _plant_rhs(plant, x_out, cmd, current_ned, ws, k3)
     for i in range(n):
         x_out[i] = xs[i] + h * k3[i]
-    plant_rhs(plant, x_out, cmd, current_ned, ws, k4)
+    _plant_rhs(plant, x_out, cmd, current_ned, ws, k4)
     for i in range(n):
         x_out[i] = xs[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @hot_kernel
-def check_state(plant, x):
+def _check_state(plant, x):
     """STATUS_OK, or the code of the first envelope rule the state breaks."""
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
@@ -222,7 +226,7 @@ def checked_inputs(plant: PlantArrays, x, cmd, current_ned=(0.0, 0.0, 0.0)):
 
 def plant_derivative(plant: PlantArrays, x, cmd, current_ned=(0.0, 0.0, 0.0)) -> np.ndarray:
     """x_dot (ACTUATORS_START + n_act,) of the plant at state ``x`` with commands ``cmd`` (checked door of
-    :func:`plant_rhs`).
+    :func:`_plant_rhs`).
 
     Parameters
     ----------
@@ -233,17 +237,17 @@ def plant_derivative(plant: PlantArrays, x, cmd, current_ned=(0.0, 0.0, 0.0)) ->
     """
     x, cmd, current_ned = checked_inputs(plant, x, cmd, current_ned)
     out = np.empty_like(x)
-    plant_rhs(plant, x, cmd, current_ned, make_workspace(x.shape[0]), out)
+    _plant_rhs(plant, x, cmd, current_ned, _make_workspace(x.shape[0]), out)
     return out
 
 
 def plant_step(plant: PlantArrays, x, cmd, current_ned=(0.0, 0.0, 0.0), h: float = 0.02) -> np.ndarray:
-    """The state after one RK4 step of ``h`` s (checked door of :func:`rk4_step`); ``x`` unchanged."""
+    """The state after one RK4 step of ``h`` s (checked door of :func:`_rk4_step`); ``x`` unchanged."""
     x, cmd, current_ned = checked_inputs(plant, x, cmd, current_ned)
     if not h > 0.0:
         raise ValueError(f"h must be > 0, got {h}")
     out = np.empty_like(x)
-    rk4_step(plant, x, cmd, current_ned, float(h), make_workspace(x.shape[0]), out)
+    _rk4_step(plant, x, cmd, current_ned, float(h), _make_workspace(x.shape[0]), out)
     return out
 
 

@@ -25,6 +25,8 @@ from ..vehicle.actuator_schema import ControlSurface, LinearFin, Propeller, Tunn
 from ..vehicle.forms import form_module
 from ..vehicle.params import Vehicle
 
+__all__ = ["actuator_tau", "plant_rhs_reference", "rk4_step_reference"]
+
 #: Oswald efficiency of a control surface's induced drag (the actuator model's constant).
 _OSWALD = 0.7
 
@@ -238,8 +240,8 @@ def plant_rhs_reference(vehicle, x, cmd, current_ned) -> np.ndarray:
     tau += actuator_tau(vehicle, states, nu_r)
     tau -= M_A[:, :3] @ np.cross(nu[3:], vc)
     nu_dot = np.linalg.solve(M, tau)
-    eta_dot = np.concatenate([R @ nu[:3], attitude_transform(eta) @ nu[3:]])
-    return np.concatenate([eta_dot, nu_dot, _actuator_rates(vehicle, states, cmd)])
+    _eta_dot = np.concatenate([R @ nu[:3], attitude_transform(eta) @ nu[3:]])
+    return np.concatenate([_eta_dot, nu_dot, _actuator_rates(vehicle, states, cmd)])
 
 
 def _limits(a) -> tuple[float, float]:

@@ -11,8 +11,10 @@ import numpy as np
 
 from ..core.errors import ConfigError, SimulationDiverged
 from ..core.state import N_POSE_VELOCITY
-from .plant import (STATUS_MESSAGES, STATUS_OK, build_plant, check_state, checked_inputs, initial_state,
-                    make_workspace, rk4_step)
+from .plant import (STATUS_MESSAGES, STATUS_OK, build_plant, _check_state, checked_inputs, initial_state,
+                    _make_workspace, _rk4_step)
+
+__all__ = ["SimulatedVehicle"]
 
 
 class SimulatedVehicle:
@@ -28,7 +30,7 @@ class SimulatedVehicle:
                                                         np.zeros(self.plant.n_act), current_ned)
         self.t = 0.0
         self._names = [a.name for a in vehicle.actuators]
-        self._ws = make_workspace(self.x.shape[0])
+        self._ws = _make_workspace(self.x.shape[0])
         self._noise = None if noise_std is None else np.asarray(noise_std, dtype=float)
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
 
@@ -52,9 +54,9 @@ class SimulatedVehicle:
         if n < 1 or abs(n * self.h - duration) > 1e-9 * max(1.0, duration):
             raise ConfigError(f"advance({duration}): not a multiple of the plant step {self.h} s")
         for _ in range(n):
-            rk4_step(self.plant, self.x, self.cmd, self.current, self.h, self._ws, self.x)
+            _rk4_step(self.plant, self.x, self.cmd, self.current, self.h, self._ws, self.x)
             self.t += self.h
-            status = check_state(self.plant, self.x)
+            status = _check_state(self.plant, self.x)
             if status != STATUS_OK:
                 raise SimulationDiverged(f"{self.vehicle.name}: {STATUS_MESSAGES[status]} at t = {self.t:.2f} s",
                                          self.t, self.x.copy())

@@ -20,7 +20,9 @@ import numpy as np
 
 from ..core.errors import ConfigError
 from ..core.state import ACTUATORS_START, CONTROLLED_INDEX, NU_START
-from .plant import build_plant, initial_state, make_workspace, plant_rhs
+from .plant import build_plant, initial_state, _make_workspace, _plant_rhs
+
+__all__ = ["trim_force", "trimmed_start"]
 
 _CONTROLLED = tuple(int(i) for i in CONTROLLED_INDEX)
 
@@ -55,14 +57,14 @@ def trim_force(stack, eta, nu, *, plant=None, iterations: int = 60, tol: float =
     nu = np.asarray(nu, dtype=np.float64)
     meas = np.concatenate([eta, nu])
     M = np.linalg.inv(plant.body.M_inv)
-    ws = make_workspace(ACTUATORS_START + plant.n_act)
+    ws = _make_workspace(ACTUATORS_START + plant.n_act)
     tau = np.zeros(6)
     xdot = np.zeros(ACTUATORS_START + plant.n_act)
     zero_current = np.zeros(3)
     for _ in range(iterations):
         cmd = stack.allocate(meas, tau)
         x = initial_state(plant, eta=eta, nu=nu, actuators=cmd)
-        plant_rhs(plant, x, cmd, zero_current, ws, xdot)
+        _plant_rhs(plant, x, cmd, zero_current, ws, xdot)
         nu_dot = xdot[NU_START:ACTUATORS_START]
         step = M @ nu_dot
         if np.max(np.abs(nu_dot[list(_CONTROLLED)])) < tol:

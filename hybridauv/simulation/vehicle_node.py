@@ -39,7 +39,9 @@ from ..core.errors import ConfigError, SimulationDiverged
 from ..core.state import ACTUATORS_START
 from ..runtime.messages import MALFORMED_REASONS, MAX_MESSAGE_BYTES, MessageError, decode
 from ..runtime.onboard import check_actuator_values
-from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, check_state, initial_state, make_workspace, rk4_step
+from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, _check_state, initial_state, _make_workspace, _rk4_step
+
+__all__ = ["VehicleSimulator", "DEFAULT_WATCHDOG", "check_rate", "run_vehicle_sim"]
 
 
 class VehicleSimulator:
@@ -80,7 +82,7 @@ class VehicleSimulator:
         self.current = np.zeros(3) if current is None else np.asarray(current(0.0), dtype=float)
         self._noise = None if noise_std is None or not np.any(noise_std) else np.asarray(noise_std, dtype=float)
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
-        self._ws = make_workspace(self.x.shape[0])
+        self._ws = _make_workspace(self.x.shape[0])
         self._lock = threading.Lock()
         self._pending: np.ndarray | None = None
         self.commands_received = 0
@@ -169,9 +171,9 @@ class VehicleSimulator:
         with self._lock:
             if self._pending is not None:
                 self.cmd, self._pending = self._pending, None
-        rk4_step(self.plant, self.x, self.cmd, self.current, self.h, self._ws, self.x)
+        _rk4_step(self.plant, self.x, self.cmd, self.current, self.h, self._ws, self.x)
         self.step_index += 1
-        status = check_state(self.plant, self.x)
+        status = _check_state(self.plant, self.x)
         if status != STATUS_OK:
             raise SimulationDiverged(f"{self.vehicle.name}: {STATUS_MESSAGES[status]} at t = {self.t:.2f} s",
                                      self.t, self.x.copy())

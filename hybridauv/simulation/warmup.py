@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["warmup"]
+
 
 def warmup(vehicle_name: str = "oid1") -> None:
     """Run a two-control-period closed loop and a short open-loop run on ``vehicle_name``."""

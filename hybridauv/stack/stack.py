@@ -23,7 +23,7 @@ distributes with the fault-tolerant form (:mod:`hybridauv.allocation.tolerant`):
 detector's health mask, its stuck positions as known disturbances, the controller file's
 priority orders when saturated. While nothing is known faulty it runs the plain
 distribution first and keeps it when it meets the demand (the rule of
-:func:`~hybridauv.allocation.tolerant.distribute_fault_aware_kernel`), so a fault-free,
+:func:`~hybridauv.allocation.tolerant._distribute_fault_aware_kernel`), so a fault-free,
 unsaturated step costs today's distribution plus the detector. Its state carries the detector's state after the
 fixed part; its info adds ``health_<actuator>``, ``stuck_position_<actuator>`` (command
 units, NaN when not stuck), ``channel_<x..r>`` (the detector's channel bits) and
@@ -47,25 +47,25 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..actuators.models import ActuatorArrays, build_actuators, command_to_effort, command_units, effort_units
+from ..actuators.models import ActuatorArrays, build_actuators, _command_to_effort, command_units, effort_units
 from ..allocation.distribution import (
-    allocate_kernel,
-    distribute_kernel,
+    _allocate_kernel,
+    _distribute_kernel,
     allocation_masks,
-    authority_kernel,
-    dof_authority_kernel,
-    effectiveness_matrix,
-    efforts_to_commands_kernel,
+    _authority_kernel,
+    _dof_authority_kernel,
+    _effectiveness_matrix,
+    _efforts_to_commands_kernel,
 )
-from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, switching_weight_kernel
-from ..allocation.tolerant import distribute_fault_aware_kernel
+from ..allocation.switching import SWITCH_HARD, SWITCH_SMOOTH, _switching_weight_kernel
+from ..allocation.tolerant import _distribute_fault_aware_kernel
 from ..control.config import ControllerBase
 from ..control.laws import check_against_vehicle, law_module, law_step, law_trim_memory
 from ..control.shapes import _clip, _depth_to_pitch_kernel
 from ..core.frames import wrap_to_pi
 from ..vehicle.envelope import PlausibilityEnvelope
 from ..core.state import CONTROLLED_DOFS, CONTROLLED_INDEX, DOF_LABELS, N_DOF, N_MEAS, N_REF, NU_START
-from ..detection.monitor import Detector, DetectorArrays, build_detector, detector_reset_kernel, detector_step_kernel
+from ..detection.monitor import Detector, DetectorArrays, build_detector, _detector_reset_kernel, _detector_step_kernel
 from ..detection.monitor import state_size as detector_state_size
 from .layout import (
     I_ACHIEVED,
@@ -193,7 +193,7 @@ def _stack_reset_kernel(ctrl, state):
         state[i] = 0.0
     L = ctrl.layout
     if L.tolerant != 0:
-        detector_reset_kernel(ctrl.n_act, state[L.s_detector:])
+        _detector_reset_kernel(ctrl.n_act, state[L.s_detector:])
 
 
 @njit(cache=True)
@@ -252,7 +252,7 @@ def _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     theta_dot = cphi * q - sphi * r
     psi_dot = (sphi * q + cphi * r) / cth
 
-    eps = switching_weight_kernel(u, ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
+    eps = _switching_weight_kernel(u, ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
     u_n = _clip(u / ctrl.u_ref, -2.0, 2.0)
     depth_error = ref[2] - z
     theta_d = _depth_to_pitch_kernel(depth_error, u, ctrl.mu, ctrl.max_pitch, ctrl.min_speed)
@@ -280,7 +280,7 @@ def _detect(ctrl, state, t, meas, feedback, info):
     """The detector's step (fault-aware stack): health, stuck positions, channel bits written
     straight into their places in info (no temporary arrays: this runs every step)."""
     n, L = ctrl.n_act, ctrl.layout
-    detector_step_kernel(ctrl.det, state[L.s_detector:], t, state[S_CMD:S_CMD + n], feedback, meas,
+    _detector_step_kernel(ctrl.det, state[L.s_detector:], t, state[S_CMD:S_CMD + n], feedback, meas,
                          info[L.i_health:L.i_health + n], info[L.i_stuck:L.i_stuck + n],
                          info[L.i_channel:L.i_channel + N_MEAS])
 
@@ -333,9 +333,9 @@ def _stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     nu_r = meas[NU_START:N_MEAS].copy()
     # The actuators' effectiveness once, for the authority and the distribution.
     B, lo, hi = np.zeros((N_DOF, n)), np.zeros(n), np.zeros(n)
-    effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
+    _effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
     authority = np.zeros(N_DOF)
-    authority_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, eps, authority)
+    _authority_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, eps, authority)
     flags = dt_flag
     demand = np.zeros(N_DOF)
     f_pct = np.zeros(N_DOF)
@@ -372,9 +372,9 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
     """Thrust distribution of ``demand``, commands, and the state/info that go with them.
 
     ``B``, ``lo``, ``hi``: the actuators' effectiveness (6, n_act) and effort limits at
-    ``nu_r`` (:func:`~hybridauv.allocation.distribution.effectiveness_matrix`). The unaware
+    ``nu_r`` (:func:`~hybridauv.allocation.distribution._effectiveness_matrix`). The unaware
     stack distributes plainly; the fault-aware one by the rule of
-    :func:`~hybridauv.allocation.tolerant.distribute_fault_aware_kernel` with the
+    :func:`~hybridauv.allocation.tolerant._distribute_fault_aware_kernel` with the
     detector's health and stuck positions (read from info).
 
     A non-finite intermediate (absurd but finite inputs can overflow) holds the last command
@@ -389,16 +389,16 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
         for j in range(n):
             stuck = info[L.i_stuck + j]
             if math.isfinite(stuck):
-                stuck_effort[j] = command_to_effort(ctrl.act, j, nu_r, stuck)
-        distribute_fault_aware_kernel(B, lo, hi, ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale,
+                stuck_effort[j] = _command_to_effort(ctrl.act, j, nu_r, stuck)
+        _distribute_fault_aware_kernel(B, lo, hi, ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale,
                                       ctrl.regularisation, ctrl.max_iterations, nu_r, demand, eps,
                                       info[L.i_health:L.i_health + n], stuck_effort, ctrl.thr_priority,
                                       ctrl.srf_priority, efforts, residual, achieved,
                                       info[L.i_uncontrollable:L.i_uncontrollable + N_DOF])
     else:
-        distribute_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
+        _distribute_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
                           ctrl.max_iterations, demand, eps, efforts, residual, achieved)
-    efforts_to_commands_kernel(ctrl.act, nu_r, efforts, cmd_out)
+    _efforts_to_commands_kernel(ctrl.act, nu_r, efforts, cmd_out)
     bad = False
     for j in range(n):
         if not math.isfinite(cmd_out[j]):
@@ -452,7 +452,7 @@ def _stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
         i = CONTROLLED_INDEX[a]
         demand[i] = static[i] / 100.0 * ctrl.force_scale[i]
     nu_r = meas[NU_START:N_MEAS].copy()
-    eps = switching_weight_kernel(meas[6], ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
+    eps = _switching_weight_kernel(meas[6], ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
     n = ctrl.n_act
     info = np.zeros(L.info_size)
     if L.tolerant != 0:  # before any feedback: every actuator healthy, none stuck
@@ -460,7 +460,7 @@ def _stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
             info[L.i_health + j] = 1.0
             info[L.i_stuck + j] = np.nan
     B, lo, hi = np.zeros((N_DOF, n)), np.zeros(n), np.zeros(n)
-    effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
+    _effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
     _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem, cmd_out, info, 0)
     e, ed, dof_ref = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
     _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
@@ -635,10 +635,10 @@ class ControlStack:
         """(6,) authority of each controlled DOF at the measured speed, N / N m: what 100 %
         of a law's feedback part means there (the same for every law)."""
         meas = self._measurement(measurement)
-        eps = switching_weight_kernel(float(meas[6]), self.arrays.u1, self.arrays.u2,
+        eps = _switching_weight_kernel(float(meas[6]), self.arrays.u1, self.arrays.u2,
                                       self.arrays.switch_mode, self.arrays.u_switch)
         out = np.zeros(6)
-        dof_authority_kernel(self.arrays.act, self.arrays.thr_mask, self.arrays.srf_mask,
+        _dof_authority_kernel(self.arrays.act, self.arrays.thr_mask, self.arrays.srf_mask,
                              np.ascontiguousarray(meas[NU_START:N_MEAS]), eps, out)
         return out
 
@@ -650,12 +650,12 @@ class ControlStack:
         if dem.shape != (6,) or not np.all(np.isfinite(dem)):
             raise ValueError(f"demand must be 6 finite values (N, N m); got {dem}")
         a = self.arrays
-        eps = switching_weight_kernel(float(meas[6]), a.u1, a.u2, a.switch_mode, a.u_switch)
+        eps = _switching_weight_kernel(float(meas[6]), a.u1, a.u2, a.switch_mode, a.u_switch)
         efforts, residual, achieved, cmd = np.zeros(self.n_act), np.zeros(6), np.zeros(6), np.zeros(self.n_act)
         nu_r = np.ascontiguousarray(meas[NU_START:N_MEAS])
-        allocate_kernel(a.act, a.thr_mask, a.srf_mask, a.force_scale, a.regularisation, a.max_iterations,
+        _allocate_kernel(a.act, a.thr_mask, a.srf_mask, a.force_scale, a.regularisation, a.max_iterations,
                         nu_r, np.ascontiguousarray(dem), eps, efforts, residual, achieved)
-        efforts_to_commands_kernel(a.act, nu_r, efforts, cmd)
+        _efforts_to_commands_kernel(a.act, nu_r, efforts, cmd)
         return np.clip(cmd, a.act.cmd_min, a.act.cmd_max)
 
     def trim_state(self, t: float, measurement, reference, trim_force) -> tuple[np.ndarray, np.ndarray]:

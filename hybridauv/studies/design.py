@@ -14,7 +14,7 @@ The same for every law:
   the paper's printed gains read in, except the surge acceleration, whose scale R is
   derived (:func:`surge_rate_scale`); the same for every law;
 * **authority**: 100 % of a feedback term is the DOF's authority at the current speed
-  (:func:`hybridauv.allocation.distribution.dof_authority_kernel`); static terms (G_hat,
+  (:func:`hybridauv.allocation.distribution._dof_authority_kernel`); static terms (G_hat,
   adaptive offset, integral, surge accumulator) are forces in % of the DOF's fixed
   ``force_scale`` = the authority of its thrusters at rest, or, for a DOF without
   thrusters, of its surfaces at u2 (where eq. 2 gives them the whole DOF).
@@ -36,16 +36,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ..actuators.models import PROPELLER, SURFACE, TUNNEL_THRUSTER, actuator_effectiveness, build_actuators
-from ..allocation.distribution import allocation_masks, dof_authority_kernel
-from ..allocation.switching import SWITCH_SMOOTH, switching_weight_kernel
+from ..actuators.models import PROPELLER, SURFACE, TUNNEL_THRUSTER, _actuator_effectiveness, build_actuators
+from ..allocation.distribution import allocation_masks, _dof_authority_kernel
+from ..allocation.switching import SWITCH_SMOOTH, _switching_weight_kernel
 from ..control.config import Allocation, ControllerBase, DesignInputs
 from ..control.laws import controller_from_mapping, law_kinds, law_module
 from ..core.errors import ConfigError
 from ..core.files import atomic_write_text
 from ..core.state import ACTUATORS_START, CONTROLLED_DOFS, NU_START
-from ..simulation.plant import build_plant, initial_state, make_workspace, plant_rhs
+from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
 from .tuning import controller_to_toml
+
+__all__ = ["PAPER", "MAX_PITCH_DEG", "MIN_GUIDANCE_SPEED", "INTEGRAL_DECADE", "INTEGRAL_DOFS",
+           "STIFFNESS_RATIO", "LINEAR_H", "MIN_SHARE", "DOF_INDEX", "DerivedFactors", "VehicleFacts",
+           "vehicle_facts", "surfaces", "surge_rate_scale", "design_inputs", "design_mappings", "design",
+           "design_texts", "write_design"]
 
 #: The paper's printed constants (section 3): guidance, switching, surge, heave, yaw.
 PAPER = {
@@ -119,7 +124,7 @@ def _actuator_groups(vehicle) -> dict:
     for j, name in enumerate(names):
         kind = int(act.kind[j])
         speed = vehicle.vehicle.cruise_speed if kind == SURFACE else 0.0
-        lo, hi = actuator_effectiveness(act, j, np.array([speed, 0, 0, 0, 0, 0.0]), b)
+        lo, hi = _actuator_effectiveness(act, j, np.array([speed, 0, 0, 0, 0, 0.0]), b)
         reach[name] = (kind, np.abs(b) * max(abs(lo), abs(hi)))
     for dof, i in DOF_INDEX.items():
         best = max(r[i] for _, r in reach.values()) if reach else 0.0
@@ -158,7 +163,7 @@ def _actuator_surfaces_in(vehicle, act, dof_index: int) -> list[str]:
     out = []
     for j, a in enumerate(vehicle.actuators):
         if int(act.kind[j]) == SURFACE:
-            actuator_effectiveness(act, j, np.array([vehicle.vehicle.cruise_speed, 0, 0, 0, 0, 0.0]), b)
+            _actuator_effectiveness(act, j, np.array([vehicle.vehicle.cruise_speed, 0, 0, 0, 0, 0.0]), b)
             if b[dof_index] != 0.0:
                 out.append(a.name)
     return out
@@ -166,8 +171,8 @@ def _actuator_surfaces_in(vehicle, act, dof_index: int) -> list[str]:
 
 def _authority(act, thr, srf, speed: float, u1: float, u2: float) -> np.ndarray:
     out = np.zeros(6)
-    eps = switching_weight_kernel(speed, u1, u2, SWITCH_SMOOTH, 0.5 * (u1 + u2))
-    dof_authority_kernel(act, thr, srf, np.array([speed, 0, 0, 0, 0, 0.0]), eps, out)
+    eps = _switching_weight_kernel(speed, u1, u2, SWITCH_SMOOTH, 0.5 * (u1 + u2))
+    _dof_authority_kernel(act, thr, srf, np.array([speed, 0, 0, 0, 0, 0.0]), eps, out)
     return out
 
 
@@ -185,13 +190,13 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
     u1, u2 = PAPER["u1"], PAPER["u2"]
     plant = build_plant(vehicle)
     M = np.linalg.inv(plant.body.M_inv)
-    ws = make_workspace(ACTUATORS_START + plant.n_act)
+    ws = _make_workspace(ACTUATORS_START + plant.n_act)
     xdot = np.zeros(ACTUATORS_START + plant.n_act)
     cmd0 = np.zeros(plant.n_act)
 
     def force(nu):  # hull + restoring generalised force (N, N m), actuators at rest
         x = initial_state(plant, eta=[0, 0, 10.0, 0, 0, 0], nu=nu, actuators=cmd0)
-        plant_rhs(plant, x, cmd0, np.zeros(3), ws, xdot)
+        _plant_rhs(plant, x, cmd0, np.zeros(3), ws, xdot)
         return M @ xdot[NU_START:ACTUATORS_START]
 
     static = -force(np.zeros(6))

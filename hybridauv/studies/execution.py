@@ -27,6 +27,9 @@ from contextlib import contextmanager
 
 from ..core.errors import ClusterUnreachable, ConfigError
 
+__all__ = ["DEFAULT_CONNECT_TIMEOUT", "SerialExecutor", "WarmupPlugin", "DaskExecutor", "connect",
+           "local_cluster", "open_executor"]
+
 #: Seconds to wait for a scheduler (and for its first worker) before giving up.
 DEFAULT_CONNECT_TIMEOUT = 5.0
 

@@ -21,6 +21,8 @@ from multiprocessing.connection import wait
 
 from ..core.interrupts import die_with_parent
 
+__all__ = ["STOP_GRACE_S", "WorkerDied", "ForkedWorkers"]
+
 #: s: how long a worker has to end after SIGTERM before it is killed.
 STOP_GRACE_S = 1.0
 

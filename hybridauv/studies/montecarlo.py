@@ -56,6 +56,14 @@ from ..simulation.plant import build_plant
 from ..vehicle.forms import load_vehicle
 from .perturbation import PerturbationSet, check_perturbations, parse_vary_options
 
+__all__ = ["RUN_OK", "RUN_SATURATED", "RUN_DIVERGED", "RUN_ERROR", "RUN_LOST", "COMPLETED",
+           "DEFAULT_LOST_BOUNDS", "DEFAULT_SATURATION_THRESHOLD", "health_counts", "unhealthy_runs",
+           "MAX_TRAJECTORY_SAMPLES", "DOF_TRAJECTORY", "KEY_COLUMNS", "StudyController", "MonteCarloStudy",
+           "run_seeds", "make_study", "BatchObjects", "make_batch_objects", "actuator_usage",
+           "run_metrics_row", "lost_tracking", "sample_trajectory", "simulate_run", "BatchResult",
+           "run_batch", "STUDY_FILE", "PARTS", "OUTPUT_FILES", "StudyStore", "plan_batches",
+           "default_batch_size", "StudyRun", "run_study", "nominal_rows", "cpu_count"]
+
 #: A run's status in a study's table (plant.STATUS_* are the kernels' divergence codes).
 RUN_OK = "ok"
 RUN_SATURATED = "saturated"
@@ -273,6 +281,7 @@ class BatchObjects:
 
 
 def make_batch_objects(study: MonteCarloStudy) -> BatchObjects:
+    """The stacks (one per controller of the study) and the nominal plant a batch of runs reuses."""
     return BatchObjects([ControlStack(study.vehicle, c.config, c.variant is not None and c.variant.fault_tolerant)
                       for c in study.controllers], build_plant(study.vehicle))
 

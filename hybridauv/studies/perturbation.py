@@ -48,6 +48,11 @@ from ..core.config import FrozenModel, format_validation_error, read_toml, valid
 from ..vehicle.forms import is_perturbable
 from ..core.errors import ConfigError
 
+__all__ = ["DOF_NAMES", "MAX_REJECTIONS", "MIN_TRUNCATE", "Conditions", "NOISE_KEYS", "ParameterInfo",
+           "VARIED_FAULTS", "FAULT_FIELDS", "FAULT_CHOICES", "parse_option", "PARAMETERS",
+           "parameter_table", "Pos", "Perturbation", "parse_vary", "load_vary_file", "parse_vary_options",
+           "PerturbationSet", "check_perturbations"]
+
 #: DOF names in the order of the 6-DOF vectors (used in parameter names).
 DOF_NAMES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 #: Most draws a truncated normal may reject before the spec is declared unusable.

@@ -22,6 +22,10 @@ from ..analysis.report import DOF_SIGNALS, metric_unit
 from ..core.files import atomic_write
 from .montecarlo import COMPLETED, KEY_COLUMNS, MonteCarloStudy
 
+__all__ = ["QUANTILES", "SIGNAL_PLOT", "metric_columns", "column_unit", "status_counts", "summary_table",
+           "main_metrics", "summary_markdown", "envelopes", "plot_metric_distributions", "plot_envelopes",
+           "write_study_outputs"]
+
 QUANTILES = (0.05, 0.5, 0.95)
 #: Signal -> (axis label, factor to the plotted unit, reference column index, invert axis)
 SIGNAL_PLOT = {
@@ -98,6 +102,7 @@ def main_metrics(study: MonteCarloStudy, table) -> list[str]:
 
 
 def summary_markdown(study: MonteCarloStudy, table, summary, counts) -> str:
+    """The study's ``summary.md``: its settings, the status counts and the per-controller summary."""
     lines = [f"# Monte Carlo study: {study.scenario.name}", "",
              f"{table['run'].nunique() if len(table) else 0} runs x {len(study.labels)} controllers, "
              f"seed {study.seed}, duration {study.duration:g} s.", "",

@@ -22,6 +22,9 @@ from ..analysis.outputs import ExperimentOutput, Timings, write_experiment
 from ..scenarios.schema import builtin_scenarios
 from .forked import ForkedWorkers
 
+__all__ = ["reproduced_scenarios", "SECONDS_PER_PLANT_STEP", "SECONDS_PER_FIGURE_PANEL", "JobInterrupted",
+           "ExperimentJob", "SweepJob", "run_jobs"]
+
 def reproduced_scenarios() -> list[str]:
     """The built-in scenarios ``reproduce`` runs, in order: the paper's figures (``fig*``),
     then the fault-tolerance experiments (``fault_*``, not in the paper) and the saturated

@@ -25,6 +25,9 @@ from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
 from .design import DerivedFactors, design_mappings
 
+__all__ = ["FACTORS", "PROVENANCE", "SHIPPED", "SensitivityRow", "sensitivity_table",
+           "sensitivity_section", "write_sensitivity", "stored_sensitivity_section"]
+
 FACTORS = (0.5, 2.0)
 PROVENANCE = "sensitivity.json"
 #: The study as last measured by the project (``hybridauv sensitivity --out`` this folder),

@@ -39,6 +39,10 @@ from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack
 from ..vehicle.forms import load_vehicle
 
+__all__ = ["NAME", "SPEEDS", "DEPTH", "DEPTH_STEP", "HEADING_STEP", "STEP_TIME", "DURATION",
+           "SETTLED_FROM", "UNITS", "SweepRecord", "run_one", "run_sweep", "sweep_claims", "sweep_csv",
+           "plot_sweep", "write_sweep"]
+
 NAME = "speed_sweep"
 #: m/s: 0.65 is inside the 0.5-0.8 m/s switching band; 3.0 is 83 % of oid1's 3.6 m/s top.
 SPEEDS = (0.65, 1.0, 1.5, 2.0, 2.5, 3.0)
@@ -192,6 +196,7 @@ def sweep_claims(records) -> list[ClaimResult]:
 
 
 def sweep_csv(records) -> str:
+    """The sweep's records as CSV text (speed, controller, dof, metric, value, unit)."""
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["speed", "controller", "dof", "metric", "value", "unit"])

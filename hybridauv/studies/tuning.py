@@ -47,6 +47,11 @@ from ..core.errors import ConfigError
 from ..core.files import atomic_write
 from .montecarlo import COMPLETED, MonteCarloStudy, make_study, run_seeds, simulate_run
 
+__all__ = ["DOF_SECTIONS", "TuneCost", "run_cost", "GainRange", "parse_gains", "with_gains",
+           "controller_to_toml", "TuneTask", "TrialResult", "evaluate", "TuneSetup", "make_tuning",
+           "TuneResult", "run_tuning", "trials_table", "plot_cost_history", "compare_runs",
+           "plot_comparison", "comparison_markdown", "write_tuning_outputs"]
+
 DOF_SECTIONS = tuple(CONTROLLED_DOFS)
 
 
@@ -343,6 +348,7 @@ def run_tuning(setup: TuneSetup, executor, progress: bool = True) -> TuneResult:
 
 # --------------------------------------------------------------------------- outputs
 def trials_table(result: TuneResult):
+    """A pandas table of a tuning run's trials: one row per trial, its gains and cost terms."""
     import pandas as pd
 
     rows = []
@@ -355,6 +361,7 @@ def trials_table(result: TuneResult):
 
 
 def plot_cost_history(result: TuneResult, path, formats=("png",)):
+    """The cost of every trial against its number, and the best so far (a figure at ``path``)."""
     from ..analysis.figures import save_figure
     from matplotlib.figure import Figure
 

@@ -17,8 +17,11 @@ import numpy as np
 from ..actuators.models import PROPELLER, build_actuators
 from ..allocation.distribution import allocation_masks
 from ..control.config import Allocation
-from ..simulation.plant import build_plant, initial_state, make_workspace, plant_rhs
+from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
 from .design import DOF_INDEX, PAPER, _actuator_groups, _authority
+
+__all__ = ["SPEED_BISECTIONS", "VehicleSummary", "surge_acceleration", "full_thrust_speed",
+           "vehicle_summary", "summary_lines"]
 
 #: Bisection steps of the full-thrust speed (the bracket [0, envelope max_speed] shrinks 2^-40).
 SPEED_BISECTIONS = 40
@@ -46,7 +49,7 @@ def surge_acceleration(plant, u: float, commands: np.ndarray) -> float:
     """du/dt (m/s^2) straight and level at ``u`` with the actuators at ``commands``."""
     x = initial_state(plant, eta=[0, 0, 10.0, 0, 0, 0], nu=[u, 0, 0, 0, 0, 0], actuators=commands)
     out = np.zeros_like(x)
-    plant_rhs(plant, x, commands, np.zeros(3), make_workspace(x.shape[0]), out)
+    _plant_rhs(plant, x, commands, np.zeros(3), _make_workspace(x.shape[0]), out)
     return float(out[6])
 
 

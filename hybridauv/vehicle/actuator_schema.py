@@ -18,6 +18,9 @@ from pydantic import Field, field_validator
 
 from ..core.config import FrozenModel, NonNegative, Positive, Vec3
 
+__all__ = ["ActuatorBase", "Propeller", "TunnelThruster", "SurfaceBase", "ControlSurface", "LinearFin",
+           "Actuator", "check_actuator_list"]
+
 
 class ActuatorBase(FrozenModel):
     """Common to every actuator: a name, a place on the hull, first-order dynamics."""

@@ -45,6 +45,15 @@ from .params import Environment, StripSpan, VehicleBase
 from .rigid_body import RigidBodyArrays, build_rigid_body, inertia_about_co, rigid_body_mass_matrix
 from .terms import TERM_ACTUATORS, TERM_DAMPING
 
+__all__ = ["FORM", "PERTURBABLE", "EQUATIONS", "BASE_ORDER", "VELOCITIES", "Z_ABS", "Z_ONE", "Z_UEPS",
+           "Z_SYMBOLS", "MAX_TABLE_VARIABLES", "MAX_SYMBOLS", "SCRATCH_SIZE", "MAX_FACTORS",
+           "REQUIRED_COEFFICIENTS", "CoefficientRigidBody", "CoefficientCrossFlow", "PropellerModel",
+           "Hydrodynamics", "TableSurface", "TablePropeller", "CoefficientActuator", "TableTerm",
+           "CoefficientVehicle", "Schema", "parse_coefficient_name", "added_mass_matrix",
+           "rigid_body_matrix", "surface_effectiveness_coefficients", "CoefficientArrays", "HydroArrays",
+           "build_coefficient_arrays", "build_coefficients", "table_propeller_thrust_constant",
+           "table_actuator", "coefficient_forces"]
+
 #: The file's ``form`` key of this form.
 FORM = "coefficients"
 #: Capability flag: Monte Carlo perturbations are defined on the matrix form's keys only. No
@@ -59,7 +68,7 @@ BASE_ORDER = (2, 2, 2, 3, 3, 3)
 #: Velocity tokens, in nu order.
 VELOCITIES = ("u", "v", "w", "p", "q", "r")
 
-# Layout of the kernel's variable vector z (see :func:`table_variables`).
+# Layout of the kernel's variable vector z (see :func:`_table_variables`).
 Z_ABS = 6  # z[6 + i] = |nu_r[i]|
 Z_ONE = 12  # z[12] = 1 (pads short monomials)
 Z_UEPS = 13  # z[13] = u * epsilon(n, u)
@@ -673,7 +682,7 @@ def table_actuator(vehicle: CoefficientVehicle, j: int) -> tuple[str, np.ndarray
 
 
 @hot_kernel
-def propeller_u_epsilon(coef, u, rpm):
+def _propeller_u_epsilon(coef, u, rpm):
     """u x epsilon(n, u) of the propeller model (finite at u = 0), m/s.
 
     u eps = -u + sgn(n) (sqrt(a k^2 n^2 + u^2) - |u|) / g1, n = rpm 2 pi / 60 (rad/s);
@@ -690,14 +699,14 @@ def propeller_u_epsilon(coef, u, rpm):
 
 
 @hot_kernel
-def table_variables(coef, nu_r, states, z):
+def _table_variables(coef, nu_r, states, z):
     """Fill the variable vector z (see the Z_* layout) from nu_r (6,) and actuator states."""
     for i in range(6):
         z[i] = nu_r[i]
         z[Z_ABS + i] = abs(nu_r[i])
     z[Z_ONE] = 1.0
     if coef.prop_index >= 0:
-        z[Z_UEPS] = propeller_u_epsilon(coef, nu_r[0], states[coef.prop_index])
+        z[Z_UEPS] = _propeller_u_epsilon(coef, nu_r[0], states[coef.prop_index])
     else:
         z[Z_UEPS] = 0.0
     n_sym = coef.n_symbols
@@ -710,7 +719,7 @@ def table_variables(coef, nu_r, states, z):
 
 
 @hot_kernel
-def table_terms(coef, z, first, last, out):
+def _table_terms(coef, z, first, last, out):
     """Add terms ``first..last-1`` of the table (value x product of z factors) into ``out``."""
     width = coef.term_factors.shape[1]
     for t in range(first, last):
@@ -721,7 +730,7 @@ def table_terms(coef, z, first, last, out):
 
 
 @hot_kernel
-def crossflow_terms(coef, nu_r, out):
+def _crossflow_terms(coef, nu_r, out):
     """Add the strip-theory cross-flow drag (see :class:`CoefficientCrossFlow`) into ``out``."""
     v, w, q, r = nu_r[1], nu_r[2], nu_r[4], nu_r[5]
     s = coef.strip_pitch_w_sign
@@ -743,20 +752,20 @@ def crossflow_terms(coef, nu_r, out):
 
 
 @hot_kernel
-def hull_coefficient_forces(coef, z, nu_r, out):
+def _hull_coefficient_forces(coef, z, nu_r, out):
     """Hydrodynamic force of the hull (table terms without controls + cross-flow), added."""
-    table_terms(coef, z, 0, coef.n_hull, out)
-    crossflow_terms(coef, nu_r, out)
+    _table_terms(coef, z, 0, coef.n_hull, out)
+    _crossflow_terms(coef, nu_r, out)
 
 
 @hot_kernel
-def control_coefficient_forces(coef, z, out):
+def _control_coefficient_forces(coef, z, out):
     """Forces of the table terms with a control symbol or the propeller factor, added."""
-    table_terms(coef, z, coef.n_hull, coef.term_eq.shape[0], out)
+    _table_terms(coef, z, coef.n_hull, coef.term_eq.shape[0], out)
 
 
 @hot_kernel
-def coriolis_statement_slip(coef, nu_r, out):
+def _coriolis_statement_slip(coef, nu_r, out):
     """The MSS 2024 statement's sign slips (``coriolis_statement = "mss_npsauv_2024"``), added.
 
     Its heave row is +m [(w x v)_z + (w x (w x r_g))_z] where the equations of motion have
@@ -773,22 +782,22 @@ def coriolis_statement_slip(coef, nu_r, out):
 
 
 @hot_kernel
-def coefficient_forces_kernel(coef, nu, nu_r, states, terms, z, f, out):
+def _coefficient_forces_kernel(coef, nu, nu_r, states, terms, z, f, out):
     """The coefficient form's hydrodynamic forces, added to ``out`` (form-kernel interface).
 
     The table's hull terms and cross-flow with TERM_DAMPING, its control terms (a control
     angle or epsilon) with TERM_ACTUATORS, the statement slips always. ``z`` is scratch of
     :data:`MAX_TABLE_VARIABLES`.
     """
-    table_variables(coef, nu_r, states, z)
+    _table_variables(coef, nu_r, states, z)
     if terms & TERM_DAMPING:
-        hull_coefficient_forces(coef, z, nu_r, out)
+        _hull_coefficient_forces(coef, z, nu_r, out)
     if terms & TERM_ACTUATORS:
-        control_coefficient_forces(coef, z, out)
-    coriolis_statement_slip(coef, nu_r, out)
+        _control_coefficient_forces(coef, z, out)
+    _coriolis_statement_slip(coef, nu_r, out)
 
 
-forces = coefficient_forces_kernel
+forces = _coefficient_forces_kernel
 
 
 def coefficient_forces(coef: CoefficientArrays, nu_r, states, hull: bool = True,
@@ -809,9 +818,9 @@ def coefficient_forces(coef: CoefficientArrays, nu_r, states, hull: bool = True,
         raise ValueError(f"nu_r must have shape (6,) and states ({n_act},); got {nu_r.shape} and {states.shape}")
     z = np.zeros(MAX_TABLE_VARIABLES)
     out = np.zeros(6)
-    table_variables(coef, nu_r, states, z)
+    _table_variables(coef, nu_r, states, z)
     if hull:
-        hull_coefficient_forces(coef, z, nu_r, out)
+        _hull_coefficient_forces(coef, z, nu_r, out)
     if controls:
-        control_coefficient_forces(coef, z, out)
+        _control_coefficient_forces(coef, z, out)
     return out

@@ -10,7 +10,7 @@ and Motion Control, 2nd ed., eq. 3.44 (M_RB), 3.57 (C_RB), 6.43 (C_A), 4.6 (g), 
 (cross-flow).
 
 This is the matrix form's module (schema :class:`~hybridauv.vehicle.params.Vehicle`): it
-builds :class:`MatrixHydro` with :func:`build_matrix` and its kernel :func:`matrix_forces`
+builds :class:`MatrixHydro` with :func:`build_matrix` and its kernel :func:`_matrix_forces`
 adds -C_A nu_r - D nu_r; the rigid body (M_RB, C_RB, g) is
 :mod:`hybridauv.vehicle.rigid_body`'s.
 """
@@ -28,11 +28,14 @@ from .rigid_body import (
     RigidBodyArrays,
     build_rigid_body,
     coriolis_rigid_body_matrix,
-    cross3,
+    _cross3,
     inertia_about_co,
     skew,
 )
 from .terms import TERM_DAMPING
+
+__all__ = ["FORM", "PERTURBABLE", "SCRATCH_SIZE", "Schema", "MatrixHydro", "HydroArrays", "build_matrix",
+           "matrices", "coriolis_added_mass_matrix", "coriolis_matrix"]
 
 #: The file's ``form`` key of this form (a file without the key is in this form).
 FORM = "matrix"
@@ -92,13 +95,13 @@ build = build_matrix
 def matrices(vehicle: Vehicle):
     """The form's matrices capability (eq. 16's margin, :mod:`hybridauv.vehicle.forms`):
     (RigidBodyArrays, MatrixHydro, damping) with ``damping(hydro, nu_r, out)`` the viscous
-    forces, :func:`damping_forces` (defined below)."""
+    forces, :func:`_damping_forces` (defined below)."""
     body, hydro = build_matrix(vehicle)
-    return body, hydro, damping_forces
+    return body, hydro, _damping_forces
 
 
 @hot_kernel
-def added_mass_momentum(M_A, nu_r):
+def _added_mass_momentum(M_A, nu_r):
     """(a, b) = (M_A[:3] nu_r, M_A[3:] nu_r) as six components: the fluid's momentum."""
     a0 = a1 = a2 = b0 = b1 = b2 = 0.0
     for j in range(6):
@@ -112,15 +115,15 @@ def added_mass_momentum(M_A, nu_r):
 
 
 @hot_kernel
-def coriolis_added_mass_times_nu(M_A, munk_factor, nu_r, out):
+def _coriolis_added_mass_times_nu(M_A, munk_factor, nu_r, out):
     """C_A(nu_r) nu_r (Fossen 2021, eq. 6.43), with the Munk moment scaled by ``munk_factor``.
 
     With a = A11 v + A12 w and b = A21 v + A22 w:  out[:3] = w x a,
     out[3:] = v x a + w x b - (1 - munk_factor) v x (A11 v).
     """
-    a0, a1, a2, b0, b1, b2 = added_mass_momentum(M_A, nu_r)
+    a0, a1, a2, b0, b1, b2 = _added_mass_momentum(M_A, nu_r)
     u, v, w, p, q, r = nu_r[0], nu_r[1], nu_r[2], nu_r[3], nu_r[4], nu_r[5]
-    c0, c1, c2 = cross3(p, q, r, a0, a1, a2)
+    c0, c1, c2 = _cross3(p, q, r, a0, a1, a2)
     out[0], out[1], out[2] = c0, c1, c2
     k = 1.0 - munk_factor
     if k != 0.0:
@@ -128,13 +131,13 @@ def coriolis_added_mass_times_nu(M_A, munk_factor, nu_r, out):
         a0 -= k * (M_A[0, 0] * u + M_A[0, 1] * v + M_A[0, 2] * w)
         a1 -= k * (M_A[1, 0] * u + M_A[1, 1] * v + M_A[1, 2] * w)
         a2 -= k * (M_A[2, 0] * u + M_A[2, 1] * v + M_A[2, 2] * w)
-    d0, d1, d2 = cross3(u, v, w, a0, a1, a2)
-    e0, e1, e2 = cross3(p, q, r, b0, b1, b2)
+    d0, d1, d2 = _cross3(u, v, w, a0, a1, a2)
+    e0, e1, e2 = _cross3(p, q, r, b0, b1, b2)
     out[3], out[4], out[5] = d0 + e0, d1 + e1, d2 + e2
 
 
 @hot_kernel
-def damping_forces(hydro, nu_r, out):
+def _damping_forces(hydro, nu_r, out):
     """Viscous forces (they are -D(nu_r) nu_r of eq. 7), N and N m, written into ``out``.
 
     Linear and quadratic damping, cross-flow drag by strip theory (Fossen 2021, eq. 6.130,
@@ -194,19 +197,19 @@ def coriolis_matrix(body: RigidBodyArrays, hydro: MatrixHydro, nu, nu_r=None) ->
 
 
 @hot_kernel
-def matrix_forces(hydro, nu, nu_r, states, terms, z, f, out):
+def _matrix_forces(hydro, nu, nu_r, states, terms, z, f, out):
     """The matrix form's hydrodynamic forces, added to ``out`` (form-kernel interface).
 
-    -C_A(nu_r) nu_r always; the damping of :func:`damping_forces` with TERM_DAMPING.
+    -C_A(nu_r) nu_r always; the damping of :func:`_damping_forces` with TERM_DAMPING.
     ``states`` and ``z`` are unused (the interface of every form).
     """
-    coriolis_added_mass_times_nu(hydro.M_A, hydro.munk_factor, nu_r, f)
+    _coriolis_added_mass_times_nu(hydro.M_A, hydro.munk_factor, nu_r, f)
     for i in range(6):
         out[i] -= f[i]
     if terms & TERM_DAMPING:
-        damping_forces(hydro, nu_r, f)
+        _damping_forces(hydro, nu_r, f)
         for i in range(6):
             out[i] += f[i]
 
 
-forces = matrix_forces
+forces = _matrix_forces

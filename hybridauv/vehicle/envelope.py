@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = ["MAX_ANGLE", "MAX_POSITION", "PlausibilityEnvelope"]
+
 #: rad, bound on |phi| and |psi| (measured) and |psi_d| (reference): ~1600 turns.
 MAX_ANGLE = 1.0e4
 #: m, bound on |x| and |y| (earth frame): ten times the Earth's circumference.

@@ -37,6 +37,10 @@ from ..core.config import builtin_names, read_toml, resolve_data_file, validate_
 from ..core.errors import ConfigError
 from . import coefficients, dynamics, torpedo
 
+__all__ = ["FORM_MODULES", "DEFAULT_FORM", "VEHICLE_FORMS", "SCRATCH_SIZE", "form_keys", "schema_of",
+           "builtin_vehicles", "vehicle_path", "load_vehicle", "form_module", "has_matrices", "matrices",
+           "is_perturbable", "table_actuator", "build_form", "hydrodynamic_forces"]
+
 #: Every form module (one entry per form).
 FORM_MODULES: tuple[ModuleType, ...] = (dynamics, coefficients, torpedo)
 

@@ -35,6 +35,16 @@ from ..core.config import toml_value
 from .rigid_body import inertia_about_co, rigid_body_mass_matrix
 from .spheroid import lamb_k_factors
 
+__all__ = ["HullShape", "spheroid_hull", "hull_volume", "hull_centroid", "hull_planform_area",
+           "diameter_for_volume", "solid_inertia", "rigid_body_mass_matrix_cg",
+           "equivalent_spheroid_diameter", "spheroid_added_mass", "linear_damping_from_time_constants",
+           "speed_averaged_time_constant", "surge_quadratic_drag", "ittc_friction_coefficient",
+           "bare_hull_drag_coefficient", "hoerner_crossflow_cd", "hull_lift_slope", "fin_lift_slope",
+           "SurgeModel", "straight_line_eigenvalues", "Entry", "Table", "VehicleDesign", "render_toml",
+           "design_values", "G", "KGF", "RemusInputs", "remus100_design", "OidInputs", "oid1_hull",
+           "oid1_displaced_volume", "froude_time_scale", "oid1_design", "surge_model_from_file",
+           "oid1_surge_model", "DESIGNS", "summary", "main"]
+
 # --------------------------------------------------------------------------------------
 # Hull shape
 # --------------------------------------------------------------------------------------

@@ -19,6 +19,10 @@ from ..core.config import FrozenModel, Mat3, Mat6, NonNegative, Positive, Vec3, 
 from ..core.errors import ConfigError
 from .actuator_schema import Actuator, check_actuator_list
 
+__all__ = ["Environment", "RigidBody", "AddedMass", "StripSpan", "CrossFlow", "HullLift", "Damping",
+           "Envelope", "VehicleInfo", "SafeAction", "check_safe_action", "VehicleLookup", "VehicleBase",
+           "Vehicle"]
+
 
 
 class Environment(FrozenModel):

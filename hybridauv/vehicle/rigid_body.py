@@ -17,6 +17,9 @@ import numpy as np
 from ..core.errors import ConfigError
 from ..core.kernels import hot_kernel
 
+__all__ = ["RigidBodyArrays", "skew", "inertia_about_co", "rigid_body_mass_matrix",
+           "MAX_WEIGHT_BUOYANCY_RATIO", "build_rigid_body", "coriolis_rigid_body_matrix"]
+
 
 class RigidBodyArrays(NamedTuple):
     """Mass properties and hydrostatics of a vehicle as kernel-ready arrays (SI, about CO)."""
@@ -95,13 +98,13 @@ def coriolis_rigid_body_matrix(body: RigidBodyArrays, nu) -> np.ndarray:
 
 
 @hot_kernel
-def cross3(a0, a1, a2, b0, b1, b2):
+def _cross3(a0, a1, a2, b0, b1, b2):
     """a x b of two 3-vectors given by components."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @hot_kernel
-def coriolis_rigid_body_times_nu(body, nu, out):
+def _coriolis_rigid_body_times_nu(body, nu, out):
     """C_RB(nu) nu (Fossen 2021, eq. 3.57) into ``out`` (6,).
 
     out[:3] = m [w x v + w x (w x r_g)],  out[3:] = m r_g x (w x v) + w x (I_o w).
@@ -110,24 +113,24 @@ def coriolis_rigid_body_times_nu(body, nu, out):
     u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
     rg = body.r_g
     I = body.inertia_co
-    wv0, wv1, wv2 = cross3(p, q, r, u, v, w)
-    wr0, wr1, wr2 = cross3(p, q, r, rg[0], rg[1], rg[2])
-    wwr0, wwr1, wwr2 = cross3(p, q, r, wr0, wr1, wr2)
+    wv0, wv1, wv2 = _cross3(p, q, r, u, v, w)
+    wr0, wr1, wr2 = _cross3(p, q, r, rg[0], rg[1], rg[2])
+    wwr0, wwr1, wwr2 = _cross3(p, q, r, wr0, wr1, wr2)
     out[0] = m * (wv0 + wwr0)
     out[1] = m * (wv1 + wwr1)
     out[2] = m * (wv2 + wwr2)
-    a0, a1, a2 = cross3(rg[0], rg[1], rg[2], wv0, wv1, wv2)
+    a0, a1, a2 = _cross3(rg[0], rg[1], rg[2], wv0, wv1, wv2)
     Iw0 = I[0, 0] * p + I[0, 1] * q + I[0, 2] * r
     Iw1 = I[1, 0] * p + I[1, 1] * q + I[1, 2] * r
     Iw2 = I[2, 0] * p + I[2, 1] * q + I[2, 2] * r
-    b0, b1, b2 = cross3(p, q, r, Iw0, Iw1, Iw2)
+    b0, b1, b2 = _cross3(p, q, r, Iw0, Iw1, Iw2)
     out[3] = m * a0 + b0
     out[4] = m * a1 + b1
     out[5] = m * a2 + b2
 
 
 @hot_kernel
-def restoring_forces(body, eta, out):
+def _restoring_forces(body, eta, out):
     """g(eta): gravity and buoyancy in the body frame (Fossen 2021, eq. 4.6), into ``out``.
 
     Enters eq. 7 on the left-hand side (tau = ... + g).

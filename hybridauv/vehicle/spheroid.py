@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+__all__ = ["lamb_k_factors"]
+
 
 def lamb_k_factors(length: float, diameter: float) -> tuple[float, float, float]:
     """Lamb's added-mass k-factors of a prolate spheroid (Lamb 1932; Imlay 1961).

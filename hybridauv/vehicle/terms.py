@@ -5,6 +5,8 @@ Each form module reads :data:`TERM_DAMPING` for its dissipative hull terms and
 with a control angle); the plant reads :data:`TERM_RESTORING` and :data:`TERM_ACTUATORS`.
 """
 
+__all__ = ["TERM_DAMPING", "TERM_RESTORING", "TERM_ACTUATORS", "TERM_ALL"]
+
 TERM_DAMPING = 1
 TERM_RESTORING = 2
 TERM_ACTUATORS = 4

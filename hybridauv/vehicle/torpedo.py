@@ -44,11 +44,15 @@ from pydantic import Field, field_validator, model_validator
 from ..core.config import FrozenModel, NonNegative, Positive, Vec3
 from ..core.kernels import hot_kernel
 from .actuator_schema import Actuator
-from .dynamics import added_mass_momentum
+from .dynamics import _added_mass_momentum
 from .params import VehicleBase
 from .rigid_body import RigidBodyArrays, build_rigid_body, inertia_about_co
 from .spheroid import lamb_k_factors
 from .terms import TERM_DAMPING
+
+__all__ = ["FORM", "PERTURBABLE", "SCRATCH_SIZE", "TorpedoHull", "TorpedoDamping", "TorpedoLiftDrag",
+           "TorpedoCrossFlow", "TorpedoVehicle", "Schema", "TorpedoHydro", "HydroArrays",
+           "spheroid_semi_axes", "spheroid_mass_inertia", "spheroid_added_mass", "build_torpedo"]
 
 #: The file's ``form`` key of this form.
 FORM = "torpedo"
@@ -245,7 +249,7 @@ build = build_torpedo
 
 
 @hot_kernel
-def interp_clamped(xs, ys, x):
+def _interp_clamped(xs, ys, x):
     """Linear interpolation in a table, held at the end values outside it."""
     n = xs.shape[0]
     if x <= xs[0]:
@@ -272,13 +276,13 @@ def _neg_skew_entry(c0, c1, c2, i, j):
 
 
 @hot_kernel
-def coriolis_added_mass_kept(hydro, nu_r, out):
+def _coriolis_added_mass_kept(hydro, nu_r, out):
     """Subtract (keep o C_A(nu_r)) nu_r from ``out`` (Fossen 2021, eq. 6.43; MSS ``m2c``).
 
     C_A = [[0, -S(a)], [-S(a), -S(b)]], a = M_A[:3] nu_r, b = M_A[3:] nu_r.
     """
     keep = hydro.coriolis_keep
-    a0, a1, a2, b0, b1, b2 = added_mass_momentum(hydro.M_A, nu_r)
+    a0, a1, a2, b0, b1, b2 = _added_mass_momentum(hydro.M_A, nu_r)
     for i in range(6):
         acc = 0.0
         for j in range(6):
@@ -295,7 +299,7 @@ def coriolis_added_mass_kept(hydro, nu_r, out):
 
 
 @hot_kernel
-def torpedo_damping(hydro, nu, nu_r, out):
+def _torpedo_damping(hydro, nu, nu_r, out):
     """Linear damping (faded surge), hull lift/drag and cylinder cross-flow, added to ``out``."""
     ug2 = nu[0] + nu[1] * nu[1]  # MSS's U_g^2 (sic: u to the first power)
     fade = math.exp(-hydro.surge_fade_rate * math.sqrt(ug2)) if ug2 > 0.0 else 1.0
@@ -315,7 +319,7 @@ def torpedo_damping(hydro, nu, nu_r, out):
     # Cross-flow: one coefficient from the Reynolds number of the whole cross flow.
     re = math.sqrt(v * v + w * w) * hydro.reynolds_per_speed
     kappa = hydro.kappa_subcritical if re < hydro.critical_reynolds else hydro.kappa_supercritical
-    cd = interp_clamped(hydro.cd_reynolds, hydro.cd_values, re) * kappa
+    cd = _interp_clamped(hydro.cd_reynolds, hydro.cd_values, re) * kappa
     Y = Z = Mm = N = 0.0
     for k in range(hydro.strip_x.shape[0]):
         x = hydro.strip_x[k]
@@ -335,14 +339,14 @@ def torpedo_damping(hydro, nu, nu_r, out):
 
 
 @hot_kernel
-def torpedo_forces(hydro, nu, nu_r, states, terms, z, f, out):
+def _torpedo_forces(hydro, nu, nu_r, states, terms, z, f, out):
     """The torpedo form's hydrodynamic forces, added to ``out`` (form-kernel interface).
 
     -(keep o C_A(nu_r)) nu_r always; the dissipative terms when ``terms`` has TERM_DAMPING.
     """
-    coriolis_added_mass_kept(hydro, nu_r, out)
+    _coriolis_added_mass_kept(hydro, nu_r, out)
     if terms & TERM_DAMPING:
-        torpedo_damping(hydro, nu, nu_r, out)
+        _torpedo_damping(hydro, nu, nu_r, out)
 
 
-forces = torpedo_forces
+forces = _torpedo_forces

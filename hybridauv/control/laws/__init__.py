@@ -159,7 +159,7 @@ def check_against_vehicle(cfg, vehicle, check_speed: float | None = None) -> Non
     """
     if getattr(cfg, "_checked_vehicle", None) is vehicle and check_speed is None:
         return
-    from ...actuators.models import SURFACE, actuator_effectiveness, build_actuators
+    from ...actuators.models import SURFACE, _actuator_effectiveness, build_actuators
 
     act = build_actuators(vehicle)
     names = [a.name for a in vehicle.actuators]
@@ -181,7 +181,7 @@ def check_against_vehicle(cfg, vehicle, check_speed: float | None = None) -> Non
                     raise ConfigError(f"{cfg.source}: {key} = {name!r}: a "
                                       f"{'control surface' if is_surface else 'thruster'} must be "
                                       f"listed under '{'surfaces' if is_surface else 'thrusters'}'")
-                actuator_effectiveness(act, j, nu_r, b)
+                _actuator_effectiveness(act, j, nu_r, b)
                 scale = cfg.dof(dof).force_scale
                 lo, hi = act.cmd_min[j], act.cmd_max[j]
                 reach = abs(b[idx]) * max(abs(lo), abs(hi))
