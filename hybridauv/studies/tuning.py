@@ -421,6 +421,7 @@ def compare_runs(result: TuneResult):
 
 
 def plot_comparison(result: TuneResult, runs: dict, path, formats=("png",)):
+    """The tuned and the starting controller's runs on the same axes (a figure at ``path``)."""
     from ..analysis.figures import save_figure
     from matplotlib.figure import Figure
 
@@ -450,6 +451,7 @@ def plot_comparison(result: TuneResult, runs: dict, path, formats=("png",)):
 
 
 def comparison_markdown(result: TuneResult, table) -> str:
+    """The tuning report's comparison of the tuned and the starting controller (Markdown)."""
     s = result.setup
     lines = [f"# Tuning {s.controller_name} on {', '.join(s.scenarios)}", "",
              f"Optuna TPE, seed {s.seed}, {s.budget} trials in batches of {s.batch}; "
