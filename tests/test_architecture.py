@@ -151,3 +151,33 @@ def test_the_checker_resolves_deep_relative_imports():
     # control/laws/msc.py: "..config" is control's, "...core" the package's core stage.
     f = PACKAGE / "control" / "laws" / "msc.py"
     assert _imported_stages(f) == {"core", "control"}
+
+
+#: Literal 12s that are not the measurement / pose-velocity size (file, the line's text).
+NOT_THE_STATE_SIZE = {
+    ("actuators/models.py", "N_PAR = 12"),  # a surface's effectiveness coefficients
+    ("studies/perturbation.py", "if len(idx) > 12:  # 4096 corners: check the members one at a time instead"),
+    ("studies/sweep.py", "fig = Figure(figsize=(12, 8))"),  # inches
+    ("vehicle/coefficients.py", "Z_ONE = 12  # z[12] = 1 (pads short monomials)"),  # a table variable's index
+    ("vehicle/coefficients.py", "c = np.zeros(12)"),  # the 12 coefficients of a control table row
+}
+
+
+def test_no_literal_state_size_outside_core_state():
+    """The measurement and [eta, nu] size is named once (core/state.py: N_MEAS, N_POSE_VELOCITY)."""
+    import io
+    import tokenize
+
+    found = []
+    for path in PACKAGE.rglob("*.py"):
+        rel = path.relative_to(PACKAGE).as_posix()
+        if rel == "core/state.py":
+            continue
+        text = path.read_text()
+        lines = text.splitlines()
+        for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+            if tok.type == tokenize.NUMBER and tok.string == "12":
+                line = lines[tok.start[0] - 1].strip()
+                if (rel, line) not in NOT_THE_STATE_SIZE:
+                    found.append(f"{rel}:{tok.start[0]}: {line}")
+    assert not found, found

@@ -97,7 +97,7 @@ class Workspace(NamedTuple):
 def _make_workspace(n_state):
     return Workspace(np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(n_state), np.zeros(n_state),
                      np.zeros(n_state), np.zeros(n_state), np.zeros(n_state), np.zeros(SCRATCH_SIZE),
-                     np.ones(n_state - 12))
+                     np.ones(n_state - ACTUATORS_START))
 
 
 @hot_kernel

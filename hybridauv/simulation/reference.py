@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from ..core.frames import attitude_transform, rotation
+from ..core.state import ACTUATORS_START, ETA_START, NU_START
 from ..vehicle.rigid_body import skew
 from ..vehicle.actuator_schema import ControlSurface, LinearFin, Propeller, TunnelThruster
 from ..vehicle.forms import form_module
@@ -232,7 +233,7 @@ def plant_rhs_reference(vehicle, x, cmd, current_ned) -> np.ndarray:
         raise ValueError(f"the numpy reference states the matrix and torpedo forms; vehicle '{vehicle.name}' "
                          f"is in {vehicle.form} form")
     x = np.asarray(x, dtype=float)
-    eta, nu, states = x[:6], x[6:12], x[12:]
+    eta, nu, states = x[ETA_START:NU_START], x[NU_START:ACTUATORS_START], x[ACTUATORS_START:]
     R = rotation(eta)
     vc = R.T @ np.asarray(current_ned, dtype=float)
     nu_r = nu - np.concatenate([vc, np.zeros(3)])
@@ -268,7 +269,7 @@ def rk4_step_reference(vehicle, x, cmd, current_ned, h) -> np.ndarray:
     for j, a in enumerate(vehicle.actuators):
         if a.time_constant <= 0:
             limit = _limits(a)[0]
-            x[12 + j] = np.clip(cmd[j], -limit, limit)
+            x[ACTUATORS_START + j] = np.clip(cmd[j], -limit, limit)
     k1 = plant_rhs_reference(vehicle, x, cmd, current_ned)
     k2 = plant_rhs_reference(vehicle, x + 0.5 * h * k1, cmd, current_ned)
     k3 = plant_rhs_reference(vehicle, x + 0.5 * h * k2, cmd, current_ned)

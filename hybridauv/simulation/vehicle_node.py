@@ -36,7 +36,7 @@ import numpy as np
 
 from ..actuators.models import command_units
 from ..core.errors import ConfigError, SimulationDiverged
-from ..core.state import ACTUATORS_START
+from ..core.state import ACTUATORS_START, N_MEAS
 from ..runtime.messages import MALFORMED_REASONS, MAX_MESSAGE_BYTES, MessageError, decode
 from ..runtime.onboard import check_actuator_values
 from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, _check_state, initial_state, _make_workspace, _rk4_step
@@ -183,13 +183,13 @@ class VehicleSimulator:
             self.current = np.asarray(self._current_of(self.t), dtype=float)
 
     def measurement_message(self) -> dict:
-        m = self.x[:12].copy()
+        m = self.x[:N_MEAS].copy()
         if self._noise is not None:
-            m += self._rng.standard_normal(12) * self._noise
+            m += self._rng.standard_normal(N_MEAS) * self._noise
         msg = {"seq": self._seq, "stamp": self.t, "eta": [float(v) for v in m[:6]],
                "nu": [float(v) for v in m[6:]],
                "actuator_feedback": [{"name": n, "value": float(v), "unit": u}
-                                     for n, v, u in zip(self.names, self.x[12:], self.units)]}
+                                     for n, v, u in zip(self.names, self.x[ACTUATORS_START:], self.units)]}
         self._seq += 1
         return msg
 
