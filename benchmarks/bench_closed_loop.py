@@ -39,7 +39,10 @@ try:
 except ImportError:  # an older installation (--baseline)
     from hybridauv.simulation.open_loop import simulate_constant_input as _simulate_constant_input
 from hybridauv.simulation.plant import build_plant
-from hybridauv.vehicle.forms import load_vehicle
+try:
+    from hybridauv.vehicle.forms import load_vehicle
+except ImportError:  # an older installation (--baseline)
+    from hybridauv.vehicle.params import load_vehicle
 
 H = 0.02
 DURATION = 600.0
