@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+__all__ = ["DEFAULT_FORMATS", "formats_option", "progress_option"]
+
 #: The figure formats every command writes unless told otherwise.
 DEFAULT_FORMATS = "png"
 
