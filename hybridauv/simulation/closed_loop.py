@@ -14,6 +14,8 @@ added to the measured [eta, nu], and a current (3,) NED in m/s.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -36,7 +38,8 @@ from .faults import (
 from .plant import STATUS_MESSAGES, STATUS_OK, build_plant, _check_state, initial_state, _make_workspace, _rk4_step
 
 __all__ = ["DEFAULT_PLANT_STEP", "closed_loop_log_bytes", "log_signal_count", "check_run_memory",
-           "reference_table", "current_table", "run_closed_loop", "eq16_margin_of_log"]
+           "reference_table", "current_table", "run_closed_loop", "PreparedRun", "prepare_run", "run_outcome",
+           "eq16_margin_of_log"]
 
 #: Default plant step (s): 50 Hz.
 DEFAULT_PLANT_STEP = 0.02
@@ -267,6 +270,78 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         that is not a whole number of plant steps, or a log larger than
         :data:`hybridauv.core.checks.LOG_MEMORY_LIMIT` (refused before allocating it).
     """
+    run = prepare_run(vehicle, controller_config, references, duration, h=h, noise=noise,
+                      current_ned=current_ned, eta0=eta0, nu0=nu0, actuators0=actuators0,
+                      nominal_vehicle=nominal_vehicle, log_every=log_every, plant=plant, stack=stack,
+                      stack_state=stack_state, faults=faults, fault_seed=fault_seed,
+                      fault_tolerant=fault_tolerant)
+    stack, n_control, spc = run.stack, run.n_control, run.steps_per_control
+    x, state = run.x0.copy(), run.stack_state.copy()
+    states_log = np.zeros((run.n_rows, x.shape[0]))
+    commands_log = np.zeros((n_control, run.plant.n_act))
+    info_log = np.zeros((n_control, stack.info_size))
+    stack_log = np.zeros((n_control, stack.state_size))
+    meas_log = np.zeros((n_control, N_MEAS))
+    meas_carry, held = np.zeros(N_MEAS), np.zeros(run.plant.n_act)
+    states_log[0, :] = x
+    chunk = max(1, CHUNK_PLANT_STEPS // spc)
+    status, bad_step, n_done, rows = STATUS_OK, -1, 0, 1
+    with sigint_flag() as interrupted:
+        while n_done < n_control and status == STATUS_OK and not interrupted:
+            status, bad_step, n_done, rows = _closed_loop_chunk(
+                run.plant, stack.arrays, x, state, run.references, run.noise, run.current, run.h, spc,
+                run.log_every, states_log, commands_log, info_log, stack_log, n_done,
+                min(n_control, n_done + chunk), rows, run.faults, meas_log, meas_carry, held)
+    log, diverged = run_outcome(run, status, bad_step, n_done, rows, states_log, commands_log, info_log,
+                                stack_log, meas_log, state)
+    del states_log, commands_log, info_log, stack_log
+    if interrupted and status == STATUS_OK and n_done < n_control:
+        t_stop = n_done * run.period
+        raise RunInterrupted(f"{vehicle.name} under {stack.config.kind}: run interrupted at t = {t_stop:.2f} s "
+                             f"of {n_control * run.period:g} s", t_stop, log)
+    interrupted.pass_on()  # the run finished in its last chunk: the caller still stops
+    if diverged is not None:
+        raise diverged
+    return log
+
+
+class PreparedRun(NamedTuple):
+    """A closed-loop run's inputs, checked and kernel-ready (:func:`prepare_run`)."""
+
+    vehicle: object  # the true plant's Vehicle
+    plant: object  # its PlantArrays
+    stack: ControlStack
+    h: float  # plant step, s
+    steps_per_control: int
+    log_every: int  # plant steps between state-log rows
+    n_control: int
+    references: np.ndarray  # (n_control, N_REF)
+    noise: np.ndarray  # (n_control, N_MEAS)
+    current: np.ndarray  # (n_control, 3) m/s NED
+    x0: np.ndarray  # (n_x,) initial plant state
+    stack_state: np.ndarray  # (state_size,) initial stack state
+    faults: FaultTables
+    logs_faults: bool  # the log carries the fault signals (the run was given faults)
+
+    @property
+    def period(self) -> float:
+        """Control period, s."""
+        return self.stack.period
+
+    @property
+    def n_rows(self) -> int:
+        """State-log rows of the whole run (row 0 = x0)."""
+        return self.n_control * self.steps_per_control // self.log_every + 1
+
+
+def prepare_run(vehicle, controller_config, references, duration: float, *,
+                h: float = DEFAULT_PLANT_STEP, noise=None, current_ned=(0.0, 0.0, 0.0),
+                eta0=None, nu0=None, actuators0=None, nominal_vehicle=None,
+                log_every: int | str = "control", plant=None, stack: ControlStack | None = None,
+                stack_state=None, faults=(), fault_seed: int = 0,
+                fault_tolerant: bool = False) -> PreparedRun:
+    """Check and tabulate the inputs of a run (the parameters of :func:`run_closed_loop`),
+    refusing (ConfigError) what it refuses, before anything is allocated for the logs."""
     plant = plant or build_plant(vehicle)
     stack = stack or ControlStack(nominal_vehicle or vehicle, controller_config, fault_tolerant)
     if stack.n_act != plant.n_act:
@@ -296,14 +371,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
             raise ConfigError(f"noise: need shape (>= {n_control}, {N_MEAS}); got {noise_tab.shape}")
         noise_tab = np.ascontiguousarray(noise_tab[:n_control])
     x = initial_state(plant, eta=eta0, nu=nu0, actuators=actuators0)
-    n_x = x.shape[0]
     state = stack.reset() if stack_state is None else np.array(stack_state, dtype=np.float64)
-    n_rows = n_control * spc // every + 1
-    states_log = np.zeros((n_rows, n_x))
-    commands_log = np.zeros((n_control, plant.n_act))
-    info_log = np.zeros((n_control, stack.info_size))
-    stack_log = np.zeros((n_control, stack.state_size))
-    meas_log = np.zeros((n_control, N_MEAS))
     current_tab = current_table(current_ned, n_control)
     if isinstance(faults, FaultTables):
         fault_tab = faults
@@ -315,31 +383,24 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
         fault_tab = fault_tables(faults, vehicle, n_control, period, fault_seed)
     else:
         fault_tab = no_faults(n_control, plant.n_act)
-    meas_carry, held = np.zeros(N_MEAS), np.zeros(plant.n_act)
-    states_log[0, :] = x
-    chunk = max(1, CHUNK_PLANT_STEPS // spc)
-    status, bad_step, n_done, rows = STATUS_OK, -1, 0, 1
-    with sigint_flag() as interrupted:
-        while n_done < n_control and status == STATUS_OK and not interrupted:
-            status, bad_step, n_done, rows = _closed_loop_chunk(
-                plant, stack.arrays, x, state, refs, noise_tab, current_tab, float(h), spc, every,
-                states_log, commands_log, info_log, stack_log, n_done, min(n_control, n_done + chunk), rows,
-                fault_tab, meas_log, meas_carry, held)
-    log = _make_log(vehicle, stack, states_log[:rows], commands_log[:n_done], info_log[:n_done],
-                    refs[:n_done], h * every, period, state, stack_log[:n_done],
-                    fault_tab if (isinstance(faults, FaultTables) or faults) else None, meas_log[:n_done])
-    del states_log, commands_log, info_log, stack_log
-    if interrupted and status == STATUS_OK and n_done < n_control:
-        t_stop = n_done * period
-        raise RunInterrupted(f"{vehicle.name} under {stack.config.kind}: run interrupted at t = {t_stop:.2f} s "
-                             f"of {n_control * period:g} s", t_stop, log)
-    interrupted.pass_on()  # the run finished in its last chunk: the caller still stops
-    if status != STATUS_OK:
-        t_bad = bad_step * h
-        raise SimulationDiverged(
-            f"{vehicle.name} under {stack.config.kind}: run stopped at t = {t_bad:.2f} s "
-            f"(plant step {bad_step}): {STATUS_MESSAGES[status]}", t_bad, None, log)
-    return log
+    return PreparedRun(vehicle, plant, stack, float(h), spc, every, n_control, refs, noise_tab, current_tab, x,
+                       state, fault_tab, isinstance(faults, FaultTables) or bool(faults))
+
+
+def run_outcome(run: PreparedRun, status: int, bad_step: int, n_done: int, rows: int, states_log, commands_log,
+                info_log, stack_log, meas_log, final_state) -> tuple[SimulationLog, SimulationDiverged | None]:
+    """The named log of a run's kernel arrays, truncated where the kernel stopped, and the
+    :class:`SimulationDiverged` to raise if it stopped on a bad state (None otherwise)."""
+    stack = run.stack
+    log = _make_log(run.vehicle, stack, states_log[:rows], commands_log[:n_done], info_log[:n_done],
+                    run.references[:n_done], run.h * run.log_every, run.period, final_state, stack_log[:n_done],
+                    run.faults if run.logs_faults else None, meas_log[:n_done])
+    if status == STATUS_OK:
+        return log, None
+    t_bad = bad_step * run.h
+    return log, SimulationDiverged(
+        f"{run.vehicle.name} under {stack.config.kind}: run stopped at t = {t_bad:.2f} s "
+        f"(plant step {bad_step}): {STATUS_MESSAGES[status]}", t_bad, None, log)
 
 
 def _make_log(vehicle, stack, states, commands, info, refs, sample_dt, period, final_state,
