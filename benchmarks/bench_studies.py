@@ -5,6 +5,10 @@ with a perturbed plant (mass, buoyancy, damping, current):
 
 1. the plain loop: ``run_closed_loop`` called in a loop in this process on the same
    perturbed runs (draws made beforehand; the baseline);
+1b. the batched kernel (:mod:`hybridauv.simulation.batched`) on the same runs: the runs
+   prepared as lanes (the plant built as the plain loop builds it) and advanced
+   ``LANES_PER_CALL`` at a time, each lane's log handed over and dropped (target: >= 4x the
+   plain loop's plant steps/s);
 2. the study machinery in this process (``SerialExecutor``): perturbation draws, vehicle
    re-validation, plant build, the run, metrics, trajectory sampling, Parquet parts;
 3. the same study on an embedded Dask ``LocalCluster`` of 1 and of 2 worker processes
@@ -69,6 +73,45 @@ def plain_loop(study, conditions) -> tuple[float, int]:
             log = err.log
         steps += int(round(log.t[-1] / study.plant_step))
     return time.perf_counter() - t0, steps
+
+
+def batched_loop(study, conditions) -> tuple[float, int]:
+    """The same runs as lanes of the batched kernel: (seconds, plant steps)."""
+    from hybridauv.stack.stack import ControlStack
+    from hybridauv.simulation.batched import run_lanes
+    from hybridauv.simulation.closed_loop import prepare_run
+
+    entry = study.controllers[0]
+    stack = ControlStack(study.vehicle, entry.config)
+    duration = entry.n_control * stack.period
+    steps = [0]
+
+    def lanes():
+        for cond, noise in conditions:
+            yield prepare_run(cond.vehicle, entry.config, entry.references, duration, h=study.plant_step,
+                              noise=noise, current_ned=cond.current_ned, eta0=cond.eta0, nu0=cond.nu0,
+                              nominal_vehicle=study.vehicle, stack=stack)
+
+    def done(i, log, diverged):
+        steps[0] += int(round(log.t[-1] / study.plant_step))
+
+    t0 = time.perf_counter()
+    run_lanes(lanes(), done)
+    return time.perf_counter() - t0, steps[0]
+
+
+def plant_alone(study) -> float:
+    """Seconds per plant step of the open-loop plant (RK4 of the same vehicle, no stack):
+    the part of a closed-loop step that a lane runs as the scalar loop does."""
+    from hybridauv.simulation.open_loop import run_open_loop
+
+    run_open_loop(study.vehicle, {}, 1.0, speed=2.0, h=study.plant_step)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        run_open_loop(study.vehicle, {}, study.duration, speed=2.0, h=study.plant_step, sample_dt=0.5)
+        best = min(best, time.perf_counter() - t0)
+    return best / (study.duration / study.plant_step)
 
 
 def plain_loop_on_worker(runs: int) -> float:
@@ -182,6 +225,7 @@ def main() -> None:
     t_kernel = kernel_only(study)
     conditions = run_conditions(study, args.runs)
     plain_loop(study, conditions[:2])
+    batched_loop(study, conditions[:2])
     clusters = {w: start_cluster(w) for w in (1, 2)}
     best = {}
 
@@ -193,6 +237,8 @@ def main() -> None:
             for k in range(args.repeats):  # interleaved: other load on the machine hits every figure alike
                 t, steps = plain_loop(study, conditions)
                 keep("plain", steps / t)
+                t, steps = batched_loop(study, conditions)
+                keep("batched", steps / t)
                 res = run_study(study, args.runs, SerialExecutor(), os.path.join(tmp, f"s{k}"), progress=False)
                 keep("serial", res.plant_steps / res.wall_time)
                 for w, (_, client, _, _) in clusters.items():
@@ -211,6 +257,15 @@ def main() -> None:
           f"({1e6 * t_kernel / steps_run:.3f} us/step)")
     print(f"  plain loop of run_closed_loop          : {best['plain']:10,.0f} plant steps/s "
           f"({1e6 / best['plain']:.3f} us/step; the study's perturbed runs, drawn beforehand)")
+    ratio = best["batched"] / best["plain"]
+    print(f"  batched kernel, the same runs as lanes : {best['batched']:10,.0f} plant steps/s "
+          f"(x{ratio:.2f} of the plain loop; target >= 4: {'met' if ratio >= 4 else 'NOT met'})")
+    us_plant, us_kernel = 1e6 * plant_alone(study), 1e6 * t_kernel / steps_run
+    print(f"  profile of a plant step: closed-loop kernel {us_kernel:.3f} us = plant RK4 alone {us_plant:.3f} us "
+          f"({100 * us_plant / us_kernel:.0f} %) + stack step / control period and logging "
+          f"{us_kernel - us_plant:.3f} us; the plain loop adds {1e6 / best['plain'] - us_kernel:+.3f} us of "
+          f"Python per step, which bounds what lanes over the same per-lane step can gain: "
+          f"x{(1e6 / best['plain']) / us_kernel:.2f}")
     print(f"  study machinery in this process        : {best['serial']:10,.0f} plant steps/s "
           f"(overhead {100 * (best['plain'] / best['serial'] - 1):+.1f} % of the plain loop's time)")
     print("  one run, ms: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()) + f" (total {total:.1f})")

@@ -66,8 +66,12 @@ def _lanes(law: str, vehicle_name: str) -> list[dict]:
               "current_ned": (0.1, -0.05, 0.0), "log_every": "plant"}]
     lanes += [{**base, "faults": [_fault(kind, vehicle_name)], "fault_seed": 3} for kind in FAULT_KINDS]
     lanes.append({**base, "faults": [_fault("stuck", vehicle_name)], "fault_tolerant": True})
-    shallow = vehicle.model_copy(update={"envelope": vehicle.envelope.model_copy(update={"max_depth": 1.6})})
-    lanes.append({**base, "vehicle": shallow, "nominal_vehicle": vehicle, "references": (u, 0.0, 8.0)})
+    # an envelope whose depth limit the dive toward 8 m crosses half-way: a divergence mid-run
+    deep = {**base, "references": (u, 0.0, 8.0)}
+    deepest = float(np.max(_scalar(deep)[0]["z"]))
+    limit = {"max_depth": 0.5 * (1.0 + deepest)}
+    shallow = vehicle.model_copy(update={"envelope": vehicle.envelope.model_copy(update=limit)})
+    lanes.append({**deep, "vehicle": shallow, "nominal_vehicle": vehicle})
     return lanes
 
 
@@ -119,7 +123,8 @@ def test_every_lane_is_the_scalar_run(law, vehicle_name):
 def test_lanes_are_prepared_only_as_they_are_run():
     """A generator of lanes is consumed ``lanes_per_call`` at a time: the logs handed over
     before lane k's preparation are those of the calls before it (bounded memory)."""
-    lanes = _lanes("msc", "oid1")[:5]
+    every = _lanes("msc", "oid1")
+    lanes = every[:1] + every[2:6]  # control-rate logs
     prepared, seen = [], []
 
     def lane_source():

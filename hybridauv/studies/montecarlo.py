@@ -22,7 +22,10 @@ in actuator ranges; ``effort_mean_square``: mean of (command / limit)^2) and
 ``saturation_fraction``. A failed run is recorded with its seed, never dropped, and never
 stops the study.
 
-Runs are batched (:func:`run_batch`, one Dask task per batch). Each finished batch is
+Runs are batched (:func:`run_batch`, one Dask task per batch), and a batch's runs of one
+controller advance together as the lanes of one kernel (:mod:`hybridauv.simulation.batched`),
+each lane the scalar run to the bit; a lane's log becomes its row and sampled trajectories
+as soon as its kernel call ends (memory bounded by one call's lanes, not by the batch). Each finished batch is
 written to ``OUT/parts`` as one Parquet file of rows plus one ``.npz`` of sampled
 trajectories; a study started again with ``resume=True`` reads them and runs only the
 missing runs.
@@ -46,11 +49,12 @@ from ..core.state import CHANNELS, N_MEAS, N_POSE_VELOCITY
 from ..stack.stack import ControlStack, stack_layout_for
 from ..analysis.report import DOF_SIGNALS, dof_metrics
 from ..control.config import ControllerBase
-from ..core.errors import ConfigError, SimulationDiverged
+from ..core.errors import ConfigError
 from ..scenarios.runner import RunResult, control_timing, dof_actuators, start_state, variant_controller
 from ..analysis.health import run_health
 from ..scenarios.schema import Scenario, Variant, load_scenario
-from ..simulation.closed_loop import check_run_memory, run_closed_loop
+from ..simulation.batched import LANES_PER_CALL, run_lanes
+from ..simulation.closed_loop import check_run_memory, prepare_run
 from ..core.files import atomic_write
 from ..simulation.plant import build_plant
 from ..vehicle.forms import load_vehicle
@@ -60,7 +64,7 @@ __all__ = ["RUN_OK", "RUN_SATURATED", "RUN_DIVERGED", "RUN_ERROR", "RUN_LOST", "
            "DEFAULT_LOST_BOUNDS", "DEFAULT_SATURATION_THRESHOLD", "health_counts", "unhealthy_runs",
            "MAX_TRAJECTORY_SAMPLES", "DOF_TRAJECTORY", "KEY_COLUMNS", "StudyController", "MonteCarloStudy",
            "run_seeds", "make_study", "BatchObjects", "make_batch_objects", "actuator_usage",
-           "run_metrics_row", "lost_tracking", "sample_trajectory", "simulate_run", "BatchResult",
+           "run_metrics_row", "lost_tracking", "sample_trajectory", "simulate_run", "simulate_runs", "BatchResult",
            "run_batch", "STUDY_FILE", "PARTS", "OUTPUT_FILES", "StudyStore", "plan_batches",
            "default_batch_size", "StudyRun", "run_study", "nominal_rows", "cpu_count"]
 
@@ -347,20 +351,21 @@ def sample_trajectory(log, signal: str, times: np.ndarray) -> np.ndarray:
     return out
 
 
-def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, reused: BatchObjects | None = None):
-    """Run ``run`` of the study under every controller.
+@dataclass(frozen=True)
+class _RunDraw:
+    """One run's perturbed conditions, shared by every controller of the study."""
 
-    Returns
-    -------
-    rows : list of dict
-        One row per controller (see module doc).
-    trajectories : dict of str to (n_controllers, n_samples) numpy.ndarray
-    """
-    reused = reused or make_batch_objects(study)
+    base: dict  # run, run_seed
+    values: dict  # vary.<name> -> realised value
+    cond: object  # perturbation.Conditions
+    noise: np.ndarray  # (n_control of the longest controller, N_MEAS)
+    plant: object  # PlantArrays of the perturbed vehicle
+
+
+def _draw_run(study: MonteCarloStudy, run: int, run_seed: int) -> _RunDraw | list[dict]:
+    """The run's draw, or its rows (one per controller) if the plant refuses the draw."""
     rng = np.random.default_rng(int(run_seed))
     base = {"run": int(run), "run_seed": int(run_seed)}
-    traj = {s: np.full((len(study.controllers), study.trajectory_times.shape[0]), np.nan)
-            for s in study.trajectory_signals}
     try:
         draws = study.perturbations.draw(rng)
         cond = study.perturbations.apply(study.vehicle, study.scenario, draws)
@@ -368,58 +373,119 @@ def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, reused: BatchO
         noise = rng.standard_normal((n_noise, N_MEAS)) * cond.noise_std
         plant = build_plant(cond.vehicle)
     except Exception as err:  # a draw the checks let through but the plant refuses
-        rows = [{**base, "controller": c.label, "status": RUN_ERROR, "message": f"perturbation: {err}"[:500],
+        return [{**base, "controller": c.label, "status": RUN_ERROR, "message": f"perturbation: {err}"[:500],
                  "health": "not checked", "t_end": 0.0, "plant_steps": 0} for c in study.controllers]
-        return rows, traj
     values = {f"vary.{k}": v if isinstance(v, str) else float(v) for k, v in cond.values.items()}  # choice: the option
-    rows = []
+    return _RunDraw(base, values, cond, noise, plant)
+
+
+def _prepare_lane(study: MonteCarloStudy, entry: StudyController, stack, draw: _RunDraw, reused: BatchObjects):
+    """The run of ``draw`` under ``entry`` as a lane of the batched kernel."""
+    cond = draw.cond
+    # Trim of the *nominal* model at the (perturbed) initial condition: a perturbed
+    # plant then starts off its own trim, as a real vehicle whose model is wrong.
+    stack_state, actuators0 = start_state(study.scenario, entry.variant or Variant(
+        label=entry.label, controller=entry.label), stack, entry.references[0],
+        reused.nominal_plant, eta0=cond.eta0, nu0=cond.nu0)
+    return prepare_run(cond.vehicle, entry.config, entry.references, entry.n_control * stack.period,
+                       h=study.plant_step, noise=draw.noise[:entry.n_control],
+                       current_ned=cond.current_ned if entry.current is None else entry.current,
+                       eta0=cond.eta0, nu0=cond.nu0, actuators0=actuators0, nominal_vehicle=study.vehicle,
+                       log_every=entry.log_every, plant=draw.plant, stack=stack, stack_state=stack_state,
+                       faults=cond.faults, fault_seed=int(draw.base["run_seed"]))
+
+
+def _run_row(study: MonteCarloStudy, entry: StudyController, draw: _RunDraw, log, status: str = RUN_OK,
+             message: str | None = None) -> tuple[dict, dict]:
+    """A (run, controller)'s row and sampled trajectories (signal -> (n_samples,)) from its log
+    (None if it never ran); ``status``/``message`` say how the run ended."""
     h = study.plant_step
-    for i, (entry, stack) in enumerate(zip(study.controllers, reused.stacks)):
-        row = {**base, "controller": entry.label, "status": RUN_OK, "message": None, "health": "not checked"}
-        log = None
-        spc = int(round(entry.config.controller.control_period / h))
+    spc = int(round(entry.config.controller.control_period / h))
+    row = {**draw.base, "controller": entry.label, "status": status, "message": message, "health": "not checked"}
+    traj = {s: np.full(study.trajectory_times.shape[0], np.nan) for s in study.trajectory_signals}
+    t_end = float(log.t[-1]) if log is not None and len(log) else 0.0
+    row["t_end"] = t_end
+    row["plant_steps"] = int(round(t_end / h)) if row["status"] != RUN_OK else entry.n_control * spc
+    row.update(draw.values)
+    if log is not None and len(log):
+        row.update(actuator_usage(log, study.command_limits))
+        for s in study.trajectory_signals:
+            traj[s] = sample_trajectory(log, s, study.trajectory_times)
+    if row["status"] == RUN_OK:
         try:
-            # Trim of the *nominal* model at the (perturbed) initial condition: a perturbed
-            # plant then starts off its own trim, as a real vehicle whose model is wrong.
-            stack_state, actuators0 = start_state(study.scenario, entry.variant or Variant(
-                label=entry.label, controller=entry.label), stack, entry.references[0],
-                reused.nominal_plant, eta0=cond.eta0, nu0=cond.nu0)
-            log = run_closed_loop(cond.vehicle, entry.config, entry.references, entry.n_control * stack.period,
-                                  h=h, noise=noise[:entry.n_control],
-                                  current_ned=cond.current_ned if entry.current is None else entry.current,
-                                  eta0=cond.eta0, nu0=cond.nu0, actuators0=actuators0,
-                                  nominal_vehicle=study.vehicle, log_every=entry.log_every, plant=plant,
-                                  stack=stack, stack_state=stack_state, faults=cond.faults,
-                                  fault_seed=int(run_seed))
-        except SimulationDiverged as err:
-            log = err.log
-            row["status"], row["message"] = RUN_DIVERGED, str(err)[:500]
+            row.update(run_metrics_row(study, entry, log))
         except Exception as err:
-            row["status"], row["message"] = RUN_ERROR, f"{type(err).__name__}: {err}"[:500]
-        t_end = float(log.t[-1]) if log is not None and len(log) else 0.0
-        row["t_end"] = t_end
-        row["plant_steps"] = int(round(t_end / h)) if row["status"] != RUN_OK else entry.n_control * spc
-        row.update(values)
-        if log is not None and len(log):
-            row.update(actuator_usage(log, study.command_limits))
-            for s in study.trajectory_signals:
-                traj[s][i] = sample_trajectory(log, s, study.trajectory_times)
-        if row["status"] == RUN_OK:
-            try:
-                row.update(run_metrics_row(study, entry, log))
-            except Exception as err:
-                row["status"], row["message"] = RUN_ERROR, f"metrics: {type(err).__name__}: {err}"[:500]
-            lost = lost_tracking(study, log)
-            if row["status"] == RUN_OK and lost:
-                row["status"], row["message"] = RUN_LOST, lost
-            row["health"] = run_health(entry.label, log, dof_actuators(entry.config), study.command_limits,
-                                       float(study.vehicle.envelope.max_depth)).summary
-            if row["status"] == RUN_OK and row.get("saturation_fraction", 0.0) >= study.saturation_threshold:
-                row["status"] = RUN_SATURATED
-                row["message"] = (f"a command at its limit for {100 * row['saturation_fraction']:.0f} % of the run "
-                                  f"(threshold {100 * study.saturation_threshold:.0f} %)")
-        rows.append(row)
+            row["status"], row["message"] = RUN_ERROR, f"metrics: {type(err).__name__}: {err}"[:500]
+        lost = lost_tracking(study, log)
+        if row["status"] == RUN_OK and lost:
+            row["status"], row["message"] = RUN_LOST, lost
+        row["health"] = run_health(entry.label, log, dof_actuators(entry.config), study.command_limits,
+                                   float(study.vehicle.envelope.max_depth)).summary
+        if row["status"] == RUN_OK and row.get("saturation_fraction", 0.0) >= study.saturation_threshold:
+            row["status"] = RUN_SATURATED
+            row["message"] = (f"a command at its limit for {100 * row['saturation_fraction']:.0f} % of the run "
+                              f"(threshold {100 * study.saturation_threshold:.0f} %)")
+    return row, traj
+
+
+def simulate_runs(study: MonteCarloStudy, runs, seeds, reused: BatchObjects | None = None,
+                  lanes_per_call: int = LANES_PER_CALL) -> tuple[list[dict], dict[str, np.ndarray]]:
+    """Runs ``runs`` (seeds ``seeds``) of the study under every controller, as lanes of the
+    batched kernel (:mod:`hybridauv.simulation.batched`: one call per controller and group
+    of ``lanes_per_call`` runs); each lane's log becomes its row and sampled trajectories
+    as soon as its call ends, so memory is bounded by one group's logs.
+
+    Returns
+    -------
+    rows : list of dict
+        One row per (run, controller), ordered by run then controller (see module doc).
+    trajectories : dict of str to (len(rows), n_samples) numpy.ndarray
+    """
+    reused = reused or make_batch_objects(study)
+    jobs = [(int(r), int(s)) for r, s in zip(runs, seeds)]
+    n_c = len(study.controllers)
+    done: dict[tuple[int, int], tuple[dict, dict]] = {}
+    empty = {s: np.full(study.trajectory_times.shape[0], np.nan) for s in study.trajectory_signals}
+    for first in range(0, len(jobs), lanes_per_call):
+        group = jobs[first:first + lanes_per_call]
+        draws = [_draw_run(study, run, seed) for run, seed in group]
+        for c, (entry, stack) in enumerate(zip(study.controllers, reused.stacks)):
+            lanes, where = [], []
+            for k, draw in enumerate(draws):
+                if isinstance(draw, list):  # the draw was refused: its rows are made
+                    done[(first + k, c)] = (draw[c], empty)
+                    continue
+                try:
+                    lanes.append(_prepare_lane(study, entry, stack, draw, reused))
+                    where.append(k)
+                except Exception as err:
+                    done[(first + k, c)] = _run_row(study, entry, draw, None, RUN_ERROR,
+                                                   f"{type(err).__name__}: {err}"[:500])
+
+            def finish(j, log, diverged, entry=entry, c=c, where=where):
+                k = where[j]
+                status, message = (RUN_OK, None) if diverged is None else (RUN_DIVERGED, str(diverged)[:500])
+                done[(first + k, c)] = _run_row(study, entry, draws[k], log, status, message)
+
+            run_lanes(lanes, finish, lanes_per_call)
+    keys = [(k, c) for k in range(len(jobs)) for c in range(n_c)]
+    rows = [done[key][0] for key in keys]
+    n_t = study.trajectory_times.shape[0]
+    traj = {s: (np.stack([done[key][1][s] for key in keys]) if keys else np.zeros((0, n_t)))
+            for s in study.trajectory_signals}
     return rows, traj
+
+
+def simulate_run(study: MonteCarloStudy, run: int, run_seed: int, reused: BatchObjects | None = None):
+    """Run ``run`` of the study under every controller (:func:`simulate_runs` of one run).
+
+    Returns
+    -------
+    rows : list of dict
+        One row per controller (see module doc).
+    trajectories : dict of str to (n_controllers, n_samples) numpy.ndarray
+    """
+    return simulate_runs(study, [run], [run_seed], reused)
 
 
 @dataclass(frozen=True)
@@ -433,19 +499,12 @@ class BatchResult:
 
 
 def run_batch(study: MonteCarloStudy, runs, seeds) -> BatchResult:
-    """Run a batch (the body of one Dask task); never raises for a failed run."""
+    """Run a batch (the body of one Dask task: its runs are lanes of the batched kernel,
+    :func:`simulate_runs`); never raises for a failed run."""
     import pandas as pd
 
-    reused = make_batch_objects(study)
-    rows, trajs = [], {s: [] for s in study.trajectory_signals}
-    for run, seed in zip(runs, seeds):
-        r, tr = simulate_run(study, int(run), int(seed), reused)
-        rows.extend(r)
-        for s in study.trajectory_signals:
-            trajs[s].append(tr[s])
-    n_t = study.trajectory_times.shape[0]
+    rows, arrays = simulate_runs(study, runs, seeds)
     table = _typed(pd.DataFrame(rows))
-    arrays = {s: (np.concatenate(v, axis=0) if v else np.zeros((0, n_t))) for s, v in trajs.items()}
     steps = int(table["plant_steps"].sum()) if len(table) else 0
     return BatchResult(tuple(int(r) for r in runs), table, arrays, steps)
 

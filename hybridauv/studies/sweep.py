@@ -27,11 +27,11 @@ from ..analysis.health import health_section, run_health, unhealthy_count, unhea
 from ..analysis.metrics import angle_error, iae, step_metrics
 from ..analysis.outputs import ExperimentOutput
 from ..analysis.report import ClaimResult, MetricRow
-from ..core.errors import SimulationDiverged
 from ..control.laws import law_kinds
 from ..scenarios.runner import dof_actuators, resolve_controller
 from ..scenarios.schema import Claim
-from ..simulation.closed_loop import run_closed_loop
+from ..simulation.batched import run_lane_list, run_lanes
+from ..simulation.closed_loop import PreparedRun, prepare_run
 from ..actuators.models import command_limits
 from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
@@ -77,26 +77,24 @@ def _references(speed: float, dof: str, n: int, period: float) -> np.ndarray:
     return refs
 
 
-def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | None = None) -> dict[str, float]:
-    """Metrics of one step at one speed under one law (NaN where the run diverged); the run's
-    health checks (hybridauv.analysis.health, label ``law@speed/dof``) appended to ``health``."""
-    cfg = resolve_controller(law, vehicle)
-    stack = ControlStack(vehicle, cfg)
+def _prepare(vehicle, plant, stack: ControlStack, speed: float, dof: str) -> PreparedRun:
+    """The step at ``speed`` of ``dof`` from steady trim, as a lane of the batched kernel."""
     period = stack.period
     n = int(round(DURATION[dof] / period))
     refs = _references(speed, dof, n, period)
     eta0, nu0 = [0, 0, DEPTH, 0, 0, 0], [speed, 0, 0, 0, 0, 0]
     state, act0 = trimmed_start(stack, eta0, nu0, refs[0], plant=plant)
-    try:
-        log = run_closed_loop(vehicle, cfg, refs, n * period, eta0=eta0, nu0=nu0, actuators0=act0,
-                              plant=plant, stack=stack, stack_state=state)
-    except SimulationDiverged as err:
-        if health is not None:
-            health.append(run_health(f"{law}@{speed:g}/{dof}", err.log, None, None, stopped=str(err)))
-        return {m: math.nan for m in UNITS}
-    if health is not None:
-        health.append(run_health(f"{law}@{speed:g}/{dof}", log, dof_actuators(cfg), command_limits(vehicle),
-                                 float(vehicle.envelope.max_depth)))
+    return prepare_run(vehicle, stack.config, refs, n * period, eta0=eta0, nu0=nu0, actuators0=act0,
+                       plant=plant, stack=stack, stack_state=state)
+
+
+def _metrics(vehicle, law: str, cfg, speed: float, dof: str, log, diverged) -> tuple[dict[str, float], object]:
+    """The step's metrics (NaN where the run diverged) and its health checks (label
+    ``law@speed/dof``, :mod:`hybridauv.analysis.health`)."""
+    label = f"{law}@{speed:g}/{dof}"
+    if diverged is not None:
+        return {m: math.nan for m in UNITS}, run_health(label, log, None, None, stopped=str(diverged))
+    checks = run_health(label, log, dof_actuators(cfg), command_limits(vehicle), float(vehicle.envelope.max_depth))
     t = log.t
     if dof == "depth":
         y, target, initial = log["z"], DEPTH + DEPTH_STEP, DEPTH
@@ -106,21 +104,48 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | Non
         err = angle_error(log["psi_d"], log["psi"])
     sm = step_metrics(t, y, initial, target, t_step=STEP_TIME)
     late = t >= SETTLED_FROM[dof]
-    return {"iae": iae(t, err, t_start=STEP_TIME), "overshoot": sm.overshoot,
-            "settling_time": sm.settling_time, "settled_error": float(np.abs(err[late]).max())}
+    return ({"iae": iae(t, err, t_start=STEP_TIME), "overshoot": sm.overshoot,
+             "settling_time": sm.settling_time, "settled_error": float(np.abs(err[late]).max())}, checks)
+
+
+def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | None = None) -> dict[str, float]:
+    """Metrics of one step at one speed under one law (NaN where the run diverged); the run's
+    health checks (hybridauv.analysis.health, label ``law@speed/dof``) appended to ``health``."""
+    stack = ControlStack(vehicle, resolve_controller(law, vehicle))
+    (log, diverged), = run_lane_list([_prepare(vehicle, plant, stack, speed, dof)])
+    metrics, checks = _metrics(vehicle, law, stack.config, speed, dof, log, diverged)
+    if health is not None:
+        health.append(checks)
+    return metrics
 
 
 def run_sweep(vehicle_name: str = "oid1", speeds=SPEEDS, laws=None, health: list | None = None) -> list[SweepRecord]:
     """Every (speed, law, DOF) run of the sweep, as long-format records (and each run's
-    health checks appended to ``health``); ``laws``: kinds, default every registered law."""
+    health checks appended to ``health``); ``laws``: kinds, default every registered law.
+
+    The speeds of one (law, DOF) are the lanes of one batched kernel call
+    (:mod:`hybridauv.simulation.batched`); records and checks come in (speed, law, DOF) order.
+    """
     laws = law_kinds() if laws is None else laws
+    speeds = tuple(speeds)
     vehicle = load_vehicle(vehicle_name)
     plant = build_plant(vehicle)
+    results = {}
+    for law in laws:
+        stack = ControlStack(vehicle, resolve_controller(law, vehicle))
+        for dof in ("depth", "heading"):
+            def done(i, log, diverged, law=law, dof=dof, stack=stack):
+                results[(speeds[i], law, dof)] = _metrics(vehicle, law, stack.config, speeds[i], dof, log, diverged)
+
+            run_lanes((_prepare(vehicle, plant, stack, speed, dof) for speed in speeds), done)
     out = []
     for speed in speeds:
         for law in laws:
             for dof in ("depth", "heading"):
-                for metric, value in run_one(vehicle, plant, law, speed, dof, health).items():
+                metrics, checks = results[(speed, law, dof)]
+                if health is not None:
+                    health.append(checks)
+                for metric, value in metrics.items():
                     out.append(SweepRecord(float(speed), law, dof, metric, float(value), UNITS[metric][dof]))
     return out
 
