@@ -139,3 +139,32 @@ def test_lanes_are_prepared_only_as_they_are_run():
 
     run_lanes(lane_source(), on_lane, lanes_per_call=2)
     assert seen == [0, 1, 2, 3, 4] and prepared == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("vehicle_name", ["oid1", "nps_auv2"])
+def test_a_lane_taken_out_of_the_stack_has_the_scalar_kernel_types(vehicle_name):
+    """lane_of(stack_lanes(...), i) gives back lane i's own structures, with the same Numba
+    types, so the batched kernel calls the scalar kernels' compiled specialisations."""
+    import numba
+
+    from hybridauv.simulation.batched import lane_of, stack_lanes
+
+    runs = [_prepared(kw) for kw in _lanes("msc", vehicle_name)[:3]]
+    for part in ("plant", "faults"):
+        items = [getattr(r, part) for r in runs]
+        stacked = stack_lanes(items)
+        for i, item in enumerate(items):
+            back = lane_of(stacked, i)
+            assert numba.typeof(back) == numba.typeof(item), part
+            for a, b in zip(_leaves(back), _leaves(item)):
+                np.testing.assert_array_equal(a, b)
+    ctrls = [r.stack.arrays for r in runs]
+    assert numba.typeof(lane_of(stack_lanes(ctrls), 1)) == numba.typeof(ctrls[1])
+
+
+def _leaves(value):
+    if isinstance(value, tuple) and hasattr(value, "_fields"):
+        for field in value:
+            yield from _leaves(field)
+    else:
+        yield value

@@ -116,8 +116,11 @@ class _Group(click.Group):
     def invoke(self, ctx):
         # SIGTERM stops a command as Ctrl-C does (exit 130, what was computed so far kept).
         signal.signal(signal.SIGTERM, stop_on_sigterm)
+        from ..simulation.warmup import compile_notices
+
         try:
-            return super().invoke(ctx)
+            with compile_notices(lambda line: click.echo(line, err=True)):  # a first run says it compiles
+                return super().invoke(ctx)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
         except ClusterUnreachable as err:

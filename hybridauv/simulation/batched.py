@@ -31,8 +31,8 @@ from typing import Callable, Iterable
 
 import numba
 import numpy as np
-from numba import njit
-from numba.typed import List as TypedList
+from numba import njit, types
+from numba.extending import overload
 
 from ..core.errors import RunInterrupted, SimulationDiverged
 from ..core.interrupts import CHUNK_PLANT_STEPS, sigint_flag
@@ -41,12 +41,55 @@ from .closed_loop import PreparedRun, _closed_loop_chunk, run_outcome
 from .log import SimulationLog
 from .plant import STATUS_OK
 
-__all__ = ["LANES_PER_CALL", "lane_kind", "run_lanes", "run_lane_list"]
+__all__ = ["LANES_PER_CALL", "stack_lanes", "lane_of", "lane_kind", "run_lanes", "run_lane_list"]
 
 #: Lanes advanced together by one kernel call (and the most whose logs exist at once): enough
 #: that the Python work between calls is negligible, few enough that 600 s lanes' logs stay
 #: within tens of MB.
 LANES_PER_CALL = 32
+
+
+def _is_named_tuple(value) -> bool:
+    return isinstance(value, tuple) and hasattr(value, "_fields")
+
+
+def stack_lanes(items: list):
+    """Lanes' kernel structures (named tuples of arrays and numbers, nested) as one structure
+    of the same named-tuple classes whose leaves carry a leading lane axis: an (n,) array
+    per number, an (n, ...) array per array. :func:`lane_of` takes lane ``i`` back out.
+
+    The lanes must agree in every array's shape and dtype (their kind, :func:`lane_kind`)."""
+    first = items[0]
+    if _is_named_tuple(first):
+        return type(first)(*(stack_lanes([item[k] for item in items]) for k in range(len(first))))
+    if isinstance(first, np.ndarray):
+        return np.stack(items)
+    if isinstance(first, (bool, np.bool_)):
+        return np.array(items, dtype=np.bool_)
+    if isinstance(first, (int, np.integer)):
+        return np.array(items, dtype=np.int64)
+    return np.array(items, dtype=np.float64)
+
+
+def lane_of(stacked, i):
+    """Lane ``i`` of a :func:`stack_lanes` structure, with the types of the lane's own
+    structure (so the scalar kernels it is handed to are the compiled ones)."""
+    if _is_named_tuple(stacked):
+        return type(stacked)(*(lane_of(field, i) for field in stacked))
+    return stacked[i]
+
+
+@overload(lane_of)
+def _lane_of_overload(stacked, i):
+    """The compiled :func:`lane_of`: one named-tuple constructor per class, built field by field."""
+    if isinstance(stacked, types.BaseNamedTuple):
+        fields = ", ".join(f"lane_of(stacked[{k}], i)" for k in range(len(stacked)))
+        namespace = {"cls": stacked.instance_class, "lane_of": lane_of}
+        exec(f"def impl(stacked, i):\n    return cls({fields})\n", namespace)
+        return namespace["impl"]
+    if isinstance(stacked, types.Array):
+        return lambda stacked, i: stacked[i]
+    return None
 
 
 @njit(cache=True)
@@ -55,8 +98,8 @@ def _batched_chunk(plants, ctrls, faults, x, stack_state, references, noise, cur
                    status, bad_step, n_done, rows, k_end):
     """Advance every live lane (status OK and not yet at ``k_end``) to control step ``k_end``.
 
-    Lane ``i`` is ``plants[i]``, ``ctrls[i]``, ``faults[i]`` (typed lists) and row ``i`` of
-    every array; its step is :func:`~hybridauv.simulation.closed_loop._closed_loop_chunk`
+    Lane ``i`` is ``lane_of(plants, i)``, ``lane_of(ctrls, i)``, ``lane_of(faults, i)`` (the
+    lanes' structures stacked, :func:`stack_lanes`) and row ``i`` of every array; its step is :func:`~hybridauv.simulation.closed_loop._closed_loop_chunk`
     (its parameters, with a leading lane axis: ``x`` (N, n_x), ``references`` (N, n_control, 3),
     ``states_log`` (N, n_rows, n_x), ...). ``status``, ``bad_step``, ``n_done``, ``rows`` (N,)
     int64 carry each lane's outcome: a lane whose status is not OK is not stepped again.
@@ -64,24 +107,25 @@ def _batched_chunk(plants, ctrls, faults, x, stack_state, references, noise, cur
     for i in range(x.shape[0]):
         if status[i] != STATUS_OK or n_done[i] >= k_end:
             continue
-        s, b, d, r = _closed_loop_chunk(plants[i], ctrls[i], x[i], stack_state[i], references[i], noise[i],
+        s, b, d, r = _closed_loop_chunk(lane_of(plants, i), lane_of(ctrls, i), x[i], stack_state[i], references[i], noise[i],
                                         current[i], h, steps_per_control, log_every, states_log[i],
                                         commands_log[i], info_log[i], stack_log[i], n_done[i], k_end, rows[i],
-                                        faults[i], meas_log[i], meas[i], held[i])
+                                        lane_of(faults, i), meas_log[i], meas[i], held[i])
         status[i], bad_step[i], n_done[i], rows[i] = s, b, d, r
 
 
+def _shapes(value) -> tuple:
+    if _is_named_tuple(value):
+        return tuple(_shapes(field) for field in value)
+    return value.shape if isinstance(value, np.ndarray) else ()
+
+
 def lane_kind(run: PreparedRun) -> tuple:
-    """What lanes sharing one kernel call must have in common (module doc)."""
-    return (numba.typeof(run.plant), numba.typeof(run.stack.arrays), run.x0.shape[0], run.stack.state_size,
-            run.stack.info_size, run.h, run.steps_per_control, run.log_every, run.n_control)
-
-
-def _typed_list(items) -> TypedList:
-    out = TypedList()
-    for item in items:
-        out.append(item)
-    return out
+    """What lanes sharing one kernel call must have in common (module doc): the kernel types
+    of their plant and stack (law and form), every array's shape, and the timing."""
+    return (numba.typeof(run.plant), numba.typeof(run.stack.arrays), _shapes(run.plant), _shapes(run.stack.arrays),
+            _shapes(run.faults), run.x0.shape[0], run.stack.state_size, run.h, run.steps_per_control,
+            run.log_every, run.n_control)
 
 
 def _run_same_kind(lanes: list[PreparedRun]) -> list[tuple[SimulationLog, SimulationDiverged | None]]:
@@ -89,9 +133,9 @@ def _run_same_kind(lanes: list[PreparedRun]) -> list[tuple[SimulationLog, Simula
     first = lanes[0]
     n, n_c, n_x = len(lanes), first.n_control, first.x0.shape[0]
     n_act, spc = first.plant.n_act, first.steps_per_control
-    plants = _typed_list(r.plant for r in lanes)
-    ctrls = _typed_list(r.stack.arrays for r in lanes)
-    faults = _typed_list(r.faults for r in lanes)
+    plants = stack_lanes([r.plant for r in lanes])
+    ctrls = stack_lanes([r.stack.arrays for r in lanes])
+    faults = stack_lanes([r.faults for r in lanes])
     x = np.stack([r.x0 for r in lanes])
     stack_state = np.stack([r.stack_state for r in lanes])
     references = np.stack([r.references for r in lanes])
