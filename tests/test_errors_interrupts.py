@@ -183,3 +183,28 @@ def test_a_signal_stops_tune_within_2_s_and_keeps_the_finished_trials(tmp_path, 
     trials = pd.read_csv(out / "trials.csv")
     assert len(trials) >= 2 and f"kept the {len(trials)} finished trials of 100000" in err, err
     assert (out / "best_controller.toml").exists() and "Traceback" not in err
+
+
+def test_a_first_run_says_it_compiles_and_ctrl_c_during_the_compile_exits_130(tmp_path):
+    """An empty Numba cache (its own folder): the command says at once that it compiles, with
+    a line per kernel ready; Ctrl-C during the compile is one line and exit 130, no traceback."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold_cache")}
+    proc = subprocess.Popen(CLI + ["run", "fig7_depth_sine", "--controller", "msc", "--duration", "20",
+                                   "--out", str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    try:
+        first = proc.stderr.readline()
+        assert first.startswith("compiling kernels: first run only, about "), first + proc.communicate()[1]
+        ready = proc.stderr.readline()
+        assert ready.startswith("compiling kernels: 1 ready"), ready
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, rest = proc.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    lines = [line for line in rest.splitlines() if not line.startswith("compiling kernels: ")]
+    assert proc.returncode == ExitCode.INTERRUPTED, rest
+    assert lines == ["interrupted while compiling kernels (nothing written; the next run compiles again)"], rest
+    assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"

@@ -14,6 +14,7 @@ and renames them.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -24,47 +25,59 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["warmup", "FIRST_RUN_COMPILE_SECONDS", "INTERRUPTED_COMPILE_EXIT", "compile_notices"]
+from ..core.errors import ExitCode
+
+__all__ = ["warmup", "FIRST_RUN_COMPILE_SECONDS", "compile_notices"]
 
 #: Rough compile time of a first run's kernels (a closed loop under one law, its metrics), s:
 #: measured cold on the 2-core reference machine (docs/architecture.md, "First run").
 FIRST_RUN_COMPILE_SECONDS = 60
-#: Exit code of a command interrupted while compiling (docs/errors.md: interrupted).
-INTERRUPTED_COMPILE_EXIT = 130
 
 
 def warmup(vehicle_name: str = "oid1") -> None:
-    """Run a two-control-period closed loop and a short open-loop run on ``vehicle_name``."""
+    """Run a short open-loop run and, under every built-in law, a two-control-period closed
+    loop on ``vehicle_name``, alone and as a lane of the batched kernel (the studies' path)."""
     from ..control.laws import LAW_MODULES, load_controller
     from ..vehicle.forms import load_vehicle
-    from .closed_loop import run_closed_loop
+    from .batched import run_lane_list
+    from .closed_loop import prepare_run, run_closed_loop
     from .open_loop import run_open_loop
 
     vehicle = load_vehicle(vehicle_name)
     run_open_loop(vehicle, {}, 0.2)
     for law in LAW_MODULES:  # the built-in laws, whose files ship for every built-in vehicle
         cfg = load_controller(f"{law.KIND}_{vehicle_name}", vehicle)
-        run_closed_loop(vehicle, cfg, np.array([1.0, 0.0, 1.0]), 2 * cfg.controller.control_period)
+        reference, duration = np.array([1.0, 0.0, 1.0]), 2 * cfg.controller.control_period
+        run_closed_loop(vehicle, cfg, reference, duration)
+        run_lane_list([prepare_run(vehicle, cfg, reference, duration)])
+
+
+#: A signal this soon after a compile ended still counts as during the compile (s): a first
+#: run compiles kernel after kernel with a little Python between them, where Numba would
+#: swallow the KeyboardInterrupt of a plain Ctrl-C.
+COMPILE_GAP_SECONDS = 2.0
 
 
 class _CompileNotice:
     """A Numba ``numba:compile`` listener: the first compile's announcement, a line per kernel
-    compiled (nested compiles, a kernel's callees, count with it), and while a compile runs
-    in the main thread, SIGINT (and the CLI's SIGTERM) -> one line, exit 130."""
+    compiled (nested compiles, a kernel's callees, count with it), and in the main thread, from
+    the first compile on, a SIGINT handler: during a compile or within
+    :data:`COMPILE_GAP_SECONDS` of one, one line and exit 130; otherwise the handler it
+    replaced (Ctrl-C as everywhere else: a run's loop installs its own handler meanwhile)."""
 
     def __init__(self, write: Callable[[str], None]):
         self.write = write
         self.depth = 0
         self.first = None
         self.done = 0
+        self.last_end = -math.inf
         self.saved = {}
 
     def on_start(self, event) -> None:
-        if self.depth == 0:
-            if self.first is None:
-                self.first = time.perf_counter()
-                self.write(f"compiling kernels: first run only, about {FIRST_RUN_COMPILE_SECONDS} s "
-                           f"(cached for later runs; Ctrl-C stops)")
+        if self.depth == 0 and self.first is None:
+            self.first = time.perf_counter()
+            self.write(f"compiling kernels: first run only, about {FIRST_RUN_COMPILE_SECONDS} s "
+                       f"(cached for later runs; Ctrl-C stops)")
             self._guard()
         self.depth += 1
 
@@ -72,31 +85,35 @@ class _CompileNotice:
         self.depth -= 1
         if self.depth == 0:
             self.done += 1
+            self.last_end = time.perf_counter()
             name = getattr(event.data.get("dispatcher"), "py_func", None)
             name = getattr(name, "__name__", "kernel").strip("_")
-            self.write(f"compiling kernels: {self.done} ready ({name}), {time.perf_counter() - self.first:.0f} s")
-            self._release()
+            self.write(f"compiling kernels: {self.done} ready ({name}), {self.last_end - self.first:.0f} s")
 
     def _guard(self) -> None:
         if threading.current_thread() is not threading.main_thread():
             return
-        from ..core.interrupts import stop_on_sigterm
+        # SIGINT only: the CLI's SIGTERM handler stays what a run's loop recognises
+        self.saved = {signal.SIGINT: signal.signal(signal.SIGINT, self._on_signal)}
 
-        signals = [signal.SIGINT]
-        if signal.getsignal(signal.SIGTERM) is stop_on_sigterm:
-            signals.append(signal.SIGTERM)
-        self.saved = {sig: signal.signal(sig, self._interrupted) for sig in signals}
-
-    def _release(self) -> None:
+    def release(self) -> None:
+        """Give the signals back to the handlers the guard replaced (where it is still theirs)."""
         for sig, handler in self.saved.items():
-            signal.signal(sig, handler)
+            if signal.getsignal(sig) == self._on_signal:
+                signal.signal(sig, handler)
         self.saved = {}
 
-    def _interrupted(self, signum, frame) -> None:
-        self.write("interrupted while compiling kernels (nothing written; the next run compiles again)")
-        sys.stderr.flush()
-        sys.stdout.flush()
-        os._exit(INTERRUPTED_COMPILE_EXIT)
+    def _on_signal(self, signum, frame) -> None:
+        if self.depth > 0 or time.perf_counter() - self.last_end < COMPILE_GAP_SECONDS:
+            self.write("interrupted while compiling kernels (nothing written; the next run compiles again)")
+            sys.stderr.flush()
+            sys.stdout.flush()
+            os._exit(int(ExitCode.INTERRUPTED))
+        handler = self.saved.get(signum)
+        if callable(handler):
+            handler(signum, frame)
+        else:
+            raise KeyboardInterrupt
 
 
 @contextmanager
@@ -118,4 +135,4 @@ def compile_notices(write: Callable[[str], None] = lambda line: print(line, file
         yield notice
     finally:
         event.unregister("numba:compile", listener)
-        notice._release()
+        notice.release()
