@@ -249,8 +249,13 @@ def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Ev
         deadline = time.monotonic() + wait_for_controller
         while not heard.is_set() and not stop.is_set():
             if time.monotonic() > deadline:
+                from .warmup import FIRST_RUN_COMPILE_SECONDS
+
                 raise ConfigError(f"no onboard node answered on hybridauv/{link.node_id}/status within "
-                                  f"{wait_for_controller:g} s (is it running, on a connected endpoint?)")
+                                  f"{wait_for_controller:g} s (is it running, on a connected endpoint? A node's "
+                                  f"first run compiles its kernels before it listens, about "
+                                  f"{FIRST_RUN_COMPILE_SECONDS} s: give --wait-for-controller "
+                                  f"{2 * FIRST_RUN_COMPILE_SECONDS})")
             heard.wait(0.05)
     epoch = f"{os.getpid()}-{time.monotonic_ns()}"
 
