@@ -136,9 +136,11 @@ def test_sil_matches_the_in_process_run(tmp_path):
     assert diffs["propeller_port"] <= 20.0 and {"bow_plane", "rudder"} <= set(diffs)  # actuator states too
     assert "largest differences from the in-process run: " in output and " rpm" in output
     timing = json.loads((out / "timing.json").read_text())
-    # the machine running the tests is shared: one late period is tolerated here (the
-    # benchmark and the 120 s run of the issue report the count; docs/onboard.md)
-    assert timing["deadline_misses"] <= 1 and timing["periods"] == 30
+    # the machine running the tests is shared: one late (or skipped) period is tolerated here
+    # (the benchmark and the 120 s run of the issue report the count; docs/onboard.md), and
+    # timing.json counts a skipped one as missing
+    assert timing["deadline_misses"] <= 1 and timing["periods"] >= 29
+    assert timing["periods"] + timing["periods_missing"] == 30
     assert timing["modes"]["control"] >= 28 and 0 < timing["latency_p50_ms"] <= timing["latency_p99_ms"]
     for name in ("sil.mcap", "msc_sil.csv", "msc_sil.parquet", "msc_inprocess.csv", "figure.png"):
         assert (out / name).stat().st_size > 0

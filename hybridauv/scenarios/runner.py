@@ -11,7 +11,7 @@ from ..control.config import ControllerBase
 from ..control.laws import builtin_controllers, law_kinds, load_controller
 from ..core.checks import whole_steps
 from ..core.errors import ConfigError, RunInterrupted, SimulationDiverged
-from ..simulation.closed_loop import check_run_memory, run_closed_loop
+from ..simulation.closed_loop import check_run_memory, closed_loop_log_bytes, run_closed_loop
 from ..simulation.log import SimulationLog
 from ..simulation.plant import build_plant
 from ..simulation.trim import trimmed_start
@@ -22,7 +22,7 @@ from ..vehicle.params import Vehicle
 from .schema import Scenario, Variant
 
 __all__ = ["RunResult", "resolve_controller", "variant_controller", "control_timing", "sensor_noise",
-           "check_references_in_envelope", "prepare", "run_variant", "start_state", "node_start",
+           "check_references_in_envelope", "prepare", "run_log_bytes", "run_variant", "start_state", "node_start",
            "dof_actuators", "run_scenario"]
 
 
@@ -137,12 +137,25 @@ def prepare(scenario: Scenario, duration: float | None = None):
             allowed = ", ".join(f"{k * h:g}" for k in range(1, spc + 1) if spc % k == 0)
             raise ConfigError(f"scenario '{scenario.name}': scenario.sample_dt = {scenario.scenario.sample_dt:g} s "
                               f"must divide the control period {period:g} s of {v.label} (allowed: {allowed} s)")
-        n_act = len(vehicle.actuators)
-        check_run_memory(f"scenario '{scenario.name}', {v.label}, {scenario.scenario.duration:g} s", n_control, spc,
-                         spc if every == "control" else every, N_POSE_VELOCITY + n_act,
-                         stack_layout_for(cfg, n_act, v.fault_tolerant), bool(scenario.faults))
+        check_run_memory(f"scenario '{scenario.name}', {v.label}, {scenario.scenario.duration:g} s",
+                         *_log_arrays(scenario, vehicle, v, cfg))
         configs.append((v, cfg))
     return vehicle, configs, scenario.scenario.duration
+
+
+def _log_arrays(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase) -> tuple:
+    """The arguments of :func:`closed_loop_log_bytes` for one variant's run (after :func:`prepare`)."""
+    _, n_control = control_timing(scenario, cfg)
+    every = _log_every(scenario, cfg)
+    spc = int(round(cfg.controller.control_period / scenario.scenario.plant_step))
+    n_act = len(vehicle.actuators)
+    return (n_control, spc, spc if every == "control" else every, N_POSE_VELOCITY + n_act,
+            stack_layout_for(cfg, n_act, variant.fault_tolerant), bool(scenario.faults))
+
+
+def run_log_bytes(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase) -> int:
+    """Bytes the in-process run of ``variant`` holds (its log and tables; :func:`closed_loop_log_bytes`)."""
+    return closed_loop_log_bytes(*_log_arrays(scenario, vehicle, variant, cfg))
 
 
 def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase,

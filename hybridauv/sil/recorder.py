@@ -5,15 +5,18 @@ The channels are those of :class:`hybridauv.sil.channels.ChannelSet`: each topic
 vehicle's pose in Foxglove's ``foxglove.FrameTransform`` and ``foxglove.PoseInFrame`` and
 the reference in use; the live view (``live_port``) serves the same channels. ``log_time``
 is the message's ``stamp`` (ns; simulated time in ``sil``), so Foxglove's timeline is the
-run's time; ``publish_time`` is the recorder's receipt time (ns since the UNIX epoch, wall
-clock). A ``metadata`` record named ``hybridauv`` says what was run (``metadata``). The
+run's time; ``publish_time`` is the recorder's receipt time, ns since the UNIX epoch: the
+wall clock when the recorder started plus the monotonic time since, so it never steps (an
+NTP correction during the run does not move a latency computed from it). A ``metadata`` record named ``hybridauv`` says what was run (``metadata``). The
 file is written as ``<name>.partial`` (beside it, not hidden), given the mode a plain
 ``open`` would (0666 minus the umask) and renamed when closed; it is written in small
 chunks, so after a ``kill -9`` the finished prefix of a ``.partial`` file reads with any
 MCAP reader (streaming: it has no summary).
 
-The recorder also keeps what it received in memory, with its monotonic receipt time, for
-the analysis of the run (:mod:`hybridauv.sil.session`).
+The recorder streams: each message goes to the writer as it arrives and nothing decoded is
+kept, so its memory is bounded (one unfinished chunk and the chunk index, ~100 bytes per
+32 KiB chunk) however long the run. The analysis reads the finished file back
+(:mod:`hybridauv.sil.readback`).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ CHUNK_BYTES = 32 * 1024
 
 
 class Recorder:
-    """Receives ``(kind, payload)`` (any thread), writes MCAP, keeps decoded messages.
+    """Receives ``(kind, payload)`` (any thread) and writes it to MCAP as it comes (module doc).
 
     Parameters
     ----------
@@ -70,14 +73,14 @@ class Recorder:
                                                                 schema_id=schema)
         self._sequence = dict.fromkeys(self._channels, 0)
         self._lock = threading.Lock()
-        self.messages: dict[str, list[tuple[float, dict]]] = {k: [] for k in KINDS}
+        self._wall0_ns, self._monotonic0_ns = time.time_ns(), time.monotonic_ns()
         self.refused = 0
         self.written = 0  # MCAP messages written (all channels)
         self._closed = False
         self._live = None if live_port is None else LiveView(self.channel_set, live_port)
 
     def receive(self, kind: str, payload: bytes) -> None:
-        arrived, wall_ns = time.monotonic(), time.time_ns()
+        wall_ns = self._wall0_ns + (time.monotonic_ns() - self._monotonic0_ns)
         if kind not in KINDS:
             return
         try:
@@ -95,7 +98,6 @@ class Recorder:
                                          data=data, publish_time=wall_ns, sequence=self._sequence[key])
                 self._sequence[key] = (self._sequence[key] + 1) & 0xFFFFFFFF
                 self.written += 1
-            self.messages[kind].append((arrived, msg))
         if self._live is not None:
             for key, data, stamp in outputs:
                 self._live.log(key, data, stamp)

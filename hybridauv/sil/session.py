@@ -44,15 +44,16 @@ from ..core.errors import ConfigError, ExitCode
 from ..core.files import atomic_write_text
 from ..core.interrupts import DIE_WITH_ENV
 from ..runtime.transport import Link, free_tcp_port, open_session
-from ..scenarios.runner import RunResult, prepare, run_variant
+from ..scenarios.runner import RunResult, prepare, run_log_bytes, run_variant
 from ..simulation.vehicle_node import check_rate
 from ..simulation.log import STATE_COLUMNS, STATE_UNITS, SimulationLog
 from .channels import layout_for
+from .readback import COMMAND_MODES, RecordedRun, read_recorded_run, recorded_run_bytes
 from .recorder import Recorder
 
 __all__ = ["SIL_ID", "STARTUP_ALLOWANCE", "STOP_ALLOWANCE", "MIN_PERIODS_SHARE", "MAX_MISSES_SHARE",
-           "RECORDED_BYTES_PER_MESSAGE", "SilResult", "sil_plan", "run_sil", "recording_metadata",
-           "recording_problem", "missed_periods", "within_run", "sil_run_log", "state_columns",
+           "sil_memory_bytes", "SilResult", "sil_plan", "run_sil", "recording_metadata",
+           "recording_problem", "missed_periods", "sil_run_log", "state_columns",
            "largest_differences", "state_differences", "timing_summary"]
 
 #: The vehicle id of a SIL run's topics.
@@ -65,12 +66,6 @@ STOP_ALLOWANCE = 10.0
 MIN_PERIODS_SHARE = 0.9
 #: Share of the periods that may miss their deadline in a run that counts.
 MAX_MISSES_SHARE = 0.1
-#: Bytes the recorder keeps per recorded message (decoded, for the analysis; measured on
-#: fig7_depth_sine: 84 MB per 1000 s simulated at 10 Hz measurements and clock, 2 Hz commands
-#: and status: 24 messages per simulated s).
-RECORDED_BYTES_PER_MESSAGE = 3500.0
-
-
 @dataclass
 class SilResult:
     files: list[Path]
@@ -145,10 +140,8 @@ def sil_plan(scenario, rate: float):
     if not (duration > 0 and abs(periods - round(periods)) < 1e-9 * max(1.0, periods) and round(periods) >= 1):
         raise ConfigError(f"--duration {duration}: must be a whole number (>= 1) of control periods of "
                           f"{period:g} s, so that the SIL and in-process runs cover the same periods")
-    rate_hz = 1.0 / 0.1 + 1.0 / 0.1 + 2.0 / period  # measurement, clock; command and status
-    check_log_memory(duration * rate_hz * RECORDED_BYTES_PER_MESSAGE,
-                     f"sil {scenario.name}: {duration:g} s recorded ({duration * rate_hz:.3g} messages kept for the "
-                     f"comparison)")
+    check_log_memory(sil_memory_bytes(scenario, vehicle, variant, cfg, duration),
+                     f"sil {scenario.name}: {duration:g} s (the recording read back, the SIL and in-process logs)")
     return vehicle, variant, cfg, duration
 
 
@@ -216,8 +209,8 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
         code = ExitCode.INCOMPLETE if error else code
     if error:
         return SilResult(files + list(logs.values()), {}, float("nan"), error=error, exit_code=code)
-    say(f"sil {scenario.name}: recorded {sum(len(v) for v in recorder.messages.values())} messages; comparing")
-    run = within_run(recorder.messages, duration)
+    say(f"sil {scenario.name}: recorded {recorder.written} messages; comparing")
+    run = read_recorded_run(files[0], SIL_ID, [a.name for a in vehicle.actuators]).within(duration)
     missed = missed_periods(run, duration, cfg.controller.control_period)
     if missed:
         return SilResult(files + list(logs.values()), {}, float("nan"), error=missed, exit_code=ExitCode.INCOMPLETE)
@@ -238,6 +231,18 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
     files += list(logs.values())
     return SilResult(files, timing, diffs["z"], diffs, largest_differences(diffs, columns), error, code,
                      output.health)
+
+
+def sil_memory_bytes(scenario, vehicle, variant, cfg, duration: float) -> float:
+    """Bytes a SIL run holds at its peak, the comparison: the recording read back
+    (:func:`hybridauv.sil.readback.recorded_run_bytes`), the SIL log at the control periods
+    and the in-process run (:func:`hybridauv.scenarios.runner.run_log_bytes`). The recorder
+    itself streams to the file and keeps nothing."""
+    period = cfg.controller.control_period
+    n_act = len(vehicle.actuators)
+    sil_log_signals = len(STATE_COLUMNS) + 2 * n_act + 3 + 2 + 3 * len(DOF_LABELS) + 1
+    return (recorded_run_bytes(duration, n_act, period) + 8.0 * sil_log_signals * duration / period
+            + run_log_bytes(scenario, vehicle, variant, cfg))
 
 
 def recording_metadata(scenario, controller: str, vehicle, cfg, rate: float, duration: float) -> dict:
@@ -270,32 +275,41 @@ def recording_problem(path: Path, recorder) -> str:
     return ""
 
 
-def missed_periods(messages: dict, duration: float, period: float) -> str:
+def missed_periods(run: RecordedRun, duration: float, period: float) -> str:
     """Why the recorded run does not stand for the asked one ("" if it does): fewer than
     MIN_PERIODS_SHARE of its control periods commanded, or more than MAX_MISSES_SHARE of
     them late."""
     expected = int(round(duration / period))
-    commands = [m for _, m in messages["command"] if m["mode"] != "shutdown"]
-    periods = len({round(m["stamp"] / period) for m in commands})
-    statuses = [m for _, m in messages["status"] if m["state"] != "waiting"]
-    misses = statuses[-1]["deadline"]["misses"] if statuses else 0
+    commands = run.commands
+    periods = np.unique(np.rint(commands.stamp[~commands.is_mode("shutdown")] / period)).size
+    running = run.statuses.misses[run.statuses.running()]
+    misses = int(running[-1]) if running.size else 0
     if periods < MIN_PERIODS_SHARE * expected or misses > MAX_MISSES_SHARE * expected:
         return (f"only {periods} of {expected} control periods were commanded and {misses} missed their deadline: "
                 f"this machine could not keep the rate (try a lower --rate)")
     return ""
 
 
-def within_run(messages: dict, duration: float) -> dict:
-    """The messages of the run's periods (stamps before ``duration``), as the in-process run
-    has them; after the simulator stops, the onboard node's timeout and shutdown follow."""
-    return {k: [(t, m) for t, m in v if m["stamp"] < duration - 1e-9] for k, v in messages.items()}
+def _last_match(keys: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """For each of ``wanted``: the index of the last equal entry of ``keys`` (-1: none)."""
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+    at = np.searchsorted(ordered, wanted, side="right") - 1
+    found = (at >= 0) & (ordered[np.clip(at, 0, None)] == wanted) if ordered.size else np.zeros(wanted.shape, bool)
+    return np.where(found, order[np.clip(at, 0, None)] if ordered.size else -1, -1)
 
 
-def _series(messages, kind):
-    return [m for _, m in messages[kind] if kind != "command" or m["mode"] != "shutdown"]
+def _held(values: np.ndarray) -> np.ndarray:
+    """``values`` with each NaN (a period with no status) replaced by the last value before it
+    (the first one after it at the start): the reference a node holds is the one in force."""
+    valid = np.isfinite(values)
+    if valid.all() or not valid.any():
+        return values
+    last = np.maximum.accumulate(np.where(valid, np.arange(values.size), -1))
+    return values[np.where(last >= 0, last, np.flatnonzero(valid)[0])]
 
 
-def sil_run_log(messages: dict, vehicle, cfg, label: str, duration: float | None = None) -> SimulationLog:
+def sil_run_log(run: RecordedRun, vehicle, cfg, label: str, duration: float | None = None) -> SimulationLog:
     """The recorded run as a log sampled at the control periods (columns as ``run`` logs them).
 
     States and actuator states are the measurements at the period's start (linear
@@ -303,47 +317,50 @@ def sil_run_log(messages: dict, vehicle, cfg, label: str, duration: float | None
     and the stack's internals come from the period's command and status messages. With
     ``duration``, the samples are every period of [0, duration) (as the in-process log): a
     period with no recorded command (skipped by a late node, or lost) holds the command in
-    force, as the vehicle does, and has NaN internals.
+    force, as the vehicle does, and the reference in force; its internals are NaN.
     """
-    meas = sorted(_series(messages, "measurement"), key=lambda m: m["stamp"])
-    commands = sorted(_series(messages, "command"), key=lambda m: m["stamp"])
-    statuses = {m["stamp"]: m for m in _series(messages, "status") if m["state"] != "waiting"}
-    if not meas or not commands:
+    meas, commands, statuses = run.measurements, run.commands, run.statuses
+    m_order = np.argsort(meas.stamp, kind="stable")
+    c_rows = np.flatnonzero(~commands.is_mode("shutdown"))
+    c_rows = c_rows[np.argsort(commands.stamp[c_rows], kind="stable")]
+    if not m_order.size or not c_rows.size:
         raise ConfigError("sil: no measurement or no command was recorded (see onboard.log and vehicle-sim.log)")
-    t_meas = np.array([m["stamp"] for m in meas])
-    states = np.array([m["eta"] + m["nu"] for m in meas])
-    names = [a.name for a in vehicle.actuators]
-    feedback = np.array([[next((f["value"] for f in m.get("actuator_feedback", ()) if f["name"] == n), np.nan)
-                          for n in names] for m in meas])
-    t = np.array([c["stamp"] for c in commands])
+    t_meas, states, feedback = meas.stamp[m_order], meas.state[m_order], meas.feedback[m_order]
+    t = commands.stamp[c_rows]
     if duration is not None:
         period = cfg.controller.control_period
         grid = np.arange(int(round(duration / period))) * period
         held = np.clip(np.searchsorted(t, grid + 1e-9, side="right") - 1, 0, None)
-        commands, t = [commands[i] for i in held], grid
+        c_rows, t = c_rows[held], grid
+    c_stamp = commands.stamp[c_rows]
     signals, units = {}, {}
     for i, (c, u) in enumerate(zip(STATE_COLUMNS, STATE_UNITS)):
         signals[c], units[c] = np.interp(t, t_meas, states[:, i]), u
-    cmd_units = commands[0]["actuators"]
+    names = [a.name for a in vehicle.actuators]
     for j, n in enumerate(names):
-        signals[n], units[n] = np.interp(t, t_meas, feedback[:, j]), cmd_units[j]["unit"]
+        signals[n], units[n] = np.interp(t, t_meas, feedback[:, j]), commands.units[j]
     for j, n in enumerate(names):
-        signals[f"cmd_{n}"] = np.array([c["actuators"][j]["value"] for c in commands])
-        units[f"cmd_{n}"] = cmd_units[j]["unit"]
-    rows = [statuses.get(c["stamp"]) if abs(c["stamp"] - s) < 1e-9 else None for c, s in zip(commands, t)]
-    status_of = lambda field, i=None: np.array([  # noqa: E731
-        (r[field] if i is None else r[field][i]) if r is not None else np.nan for r in rows], dtype=float)
+        signals[f"cmd_{n}"], units[f"cmd_{n}"] = commands.values[c_rows, j].copy(), commands.units[j]
+    running = np.flatnonzero(statuses.running())
+    # the period's status: the (last) status of the command's stamp, if the command is the period's own
+    row = _last_match(statuses.stamp[running], c_stamp)
+    row = np.where((row >= 0) & (np.abs(c_stamp - t) < 1e-9), running[np.clip(row, 0, None)] if running.size else -1,
+                   -1)
+
+    def status_of(values: np.ndarray) -> np.ndarray:
+        return np.where(row >= 0, values[np.clip(row, 0, None)], np.nan) if values.size else np.full(t.shape, np.nan)
+
     for i, (c, u) in enumerate(zip(("u_d", "psi_d", "z_d"), ("m/s", "rad", "m"))):
-        signals[c], units[c] = status_of("reference", i), u
-    signals["eps"], units["eps"] = status_of("eps"), "1"
-    signals["theta_d"], units["theta_d"] = status_of("theta_d"), "rad"
+        signals[c], units[c] = _held(status_of(statuses.reference[:, i])), u
+    signals["eps"], units["eps"] = status_of(statuses.eps), "1"
+    signals["theta_d"], units["theta_d"] = status_of(statuses.theta_d), "rad"
     force = ("N", "N", "N", "N m", "N m", "N m")
     error_units = ("m/s", "m", "m", "rad", "rad", "rad")
-    for field_name, prefix, dof_units in (("errors", "e", error_units), ("demand", "demand", force),
-                                          ("residual", "residual", force)):
+    for values, prefix, dof_units in ((statuses.errors, "e", error_units), (statuses.demand, "demand", force),
+                                      (statuses.residual, "residual", force)):
         for i, d in enumerate(DOF_LABELS):
-            signals[f"{prefix}_{d}"], units[f"{prefix}_{d}"] = status_of(field_name, i), dof_units[i]
-    signals["mode_control"] = np.array([1.0 if c["mode"] == "control" else 0.0 for c in commands])
+            signals[f"{prefix}_{d}"], units[f"{prefix}_{d}"] = status_of(values[:, i]), dof_units[i]
+    signals["mode_control"] = (commands.mode[c_rows] == COMMAND_MODES.index("control")).astype(float)
     units["mode_control"] = "1"
     meta = {"vehicle": vehicle.name, "controller": cfg.kind, "control_period": cfg.controller.control_period,
             "variant": label, "sil": True}
@@ -387,17 +404,20 @@ def _json_safe(value):
     return value
 
 
-def timing_summary(messages: dict, rate: float, period: float, duration: float | None = None) -> dict:
+def timing_summary(run: RecordedRun, rate: float, period: float, duration: float | None = None) -> dict:
     """timing.json (module doc). Latencies and intervals in ms of wall-clock time;
     ``periods_missing``: periods of [0, duration) with no recorded command."""
-    arrived_meas = {m["seq"]: t for t, m in messages["measurement"]}
-    commands = [(t, m) for t, m in messages["command"] if m["mode"] != "shutdown"]
-    latency = np.array([(t - arrived_meas[m["measurement_seq"]]) * 1e3 for t, m in commands
-                        if m["measurement_seq"] in arrived_meas])
-    intervals = np.diff([t for t, _ in commands]) * 1e3
-    statuses = [m for _, m in messages["status"] if m["state"] != "waiting"]
-    final = statuses[-1] if statuses else None
-    deadline = final["deadline"] if final else {}
+    meas, statuses = run.measurements, run.statuses
+    c = np.flatnonzero(~run.commands.is_mode("shutdown"))
+    c_arrival, c_stamp, c_mode = run.commands.arrival[c], run.commands.stamp[c], run.commands.mode[c]
+    used = _last_match(meas.seq, run.commands.measurement_seq[c])
+    latency = (c_arrival[used >= 0] - meas.arrival[used[used >= 0]]) * 1e3
+    intervals = np.diff(c_arrival) * 1e3
+    running = np.flatnonzero(statuses.running())
+    final = running[-1] if running.size else None
+
+    def last(values: np.ndarray, missing=float("nan")):
+        return float(values[final]) if final is not None else missing
 
     def pct(a, q):
         return float(np.percentile(a, q)) if a.size else float("nan")
@@ -405,22 +425,22 @@ def timing_summary(messages: dict, rate: float, period: float, duration: float |
     return {
         "rate": rate,
         "control_period_s": period,
-        "periods": len(commands),
-        "periods_missing": (len(set(range(int(round(duration / period))))
-                                - {int(round(m["stamp"] / period)) for _, m in commands})
+        "periods": int(c.size),
+        "periods_missing": (int(np.setdiff1d(np.arange(int(round(duration / period))),
+                                             np.rint(c_stamp / period).astype(np.int64)).size)
                             if duration is not None else -1),
         "latency_p50_ms": pct(latency, 50),
         "latency_p99_ms": pct(latency, 99),
         "latency_max_ms": float(latency.max()) if latency.size else float("nan"),
-        "period_jitter_ms": deadline.get("jitter_ms", float("nan")),
+        "period_jitter_ms": last(statuses.jitter_ms),
         "command_interval_mean_ms": float(intervals.mean()) if intervals.size else float("nan"),
         "command_interval_jitter_ms": float(intervals.std()) if intervals.size > 1 else float("nan"),
-        "deadline_misses": deadline.get("misses", -1),
-        "lateness_p50_ms": deadline.get("lateness_p50_ms", float("nan")),
-        "lateness_max_ms": deadline.get("lateness_max_ms", float("nan")),
-        "compute_p99_ms": deadline.get("compute_p99_ms", float("nan")),
-        "modes": {mode: sum(1 for _, m in commands if m["mode"] == mode)
+        "deadline_misses": int(last(statuses.misses, -1)),
+        "lateness_p50_ms": last(statuses.lateness_p50_ms),
+        "lateness_max_ms": last(statuses.lateness_max_ms),
+        "compute_p99_ms": last(statuses.compute_p99_ms),
+        "modes": {mode: int(np.count_nonzero(c_mode == COMMAND_MODES.index(mode)))
                   for mode in ("control", "hold", "resuming", "safe")},
-        "malformed_at_onboard": final["counters"]["malformed"] if final else -1,
-        "measurements_recorded": len(messages["measurement"]),
+        "malformed_at_onboard": int(last(statuses.malformed, -1)),
+        "measurements_recorded": int(meas.stamp.size),
     }
