@@ -50,7 +50,11 @@ def peak_rss(python: str, duration: float, rate: float, out: Path) -> tuple[floa
 def counted_mb(duration: float) -> float:
     """What the 1 GiB rule counts for the run (this tree's estimate), MB."""
     from hybridauv.scenarios.schema import load_scenario
-    from hybridauv.sil.session import sil_memory_bytes, sil_plan
+
+    try:
+        from hybridauv.sil.session import sil_memory_bytes, sil_plan
+    except ImportError:  # an installation before the streaming recorder
+        return float("nan")
 
     sc = load_scenario("fig7_depth_sine").with_duration(duration).with_controllers(["msc"])
     vehicle, variant, cfg, duration = sil_plan(sc, 1.0)

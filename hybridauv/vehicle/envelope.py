@@ -99,9 +99,12 @@ class PlausibilityEnvelope:
         ``reference_invalid`` as for a non-finite input."""
         meas = np.array(measurement, dtype=np.float64)
         ref = np.array(reference, dtype=np.float64)
-        if np.all(np.isfinite(meas)) and self.measurement_problem(meas):
+        # on Python floats: numpy's isfinite/all on 12 values cost more than the whole check
+        # (benchmarks/bench_envelope.py)
+        m, r = meas.tolist(), ref.tolist()
+        if all(map(math.isfinite, m)) and self.measurement_problem(m):
             meas[:] = np.nan
-        if np.all(np.isfinite(ref)) and self.reference_problem(*ref):
+        if all(map(math.isfinite, r)) and self.reference_problem(*r):
             ref[:] = np.nan
         return meas, ref
 
