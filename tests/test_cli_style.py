@@ -21,7 +21,7 @@ def _commands(group=main, path=("hybridauv",)):
 
 
 def test_every_option_has_help_and_shared_options_one_default():
-    undocumented, formats, progress = [], {}, []
+    undocumented, formats, progress, outs = [], {}, [], {}
     for name, cmd in _commands():
         for p in cmd.params:
             if isinstance(p, click.Option) and not p.hidden:
@@ -31,9 +31,21 @@ def test_every_option_has_help_and_shared_options_one_default():
                     formats[name] = p.default
                 if p.name == "progress":
                     progress.append(name)
+                if p.name == "out" and isinstance(p.type, click.Path) and not p.type.file_okay:
+                    outs[name] = (p.default, p.help, p.required)
     assert not undocumented, undocumented
     assert len(formats) >= 6 and set(formats.values()) == {DEFAULT_FORMATS}, formats
-    assert {"hybridauv montecarlo", "hybridauv tune"} <= set(progress)
+    # every command that runs longer than a few seconds shows its progress
+    assert {f"hybridauv {c}" for c in ("montecarlo", "tune", "reproduce", "sensitivity", "sil")} <= set(progress)
+    # every results folder is optional and defaults to results/<command>[/<subject>] (reproduce:
+    # the report in results; export-rosbag: next to its recording)
+    for name, (default, text, required) in outs.items():
+        command = name.split()[-1]
+        if command == "reproduce":
+            assert default == "results", (name, default)
+        elif command != "export-rosbag":
+            assert not required and default is None and f"(default results/{command}" in text, (name, text)
+    assert len(outs) >= 8, outs
 
 
 def test_a_bad_option_is_one_line_and_exit_2():

@@ -29,7 +29,7 @@ from ..core.interrupts import stop_on_sigterm
 from ..control.laws import law_kinds
 from .common import echo_health, exit_if_unhealthy
 from .common import fail as _fail
-from .options import formats_option, progress_option
+from .options import default_out, formats_option, out_option, progress_option
 
 #: The registered laws' kinds, for the options' help.
 _KINDS = ", ".join(law_kinds())
@@ -312,7 +312,7 @@ def _prepare_output(sc, out, formats: str) -> tuple[Path, tuple[str, ...]]:
 
     fmt = check_formats(formats)
     prepare(sc)
-    folder = check_output_folder(out or Path("results") / sc.name)
+    folder = check_output_folder(out)
     lock_output_folder(folder)  # a second run into the same folder refuses: one's files would be lost
     info = sc.scenario
     if 0.0 < info.metrics_start and info.duration <= info.metrics_start:
@@ -360,8 +360,7 @@ def _run_and_write(scenario, folder: Path, formats, strict: bool = False):
 
 @main.command("design")
 @click.argument("vehicle")
-@click.option("--out", type=click.Path(file_okay=False), required=True,
-              help=f"folder for {_KINDS_SLASH}_<vehicle>.toml (one per law)")
+@out_option("design", "VEHICLE", f"folder for {_KINDS_SLASH}_<vehicle>.toml (one per law)")
 @click.option("--speed", type=float, default=None,
               help="design speed u*, m/s (default: the vehicle's cruise speed)")
 def design_cmd(vehicle, out, speed):
@@ -371,28 +370,35 @@ def design_cmd(vehicle, out, speed):
     from ..vehicle.forms import load_vehicle
 
     veh = load_vehicle(vehicle)
-    folder = check_output_folder(out)  # before the design: exit 2 at once, not after the work
+    folder = check_output_folder(out or default_out("design", veh.name))  # before the design: exit 2 at once
     for path in write_design(veh, folder, speed):
         click.echo(f"wrote {path}")
 
 
 @main.command("sensitivity")
-@click.option("--out", type=click.Path(file_okay=False), default="results/sensitivity", show_default=True,
-              help="results folder")
+@out_option("sensitivity")
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s")
-def sensitivity_cmd(out, duration):
+@progress_option
+def sensitivity_cmd(out, duration, progress):
     """Every claim of the figure experiments judged again with each derived constant of the
     gain procedure x0.5 and x2: sensitivity.md, sensitivity.csv, and sensitivity.json (the
     version of the code and data it ran on; `reproduce --out DIR` shows DIR/sensitivity)."""
-    from ..studies.sensitivity import sensitivity_table, write_sensitivity
+    from tqdm import tqdm
+
+    from ..studies.sensitivity import sensitivity_settings, sensitivity_table, write_sensitivity
 
     from ..simulation.warmup import warmup
 
-    check_output_folder(out)  # before the 25 s of work: exit 2 at once
+    out = check_output_folder(out or default_out("sensitivity"))  # before the 25 s of work: exit 2 at once
 
     warmup()  # before the fork: the workers inherit the loaded kernels
-    rows = sensitivity_table(duration=duration, progress=lambda label: click.echo(f"judged with {label}", err=True),
-                             workers=min(2, os.cpu_count() or 1))
+    with tqdm(total=len(sensitivity_settings()), desc="sensitivity", unit="setting", file=sys.stderr,
+              disable=not progress) as bar:
+        def judged(label):
+            bar.set_postfix_str(f"judged with {label}")
+            bar.update(1)
+
+        rows = sensitivity_table(duration=duration, progress=judged, workers=min(2, os.cpu_count() or 1))
     for path in write_sensitivity(Path(out), rows, duration):
         click.echo(f"wrote {path}")
 
@@ -410,7 +416,7 @@ def scenarios_cmd():
 @click.argument("scenario")
 @click.option("--controller", "controller", default=None,
               help=f"run only this controller (a law's kind: {_KINDS}; or a TOML file)")
-@click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
+@out_option("run", "SCENARIO")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
 @formats_option
 @vehicle_option
@@ -421,7 +427,7 @@ def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
 
     sc = _with_vehicle(load_scenario(scenario), vehicle).with_controllers([controller] if controller else None)
     sc = sc.with_duration(duration)
-    folder, fmt = _prepare_output(sc, out, formats)
+    folder, fmt = _prepare_output(sc, out or default_out("run", sc.name), formats)
     _run_and_write(sc, folder, fmt, strict)
 
 
@@ -429,7 +435,7 @@ def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
 @click.argument("scenario")
 @click.option("--controllers", default=",".join(law_kinds()), show_default=True,
               help="comma-separated controllers to run on the same scenario")
-@click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/SCENARIO)")
+@out_option("compare", "SCENARIO")
 @click.option("--duration", type=float, default=None, help="override the scenario's duration, s")
 @formats_option
 @vehicle_option
@@ -442,7 +448,7 @@ def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
     if not names:
         raise click.BadParameter("--controllers: give at least one controller")
     sc = _with_vehicle(load_scenario(scenario), vehicle).with_controllers(names).with_duration(duration)
-    folder, fmt = _prepare_output(sc, out, formats)
+    folder, fmt = _prepare_output(sc, out or default_out("compare", sc.name), formats)
     _run_and_write(sc, folder, fmt, strict)
 
 
@@ -451,8 +457,9 @@ def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
               help="results folder (one subfolder per experiment)")
 @click.option("--duration", type=float, default=None, help="override every scenario's duration, s (for a quick look)")
 @formats_option
+@progress_option
 @strict_option
-def reproduce_cmd(out, duration, formats, strict):
+def reproduce_cmd(out, duration, formats, progress, strict):
     """Reproduce the paper's experiments (figures 2 and 4-7), the speed sweep and the fault experiments."""
     import time
 
@@ -482,7 +489,8 @@ def reproduce_cmd(out, duration, formats, strict):
     jobs.append(SweepJob(out_dir))  # the paper's central argument: performance against speed
     t0 = time.perf_counter()
     workers = min(2, os.cpu_count() or 1)
-    with tqdm(total=len(jobs), desc="simulate and write", unit="experiment", file=sys.stderr) as bar:
+    with tqdm(total=len(jobs), desc="simulate and write", unit="experiment", file=sys.stderr,
+              disable=not progress) as bar:
         def done(name):
             bar.set_postfix_str(name)
             bar.update(1)
@@ -530,8 +538,7 @@ def reproduce_cmd(out, duration, formats, strict):
 @click.option("--workers", type=int, default=None,
               help="worker processes of the embedded Dask cluster (default: one per core; 0: no Dask)")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
-@click.option("--out", type=click.Path(file_okay=False), default=None,
-              help="results folder (default results/montecarlo/SCENARIO)")
+@out_option("montecarlo", "SCENARIO")
 @click.option("--resume", is_flag=True, help="continue the study in --out, skipping finished runs")
 @click.option("--overwrite", is_flag=True, help="discard the study in --out and start again")
 @click.option("--batch-size", type=int, default=None, help="runs per Dask task (default: chosen from the load)")
@@ -572,7 +579,7 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
         dof, value = (p.strip() for p in item.split("=", 1))
         bounds[dof] = parse_value(value, f"--lost-bound {dof}")
     study = make_study(scenario, seed, vary, names, duration, saturation_threshold, lost_bounds=bounds)
-    folder = Path(out or Path("results") / "montecarlo" / study.scenario.name)
+    folder = Path(out or default_out("montecarlo", study.scenario.name))
     StudyStore(folder).check(study, resume, overwrite)
     check_output_folder(folder)
     with open_executor(workers, scheduler) as executor:
@@ -626,7 +633,7 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
 @click.option("--batch", type=int, default=8, show_default=True, help="trials asked and evaluated together")
 @click.option("--workers", type=int, default=None, help="embedded Dask cluster size (default: one per core; 0: no Dask)")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask cluster")
-@click.option("--out", type=click.Path(file_okay=False), default=None, help="folder (default results/tune/CONTROLLER)")
+@out_option("tune", "CONTROLLER")
 @formats_option
 @progress_option
 def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, duration, effort_weight, scales,
@@ -649,7 +656,7 @@ def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, du
         raise ConfigError(f"--effort-weight {effort_weight}: must be >= 0")
     setup = make_tuning(list(scenarios), controller, budget, seed, gains, factor, draws, vary, duration,
                         validate_mapping(TuneCost, cost, "tune options"), batch)
-    folder = check_output_folder(out or Path("results") / "tune" / Path(controller).stem)
+    folder = check_output_folder(out or default_out("tune", Path(controller).stem))
     with open_executor(workers, scheduler) as executor:
         click.echo(f"tuning {len(setup.task.gains)} gains of {controller} on {', '.join(setup.scenarios)}: "
                    f"{budget} trials x {len(setup.scenarios) * len(setup.task.draws)} runs on "

@@ -20,7 +20,7 @@ import click
 from ..control.laws import law_kinds
 from ..core.errors import ConfigError, ExitCode
 from ..core.interrupts import die_with_parent_if_asked
-from .options import formats_option
+from .options import default_out, formats_option, out_option, progress_option
 
 __all__ = ["DEFAULT_ENDPOINT", "onboard_cmd", "vehicle_sim_cmd", "sil_cmd", "export_rosbag_cmd", "register"]
 
@@ -350,12 +350,16 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
             _exit_now(0)
 
 
+#: sil's progress bar: simulated seconds done of the run's, and the wall time left.
+_SIMULATED_BAR = "{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]"
+
+
 @click.command("sil")
 @click.argument("scenario")
 @click.option("--controller", required=True, help=f"controller: a law's kind ({', '.join(law_kinds())}) or a TOML file")
 @click.option("--duration", type=float, default=None, help="s simulated (default: the scenario's)")
 @click.option("--rate", type=float, default=1.0, show_default=True, help="simulated seconds per wall second")
-@click.option("--out", type=click.Path(file_okay=False), default=None, help="results folder (default results/sil/SCENARIO)")
+@out_option("sil", "SCENARIO")
 @_foxglove_options
 @formats_option
 @click.option("--rosbag", is_flag=True, help="also write the recording as a ROS 2 bag (rosbag2, MCAP, CDR) in OUT/rosbag")
@@ -363,7 +367,9 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
               help="exit 6 when a run fails a health check (docs/health.md)")
 @click.option("--vehicle", default=None, metavar="FILE|NAME",
               help="run the scenario's references and initial state on this vehicle instead of the scenario's")
-def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats, rosbag, strict, vehicle):
+@progress_option
+def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, formats, rosbag, strict, vehicle,
+            progress):
     """Software in the loop: vehicle-sim and onboard as two processes over Zenoh on loopback.
 
     Writes sil.mcap, the run's data and figure, sil_vs_inprocess.csv and timing.json
@@ -380,8 +386,8 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
         on_vehicle = on_vehicle.with_vehicle(vehicle)
     on_vehicle = on_vehicle.with_duration(duration)
     sc = on_vehicle.with_controllers([controller])
-    sil_plan(sc, rate)  # everything checked before a process starts
-    out = out or str(Path("results") / "sil" / sc.name)
+    _, _, _, simulated = sil_plan(sc, rate)  # everything checked before a process starts
+    out = out or str(default_out("sil", sc.name))
     fmt = check_formats(formats)
     if foxglove:
         _check_foxglove(foxglove_port)
@@ -391,10 +397,15 @@ def sil_cmd(scenario, controller, duration, rate, out, foxglove, foxglove_port, 
 
         scenario = str(atomic_write_text(Path(out) / "sil_scenario.toml", on_vehicle.to_toml(
             (f"hybridauv sil: scenario '{sc.name}' on vehicle {vehicle} (--vehicle)",))).resolve())
-    with _stop_on_signals() as stop:
+    from tqdm import tqdm
+
+    with _stop_on_signals() as stop, tqdm(total=simulated, desc=f"sil {sc.name}", unit="s", file=sys.stderr,
+                                          disable=not progress, bar_format=_SIMULATED_BAR) as bar:
         result = run_sil(sc, scenario, controller, rate, Path(out), stop,
                          foxglove=foxglove_port if foxglove else None, formats=fmt,
-                         progress=lambda text: click.echo(text, err=True))
+                         progress=lambda text: tqdm.write(text, file=sys.stderr),
+                         simulated=lambda t: bar.update(t - bar.n) if t > bar.n else None)
+        bar.close()
         if result.error:  # the recording (and the processes' logs) are kept
             click.echo(f"error: {result.error}; kept {', '.join(p.name for p in result.files)} in {out}", err=True)
             if stop.is_set():

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
-__all__ = ["DEFAULT_FORMATS", "formats_option", "progress_option"]
+__all__ = ["DEFAULT_FORMATS", "RESULTS", "formats_option", "progress_option", "out_option", "default_out"]
 
 #: The figure formats every command writes unless told otherwise.
 DEFAULT_FORMATS = "png"
@@ -21,3 +23,19 @@ def progress_option(f):
     """The ``--progress/--no-progress`` option (a tqdm bar with a count and an ETA)."""
     return click.option("--progress/--no-progress", default=True, show_default=True,
                         help="a progress bar with a count and an ETA on stderr")(f)
+
+
+#: The folder every command writes under unless told otherwise: ``results/<command>/<subject>``.
+RESULTS = Path("results")
+
+
+def default_out(command: str, subject: str | None = None) -> Path:
+    """The ``--out`` a command writes to when none is given: ``results/<command>[/<subject>]``
+    (``subject``: the scenario, controller or vehicle it is about)."""
+    return RESULTS / command / subject if subject else RESULTS / command
+
+
+def out_option(command: str, subject: str | None = None, what: str = "results folder"):
+    """The ``--out`` option of ``command``: a folder, default :func:`default_out` (said in the help)."""
+    where = f"{RESULTS}/{command}/{subject}" if subject else f"{RESULTS}/{command}"
+    return click.option("--out", type=click.Path(file_okay=False), default=None, help=f"{what} (default {where})")

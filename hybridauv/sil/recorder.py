@@ -76,6 +76,7 @@ class Recorder:
         self._wall0_ns, self._monotonic0_ns = time.time_ns(), time.monotonic_ns()
         self.refused = 0
         self.written = 0  # MCAP messages written (all channels)
+        self.latest_stamp = 0.0  # s, the latest stamp recorded (simulated time in sil: the run's progress)
         self._closed = False
         self._live = None if live_port is None else LiveView(self.channel_set, live_port)
 
@@ -98,6 +99,7 @@ class Recorder:
                                          data=data, publish_time=wall_ns, sequence=self._sequence[key])
                 self._sequence[key] = (self._sequence[key] + 1) & 0xFFFFFFFF
                 self.written += 1
+            self.latest_stamp = max(self.latest_stamp, msg["stamp"])
         if self._live is not None:
             for key, data, stamp in outputs:
                 self._live.log(key, data, stamp)

@@ -146,13 +146,16 @@ def sil_plan(scenario, rate: float):
 
 
 def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path, stop: threading.Event,
-            foxglove: int | None = None, formats=("png",), progress=None) -> SilResult:
+            foxglove: int | None = None, formats=("png",), progress=None, simulated=None) -> SilResult:
     """Run ``scenario`` (one variant: ``controller``) in the loop and write ``out`` (module doc).
 
     ``scenario_arg`` is the name or path the nodes load the scenario from; ``foxglove`` a
-    port for the live view on 127.0.0.1 (None: no live view).
+    port for the live view on 127.0.0.1 (None: no live view); ``progress`` is called with
+    a line of text at each stage, ``simulated`` about 10 times a second (wall) with the
+    simulated time recorded so far, s.
     """
     say = progress or (lambda text: None)
+    advanced = simulated or (lambda t: None)
     vehicle, variant, cfg, duration = sil_plan(scenario, rate)
     out.mkdir(parents=True, exist_ok=True)
     layout = atomic_write_text(out / "foxglove_layout.json", layout_for(SIL_ID))
@@ -191,6 +194,7 @@ def run_sil(scenario, scenario_arg: str, controller: str, rate: float, out: Path
                 if time.monotonic() > limit:
                     error, code = f"vehicle-sim did not finish within {allowed:.0f} s", ExitCode.INCOMPLETE
                     break
+                advanced(min(recorder.latest_stamp, duration))
                 stop.wait(0.1)
             if stop.is_set():
                 error, code = "interrupted", ExitCode.INTERRUPTED

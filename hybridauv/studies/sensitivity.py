@@ -25,7 +25,7 @@ from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
 from .design import DerivedFactors, design_mappings
 
-__all__ = ["FACTORS", "PROVENANCE", "SHIPPED", "SensitivityRow", "sensitivity_table",
+__all__ = ["FACTORS", "PROVENANCE", "SHIPPED", "SensitivityRow", "sensitivity_settings", "sensitivity_table",
            "sensitivity_section", "write_sensitivity", "stored_sensitivity_section"]
 
 FACTORS = (0.5, 2.0)
@@ -69,14 +69,20 @@ def _verdicts(scenarios, factors: DerivedFactors | None) -> dict[tuple[str, str]
     return out
 
 
+def sensitivity_settings() -> list[tuple[str, DerivedFactors | None]]:
+    """(label, factors) of each setting the study judges every claim with: the nominal
+    procedure (None), then each derived constant x each of :data:`FACTORS`."""
+    return [("nominal", None)] + [(f"{name} x{f:g}", replace(DerivedFactors(), **{name: f}))
+                                  for name in DerivedFactors.names() for f in FACTORS]
+
+
 def sensitivity_table(scenario_names=None, duration: float | None = None, progress=None,
                       workers: int = 1) -> list[SensitivityRow]:
     """Every claim's verdict nominally and under x0.5, x2 of each derived constant; the
     variations run on ``workers`` forked processes (same verdicts on any number)."""
     names = scenario_names or [n for n in builtin_scenarios() if n.startswith("fig")]
     scenarios = [load_scenario(n).with_duration(duration) for n in names]
-    settings = [("nominal", None)] + [(f"{name} x{f:g}", replace(DerivedFactors(), **{name: f}))
-                                      for name in DerivedFactors.names() for f in FACTORS]
+    settings = sensitivity_settings()
     tasks = [(scenarios, label, factors) for label, factors in settings]
     verdicts = {}
     if workers <= 1:
