@@ -208,6 +208,35 @@ def test_another_node_instance_on_the_command_topic_is_flagged():
     assert status["flags"]["duplicate_node"] and status["health"] != "ok"
 
 
+def test_a_node_the_vehicle_does_not_follow_learns_it_is_a_second_node():
+    """The vehicle names the instance it follows (``commanded_by``): the node it refuses
+    says so after SECOND_NODE_PERIODS, even when the two nodes do not hear each other; a
+    restarted node handed over in time, and a node the vehicle follows, raise nothing."""
+    from hybridauv.runtime.onboard import SECOND_NODE_PERIODS
+
+    def measurement(seq, t, follows):
+        return json.dumps({"schema_version": 1, "seq": seq, "stamp": t, "eta": [0, 0, 5.0, 0, 0, 0],
+                           "nu": [2.0, 0, 0, 0, 0, 0], "commanded_by": follows}).encode()
+
+    lines = []
+    node = _node()
+    node.log = lines.append
+    node.receive("reference", _reference(), 0.0)
+    period = node.period
+    for k in range(SECOND_NODE_PERIODS + 3):  # a restart: the vehicle names the old instance for a while
+        t = k * period
+        node.receive("measurement", measurement(k, t, "old" if k < SECOND_NODE_PERIODS else node.instance), t)
+        node.tick(t)
+    assert not node.status_message(t, {})["flags"]["duplicate_node"] and not lines
+    for k in range(SECOND_NODE_PERIODS + 3, 3 * SECOND_NODE_PERIODS):  # then it follows another one for good
+        t = k * period
+        node.receive("measurement", measurement(k, t, "other"), t)
+        node.tick(t)
+    status = node.status_message(t, {})
+    assert status["flags"]["duplicate_node"] and status["health"] != "ok"
+    assert len(lines) == 1 and "the vehicle follows another onboard node with this id (instance other" in lines[0]
+
+
 def test_scenario_references_beyond_the_vehicle_envelope_are_refused_before_any_run(tmp_path):
     from hybridauv.scenarios.runner import prepare
     from hybridauv.scenarios.schema import load_scenario

@@ -38,7 +38,8 @@ def test_second_node_is_refused_then_takes_over_and_the_watchdog_ends_the_run_in
         first = obs.wait_for("command", lambda m: m["mode"] == "control")
         node_b = _onboard(p_b)
         second = obs.wait_for("command", lambda m: m["instance"] != first["instance"])
-        time.sleep(0.5)
+        # B hears no command of A (they are not connected): the vehicle's commanded_by tells it
+        obs.wait_for("status", lambda m: m["flags"]["duplicate_node"], timeout=10)
         node_a.send_signal(signal.SIGKILL)  # B takes over once A is silent
         node_a.wait(10)
         time.sleep(1.5)  # 0.5 s of silence, then B's commands are followed
@@ -54,8 +55,10 @@ def test_second_node_is_refused_then_takes_over_and_the_watchdog_ends_the_run_in
             if proc is not None:
                 _stop(proc)
         obs.close()
+    said_b = node_b.stdout.read()
     assert sim.returncode == 1, output
     assert "a second onboard node with this id" in output and "its commands are refused" in output
+    assert f"the vehicle follows another onboard node with this id (instance {first['instance']}" in said_b
     assert f"instance {second['instance']} takes over" in output
     assert "safe action 'surface' applied (watchdog 2 s)" in output
     assert "the run ended under the watchdog" in output and "Traceback" not in output

@@ -9,6 +9,7 @@ import base64
 import csv
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -327,6 +328,42 @@ def test_the_simulator_says_its_controller_shut_down_and_stops_by_itself():
     assert "INFO" not in said_sim and " depth " not in said_sim  # --quiet: no status lines
     said = onboard.stdout.read()
     assert said.count(" mode control, health ok; depth ") >= 1 and "INFO onboard q:" in said
+
+
+_SIM_STATUS = re.compile(r"^(\d\d):(\d\d):(\d\d\.\d{3}) INFO vehicle-sim oid1: t = [\d.]+ s, depth \d+\.\d\d m, "
+                         r"speed \d+\.\d\d m/s, heading -?\d+\.\d{3} rad; last command \(control\)", re.M)
+_NODE_STATUS = re.compile(r"^(\d\d):(\d\d):(\d\d\.\d{3}) INFO onboard oid1: t = [\d.]+ s, mode control, health ok; "
+                          r"depth \d+\.\d\d m \(ref \d+\.\d\d\), speed \d+\.\d\d m/s \(ref \d+\.\d\d\), "
+                          r"heading -?\d+\.\d{3} rad \(ref -?\d+\.\d{3}\)", re.M)
+
+
+def test_the_readme_bench_shows_the_vehicle_state_on_both_terminals():
+    """The README's two-terminal bench as a user runs it (real time, wall clock on the node,
+    every option at its default but the endpoint: a free port instead of 7447): both
+    terminals print the vehicle's state (depth, speed, heading; the node with its
+    references) about once a second, and each stops on Ctrl-C with exit 0."""
+    port = free_tcp_port()
+    sim = _hybridauv("vehicle-sim", "--scenario", "fig7_depth_sine", "--controller", "msc", "--connect", _ep(port))
+    onboard = _hybridauv("onboard", "--controller", "msc", "--scenario", "fig7_depth_sine", "--listen", _ep(port))
+    obs = Observer("oid1", port)  # --id defaults to the vehicle
+    try:
+        # ~4 s of real time after the start-up (imports, the kernels from the numba cache)
+        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 4.0, timeout=2 * WAIT)
+        sim.send_signal(signal.SIGINT)
+        said_sim, _ = sim.communicate(timeout=WAIT)
+        onboard.send_signal(signal.SIGINT)
+        said_node, _ = onboard.communicate(timeout=WAIT)
+    finally:
+        _stop(sim)
+        _stop(onboard)
+        obs.close()
+    assert sim.returncode == 0 and onboard.returncode == 0, (said_sim, said_node)
+    for said, pattern in ((said_sim, _SIM_STATUS), (said_node, _NODE_STATUS)):
+        times = [int(h) * 3600 + int(m) * 60 + float(s) for h, m, s in pattern.findall(said)]
+        assert len(times) >= 2, said  # the state, several times
+        gaps = [b - a for a, b in zip(times, times[1:])]
+        assert all(0.5 <= g <= 3.0 for g in gaps), (gaps, said)  # about once a second (a loaded machine: <= 3 s)
+    assert "stopped at t = " in said_sim and "stopped after " in said_node and "Traceback" not in said_sim + said_node
 
 
 def test_both_nodes_over_the_ros_2_wire_every_sample_decodes_with_rosbags():

@@ -139,8 +139,8 @@ def test_messages_come_back_from_ros_2_as_they_went(recording):
             name, typ = WIRE_INPUTS[kind]
             feedback = out.get(ros_topic("r", "actuator_states"), (None, None))[1]
             back = decode(kind, encode(kind, from_ros(kind, out[ros_topic("r", name)][1], feedback)))
-            for key in original:
-                if key not in ("seq", "schema_version"):
+            for key in original:  # commanded_by (vehicle-sim's) is not on the ROS 2 wire (docs/onboard.md)
+                if key not in ("seq", "schema_version", "commanded_by"):
                     assert np.allclose(back[key], original[key], atol=1e-9) if key in ("eta", "nu") else \
                         back[key] == original[key], (kind, key)
             seen.add(kind)

@@ -43,12 +43,13 @@ def _stop_on_signals():
             signal.signal(sig, handler)
 
 
-def _watch_peers(session, connect, name: str, stop) -> None:
-    """Log an unreachable --connect endpoint while Zenoh retries it (a daemon thread)."""
+def _watch_peers(session, connect, name: str, stop, logger: logging.Logger) -> None:
+    """Log (a warning, in the node's line format) an unreachable --connect endpoint while
+    Zenoh retries it (a daemon thread)."""
     from ..runtime.transport import report_unreachable
 
     threading.Thread(target=report_unreachable, daemon=True,
-                     args=(session, connect, lambda line: click.echo(f"{name}: {line}", err=True), stop)).start()
+                     args=(session, connect, lambda line: logger.warning(f"{name}: {line}"), stop)).start()
 
 
 def _exit_now(code: int) -> None:
@@ -221,7 +222,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     node_clock = SimClock(grace=0.75 * stack.period) if clock == "sim" else WallClock()
     with _stop_on_signals() as stop:
         link = _open_link(listen, connect, node_id, wire)
-        _watch_peers(link.session, connect, f"onboard {node_id}", stop)
+        _watch_peers(link.session, connect, f"onboard {node_id}", stop, logger)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         _report(link, NodeReport(node_id, logger, timeout_periods=timeout_periods, resume_periods=resume_periods))
         logger.info(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
@@ -322,7 +323,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
     listen, connect = _endpoints(listen, connect, default_listen=False)
     with _stop_on_signals() as stop:
         link = _open_link(listen, connect, node_id, wire)
-        _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop)
+        _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop, logger)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         _report(link, SimulatorReport(node_id, logger))
         ends = f", stops after {stop_after:g} s without one" if stop_after else ""

@@ -112,6 +112,9 @@ SCHEMAS: dict[str, dict] = {
             "nu": _vector(6, "[u, v, w, p, q, r]: m/s, rad/s; body frame"),
             "actuator_feedback": {"type": "array", "items": _ACTUATOR_VALUE, "maxItems": MAX_ACTUATORS,
                                   "description": "measured actuator states (optional)"},
+            "commanded_by": {"type": "string",
+                             "description": "instance of the onboard node whose commands the vehicle follows "
+                                            "(optional; empty before the first command)"},
         },
         ("eta", "nu")),
     "reference": _message(

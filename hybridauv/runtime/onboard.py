@@ -45,6 +45,10 @@ __all__ = ["IMPLAUSIBLE_REASONS", "MODE_CONTROL", "MODE_HOLD", "MODE_RESUMING", 
 
 #: Refusal reasons that raise the ``implausible`` flag (values, not form).
 IMPLAUSIBLE_REASONS = ("envelope", "out_of_range", "non_finite", "too_large")
+#: Control periods the vehicle may go on naming another instance in ``commanded_by`` after
+#: this node's first command before the node calls itself a second node (a restarted node
+#: waits for the vehicle to hand over: vehicle-sim's watchdog, 2 s = 4 periods by default).
+SECOND_NODE_PERIODS = 6
 
 #: Command modes (the ``mode`` of a command message).
 MODE_CONTROL, MODE_HOLD, MODE_RESUMING, MODE_SAFE, MODE_SHUTDOWN = "control", "hold", "resuming", "safe", "shutdown"
@@ -153,6 +157,8 @@ class OnboardNode:
         #: a second node with the same id
         self.instance = f"{os.getpid()}-{time.monotonic_ns()}"
         self.other_instances: set[str] = set()
+        self._first_command_at: float | None = None  # node time of this node's first command, s
+        self._followed_other_since: float | None = None  # node time the vehicle began naming another instance
         #: ``log(line)`` for what an operator must know (set by the CLI)
         self.log = lambda line: None
         self._implausible = self._clock_refused = False
@@ -230,6 +236,22 @@ class OnboardNode:
             self.log(f"onboard {self.node_id}: another onboard node with this id commands the vehicle "
                      f"(instance {other}; this one is {self.instance}): stop one of them")
 
+    def _check_followed(self, follows: str, arrived: float) -> None:
+        """The vehicle says (``commanded_by``) which instance it follows: another one for more
+        than SECOND_NODE_PERIODS after this node's first command means a second node with
+        this id commands it, and this one is refused (said once, ``duplicate_node``). The two
+        nodes need not hear each other."""
+        if not follows or follows == self.instance or self._first_command_at is None:
+            self._followed_other_since = None
+            return
+        if self._followed_other_since is None:
+            self._followed_other_since = arrived
+        if arrived - self._followed_other_since > SECOND_NODE_PERIODS * self.period \
+                and follows not in self.other_instances:
+            self.other_instances.add(follows)
+            self.log(f"onboard {self.node_id}: the vehicle follows another onboard node with this id (instance "
+                     f"{follows}; this one is {self.instance}): this node's commands are refused; stop one of them")
+
     def _accept_measurement(self, msg: dict, arrived: float) -> None:
         feedback = msg.get("actuator_feedback", ())
         check_actuator_values(feedback, self._names, self._units, "measurement")
@@ -242,6 +264,7 @@ class OnboardNode:
         feedback = np.array([sent.get(n, np.nan) for n in self._names], dtype=np.float64)
         self._measurement = _Received(int(msg["seq"]), float(msg["stamp"]), float(arrived), state, feedback)
         self.counters["measurements"] += 1
+        self._check_followed(msg.get("commanded_by", ""), float(arrived))
 
     # ----------------------------------------------------------------- period ----
     def _fresh_measurement(self, t: float) -> _Received | None:
@@ -291,6 +314,8 @@ class OnboardNode:
                 mode = MODE_CONTROL
         self.mode = mode
         self._last_command = np.asarray(cmd, dtype=np.float64)
+        if self._first_command_at is None:
+            self._first_command_at = t
         return self._command_message(t, mode, m.seq if m is not None and mode != MODE_SAFE else -1)
 
     def shutdown_command(self, t: float) -> dict:

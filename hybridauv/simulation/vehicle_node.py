@@ -189,7 +189,8 @@ class VehicleSimulator:
         msg = {"seq": self._seq, "stamp": self.t, "eta": [float(v) for v in m[:6]],
                "nu": [float(v) for v in m[6:]],
                "actuator_feedback": [{"name": n, "value": float(v), "unit": u}
-                                     for n, v, u in zip(self.names, self.x[ACTUATORS_START:], self.units)]}
+                                     for n, v, u in zip(self.names, self.x[ACTUATORS_START:], self.units)],
+               "commanded_by": self.instance}  # a refused second node learns it is one
         self._seq += 1
         return msg
 
