@@ -86,3 +86,53 @@ def test_an_unreachable_endpoint_is_logged_while_zenoh_retries():
         session.close()
     assert lines[0].startswith(f"no peer reachable on ['{_ep(port)}'] after 0 s") or "after" in lines[0]
     assert all("still retrying" in line for line in lines)
+
+
+def test_the_simulator_refuses_and_counts_hostile_commands_and_keeps_running():
+    """vehicle-sim as a process (it logged a traceback on a 400-digit number and did not count
+    it): every hostile command is refused, counted by reason in its stop line, and the
+    vehicle keeps being simulated (measurements go on) and its status lines do not present a
+    refused command as the one applied; Ctrl-C ends the run, under the watchdog (exit 1)."""
+    import json
+
+    from hybridauv.runtime.transport import Link
+
+    port = free_tcp_port()
+    session = open_session(listen=[_ep(port)])
+    link = Link(session, "h")
+    measurements = []
+    link.subscribe("measurement", measurements.append)
+    sim = _start("vehicle-sim", "--vehicle", "oid1", "--rate", str(RATE), "--id", "h", "--connect", _ep(port),
+                 "--wait-for-controller", "0")
+    try:
+        end = time.monotonic() + 2 * WAIT
+        while not measurements and time.monotonic() < end:
+            time.sleep(0.05)
+        assert measurements, "no measurement from vehicle-sim"
+        names = ["propeller_port", "propeller_starboard", "bow_thruster", "stern_thruster", "bow_plane",
+                 "stern_plane", "rudder"]
+        units = ["rpm", "rpm", "N", "N", "rad", "rad", "rad"]
+        good = {"schema_version": 1, "seq": 0, "stamp": 0.0, "node": "h", "mode": "control", "safe_action": "",
+                "measurement_seq": -1, "instance": "x",
+                "actuators": [{"name": n, "value": 0.0, "unit": u} for n, u in zip(names, units)]}
+        text = json.dumps(good)
+        for payload in (text.replace('"seq": 0', '"seq": ' + "9" * 400),  # a 400-digit number
+                        text.replace('"value": 0.0, "unit": "rpm"', '"value": 1e6, "unit": "rpm"', 1),  # 1e6 rpm
+                        text[:-5],  # not JSON
+                        "x" * 10_000_000):  # 10 MB
+            link.publish_raw("command", payload.encode())
+        time.sleep(1.0)
+        n_seen = len(measurements)
+        time.sleep(0.5)
+        assert len(measurements) > n_seen and sim.poll() is None  # still simulating
+        sim.send_signal(signal.SIGINT)
+        output, _ = sim.communicate(timeout=WAIT)
+    finally:
+        _stop(sim)
+        link.close()
+    assert sim.returncode == 1, output  # ended under the watchdog: no command was ever accepted
+    assert "0 commands, 4 refused" in output, output
+    assert "commands in mode" not in output and "last command" not in output  # a refused one is not reported
+    for reason in ("out_of_range", "envelope", "bad_json", "too_large"):
+        assert f"'{reason}': 1" in output, (reason, output)
+    assert "Traceback" not in output

@@ -162,11 +162,14 @@ def _log_options(f):
                                                 "a second and a line per mode change")(f)
 
 
-def _report(link, report) -> None:
-    """Feed ``report`` every message ``link``'s session sees (its own publications too)."""
+def _report(link, report, skip=()) -> None:
+    """Feed ``report`` every message ``link``'s session sees (its own publications too),
+    but those of the kinds in ``skip``."""
     from ..runtime.messages import MessageError, decode
 
     def on_message(kind, payload):
+        if kind in skip:
+            return
         try:
             report.feed(kind, decode(kind, payload))
         except (MessageError, KeyError):
@@ -325,7 +328,9 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
         link = _open_link(listen, connect, node_id, wire)
         _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop, logger)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
-        _report(link, SimulatorReport(node_id, logger))
+        report = SimulatorReport(node_id, logger)
+        _report(link, report, skip=("command",))  # a command is reported once the simulator accepts it
+        sim.on_accepted = lambda msg: report.feed("command", msg)
         ends = f", stops after {stop_after:g} s without one" if stop_after else ""
         logger.info(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, {at_start}, "
                     f"watchdog {watchdog:g} s ('{veh.safe_action.name}'){ends}; listen {list(listen)} "

@@ -91,6 +91,9 @@ class VehicleSimulator:
         self._seq = 0
         self.units = command_units(self.plant.act)
         self._log = log or (lambda line: None)
+        #: called with each accepted command (decoded; on the receiving thread): what the
+        #: simulator applies, not every command on the wire (a refused one is only counted)
+        self.on_accepted = lambda msg: None
         self.instance = ""  # the node instance commanding the vehicle
         self._instance_at = -math.inf  # monotonic time of its last accepted command, s
         self.other_instances: set[str] = set()
@@ -132,6 +135,7 @@ class VehicleSimulator:
             self._pending = cmd
             self.commands_received += 1
             self.last_command_t = self.t
+        self.on_accepted(msg)
         return True
 
     def _check_instance(self, msg: dict) -> None:
