@@ -10,8 +10,10 @@ delivers a session's publications to its own subscribers) and write through
   and heading (with their references on the onboard node);
 * WARNING on every mode change to ``hold``, ``safe`` or ``shutdown``, INFO on a change to
   ``control`` or ``resuming``, each with its reason (from the status flags);
-* the simulator: the mode of the commands it receives, and when the onboard node shuts
-  down (the watchdog's lines say when it loses its controller).
+* the simulator: the mode of the commands it accepts (a refused command is counted, not
+  reported as applied: ``vehicle-sim`` feeds its report from
+  :attr:`~hybridauv.simulation.vehicle_node.VehicleSimulator.on_accepted`), and when the
+  onboard node shuts down (the watchdog's lines say when it loses its controller).
 """
 
 from __future__ import annotations
