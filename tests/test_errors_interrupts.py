@@ -68,21 +68,27 @@ def alive(pid: int) -> bool:
 def test_a_signal_stops_a_24h_run_within_2_s_and_keeps_the_log(tmp_path, sig):
     """Ctrl-C, and SIGTERM (what a job scheduler or a process manager sends) the same way:
     exit 130, the log so far written whole, not a kill that keeps nothing."""
-    out = tmp_path / "out"
-    proc = subprocess.Popen(CLI + ["run", "fig7_depth_sine", "--controller", "msc", "--duration", "86400",
-                                   "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for(out.exists, 60, "the output folder (checked before the run starts)")
-        time.sleep(2.0)  # into the loop
-        assert proc.poll() is None, proc.communicate()
-        t0 = time.monotonic()
-        proc.send_signal(sig)
-        first = proc.stderr.readline()  # said when the loop has stopped, before the log is written
-        elapsed = time.monotonic() - t0
-        _, rest = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    # A child still loading its kernels when the signal comes stops before its loop, with
+    # nothing to keep ("error: interrupted: ..."): on a loaded machine 2 s may not reach the
+    # loop, so such a start is tried again with a longer wait (what is checked is the stop).
+    for attempt, into_the_loop in enumerate((2.0, 6.0, 15.0)):
+        out = tmp_path / f"out{attempt}"
+        proc = subprocess.Popen(CLI + ["run", "fig7_depth_sine", "--controller", "msc", "--duration", "86400",
+                                       "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            wait_for(out.exists, 60, "the output folder (checked before the run starts)")
+            time.sleep(into_the_loop)
+            assert proc.poll() is None, proc.communicate()
+            t0 = time.monotonic()
+            proc.send_signal(sig)
+            first = proc.stderr.readline()  # said when the loop has stopped, before the log is written
+            elapsed = time.monotonic() - t0
+            _, rest = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        if "interrupted at t =" in first or not first.startswith("error: interrupted"):
+            break
     err = first + rest
     assert proc.returncode == ExitCode.INTERRUPTED, err
     assert "interrupted at t =" in first and "writing the data so far" in first, err
