@@ -136,3 +136,27 @@ def test_the_simulator_refuses_and_counts_hostile_commands_and_keeps_running():
     for reason in ("out_of_range", "envelope", "bad_json", "too_large"):
         assert f"'{reason}': 1" in output, (reason, output)
     assert "Traceback" not in output
+
+
+def test_a_node_stopped_while_it_compiles_leaves_at_once_without_a_traceback(tmp_path):
+    """SIGTERM during the start-up (here: kernels compiled into an empty numba cache, what a
+    first run or sil's start-up allowance meets) ends the node at once, exit 0, one line; it
+    printed a traceback and an internal error (exit 70) before."""
+    import os
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold_cache")}
+    proc = subprocess.Popen([sys.executable, "-m", "hybridauv.cli.main", "onboard", "--controller", "msc",
+                             "--scenario", "fig7_depth_sine", "--listen", _ep(free_tcp_port())],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        time.sleep(6.0)  # past the imports, into the compilation (tens of seconds from an empty cache)
+        assert proc.poll() is None, proc.communicate()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        output, _ = proc.communicate(timeout=10)
+        elapsed = time.monotonic() - t0
+    finally:
+        _stop(proc)
+    assert proc.returncode == 0 and elapsed < 2.0, (proc.returncode, elapsed, output)
+    assert "onboard: stopped during start-up (SIGTERM); nothing was sent" in output, output
+    assert "Traceback" not in output and "internal error" not in output

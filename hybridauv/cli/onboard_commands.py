@@ -43,6 +43,25 @@ def _stop_on_signals():
             signal.signal(sig, handler)
 
 
+@contextlib.contextmanager
+def _start_up(logger: logging.Logger, name: str):
+    """While a node starts (files read, kernels compiled or loaded from the numba cache),
+    SIGINT, SIGTERM or SIGHUP end it at once with one line and exit 0: it has sent nothing
+    yet. (The CLI's SIGTERM handler raises KeyboardInterrupt, which inside numba's compiler
+    left a traceback in the log and an internal error, exit 70.)"""
+    def leave(signum, frame):
+        logger.warning(f"{name}: stopped during start-up ({signal.Signals(signum).name}); nothing was sent")
+        sys.stderr.flush()
+        os._exit(0)
+
+    previous = {sig: signal.signal(sig, leave) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def _watch_peers(session, connect, name: str, stop, logger: logging.Logger) -> None:
     """Log (a warning, in the node's line format) an unreachable --connect endpoint while
     Zenoh retries it (a daemon thread)."""
@@ -212,13 +231,14 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     configure_logging(log_level, quiet)
     logger = logging.getLogger("hybridauv.onboard")
     die_with_parent_if_asked()
-    sc, veh = _scenario_and_vehicle(scenario, vehicle)
-    node_id = _node_id(node_id, veh)
-    cfg, stack, start = node_start(sc, veh, controller)
-    safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
-    node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None, start)
-    node.log = logger.warning
-    warm_up(node)
+    with _start_up(logger, "onboard"):
+        sc, veh = _scenario_and_vehicle(scenario, vehicle)
+        node_id = _node_id(node_id, veh)
+        cfg, stack, start = node_start(sc, veh, controller)
+        safety = SafetySettings(timeout_periods=timeout_periods, resume_periods=resume_periods)
+        node = OnboardNode(node_id, veh, stack, safety, _timed_reference(sc) if sc is not None else None, start)
+        node.log = logger.warning
+        warm_up(node)
     if not 0.0 <= phase < stack.period:
         raise ConfigError(f"--phase {phase}: must be in [0, {stack.period}) s")
     listen, connect = _endpoints(listen, connect, default_listen=True)
@@ -289,40 +309,41 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
     configure_logging(log_level, quiet)
     logger = logging.getLogger("hybridauv.vehicle_sim")
     die_with_parent_if_asked()
-    sc, veh = _scenario_and_vehicle(scenario, vehicle)
-    node_id = _node_id(node_id, veh)
-    check_rate(rate)
-    if not (stop_after == 0 or (stop_after > watchdog and math.isfinite(stop_after))):
-        raise ConfigError(f"--stop-after {stop_after}: must be 0 (never) or a finite number of s > --watchdog "
-                          f"({watchdog:g} s)")
-    for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate), ("--watchdog", watchdog)):
-        if not (value > 0 and math.isfinite(value)):
-            raise ConfigError(f"{name} {value}: must be a finite number > 0")
-    if not (wait_for_controller >= 0 and math.isfinite(wait_for_controller)):
-        raise ConfigError(f"--wait-for-controller {wait_for_controller}: must be a finite number >= 0 s "
-                          f"(0: start at once)")
-    if seed is not None and seed < 0:
-        raise ConfigError(f"--seed {seed}: must be >= 0")
-    if plant_step is not None and not (plant_step > 0 and math.isfinite(plant_step)):
-        raise ConfigError(f"--plant-step {plant_step}: must be a finite number > 0 s")
-    h = plant_step or (sc.scenario.plant_step if sc is not None else 0.02)
-    say = logger.warning
-    if controller is not None and sc is None:
-        raise click.UsageError("--controller sets the start of a scenario: give --scenario too")
-    start = node_start(sc, veh, controller)[2] if controller is not None else None
-    if sc is not None:
-        current = lambda t: sc.current.values(np.array([t]))[0]  # noqa: E731
-        sim = VehicleSimulator(veh, h, sc.initial.eta, sc.initial.nu, current, sc.noise.std_vector(),
-                               sc.scenario.seed if seed is None else seed, log=say,
-                               actuators0=None if start is None else start[1])
-    else:
-        sim = VehicleSimulator(veh, h, seed=seed, log=say)
-    at_start = ("actuators at rest" if start is None else
-                "actuators at trim (" + ", ".join(f"{n} {v:.4g} {u}" for n, v, u in
-                                                   zip(sim.names, start[1], sim.units)) + ")")
-    probe = VehicleSimulator(veh, h)  # compile (or load) the plant, encode once: before the clock starts
-    probe.step()
-    encode("measurement", probe.measurement_message())
+    with _start_up(logger, "vehicle-sim"):
+        sc, veh = _scenario_and_vehicle(scenario, vehicle)
+        node_id = _node_id(node_id, veh)
+        check_rate(rate)
+        if not (stop_after == 0 or (stop_after > watchdog and math.isfinite(stop_after))):
+            raise ConfigError(f"--stop-after {stop_after}: must be 0 (never) or a finite number of s > --watchdog "
+                              f"({watchdog:g} s)")
+        for name, value in (("--sensor-rate", sensor_rate), ("--clock-rate", clock_rate), ("--watchdog", watchdog)):
+            if not (value > 0 and math.isfinite(value)):
+                raise ConfigError(f"{name} {value}: must be a finite number > 0")
+        if not (wait_for_controller >= 0 and math.isfinite(wait_for_controller)):
+            raise ConfigError(f"--wait-for-controller {wait_for_controller}: must be a finite number >= 0 s "
+                              f"(0: start at once)")
+        if seed is not None and seed < 0:
+            raise ConfigError(f"--seed {seed}: must be >= 0")
+        if plant_step is not None and not (plant_step > 0 and math.isfinite(plant_step)):
+            raise ConfigError(f"--plant-step {plant_step}: must be a finite number > 0 s")
+        h = plant_step or (sc.scenario.plant_step if sc is not None else 0.02)
+        say = logger.warning
+        if controller is not None and sc is None:
+            raise click.UsageError("--controller sets the start of a scenario: give --scenario too")
+        start = node_start(sc, veh, controller)[2] if controller is not None else None
+        if sc is not None:
+            current = lambda t: sc.current.values(np.array([t]))[0]  # noqa: E731
+            sim = VehicleSimulator(veh, h, sc.initial.eta, sc.initial.nu, current, sc.noise.std_vector(),
+                                   sc.scenario.seed if seed is None else seed, log=say,
+                                   actuators0=None if start is None else start[1])
+        else:
+            sim = VehicleSimulator(veh, h, seed=seed, log=say)
+        at_start = ("actuators at rest" if start is None else
+                    "actuators at trim (" + ", ".join(f"{n} {v:.4g} {u}" for n, v, u in
+                                                       zip(sim.names, start[1], sim.units)) + ")")
+        probe = VehicleSimulator(veh, h)  # compile (or load) the plant, encode once: before the clock starts
+        probe.step()
+        encode("measurement", probe.measurement_message())
     listen, connect = _endpoints(listen, connect, default_listen=False)
     with _stop_on_signals() as stop:
         link = _open_link(listen, connect, node_id, wire)
