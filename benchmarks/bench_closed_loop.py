@@ -1,7 +1,7 @@
 """Cost of the closed loop on oid1 (plant 50 Hz, control 2 Hz) and of one stack step.
 
-Prints microseconds per plant step of the whole closed loop (kernel only, compiled,
-logging once per control period), of the open-loop plant alone (the baseline, same
+Prints microseconds per plant step of the whole closed loop (the compiled chunk kernel that
+``run_closed_loop`` runs, called once over the whole run, logging once per control period), of the open-loop plant alone (the baseline, same
 process, same number of steps) and their ratio, and microseconds per control step of the
 stack alone (kernel, no Python). Target: <= 3 us per plant step end to end.
 
@@ -27,11 +27,11 @@ from hybridauv.stack.stack import ControlStack
 
 try:  # this tree: the raw kernels are private, the laws a registry
     from hybridauv.control.laws import load_controller
-    from hybridauv.simulation.closed_loop import _closed_loop_kernel as closed_loop_kernel, run_closed_loop
+    from hybridauv.simulation.closed_loop import _closed_loop_chunk as closed_loop_chunk, run_closed_loop
     from hybridauv.stack.stack import _stack_step_kernel as stack_step_kernel
 except ImportError:  # an older installation measured as the baseline (--baseline)
     from hybridauv.control.config import load_controller
-    from hybridauv.simulation.closed_loop import closed_loop_kernel, run_closed_loop
+    from hybridauv.simulation.closed_loop import closed_loop_chunk, run_closed_loop
     from hybridauv.stack.stack import stack_step_kernel
 from hybridauv.simulation.faults import no_faults
 try:
@@ -60,11 +60,13 @@ def _stack_loop(ctrl, state, meas_table, refs, cmd, info, n, feedback):
 
 
 def best_of(fn, repeats=REPEATS):
+    """Best CPU time of this thread over ``repeats`` calls, s: the kernels are single-threaded,
+    and on a shared machine the thread's CPU time leaves out the time it waited for a core."""
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.thread_time() - t0)
     return min(times)
 
 
@@ -113,9 +115,13 @@ def main(quiet: bool = False) -> dict:
         meas_log = np.zeros((n_control, 12))
 
         def run():
+            # The chunk as run_closed_loop calls it (from Python: int64 arguments), over the
+            # whole run: the very specialisation every run executes. Older trees' jitted
+            # closed_loop_kernel passed literal constants and so timed a second copy of it.
             st = stack.reset()
-            return closed_loop_kernel(plant, stack.arrays, x0c, st, refs, noise, currents, H, spc, spc,
-                                      states, cmds, info, slog, fault_free, meas_log)
+            return closed_loop_chunk(plant, stack.arrays, x0c.copy(), st, refs, noise, currents, H, spc, spc,
+                                     states, cmds, info, slog, 0, n_control, 1, fault_free, meas_log,
+                                     np.zeros(12), np.zeros(plant.n_act))
 
         status = run()[0]
         # Interleave closed loop and baseline so that load from other processes hits both.

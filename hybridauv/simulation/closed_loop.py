@@ -1,6 +1,6 @@
 """Closed-loop runs: the plant at ``h`` (50 Hz default) and the control stack every period.
 
-One kernel (:func:`_closed_loop_kernel`) does the whole run: at each control instant
+One kernel (:func:`_closed_loop_chunk`) does the run: at each control instant
 t_k = k T it forms the measurement (plant [eta, nu] + the noise row k), runs one stack step
 with the reference row k, holds the commands for T / h RK4 steps of the plant, and logs
 into preallocated arrays. A non-finite state or one outside the vehicle envelope stops the
@@ -43,6 +43,44 @@ __all__ = ["DEFAULT_PLANT_STEP", "closed_loop_log_bytes", "log_signal_count", "c
 
 #: Default plant step (s): 50 Hz.
 DEFAULT_PLANT_STEP = 0.02
+
+
+@njit(cache=True)
+def _control_instant(ctrl, x, stack_state, k, t, noise, reference, faults, meas, held, cmd, info,
+                     plant_cmd, efficiency, meas_log, commands_log, info_log, stack_log):
+    """Control instant ``k`` (t s) of :func:`_closed_loop_chunk`: the measurement (plant
+    [eta, nu] + noise, through the measurement faults), one stack step, the log rows, and
+    what the plant's actuators receive (``plant_cmd``, through the actuator faults, with their
+    force factors in ``efficiency``). ``meas``, ``held``, ``cmd``, ``info`` carry over.
+
+    Its own kernel so that the chunk's plant loop keeps few live values: inlined there, the
+    live set grows with the law's types and LLVM's spills around the RK4 call made the S-plane
+    closed loop 30 % slower than the MSC's (``benchmarks/bench_closed_loop.py``).
+    """
+    for i in range(N_MEAS):
+        mode = faults.meas_mode[k, i]
+        if mode == MEAS_DROPOUT:
+            meas[i] = np.nan
+        elif mode != MEAS_FROZEN or k == 0:
+            meas[i] = x[i] + noise[k, i] + faults.meas_offset[k, i]
+    # The actuator feedback is the plant's actuator state (what an encoder / tachometer
+    # reads): a stuck or dead actuator shows in it, a lost surface or a degraded one not.
+    _stack_step_kernel(ctrl, stack_state, t, meas, reference, cmd, info, x[ACTUATORS_START:])
+    meas_log[k, :] = meas
+    commands_log[k, :] = cmd
+    info_log[k, :] = info
+    stack_log[k, :] = stack_state
+    for j in range(cmd.shape[0]):
+        mode = faults.act_mode[k, j]
+        if mode == ACT_HOLD_HERE:
+            if k == 0 or faults.act_mode[k - 1, j] != ACT_HOLD_HERE:
+                held[j] = x[ACTUATORS_START + j]
+            plant_cmd[j] = held[j]
+        elif mode == ACT_HOLD_VALUE:
+            plant_cmd[j] = faults.act_value[k, j]
+        else:
+            plant_cmd[j] = cmd[j]
+        efficiency[j] = faults.act_efficiency[k, j]
 
 
 @njit(cache=True)
@@ -92,30 +130,8 @@ def _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_n
     step = k_start * steps_per_control
     period = steps_per_control * h
     for k in range(k_start, k_end):
-        for i in range(N_MEAS):
-            mode = faults.meas_mode[k, i]
-            if mode == MEAS_DROPOUT:
-                meas[i] = np.nan
-            elif mode != MEAS_FROZEN or k == 0:
-                meas[i] = x[i] + noise[k, i] + faults.meas_offset[k, i]
-        # The actuator feedback is the plant's actuator state (what an encoder / tachometer
-        # reads): a stuck or dead actuator shows in it, a lost surface or a degraded one not.
-        _stack_step_kernel(ctrl, stack_state, k * period, meas, references[k], cmd, info, x[ACTUATORS_START:])
-        meas_log[k, :] = meas
-        commands_log[k, :] = cmd
-        info_log[k, :] = info
-        stack_log[k, :] = stack_state
-        for j in range(n_act):
-            mode = faults.act_mode[k, j]
-            if mode == ACT_HOLD_HERE:
-                if k == 0 or faults.act_mode[k - 1, j] != ACT_HOLD_HERE:
-                    held[j] = x[ACTUATORS_START + j]
-                plant_cmd[j] = held[j]
-            elif mode == ACT_HOLD_VALUE:
-                plant_cmd[j] = faults.act_value[k, j]
-            else:
-                plant_cmd[j] = cmd[j]
-            ws.efficiency[j] = faults.act_efficiency[k, j]
+        _control_instant(ctrl, x, stack_state, k, k * period, noise, references[k], faults, meas, held, cmd,
+                         info, plant_cmd, ws.efficiency, meas_log, commands_log, info_log, stack_log)
         for _ in range(steps_per_control):
             _rk4_step(plant, x, plant_cmd, current_ned[k], h, ws, x)
             step += 1
@@ -128,22 +144,25 @@ def _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_n
     return STATUS_OK, -1, k_end, row
 
 
-@njit(cache=True)
 def _closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current_ned, h,
-                       steps_per_control, log_every, states_log, commands_log, info_log,
-                       stack_log, faults, meas_log):
-    """The whole closed loop in one call (:func:`_closed_loop_chunk` over every control step).
+                        steps_per_control, log_every, states_log, commands_log, info_log,
+                        stack_log, faults, meas_log):
+    """The whole closed loop as one :func:`_closed_loop_chunk` call (benchmarks of the kernel
+    alone, where nothing needs to interrupt the run; :func:`run_closed_loop` runs chunks so
+    that Ctrl-C acts between them).
 
     ``x0`` is not modified; ``states_log[0]`` is set to it. Returns as the chunk does.
-    Used where nothing needs to interrupt the run (benchmarks of the kernel alone);
-    :func:`run_closed_loop` runs chunks so that Ctrl-C acts between them.
+    A plain Python door on purpose: a jitted caller passing the constants 0 and 1 as
+    ``k_start`` and ``row`` would make Numba compile a literal-specialised second copy of the
+    chunk that no run uses (and that LLVM lays out differently: it measured up to 15 %
+    slower), so the benchmark would time other code than the runs execute.
     """
-    x = x0.copy()
+    x = np.array(x0, dtype=np.float64)
     states_log[0, :] = x
-    return _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, h,
-                             steps_per_control, log_every, states_log, commands_log, info_log,
-                             stack_log, 0, references.shape[0], 1, faults, meas_log, np.zeros(N_MEAS),
-                             np.zeros(ctrl.n_act))
+    return _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, float(h),
+                              int(steps_per_control), int(log_every), states_log, commands_log, info_log,
+                              stack_log, 0, int(references.shape[0]), 1, faults, meas_log, np.zeros(N_MEAS),
+                              np.zeros(ctrl.n_act))
 
 
 def closed_loop_log_bytes(n_control: int, steps_per_control: int, log_every: int, n_x: int,
