@@ -181,3 +181,31 @@ def test_a_period_without_a_status_holds_the_reference_in_force():
     assert list(log["z_d"]) == [5.0, 6.0, 6.0, 8.0]  # period 2 holds period 1's reference
     assert list(log[f"cmd_{names[0]}"]) == [0.0, 1.0, 1.0, 3.0] and np.isnan(log["eps"][2])
     assert log["x"][2] == pytest.approx(2 * period)  # the state interpolated between measurements
+
+
+@pytest.mark.parametrize("child", ["vehicle-sim", "onboard"])
+def test_a_child_killed_mid_run_is_the_cause_in_one_line_and_the_recording_is_kept(tmp_path, child):
+    """kill -9 of either node during a sil run: exit 1 with the cause (it said "failed:" and
+    the child's start banner), the recording and both logs kept, the other child stopped."""
+    out = tmp_path / "sil"
+    sil = subprocess.Popen([sys.executable, "-m", "hybridauv.cli.main", "sil", "fig7_depth_sine", "--controller", "msc",
+                            "--duration", "120", "--rate", "5", "--out", str(out), "--no-progress"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    partial = out / "sil.mcap.partial"
+    try:
+        end = time.monotonic() + 90
+        while time.monotonic() < end and not (partial.exists() and partial.stat().st_size > 40_000):
+            time.sleep(0.2)  # the run has started: both nodes are up and recorded
+        by_name = {open(f"/proc/{p}/cmdline").read().split("\0")[3]: p for p in _children(sil.pid)}
+        os.kill(by_name[child], signal.SIGKILL)
+        _, err = sil.communicate(timeout=60)
+    finally:
+        if sil.poll() is None:
+            sil.kill()
+    lines = [ln for ln in err.splitlines() if ln.startswith("error: ")]
+    assert sil.returncode == 1 and len(lines) == 1, err
+    assert f"{child} was killed by SIGKILL (see {child}.log)" in lines[0], lines[0]
+    assert "Traceback" not in err
+    kept = {p.name for p in out.iterdir()}
+    assert {"sil.mcap", "onboard.log", "vehicle-sim.log"} <= kept and not any(n.endswith(".partial") for n in kept)
+    assert not _children(sil.pid)
