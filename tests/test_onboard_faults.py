@@ -140,8 +140,8 @@ def test_the_simulator_refuses_and_counts_hostile_commands_and_keeps_running():
 
 def test_a_node_stopped_while_it_compiles_leaves_at_once_without_a_traceback(tmp_path):
     """SIGTERM during the start-up (here: kernels compiled into an empty numba cache, what a
-    first run or sil's start-up allowance meets) ends the node at once, exit 0, one line; it
-    printed a traceback and an internal error (exit 70) before."""
+    first run or sil's start-up allowance meets) ends the node at once, exit 130, one line;
+    it printed a traceback and an internal error (exit 70) before."""
     import os
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold_cache")}
@@ -157,6 +157,6 @@ def test_a_node_stopped_while_it_compiles_leaves_at_once_without_a_traceback(tmp
         elapsed = time.monotonic() - t0
     finally:
         _stop(proc)
-    assert proc.returncode == 0 and elapsed < 2.0, (proc.returncode, elapsed, output)
-    assert "onboard: stopped during start-up (SIGTERM); nothing was sent" in output, output
+    assert proc.returncode == 130 and elapsed < 2.0, (proc.returncode, elapsed, output)
+    assert "onboard: interrupted during start-up (SIGTERM); nothing was sent" in output, output
     assert "Traceback" not in output and "internal error" not in output

@@ -46,13 +46,14 @@ def _stop_on_signals():
 @contextlib.contextmanager
 def _start_up(logger: logging.Logger, name: str):
     """While a node starts (files read, kernels compiled or loaded from the numba cache),
-    SIGINT, SIGTERM or SIGHUP end it at once with one line and exit 0: it has sent nothing
-    yet. (The CLI's SIGTERM handler raises KeyboardInterrupt, which inside numba's compiler
-    left a traceback in the log and an internal error, exit 70.)"""
+    SIGINT, SIGTERM or SIGHUP end it at once with one line and exit 130 (interrupted, as any
+    command during a compile): it has sent nothing yet. (The CLI's SIGTERM handler raises
+    KeyboardInterrupt, which inside numba's compiler left a traceback in the log and an
+    internal error, exit 70.) A compile's own SIGINT guard (``compile_notices``) says the same."""
     def leave(signum, frame):
-        logger.warning(f"{name}: stopped during start-up ({signal.Signals(signum).name}); nothing was sent")
+        logger.warning(f"{name}: interrupted during start-up ({signal.Signals(signum).name}); nothing was sent")
         sys.stderr.flush()
-        os._exit(0)
+        os._exit(int(ExitCode.INTERRUPTED))
 
     previous = {sig: signal.signal(sig, leave) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
