@@ -100,20 +100,6 @@ def batched_loop(study, conditions) -> tuple[float, int]:
     return time.perf_counter() - t0, steps[0]
 
 
-def plant_alone(study) -> float:
-    """Seconds per plant step of the open-loop plant (RK4 of the same vehicle, no stack):
-    the part of a closed-loop step that a lane runs as the scalar loop does."""
-    from hybridauv.simulation.open_loop import run_open_loop
-
-    run_open_loop(study.vehicle, {}, 1.0, speed=2.0, h=study.plant_step)
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        run_open_loop(study.vehicle, {}, study.duration, speed=2.0, h=study.plant_step, sample_dt=0.5)
-        best = min(best, time.perf_counter() - t0)
-    return best / (study.duration / study.plant_step)
-
-
 def plain_loop_on_worker(runs: int) -> float:
     """The plain loop inside a worker process (for ``client.run``): plant steps/s."""
     from hybridauv.studies.montecarlo import make_study
@@ -260,12 +246,11 @@ def main() -> None:
     ratio = best["batched"] / best["plain"]
     print(f"  batched kernel, the same runs as lanes : {best['batched']:10,.0f} plant steps/s "
           f"(x{ratio:.2f} of the plain loop; target >= 4: {'met' if ratio >= 4 else 'NOT met'})")
-    us_plant, us_kernel = 1e6 * plant_alone(study), 1e6 * t_kernel / steps_run
-    print(f"  profile of a plant step: closed-loop kernel {us_kernel:.3f} us = plant RK4 alone {us_plant:.3f} us "
-          f"({100 * us_plant / us_kernel:.0f} %) + stack step / control period and logging "
-          f"{us_kernel - us_plant:.3f} us; the plain loop adds {1e6 / best['plain'] - us_kernel:+.3f} us of "
-          f"Python per step, which bounds what lanes over the same per-lane step can gain: "
-          f"x{(1e6 / best['plain']) / us_kernel:.2f}")
+    us_kernel, us_plain = 1e6 * t_kernel / steps_run, 1e6 / best["plain"]
+    print(f"  profile: the closed-loop kernel alone takes {us_kernel:.3f} us of the plain loop's {us_plain:.3f} us "
+          f"per plant step; a lane runs that same per-lane step (plant RK4 about 86 %, stack about 8 %: "
+          f"benchmarks/bench_closed_loop.py), so lanes can only remove the Python around it: at most "
+          f"x{us_plain / us_kernel:.2f} here")
     print(f"  study machinery in this process        : {best['serial']:10,.0f} plant steps/s "
           f"(overhead {100 * (best['plain'] / best['serial'] - 1):+.1f} % of the plain loop's time)")
     print("  one run, ms: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items()) + f" (total {total:.1f})")

@@ -27,7 +27,7 @@ at once, however many lanes there are.
 from __future__ import annotations
 
 import itertools
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Iterator
 
 import numba
 import numpy as np
@@ -128,8 +128,9 @@ def lane_kind(run: PreparedRun) -> tuple:
             run.log_every, run.n_control)
 
 
-def _run_same_kind(lanes: list[PreparedRun]) -> list[tuple[SimulationLog, SimulationDiverged | None]]:
-    """One kernel kind's lanes, advanced together: each lane's (log, divergence or None)."""
+def _run_same_kind(lanes: list[PreparedRun]) -> Iterator[tuple[SimulationLog, SimulationDiverged | None]]:
+    """One kernel kind's lanes, advanced together (at the first ``next``): then each lane's
+    (log, divergence or None) in turn."""
     first = lanes[0]
     n, n_c, n_x = len(lanes), first.n_control, first.x0.shape[0]
     n_act, spc = first.plant.n_act, first.steps_per_control
@@ -165,9 +166,9 @@ def _run_same_kind(lanes: list[PreparedRun]) -> list[tuple[SimulationLog, Simula
         raise RunInterrupted(f"{n} runs of {first.stack.config.kind} on {first.vehicle.name}: interrupted at "
                              f"t = {t_stop:.2f} s of {n_c * first.period:g} s", t_stop, None)
     interrupted.pass_on()
-    return [run_outcome(lane, int(status[i]), int(bad_step[i]), int(n_done[i]), int(rows[i]), states_log[i],
-                        commands_log[i], info_log[i], stack_log[i], meas_log[i], stack_state[i].copy())
-            for i, lane in enumerate(lanes)]
+    for i, lane in enumerate(lanes):  # one named log at a time: the caller drops it before the next
+        yield run_outcome(lane, int(status[i]), int(bad_step[i]), int(n_done[i]), int(rows[i]), states_log[i],
+                          commands_log[i], info_log[i], stack_log[i], meas_log[i], stack_state[i].copy())
 
 
 def run_lanes(lanes: Iterable[PreparedRun],
@@ -194,10 +195,9 @@ def run_lanes(lanes: Iterable[PreparedRun],
         for j, lane in enumerate(group):
             kinds.setdefault(lane_kind(lane), []).append(j)
         for members in kinds.values():
-            outcomes = _run_same_kind([group[j] for j in members])
-            for j, (log, diverged) in zip(members, outcomes):
+            for j, (log, diverged) in zip(members, _run_same_kind([group[j] for j in members])):
                 on_lane(base + j, log, diverged)
-            del outcomes
+                del log, diverged
         base += len(group)
         del group
 
