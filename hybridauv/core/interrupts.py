@@ -65,6 +65,8 @@ def sigint_flag():
     def record(signum, frame):
         flag.raised, flag.signum = True, signum
 
+    record.records_only = True  # acted on between chunks: a compile's guard stops at once instead (warmup.py)
+
     signals = [signal.SIGINT]
     if signal.getsignal(signal.SIGTERM) is stop_on_sigterm:
         signals.append(signal.SIGTERM)

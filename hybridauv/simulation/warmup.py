@@ -60,10 +60,16 @@ COMPILE_GAP_SECONDS = 2.0
 
 class _CompileNotice:
     """A Numba ``numba:compile`` listener: the first compile's announcement, a line per kernel
-    compiled (nested compiles, a kernel's callees, count with it), and in the main thread, from
-    the first compile on, a SIGINT handler: during a compile or within
-    :data:`COMPILE_GAP_SECONDS` of one, one line and exit 130; otherwise the handler it
-    replaced (Ctrl-C as everywhere else: a run's loop installs its own handler meanwhile)."""
+    compiled (nested compiles, a kernel's callees, count with it), and in the main thread a
+    SIGINT guard over each compile.
+
+    During a compile, or within :data:`COMPILE_GAP_SECONDS` of one, Ctrl-C is one line and
+    exit 130 where the handler below would raise KeyboardInterrupt (Python's) or only record
+    it (a run's loop, :func:`~hybridauv.core.interrupts.sigint_flag`: it would act after the
+    compile); a command's own handler (a node's start-up) is called instead. The guard stays
+    over Python's handler between compiles (a KeyboardInterrupt landing in Numba's own code
+    there is swallowed) and gives any other handler back when the compile ends.
+    """
 
     def __init__(self, write: Callable[[str], None]):
         self.write = write
@@ -71,13 +77,16 @@ class _CompileNotice:
         self.first = None
         self.done = 0
         self.last_end = -math.inf
-        self.saved = {}
+        self.below = None  # the handler the guard replaced (while it is installed)
+        self.unders = []  # the handlers below earlier guards
+        self.pushed = False
 
     def on_start(self, event) -> None:
-        if self.depth == 0 and self.first is None:
-            self.first = time.perf_counter()
-            self.write(f"compiling kernels: first run only, about {FIRST_RUN_COMPILE_SECONDS} s "
-                       f"(cached for later runs; Ctrl-C stops)")
+        if self.depth == 0:
+            if self.first is None:
+                self.first = time.perf_counter()
+                self.write(f"compiling kernels: first run only, about {FIRST_RUN_COMPILE_SECONDS} s "
+                           f"(cached for later runs; Ctrl-C stops)")
             self._guard()
         self.depth += 1
 
@@ -89,29 +98,47 @@ class _CompileNotice:
             name = getattr(event.data.get("dispatcher"), "py_func", None)
             name = getattr(name, "__name__", "kernel").strip("_")
             self.write(f"compiling kernels: {self.done} ready ({name}), {self.last_end - self.first:.0f} s")
+            self._unguard()
 
     def _guard(self) -> None:
         if threading.current_thread() is not threading.main_thread():
             return
-        # SIGINT only: the CLI's SIGTERM handler stays what a run's loop recognises
-        self.saved = {signal.SIGINT: signal.signal(signal.SIGINT, self._on_signal)}
+        current = signal.getsignal(signal.SIGINT)
+        if current != self._on_signal:
+            self.unders.append(self.below)
+            self.below = current
+            signal.signal(signal.SIGINT, self._on_signal)
+            self.pushed = True
+
+    def _unguard(self) -> None:
+        if not self.pushed:
+            return
+        self.pushed = False
+        under = self.unders.pop()
+        if self.below is signal.default_int_handler:
+            return  # stays over Python's handler (class doc)
+        if signal.getsignal(signal.SIGINT) == self._on_signal:
+            signal.signal(signal.SIGINT, self.below)
+        self.below = under
 
     def release(self) -> None:
-        """Give the signals back to the handlers the guard replaced (where it is still theirs)."""
-        for sig, handler in self.saved.items():
-            if signal.getsignal(sig) == self._on_signal:
-                signal.signal(sig, handler)
-        self.saved = {}
+        """Give SIGINT back to the handler below the guard (the command has ended)."""
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) == self._on_signal and self.below is not None:
+            signal.signal(signal.SIGINT, self.below)
 
     def _on_signal(self, signum, frame) -> None:
-        if self.depth > 0 or time.perf_counter() - self.last_end < COMPILE_GAP_SECONDS:
+        below = self.below
+        compiling = self.depth > 0 or time.perf_counter() - self.last_end < COMPILE_GAP_SECONDS
+        raises_or_records = (below is signal.default_int_handler or not callable(below)
+                             or getattr(below, "records_only", False))
+        if compiling and raises_or_records:
             self.write("interrupted while compiling kernels (nothing written; the next run compiles again)")
             sys.stderr.flush()
             sys.stdout.flush()
             os._exit(int(ExitCode.INTERRUPTED))
-        handler = self.saved.get(signum)
-        if callable(handler):
-            handler(signum, frame)
+        if callable(below):
+            below(signum, frame)
         else:
             raise KeyboardInterrupt
 
