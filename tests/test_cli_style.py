@@ -36,7 +36,8 @@ def test_every_option_has_help_and_shared_options_one_default():
     assert not undocumented, undocumented
     assert len(formats) >= 6 and set(formats.values()) == {DEFAULT_FORMATS}, formats
     # every command that runs longer than a few seconds shows its progress
-    assert {f"hybridauv {c}" for c in ("montecarlo", "tune", "reproduce", "sensitivity", "sil")} <= set(progress)
+    assert {f"hybridauv {c}" for c in ("montecarlo", "tune", "reproduce", "sensitivity", "sil",
+                                                                   "run", "compare")} <= set(progress)
     # every results folder is optional and defaults to results/<command>[/<subject>] (reproduce:
     # the report in results; export-rosbag: next to its recording)
     for name, (default, text, required) in outs.items():

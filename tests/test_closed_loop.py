@@ -195,3 +195,13 @@ def test_memory_estimate_counts_the_real_log(oid1, configs, fault_tolerant):
     if fault_tolerant:  # the fault-aware tail is in the estimate
         plain = ControlStack(oid1, cfg).layout
         assert estimate > closed_loop_log_bytes(n_control, spc, 1, n_x, plain, faults=True)
+
+
+def test_progress_callback_counts_every_simulated_second_once(oid1, configs):
+    """``advanced`` (the CLI's progress bar) is told each chunk's simulated seconds: over a run
+    of several chunks they add up to its duration."""
+    advanced = []
+    log = run_closed_loop(oid1, configs["msc_oid1"], [2.0, 0.3, 3.0], 3000.0, eta0=[0, 0, 2.0, 0, 0, 0],
+                          nu0=[2.0, 0, 0, 0, 0, 0], advanced=advanced.append)
+    assert len(advanced) > 1 and all(a > 0 for a in advanced)
+    assert math.isclose(sum(advanced), 3000.0) and math.isclose(log.t[-1], 3000.0)

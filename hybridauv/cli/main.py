@@ -328,14 +328,23 @@ strict_option = click.option("--strict", is_flag=True, default=False,
                                   f"docs/health.md)")
 
 
-def _run_and_write(scenario, folder: Path, formats, strict: bool = False):
+def _run_and_write(scenario, folder: Path, formats, strict: bool = False, progress: bool = False):
     """Run every variant of ``scenario``, write its experiment folder, and exit non-zero if a
     run diverged (exit 3, logs kept) or was interrupted (exit 130, its log so far kept), or,
-    with ``strict``, if a run failed a health check (exit 6, everything written)."""
+    with ``strict``, if a run failed a health check (exit 6, everything written). ``progress``:
+    a bar over the simulated seconds of every variant, with an ETA, when stderr is a terminal."""
+    from tqdm import tqdm
+
     from ..analysis.outputs import Timings, write_experiment
     from ..scenarios.runner import run_scenario
 
-    results = run_scenario(scenario)
+    simulated = scenario.scenario.duration * len(scenario.variants)
+    # On a terminal only (disable=None): scripts read a run's stderr line by line for its one
+    # error line (e.g. "interrupted at t = ..."), which a bar's carriage returns would garble.
+    with tqdm(total=simulated, desc=f"simulate {scenario.name}", unit="s", file=sys.stderr,
+              disable=None if progress else True,
+              bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]") as bar:
+        results = run_scenario(scenario, advanced=bar.update)
     interrupted = [r for r in results if r.interrupted]
     if interrupted:  # said at once: writing a long log takes a while (Ctrl-C again skips it)
         click.echo(f"{interrupted[0].interrupted}: writing the data so far to {folder} (no figures; "
@@ -421,14 +430,15 @@ def scenarios_cmd():
 @formats_option
 @vehicle_option
 @strict_option
-def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
+@progress_option
+def run_cmd(scenario, controller, out, duration, formats, vehicle, strict, progress):
     """Run SCENARIO (a built-in name or a TOML file): data, figure, metrics."""
     from ..scenarios.schema import load_scenario
 
     sc = _with_vehicle(load_scenario(scenario), vehicle).with_controllers([controller] if controller else None)
     sc = sc.with_duration(duration)
     folder, fmt = _prepare_output(sc, out or default_out("run", sc.name), formats)
-    _run_and_write(sc, folder, fmt, strict)
+    _run_and_write(sc, folder, fmt, strict, progress)
 
 
 @main.command("compare")
@@ -440,7 +450,8 @@ def run_cmd(scenario, controller, out, duration, formats, vehicle, strict):
 @formats_option
 @vehicle_option
 @strict_option
-def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
+@progress_option
+def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict, progress):
     """The same SCENARIO under each controller, overlaid in one figure."""
     from ..scenarios.schema import load_scenario
 
@@ -449,7 +460,7 @@ def compare_cmd(scenario, controllers, out, duration, formats, vehicle, strict):
         raise click.BadParameter("--controllers: give at least one controller")
     sc = _with_vehicle(load_scenario(scenario), vehicle).with_controllers(names).with_duration(duration)
     folder, fmt = _prepare_output(sc, out or default_out("compare", sc.name), formats)
-    _run_and_write(sc, folder, fmt, strict)
+    _run_and_write(sc, folder, fmt, strict, progress)
 
 
 @main.command("reproduce")

@@ -159,8 +159,9 @@ def run_log_bytes(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: C
 
 
 def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase,
-                duration: float, plant=None) -> RunResult:
-    """One closed-loop run; a divergence is returned as a result (with its partial log)."""
+                duration: float, plant=None, advanced=None) -> RunResult:
+    """One closed-loop run; a divergence is returned as a result (with its partial log).
+    ``advanced``: called with the simulated seconds each chunk of the run advanced."""
     period, _ = control_timing(scenario, cfg)
     n_control = int(round(duration / period))
     t_control = np.arange(n_control) * period
@@ -173,7 +174,7 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
             noise=sensor_noise(scenario, n_control), current_ned=scenario.current.values(t_control),
             eta0=scenario.initial.eta, nu0=scenario.initial.nu, actuators0=actuators0,
             log_every=_log_every(scenario, cfg), plant=plant, stack=stack, stack_state=stack_state,
-            faults=scenario.faults, fault_seed=scenario.scenario.seed)
+            faults=scenario.faults, fault_seed=scenario.scenario.seed, advanced=advanced)
         diverged = interrupted = None
     except SimulationDiverged as err:
         log, diverged, interrupted = err.log, str(err), None
@@ -243,8 +244,11 @@ def _log_every(scenario: Scenario, cfg: ControllerBase) -> int | str:
 
 
 def run_scenario(scenario: Scenario, duration: float | None = None,
-                 labels: list[str] | None = None, progress=None) -> list[RunResult]:
+                 labels: list[str] | None = None, progress=None, advanced=None) -> list[RunResult]:
     """Every variant of ``scenario`` (or those in ``labels``); validated before any run.
+
+    ``progress(scenario name, variant label)`` is called after each variant, ``advanced(s)``
+    with the simulated seconds each chunk of a run advanced.
 
     Ctrl-C during a run ends the scenario there: the interrupted run is the last result
     (``interrupted`` set, its log up to the interruption); later variants are not run.
@@ -259,7 +263,7 @@ def run_scenario(scenario: Scenario, duration: float | None = None,
     plant = build_plant(vehicle)
     results = []
     for v, cfg in configs:
-        results.append(run_variant(scenario, vehicle, v, cfg, duration, plant))
+        results.append(run_variant(scenario, vehicle, v, cfg, duration, plant, advanced))
         if results[-1].interrupted:
             break
         if progress is not None:

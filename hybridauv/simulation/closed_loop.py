@@ -229,7 +229,7 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
                     eta0=None, nu0=None, actuators0=None, nominal_vehicle=None,
                     log_every: int | str = "control", plant=None, stack: ControlStack | None = None,
                     stack_state=None, faults=(), fault_seed: int = 0,
-                    fault_tolerant: bool = False) -> SimulationLog:
+                    fault_tolerant: bool = False, advanced=None) -> SimulationLog:
     """Simulate the vehicle under the control stack.
 
     Parameters
@@ -266,6 +266,9 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     fault_tolerant : bool
         Build the stack fault-aware (detection on the actuator feedback, fault-tolerant
         distribution); ignored when ``stack`` is given.
+    advanced : callable, optional
+        Called after every chunk (~0.1 s of wall time) with the simulated seconds it advanced
+        (a progress bar's update).
 
     Returns
     -------
@@ -305,12 +308,16 @@ def run_closed_loop(vehicle, controller_config, references, duration: float, *,
     states_log[0, :] = x
     chunk = max(1, CHUNK_PLANT_STEPS // spc)
     status, bad_step, n_done, rows = STATUS_OK, -1, 0, 1
+    before = 0
     with sigint_flag() as interrupted:
         while n_done < n_control and status == STATUS_OK and not interrupted:
             status, bad_step, n_done, rows = _closed_loop_chunk(
                 run.plant, stack.arrays, x, state, run.references, run.noise, run.current, run.h, spc,
                 run.log_every, states_log, commands_log, info_log, stack_log, n_done,
                 min(n_control, n_done + chunk), rows, run.faults, meas_log, meas_carry, held)
+            if advanced is not None:
+                advanced((n_done - before) * run.period)
+                before = n_done
     log, diverged = run_outcome(run, status, bad_step, n_done, rows, states_log, commands_log, info_log,
                                 stack_log, meas_log, state)
     del states_log, commands_log, info_log, stack_log
