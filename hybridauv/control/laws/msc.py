@@ -169,4 +169,4 @@ def design_section(d: DesignInputs) -> dict:
     """The gain procedure's section for one DOF: the surfaces, alpha and G_hat as derived."""
     if d.dof == "surge":
         return accumulated_surge_section(d)
-    return dict(d.base, ks=d.ks, k1=d.k1, k2=d.k2, alpha=d.alpha, g_hat=d.g_hat, output_limit=300.0)
+    return dict(d.base, ks=d.ks, k1=d.k1, k2=d.k2, alpha=d.alpha, g_hat=d.g_hat, output_limit=d.ks)

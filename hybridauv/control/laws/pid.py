@@ -1,10 +1,13 @@
 """The PID baseline with anti-windup, on the stack's interface.
 
-f = clip(kp e + I + kd e_dot) percent, I = Ki int e dt stored already multiplied by Ki
-(simple-pid's habit: retuning Ki changes no output at the instant of the change). P and D
-are feedback (% of the DOF's authority at the current speed); I is the static part (% of
-force_scale). Conditional integration (only while |e| <= integral_band and the output is
-not saturated in the error's direction), bounded to |I| <= integral_limit.
+f = clip(kp e + kd e_dot, -limit, limit) + I percent, I = Ki int e dt stored already
+multiplied by Ki (simple-pid's habit: retuning Ki changes no output at the instant of the
+change). P and D are feedback (% of the DOF's authority at the current speed), bounded to
+the DOF's ``output_limit`` as the S-plane's Ks h(s) is bounded to Ks (issue 18: every law
+reaches the same output range; an unbounded P + D demanded 957 % of OID-I's pitch authority
+in Fig. 6 and flew the vehicle out of the water); I is the static part (% of force_scale).
+Conditional integration (only while |e| <= integral_band and the bounded P + D is not
+saturated in the error's direction), bounded to |I| <= integral_limit.
 """
 
 from __future__ import annotations
@@ -80,6 +83,9 @@ def check_vehicle(cfg: Config, vehicle) -> None:
 def _pid_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral_limit, integral_band):
     """PID with anti-windup; returns (f, new_integral), percent (module doc).
 
+    f = clip(kp e + kd e_dot, f_min, f_max) + new_integral: the proportional and derivative
+    terms are bounded to the output range, the integral to +-integral_limit.
+
     Parameters
     ----------
     e, e_dot : float
@@ -91,33 +97,33 @@ def _pid_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral_limit
     dt : float
         Control period, s.
     f_min, f_max : float
-        Output bounds, %.
+        Bounds of the P + D part, %.
     integral_limit : float
         Bound on the integral term |I|, %.
     integral_band : float
         The integral only runs while |e| <= integral_band (error units; inf = always).
     """
-    raw = kp * e + integral + kd * e_dot
+    pd = kp * e + kd * e_dot
     new_integral = integral
-    if abs(e) <= integral_band and not ((raw >= f_max and e > 0.0) or (raw <= f_min and e < 0.0)):
+    if abs(e) <= integral_band and not ((pd >= f_max and e > 0.0) or (pd <= f_min and e < 0.0)):
         new_integral = integral + ki * e * dt
         if new_integral > integral_limit:
             new_integral = integral_limit
         elif new_integral < -integral_limit:
             new_integral = -integral_limit
-    f = kp * e + new_integral + kd * e_dot
-    if f > f_max:
-        f = f_max
-    elif f < f_min:
-        f = f_min
-    return f, new_integral
+    if pd > f_max:
+        pd = f_max
+    elif pd < f_min:
+        pd = f_min
+    return pd + new_integral, new_integral
 
 
 def pid_output(e: float, e_dot: float, integral: float, kp: float, ki: float, kd: float,
                dt: float, f_min: float = -100.0, f_max: float = 100.0,
                integral_limit: float = 100.0, integral_band: float = math.inf) -> tuple[float, float]:
-    """PID with anti-windup (conditional integration + bounded integral term); returns
-    (f %, new integral term %). ``integral`` is ki x int e dt (module doc)."""
+    """PID with anti-windup (conditional integration + bounded integral term) and the P + D
+    part bounded to [f_min, f_max]; returns (f %, new integral term %). ``integral`` is
+    ki x int e dt (module doc)."""
     if min(kp, ki, kd) < 0.0 or dt <= 0.0 or f_min >= f_max or integral_limit < 0.0 or integral_band < 0.0:
         raise ValueError("PID needs kp, ki, kd >= 0, dt > 0, f_min < f_max, integral_limit >= 0, "
                          "integral_band >= 0")
@@ -167,4 +173,4 @@ def design_section(d: DesignInputs) -> dict:
         return dict(d.base, kp=kp, ki=k_acc * d.k1, kd=0.0, integral_limit=100.0, integral_band=math.inf,
                     output_limit=100.0)  # the accumulator has no band
     return dict(d.base, kp=d.ks * d.k1 / 2.0, ki=d.ks * d.integral_rate, kd=d.ks * d.k2 / 2.0,
-                integral_limit=100.0, integral_band=d.integral_band, output_limit=300.0)
+                integral_limit=100.0, integral_band=d.integral_band, output_limit=d.ks)

@@ -198,4 +198,4 @@ def design_section(d: DesignInputs) -> dict:
     if d.dof == "surge":
         return accumulated_surge_section(d)
     return dict(d.base, ks=d.ks, k1=d.k1, k2=d.k2, offset_rate=d.integral_rate, offset_band=d.integral_band,
-                offset_max=1.0, output_limit=300.0)
+                offset_max=1.0, output_limit=d.ks)
