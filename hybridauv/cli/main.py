@@ -369,19 +369,40 @@ def _run_and_write(scenario, folder: Path, formats, strict: bool = False, progre
 
 @main.command("design")
 @click.argument("vehicle")
-@out_option("design", "VEHICLE", f"folder for {_KINDS_SLASH}_<vehicle>.toml (one per law)")
+@out_option("design", "VEHICLE", f"folder for {_KINDS_SLASH}_<vehicle>.toml (one per law) and design_report.md")
 @click.option("--speed", type=float, default=None,
               help="design speed u*, m/s (default: the vehicle's cruise speed)")
-def design_cmd(vehicle, out, speed):
+@click.option("--accept-failures", is_flag=True,
+              help="exit 0 even when a design fails one of its checks (a warning line names it)")
+def design_cmd(vehicle, out, speed, accept_failures):
     """Apply the gain procedure (docs/control.md, "Gains") to VEHICLE (a built-in name or a
-    TOML file): writes MSC, S-plane and PID controllers that `run --controller FILE` takes."""
-    from ..studies.design import write_design
+    TOML file): writes MSC, S-plane and PID controllers that `run --controller FILE` takes,
+    checks each across the speed envelope (small-signal loop and simulated steps from trim),
+    prints the DOF x speed table and writes design_report.md with a figure beside them.
+    Exits 7 naming the law, DOF and speed when a check fails (docs/errors.md)."""
+    from ..studies.design import design, design_command, vehicle_facts, write_design
+    from ..studies.design_check import check_design
+    from ..studies.design_report import REPORT_NAME, design_table, write_design_report
     from ..vehicle.forms import load_vehicle
 
     veh = load_vehicle(vehicle)
     folder = check_output_folder(out or default_out("design", veh.name))  # before the design: exit 2 at once
-    for path in write_design(veh, folder, speed):
+    notes: list[str] = []
+    configs = design(veh, speed, notes=notes)
+    paths = write_design(veh, folder, speed, notes, configs)
+    for path in paths:
         click.echo(f"wrote {path}")
+    for note in notes:
+        click.echo(f"chose {note}")
+    check = check_design(veh, configs, vehicle_facts(veh, speed).design_speed)
+    click.echo(design_table(check), nl=False)
+    write_design_report(folder, check, design_command(veh.name, speed), notes, [p.name for p in paths])
+    click.echo(f"wrote {folder / REPORT_NAME}")
+    if not check.passed:
+        line = check.first_failure_line()
+        if not accept_failures:
+            _fail(f"{line}; --accept-failures keeps the controllers and exits 0", ExitCode.DESIGN_FAILED)
+        click.echo(f"warning: {line}", err=True)
 
 
 @main.command("sensitivity")

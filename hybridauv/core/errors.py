@@ -27,6 +27,9 @@ class ExitCode(IntEnum):
     OUTPUT_FAILED = 5
     #: with --strict: a run completed but failed a health check (docs/health.md); all is written
     UNHEALTHY = 6
+    #: ``design``: a designed controller failed one of the procedure's own checks (the
+    #: controllers and design_report.md are written; --accept-failures exits 0)
+    DESIGN_FAILED = 7
     #: a bug in hybridauv (an unexpected exception); please report it
     INTERNAL = 70
     #: stopped by Ctrl-C (SIGINT) or SIGTERM; what was computed so far is kept

@@ -31,7 +31,7 @@ nominal vehicle at the design speed u* (:class:`DerivedFactors` scales each rule
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,13 +44,17 @@ from ..control.laws import controller_from_mapping, law_kinds, law_module
 from ..core.errors import ConfigError
 from ..core.files import atomic_write_text
 from ..core.state import ACTUATORS_START, CONTROLLED_DOFS, NU_START
+from ..stack.stack import ControlStack
 from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
+from .design_check import (DESIGN_TARGET, SPECS, authority_at, hull_linearisation, loop_check, speed_grid, top_speed,
+                           _Hull)
 from .tuning import controller_to_toml
 
 __all__ = ["PAPER", "MAX_PITCH_DEG", "MIN_GUIDANCE_SPEED", "INTEGRAL_DECADE", "INTEGRAL_DOFS",
            "STIFFNESS_RATIO", "LINEAR_H", "MIN_SHARE", "DOF_INDEX", "DerivedFactors", "VehicleFacts",
            "vehicle_facts", "surfaces", "surge_rate_scale", "design_inputs", "design_mappings", "design",
-           "design_texts", "write_design"]
+           "design_texts", "write_design", "design_command", "guidance_gain",
+           "PITCH_LIMIT_ERROR"]
 
 #: The paper's printed constants (section 3): guidance, switching, surge, heave, yaw.
 PAPER = {
@@ -71,6 +75,10 @@ STIFFNESS_RATIO = 2.0  # pitch stiffness = 2 x the hull's pitch-moment slope
 LINEAR_H = 0.5  # integrate while |h(k1 e)| <= 0.5: the near-linear part of the S curve
 #: A DOF's actuator counts when it gives at least this share of the DOF's largest one.
 MIN_SHARE = 1e-3
+#: m: the depth error at which the guidance (eq. 1) reaches its pitch limit at the top
+#: checked speed, at most (half the largest checked step, 10 m: a large step flies at the
+#: limit for at least half its way, as an ordinary depth autopilot does)
+PITCH_LIMIT_ERROR = 5.0
 DOF_INDEX = CONTROLLED_DOFS
 
 
@@ -104,12 +112,15 @@ class VehicleFacts:
 
     design_speed: float  # m/s, u*
     max_speed: float  # m/s, u_ref (D4)
+    top_speed: float  # m/s, the top checked speed (design_check.top_speed)
+    check_speeds: tuple  # m/s, the speeds the design is checked at
     surge_time_constant: float  # s, m_x / D_x at u*
     pitch_slope: float  # N m/rad, u* dM/dw at u* (> 0: destabilising, the Munk moment)
     static_force: np.ndarray  # (6,) N / N m that cancels the restoring forces at rest, level
     inertia: dict  # DOF -> kg or kg m^2, diagonal of M_RB + M_A
     force_scale: dict  # DOF -> N / N m (the fixed 100 %)
     authority_design: dict  # DOF -> N / N m at u*
+    authority_low: dict  # DOF -> N / N m, the least over the checked speeds
     allocation: dict  # DOF -> {"thrusters": [...], "surfaces": [...]}
 
 
@@ -224,9 +235,24 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
             raise ConfigError(f"{vehicle.name}: no authority in {dof} (its actuators {groups[dof]} give "
                               f"{scale[dof]:.3g} at the reference speed and {auth[dof]:.3g} at u* = {u} m/s)")
     inertia = {d: float(M[i, i]) for d, i in DOF_INDEX.items()}
-    return VehicleFacts(design_speed=u, max_speed=float(vehicle.vehicle.max_speed), inertia=inertia,
+    top = top_speed(vehicle, plant=plant)
+    speeds = speed_grid(u1, u, top)
+    authority_low = {}
+    for dof, i in DOF_INDEX.items():
+        authority_low[dof] = min(float(_authority(act, thr, srf, v, u1, u2)[i]) for v in speeds)
+    return VehicleFacts(design_speed=u, max_speed=float(vehicle.vehicle.max_speed), top_speed=top,
+                        check_speeds=speeds, authority_low=authority_low, inertia=inertia,
                         surge_time_constant=float(M[0, 0] / -slope_u), pitch_slope=float(u * slope_w),
                         static_force=static, force_scale=scale, authority_design=auth, allocation=groups)
+
+
+def guidance_gain(facts: VehicleFacts) -> float:
+    """mu of eq. 1: the paper's -0.025 unless, at the top checked speed, a depth error of
+    :data:`PITCH_LIMIT_ERROR` would then command less than the pitch limit; then the mu that
+    reaches the limit there, |mu| = max_pitch sqrt(u_top) / PITCH_LIMIT_ERROR (the
+    guidance uses the pitch authority it has; issue 18)."""
+    needed = math.radians(MAX_PITCH_DEG) * math.sqrt(facts.top_speed) / PITCH_LIMIT_ERROR
+    return -max(abs(PAPER["mu"]), needed)
 
 
 def _common(vehicle, facts: VehicleFacts, kind: str, description: str) -> dict:
@@ -235,8 +261,10 @@ def _common(vehicle, facts: VehicleFacts, kind: str, description: str) -> dict:
         "controller": {"description": description, "control_period": PAPER["control_period"],
                        "reference_speed": facts.max_speed},
         "switching": {"mode": "smooth", "u1": PAPER["u1"], "u2": PAPER["u2"]},
-        "guidance": {"mu": PAPER["mu"], "max_pitch_deg": MAX_PITCH_DEG, "min_speed": MIN_GUIDANCE_SPEED,
-                     "scale_by_switching": True},
+        # theta_d x eps(u) (D5) only where heave thrusters hold the depth at low speed: without
+        # them the planes are the only way down at every speed (REMUS 100 at u1 = 0.5 m/s)
+        "guidance": {"mu": guidance_gain(facts), "max_pitch_deg": MAX_PITCH_DEG, "min_speed": MIN_GUIDANCE_SPEED,
+                     "scale_by_switching": bool(facts.allocation["heave"]["thrusters"])},
         "allocation": {d: {k: list(v) for k, v in g.items() if v} for d, g in facts.allocation.items()},
     }
 
@@ -295,15 +323,20 @@ def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFact
     """(rate 1/s of the normalised offset, band on |e|) of a DOF's integral (S-plane, PID).
 
     T_i = 10 / omega_n, omega_n = sqrt(K / M_ii) the natural frequency of the surface's
-    small-signal stiffness K = Ks k1 / 200 A(u*) on the DOF's inertia: the integral a decade
-    below the loop. Integrating only while |h(k1 e)| <= 0.5 (band = 2 atanh(0.5) / k1).
+    small-signal stiffness K = Ks k1 / 200 A on the DOF's inertia, A the least authority over
+    the checked speeds (the slowest loop of the envelope: at u* alone the integral is a
+    decade below the loop there but overshoots a 1 m depth step by 44 % on OID-I's tunnel
+    thrusters at u1, issue 18): the integral a decade below the loop at every speed.
+    Integrating only while |h(k1 e)| <= 0.5 (band = 2 atanh(0.5) / k1).
     Rate 0 outside :data:`INTEGRAL_DOFS`.
     """
     k1 = surface["k1"]
     band = factors.integral_band * 2.0 * math.atanh(LINEAR_H) / k1
     if dof not in INTEGRAL_DOFS:
         return 0.0, band
-    stiffness = surface["ks"] * k1 / 200.0 * facts.authority_design[dof]
+    low = facts.authority_low[dof]
+    stiffness = surface["ks"] * k1 / 200.0 * (min(facts.authority_design[dof], low) if low > 0.0
+                                               else facts.authority_design[dof])
     omega_n = math.sqrt(stiffness / facts.inertia[dof])
     integral_time = factors.integral_time * INTEGRAL_DECADE / omega_n
     return k1 / (2.0 * integral_time), band
@@ -329,10 +362,22 @@ def design_inputs(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors(
 
 
 def design_mappings(vehicle, design_speed: float | None = None,
-                    factors: DerivedFactors = DerivedFactors()) -> dict[str, dict]:
-    """Every registered law's controller as a TOML-ready mapping: {"splane": ..., "msc": ..., ...}."""
+                    factors: DerivedFactors = DerivedFactors(), notes: list | None = None) -> dict[str, dict]:
+    """Every registered law's controller as a TOML-ready mapping: {"splane": ..., "msc": ..., ...}.
+    ``notes`` (a list) receives one sentence per constant the procedure changed from its
+    first choice, and why."""
     facts = vehicle_facts(vehicle, design_speed)
     inputs = design_inputs(facts, factors)
+    notes = [] if notes is None else notes
+    mu = guidance_gain(facts)
+    if mu != PAPER["mu"]:
+        notes.append(f"guidance mu = {mu:.4g} (printed -0.025): with -0.025 a {PITCH_LIMIT_ERROR:g} m depth "
+                     f"error at the top checked speed {facts.top_speed:.3g} m/s commands only "
+                     f"{math.degrees(abs(PAPER['mu']) * PITCH_LIMIT_ERROR / math.sqrt(facts.top_speed)):.3g} deg "
+                     f"of the {MAX_PITCH_DEG:g} deg pitch limit")
+    hull = _Hull(vehicle)
+    inputs = _fit_accumulation_time(vehicle, facts, inputs, factors, hull, notes)
+    inputs = _fit_rate_scales(vehicle, facts, inputs, hull, notes)
     out = {}
     for kind in law_kinds():
         law = law_module(kind)
@@ -340,37 +385,229 @@ def design_mappings(vehicle, design_speed: float | None = None,
         for dof, d in inputs.items():
             data[dof] = law.design_section(d)
         out[kind] = data
+    if "msc" in out:
+        _fit_speed_exponents(vehicle, out["msc"], facts, notes)
     return out
 
 
+#: Bisection steps of a speed exponent alpha (to 2^-14 of its printed value) and of a
+#: rate normalisation.
+ALPHA_BISECTIONS = 14
+#: The smallest rate normalisation tried, as a share of the rule's (x64 the derivative weight).
+MIN_RATE_SHARE = 1.0 / 64.0
+
+
+def _loop_points(vehicle, cfg, facts: VehicleFacts, hull) -> list:
+    stack = ControlStack(vehicle, cfg)
+    return [(u, authority_at(stack, u), hull_linearisation(hull, u)) for u in facts.check_speeds]
+
+
+def _first_loop_failure(vehicle, cfg, points, dof: str, hull, specs=DESIGN_TARGET):
+    for u, auth, lin in points:
+        for row in loop_check(vehicle, cfg, u, hull, specs=specs, dofs=(dof,), authority=auth, lin=lin):
+            if not row.passed:
+                return row
+    return None
+
+
+def _splane_config(vehicle, facts: VehicleFacts, inputs: dict):
+    """The S-plane (the surface every law shares) of trial design inputs."""
+    law = law_module("splane")
+    data = _common(vehicle, facts, "splane", "trial")
+    for dof, d in inputs.items():
+        data[dof] = law.design_section(d)
+    return controller_from_mapping(data, f"design of {vehicle.name} (trial)")
+
+
+#: The largest accumulation time tried, as a multiple of the rule's (the hull's m_x / D_x).
+MAX_ACCUMULATION_FACTOR = 64.0
+
+
+def _fit_accumulation_time(vehicle, facts: VehicleFacts, inputs: dict, factors: DerivedFactors, hull,
+                           notes: list) -> dict:
+    """The surge's T_acc: the rule's (the hull's surge time constant m_x / D_x(u*)) unless the
+    sampled surge loop misses the design target with it at a checked speed; then the
+    smallest multiple of it that meets the target at every checked speed (R follows its rule
+    for each). A hull with a short time constant (REMUS 100's 1.76 s: 33 kg against strong
+    quadratic drag) would otherwise sweep 100 % of thrust in 1.76 s: omega_n T = 1.26, a
+    speed limit cycle."""
+    if "splane" not in law_kinds():
+        return inputs
+
+    def trial(c):
+        return design_inputs(facts, replace(factors, accumulation_time=c * factors.accumulation_time))
+
+    points = _loop_points(vehicle, _splane_config(vehicle, facts, inputs), facts, hull)
+
+    def failing(c):
+        return _first_loop_failure(vehicle, _splane_config(vehicle, facts, trial(c)), points, "surge", hull)
+
+    first = failing(1.0)
+    if first is None:
+        return inputs
+    hi = 2.0
+    while hi < MAX_ACCUMULATION_FACTOR and failing(hi) is not None:
+        hi *= 2.0
+    if failing(hi) is not None:
+        return inputs  # no accumulation time meets the target: the rule's stays (the check says if the spec fails)
+    lo = hi / 2.0
+    for _ in range(ALPHA_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if failing(mid) is None else (mid, hi)
+    chosen = trial(hi)
+    rule = inputs["surge"].accumulation_time
+    notes.append(f"surge accumulation_time = {chosen['surge'].accumulation_time:.4g} s (rule: the hull's "
+                 f"{rule:.4g} s): with {rule:.4g} s the surge loop fails at {first.speed:.3g} m/s ({first.reason}); "
+                 f"x{hi:.3g} is the least that passes at every checked speed")
+    return dict(inputs, surge=chosen["surge"])
+
+
+def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
+    """The rate normalisation (rate_scale, D17) per DOF: the rule's (1, surge: R) unless the
+    sampled loop of the S-plane (the surface every law shares, h linearised) fails at a checked
+    speed with it; then the largest value below it for which it passes at every checked speed
+    (more weight on the error rate: the hull's coupling with sway and heave, N_v and M_w,
+    takes phase margin from the heading and pitch loops as speed grows)."""
+    law = law_module("splane") if "splane" in law_kinds() else None
+    if law is None:
+        return inputs
+
+    def config(trial):
+        data = _common(vehicle, facts, "splane", "trial")
+        for dof, d in trial.items():
+            data[dof] = law.design_section(d)
+        return controller_from_mapping(data, f"design of {vehicle.name} (rate normalisation)")
+
+    points = _loop_points(vehicle, config(inputs), facts, hull)
+    for dof in DOF_INDEX:
+        d = inputs[dof]
+        if not (facts.allocation[dof]["thrusters"] or facts.allocation[dof]["surfaces"]):
+            continue
+        rule = float(d.base["rate_scale"])
+
+        def failing(scale):
+            trial = dict(inputs, **{dof: d._replace(base=dict(d.base, rate_scale=scale))})
+            return _first_loop_failure(vehicle, config(trial), points, dof, hull)
+
+        first = failing(rule)
+        if first is None:
+            continue
+        lo = rule
+        while lo > rule * MIN_RATE_SHARE and failing(lo) is not None:
+            lo *= 0.5
+        if failing(lo) is not None:
+            continue  # no rate weight reaches the target: the rule's stays (the check says if the spec fails)
+        hi = min(2.0 * lo, rule)
+        for _ in range(ALPHA_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if failing(mid) is None else (lo, mid)
+        chosen = float(f"{lo:.3g}")
+        chosen = chosen if failing(chosen) is None else lo
+        inputs = dict(inputs, **{dof: d._replace(base=dict(d.base, rate_scale=chosen))})
+        notes.append(f"{dof} rate_scale = {chosen:.3g} (rule: {rule:.4g}): with {rule:.4g} the {dof} loop fails at "
+                     f"{first.speed:.3g} m/s ({first.reason}); {chosen:.3g} is the largest that passes at every "
+                     f"checked speed")
+    return inputs
+
+
+def _fit_speed_exponents(vehicle, data: dict, facts: VehicleFacts, notes: list) -> None:
+    """The MSC's alpha per DOF: the printed one (alpha5 = alpha3) unless the sampled
+    small-signal loop (:func:`~hybridauv.studies.design_check.loop_check`) misses the design
+    target (:data:`~hybridauv.studies.design_check.DESIGN_TARGET`) at a checked speed with
+    it; then the largest alpha below it for which the loop meets it at every checked speed
+    (bisection, 3 significant digits); where even alpha = 0 (the S-plane's loop) misses the
+    target, the largest alpha that keeps the loop within the spec. exp(alpha u_n^2) multiplies the
+    feedback on top of the authority, which grows as u^2 itself (issue 18: x420 in yaw moment
+    per radian from 0.65 to 3 m/s on OID-I); the loop then limit-cycles at the top speeds."""
+    hull = _Hull(vehicle)
+    points = _loop_points(vehicle, controller_from_mapping(data, f"design of {vehicle.name} (msc)"), facts, hull)
+
+    def failing(alpha, dof):
+        trial = controller_from_mapping(dict(data, **{dof: dict(data[dof], alpha=alpha)}))
+        return _first_loop_failure(vehicle, trial, points, dof, hull)
+
+    for dof in ("heave", "pitch", "yaw"):
+        alpha = float(data[dof]["alpha"])
+        first = failing(alpha, dof) if alpha > 0.0 else None
+        if first is None:
+            continue
+        if failing(0.0, dof) is not None:
+            # even the S-plane's loop misses the target: the speed factor may still not break the spec
+            if _first_loop_failure(vehicle, controller_from_mapping(data), points, dof, hull, SPECS) is None:
+                continue
+            zero = controller_from_mapping(dict(data, **{dof: dict(data[dof], alpha=0.0)}))
+            worst = _first_loop_failure(vehicle, zero, points, dof, hull, SPECS)
+            if worst is not None:
+                data[dof] = dict(data[dof], alpha=0.0)
+                notes.append(f"msc {dof}.alpha = 0 (rule: {alpha:g}): the {dof} loop fails its spec at "
+                             f"{worst.speed:.3g} m/s even without the speed factor ({worst.reason})")
+                continue
+            lo, hi = 0.0, alpha
+            for _ in range(ALPHA_BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                trial = controller_from_mapping(dict(data, **{dof: dict(data[dof], alpha=mid)}))
+                lo, hi = (mid, hi) if _first_loop_failure(vehicle, trial, points, dof, hull, SPECS) is None else (lo, mid)
+            chosen = float(f"{lo:.3g}")
+            data[dof] = dict(data[dof], alpha=chosen)
+            notes.append(f"msc {dof}.alpha = {chosen:.3g} (rule: {alpha:g}): with {alpha:g} the {dof} loop fails "
+                         f"the spec; {chosen:.3g} is the largest that keeps it at every checked speed")
+            continue
+        lo, hi = 0.0, alpha
+        for _ in range(ALPHA_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if failing(mid, dof) is None else (lo, mid)
+        chosen = float(f"{lo:.3g}")
+        chosen = chosen if failing(chosen, dof) is None else lo
+        data[dof] = dict(data[dof], alpha=chosen)
+        notes.append(f"msc {dof}.alpha = {chosen:.3g} (rule: {alpha:g}): with {alpha:g} the {dof} loop fails at "
+                     f"{first.speed:.3g} m/s ({first.reason}); {chosen:.3g} is the largest that passes at every "
+                     f"checked speed")
+
+
 def design(vehicle, design_speed: float | None = None,
-           factors: DerivedFactors = DerivedFactors()) -> dict[str, ControllerBase]:
-    """The procedure's controllers for ``vehicle``, validated: one per registered law, by kind."""
-    maps = design_mappings(vehicle, design_speed, factors)
+           factors: DerivedFactors = DerivedFactors(), notes: list | None = None) -> dict[str, ControllerBase]:
+    """The procedure's controllers for ``vehicle``, validated: one per registered law, by kind
+    (``notes``: see :func:`design_mappings`)."""
+    maps = design_mappings(vehicle, design_speed, factors, notes)
     return {k: controller_from_mapping(m, f"design of {vehicle.name} ({k})") for k, m in maps.items()}
 
 
-def design_texts(vehicle, design_speed: float | None = None,
-                 factors: DerivedFactors = DerivedFactors()) -> dict[str, str]:
-    """File name -> TOML text of the designed controllers (one per registered law)."""
-    facts = vehicle_facts(vehicle, design_speed)
-    cfgs = design(vehicle, design_speed, factors)
+def design_command(vehicle_name: str, design_speed: float | None = None) -> str:
+    """The command line that makes a design (for headers and reports)."""
     speed = "" if design_speed is None else f" --speed {design_speed:g}"
-    header = [f"GENERATED by `hybridauv design {vehicle.name}{speed}` (hybridauv.studies.design):",
-              "the gain procedure of docs/control.md (\"Gains\"). Do not edit by hand: a test",
-              "checks the shipped files against the procedure.",
-              f"Design speed u* = {facts.design_speed:g} m/s; hull surge time constant "
+    return f"hybridauv design {vehicle_name}{speed}"
+
+
+def design_texts(vehicle, design_speed: float | None = None, factors: DerivedFactors = DerivedFactors(),
+                 notes: list | None = None, configs: dict | None = None) -> dict[str, str]:
+    """File name -> TOML text of the designed controllers (one per registered law); the
+    header says how they were made, the constants the procedure chose and why (``notes``
+    receives them; ``configs``: the designed controllers, if already made with ``notes``)."""
+    facts = vehicle_facts(vehicle, design_speed)
+    notes = [] if notes is None else notes
+    cfgs = configs if configs is not None else design(vehicle, design_speed, factors, notes)
+    header = [f"GENERATED by `{design_command(vehicle.name, design_speed)}` (hybridauv.studies.design):",
+              "the gain procedure of docs/control.md (\"Gains\"), checked across the speed envelope",
+              "(the same command writes design_report.md beside these files: how each law did).",
+              "Regenerate rather than edit: the checks hold for these gains only.",
+              f"Design speed u* = {facts.design_speed:g} m/s; checked at "
+              f"{', '.join(f'{u:.3g}' for u in facts.check_speeds)} m/s; hull surge time constant "
               f"{facts.surge_time_constant:.4g} s; pitch-moment slope {facts.pitch_slope:.4g} N m/rad.",
               "Units: feedback in % of the DOF's authority at the current speed, static terms in % of",
               "force_scale (N, N m); errors SI (m/s, m, rad; rates per s)."]
+    if notes:
+        header.append("Constants the procedure chose (the rule's value missed its checks):")
+        header += [f"- {n}" for n in notes]
     if any(v != 1.0 for v in vars(factors).values()):
         header.append(f"Derived constants scaled: {vars(factors)}")
     return {f"{k}_{vehicle.name}.toml": controller_to_toml(c, header) for k, c in cfgs.items()}
 
 
-def write_design(vehicle, out: Path, design_speed: float | None = None) -> list[Path]:
+def write_design(vehicle, out: Path, design_speed: float | None = None, notes: list | None = None,
+                 configs: dict | None = None) -> list[Path]:
     """Write ``<kind>_<vehicle>.toml`` for every registered law into ``out`` (atomically);
-    returns the paths."""
+    returns the paths (``notes``, ``configs``: see :func:`design_texts`)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    return [atomic_write_text(out / name, text) for name, text in design_texts(vehicle, design_speed).items()]
+    texts = design_texts(vehicle, design_speed, notes=notes, configs=configs)
+    return [atomic_write_text(out / name, text) for name, text in texts.items()]
