@@ -394,7 +394,7 @@ def design_cmd(vehicle, out, speed, accept_failures):
         click.echo(f"wrote {path}")
     for note in notes:
         click.echo(f"chose {note}")
-    check = check_design(veh, configs, vehicle_facts(veh, speed).design_speed)
+    check = check_design(veh, configs, vehicle_facts(veh, speed).check_speeds)
     click.echo(design_table(check), nl=False)
     write_design_report(folder, check, design_command(veh.name, speed), notes, [p.name for p in paths])
     click.echo(f"wrote {folder / REPORT_NAME}")

@@ -79,6 +79,9 @@ MIN_SHARE = 1e-3
 #: checked speed, at most (half the largest checked step, 10 m: a large step flies at the
 #: limit for at least half its way, as an ordinary depth autopilot does)
 PITCH_LIMIT_ERROR = 5.0
+#: Surfaces alone hold the pitch limit at a speed where their pitch authority is this many
+#: times the righting moment at the limit.
+HOLD_MARGIN = 1.0
 DOF_INDEX = CONTROLLED_DOFS
 
 
@@ -113,6 +116,7 @@ class VehicleFacts:
     design_speed: float  # m/s, u*
     max_speed: float  # m/s, u_ref (D4)
     top_speed: float  # m/s, the top checked speed (design_check.top_speed)
+    low_speed: float  # m/s, the lowest checked speed (u1, or where the planes alone hold the pitch limit)
     check_speeds: tuple  # m/s, the speeds the design is checked at
     surge_time_constant: float  # s, m_x / D_x at u*
     pitch_slope: float  # N m/rad, u* dM/dw at u* (> 0: destabilising, the Munk moment)
@@ -205,8 +209,8 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
     xdot = np.zeros(ACTUATORS_START + plant.n_act)
     cmd0 = np.zeros(plant.n_act)
 
-    def force(nu):  # hull + restoring generalised force (N, N m), actuators at rest
-        x = initial_state(plant, eta=[0, 0, 10.0, 0, 0, 0], nu=nu, actuators=cmd0)
+    def force(nu, theta=0.0):  # hull + restoring generalised force (N, N m), actuators at rest
+        x = initial_state(plant, eta=[0, 0, 10.0, 0, theta, 0], nu=nu, actuators=cmd0)
         _plant_rhs(plant, x, cmd0, np.zeros(3), ws, xdot)
         return M @ xdot[NU_START:ACTUATORS_START]
 
@@ -236,11 +240,24 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
                               f"{scale[dof]:.3g} at the reference speed and {auth[dof]:.3g} at u* = {u} m/s)")
     inertia = {d: float(M[i, i]) for d, i in DOF_INDEX.items()}
     top = top_speed(vehicle, plant=plant)
-    speeds = speed_grid(u1, u, top)
+    low = u1
+    if not groups["pitch"]["thrusters"]:
+        # Surfaces alone hold the pitch: below the speed where their authority holds the pitch
+        # limit against the righting moment, no depth step can be flown at the guidance's
+        # limit (REMUS 100 at 0.5 m/s: 6 m short after 10 min); the check starts there.
+        righting = abs(float(force(np.zeros(6), math.radians(MAX_PITCH_DEG))[4] - force(np.zeros(6))[4]))
+        if _authority(act, thr, srf, low, u1, u2)[4] < HOLD_MARGIN * righting:
+            lo_u, hi_u = low, top
+            for _ in range(30):
+                mid = 0.5 * (lo_u + hi_u)
+                lo_u, hi_u = (mid, hi_u) if _authority(act, thr, srf, mid, u1, u2)[4] < HOLD_MARGIN * righting \
+                    else (lo_u, mid)
+            low = min(float(f"{hi_u:.3g}") + 0.0, top)
+    speeds = speed_grid(low, u, top)
     authority_low = {}
     for dof, i in DOF_INDEX.items():
         authority_low[dof] = min(float(_authority(act, thr, srf, v, u1, u2)[i]) for v in speeds)
-    return VehicleFacts(design_speed=u, max_speed=float(vehicle.vehicle.max_speed), top_speed=top,
+    return VehicleFacts(design_speed=u, max_speed=float(vehicle.vehicle.max_speed), top_speed=top, low_speed=low,
                         check_speeds=speeds, authority_low=authority_low, inertia=inertia,
                         surge_time_constant=float(M[0, 0] / -slope_u), pitch_slope=float(u * slope_w),
                         static_force=static, force_scale=scale, authority_design=auth, allocation=groups)
@@ -252,7 +269,7 @@ def guidance_gain(facts: VehicleFacts) -> float:
     reaches the limit there, |mu| = max_pitch sqrt(u_top) / PITCH_LIMIT_ERROR (the
     guidance uses the pitch authority it has; issue 18)."""
     needed = math.radians(MAX_PITCH_DEG) * math.sqrt(facts.top_speed) / PITCH_LIMIT_ERROR
-    return -max(abs(PAPER["mu"]), needed)
+    return -max(abs(PAPER["mu"]), float(f"{needed:.4g}"))
 
 
 def _common(vehicle, facts: VehicleFacts, kind: str, description: str) -> dict:
@@ -369,6 +386,11 @@ def design_mappings(vehicle, design_speed: float | None = None,
     facts = vehicle_facts(vehicle, design_speed)
     inputs = design_inputs(facts, factors)
     notes = [] if notes is None else notes
+    if facts.low_speed > PAPER["u1"]:
+        notes.append(f"checked from {facts.low_speed:.3g} m/s, not from u1 = {PAPER['u1']:g} m/s: {vehicle.name} holds "
+                     f"its pitch by surfaces alone, and below {facts.low_speed:.3g} m/s their full authority "
+                     f"cannot hold the {MAX_PITCH_DEG:g} deg pitch limit against the righting moment "
+                     f"(no depth step can be flown there as the specs ask)")
     mu = guidance_gain(facts)
     if mu != PAPER["mu"]:
         notes.append(f"guidance mu = {mu:.4g} (printed -0.025): with -0.025 a {PITCH_LIMIT_ERROR:g} m depth "

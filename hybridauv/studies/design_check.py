@@ -179,11 +179,11 @@ def speed_grid(low: float, design_speed: float, top: float, n: int = SPECS.n_spe
     n = max(3, int(n))
     u_star = min(max(float(design_speed), low), top)
     if not low < u_star < top:  # the design speed at an end (above the full-thrust speed): even steps
-        return tuple(float(round(u, 4)) for u in np.linspace(low, top, n))
+        return tuple(float(u) for u in np.linspace(low, top, n))
     below = (n - 1) // 2
     lo = np.linspace(low, u_star, below + 1)
     hi = np.linspace(u_star, top, n - 1 - below + 1)[1:]
-    return tuple(float(round(u, 4)) for u in np.concatenate([lo, hi]))
+    return tuple(float(u) for u in np.concatenate([lo, hi]))
 
 
 def top_speed(vehicle, specs: DesignSpecs = SPECS, plant=None) -> float:
@@ -501,7 +501,7 @@ def settling_limit(dof: str, step: float, speed: float, hull: _Hull, authority: 
     """s: the settling limit of a ``step`` (m, rad, m/s) in ``dof`` (depth, heading, speed)
     from ``speed``: ``settling_factor`` x (t_min + tau), both the vehicle's own at that speed:
     t_min its shortest move on its full authority (:func:`minimum_time`), tau the time
-    constant of its final approach. Heading: the bang-bang turn, and the hull's yaw time
+    constant of its final approach (at least 4 control periods). Heading: the bang-bang turn, and the hull's yaw time
     constant I_z / N_r. Speed: m |step| / the surge authority, and the hull's m / D_u.
     Depth: the faster of the heave actuators' bang-bang move (with the hull's heave time
     constant) and the dive at the pitch limit, |step| / (u sin(max_pitch) eps(u)) plus
@@ -510,9 +510,13 @@ def settling_limit(dof: str, step: float, speed: float, hull: _Hull, authority: 
     eps = _guidance_weight(cfg, speed)
     lin = hull_linearisation(hull, speed)
 
+    period = float(cfg.controller.control_period)
+
     def tau(dof_name):
+        # the hull's time constant, but not below 4 control periods: a sampled loop with
+        # omega_n T <= 0.25 closes no faster than that (REMUS 100's surge: 1.76 s at 0.5 s)
         mass, damping, _ = lin[dof_name]
-        return float(mass[-1, -1]) / max(float(damping[-1, -1]), 1e-9)
+        return max(float(mass[-1, -1]) / max(float(damping[-1, -1]), 1e-9), 4.0 * period)
 
     if dof == "speed":
         t = float(hull.M[0, 0]) * abs(step) / max(float(authority[0]), 1e-9) + tau("surge")
@@ -603,12 +607,13 @@ def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: f
                     not reasons, "; ".join(reasons), t, y)
 
 
-def check_design(vehicle, cfgs: dict, design_speed: float, grid: CheckGrid = FULL_GRID,
+def check_design(vehicle, cfgs: dict, speeds: tuple, grid: CheckGrid = FULL_GRID,
                  specs: DesignSpecs = SPECS, loops_only: bool = False) -> DesignCheck:
-    """Every check of the designed controllers ``cfgs`` (kind -> config) of ``vehicle``."""
+    """Every check of the designed controllers ``cfgs`` (kind -> config) of ``vehicle`` at
+    ``speeds`` (m/s, ascending; :attr:`hybridauv.studies.design.VehicleFacts.check_speeds`,
+    or :func:`speed_grid` for another count)."""
     hull = _Hull(vehicle)
-    first = next(iter(cfgs.values()))
-    speeds = check_speeds(vehicle, first, design_speed, grid.n_speeds, specs, hull.plant)
+    speeds = tuple(float(u) for u in speeds)
     top = speeds[-1]
     loops, steps = [], []
     cache: dict = {}

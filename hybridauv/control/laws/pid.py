@@ -170,10 +170,9 @@ def design_section(d: DesignInputs) -> dict:
     if d.dof == "surge":
         k_acc = d.ks / (2.0 * d.accumulation_time)
         kp = k_acc * d.k2 / d.base["rate_scale"] * (d.force_scale / d.authority)
-        # integrate within the band where the accumulated law's h(k1 e) is near-linear, as
-        # for every other DOF (without it a speed step's P + D saturation winds the integral
-        # up and the speed overshoots by 23-33 % on OID-I, issue 18)
-        return dict(d.base, kp=kp, ki=k_acc * d.k1, kd=0.0, integral_limit=100.0,
-                    integral_band=2.0 * math.atanh(0.5) / d.k1, output_limit=100.0)
+        # no band (the accumulator has none): with one, a P too weak to bring the error into
+        # it leaves a steady speed error (REMUS 100, 0.165 m/s after a 0.48 m/s step down)
+        return dict(d.base, kp=kp, ki=k_acc * d.k1, kd=0.0, integral_limit=100.0, integral_band=math.inf,
+                    output_limit=100.0)
     return dict(d.base, kp=d.ks * d.k1 / 2.0, ki=d.ks * d.integral_rate, kd=d.ks * d.k2 / 2.0,
                 integral_limit=100.0, integral_band=d.integral_band, output_limit=d.ks)

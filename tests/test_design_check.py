@@ -1,0 +1,184 @@
+"""The gain procedure checks its own design across the speed envelope (issue 18, items 1-3):
+the sampled loop check reproduces the limit cycle it must prevent, the procedure's choices
+remove it, every law reaches the same output range, the designs hold large depth and
+heading steps at the checked speeds (reduced grid here, the full grid in a slow test) and
+the CLI shows its work and says when a spec cannot be met."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from hybridauv.analysis.health import run_health
+from hybridauv.cli.main import main
+from hybridauv.control.laws import controller_from_mapping, law_module
+from hybridauv.core.errors import ExitCode
+from hybridauv.scenarios.runner import dof_actuators
+from hybridauv.actuators.models import command_limits
+from hybridauv.simulation.closed_loop import run_closed_loop
+from hybridauv.simulation.trim import trimmed_start
+from hybridauv.stack.stack import ControlStack
+from hybridauv.studies.design import design, design_mappings, vehicle_facts
+from hybridauv.studies.design_check import (FULL_GRID, REDUCED_GRID, START_DEPTH, _Hull, authority_at,
+                                            check_design, hull_linearisation, loop_check, speed_grid)
+from hybridauv.vehicle.forms import load_vehicle
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _heading_step(vehicle, cfg, speed, degrees=90.0, duration=200.0):
+    stack = ControlStack(vehicle, cfg)
+    eta0, nu0 = [0, 0, START_DEPTH, 0, 0, 0], [speed, 0, 0, 0, 0, 0]
+    ref0 = (speed, 0.0, START_DEPTH)
+    state, act0 = trimmed_start(stack, eta0, nu0, ref0)
+    refs = np.tile([speed, math.radians(degrees), START_DEPTH], (int(duration / 0.5), 1))
+    refs[0] = ref0
+    log = run_closed_loop(vehicle, cfg, refs, duration, eta0=eta0, nu0=nu0, actuators0=act0, stack=stack,
+                          stack_state=state)
+    return run_health("step", log, dof_actuators(cfg), command_limits(vehicle))
+
+
+def test_the_printed_yaw_exponent_limit_cycles_at_3_m_s_and_the_loop_check_says_so():
+    """OID-I's MSC with the printed alpha6 = 5 (issue 18): at 3 m/s the sampled small-signal
+    yaw loop is unstable and the simulated 90 deg heading step limit-cycles; the procedure's
+    alpha passes the loop check there and the same step settles."""
+    v = load_vehicle("oid1")
+    maps = design_mappings(v)
+    printed = controller_from_mapping(dict(maps["msc"], yaw=dict(maps["msc"]["yaw"], alpha=5.0)))
+    chosen = controller_from_mapping(maps["msc"])
+    assert chosen.yaw.alpha < 5.0
+    hull = _Hull(v)
+    bad = loop_check(v, printed, 3.0, hull, dofs=("yaw",))[0]
+    good = loop_check(v, chosen, 3.0, hull, dofs=("yaw",))[0]
+    assert not bad.stable and bad.omega_n_t > 1.0
+    assert good.passed and good.stable and good.phase_margin_deg >= 45.0
+    cycles = [f for f in _heading_step(v, printed, 3.0).failures if f.check == "limit_cycle"]
+    assert cycles and cycles[0].subject == "heading"
+    assert not [f for f in _heading_step(v, chosen, 3.0).failures if f.check == "limit_cycle"]
+
+
+@pytest.mark.parametrize("vehicle", ["oid1", "remus100", "nps_auv2"])
+def test_every_law_reaches_the_same_output_range(vehicle):
+    """The same reachable feedback range for the MSC, the S-plane and the PID (Ks % of the
+    authority: issue 18 item 2): each law's kernel on errors far beyond its linear zone, at
+    the top speed and at rest, then the stack's output_limit, gives +-Ks; the PID's P + D is
+    bounded inside the kernel as the S-plane's Ks h(s) is."""
+    v = load_vehicle(vehicle)
+    cfgs = design(v)
+    u_top = vehicle_facts(v).top_speed
+    for dof, i in (("heave", 2), ("pitch", 4), ("yaw", 5)):
+        ks = cfgs["splane"].dof(dof).ks
+        for sign in (1.0, -1.0):
+            for u in (0.0, u_top):
+                reached = {}
+                for kind, cfg in cfgs.items():
+                    arrays = ControlStack(v, cfg).arrays
+                    law = law_module(cfg)
+                    e = np.zeros(6)
+                    e[i] = sign * 1e3
+                    fb, static, mem_out = np.zeros(6), np.zeros(6), np.zeros(6)
+                    internals = np.zeros(len(law.INTERNALS) * 6)
+                    law.step(arrays.gains, e, np.zeros(6), u / arrays.u_ref, 0.5, arrays.output_limit,
+                             np.zeros(6), fb, static, mem_out, internals)
+                    reached[kind] = float(np.clip(fb[i], -arrays.output_limit[i], arrays.output_limit[i]))
+                assert reached == pytest.approx({k: sign * ks for k in cfgs}, rel=1e-9), (dof, u, reached)
+
+
+def test_speed_grid_spans_the_envelope():
+    assert speed_grid(0.5, 2.0, 3.0, 5) == pytest.approx((0.5, 1.25, 2.0, 2.5, 3.0))
+    grid = speed_grid(0.5, 1.8, 1.79, 5)  # a design speed above the top: evenly spaced
+    assert len(set(grid)) == 5 and grid[0] == 0.5 and grid[-1] == 1.79
+    facts = vehicle_facts(load_vehicle("oid1"))
+    assert len(facts.check_speeds) >= 5 and facts.check_speeds[0] == 0.5
+    assert facts.design_speed in facts.check_speeds and facts.check_speeds[-1] == pytest.approx(facts.top_speed)
+
+
+def test_the_loop_model_carries_the_sway_coupling():
+    """The heading loop model includes sway (N_v, the Munk moment): OID-I's S-plane yaw with the
+    rule's rate normalisation has less phase margin at speed than its yaw alone would (the
+    measured 10 deg step overshoots 28 %), which is why the procedure weights the rate more."""
+    v = load_vehicle("oid1")
+    maps = design_mappings(v)
+    rule = controller_from_mapping(dict(maps["splane"], yaw=dict(maps["splane"]["yaw"], rate_scale=1.0)))
+    hull = _Hull(v)
+    lin = hull_linearisation(hull, 2.57)
+    assert lin["yaw"][0].shape == (2, 2) and lin["pitch"][0].shape == (2, 2)
+    row = loop_check(v, rule, 2.57, hull, dofs=("yaw",))[0]
+    assert 40.0 < row.phase_margin_deg < 50.0
+    chosen = loop_check(v, controller_from_mapping(maps["splane"]), 2.57, hull, dofs=("yaw",))[0]
+    assert chosen.phase_margin_deg >= 55.0 - 1e-6
+
+
+@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100", "stretched"])
+def test_designs_hold_large_steps_across_the_envelope_reduced_grid(vehicle, tmp_path):
+    """Reduced grid (3 speeds: lowest, design, top; 10 m depth, 90 deg heading, a speed step):
+    every law of the design holds the steps without sustained oscillation, within the steady
+    specs, and a 10 m depth step commands the pitch limit."""
+    v = load_vehicle(_stretched(tmp_path) if vehicle == "stretched" else vehicle)
+    facts = vehicle_facts(v)
+    cfgs = design(v)
+    speeds = speed_grid(facts.low_speed, facts.design_speed, facts.top_speed, REDUCED_GRID.n_speeds)
+    check = check_design(v, cfgs, speeds, REDUCED_GRID)
+    assert len(check.steps) == 3 * 3 * 3
+    for row in check.steps:
+        where = f"{row.law} {row.dof} {row.step:g} at {row.speed:.3g} m/s: {row.reason}"
+        assert "limit_cycle" not in row.health and "reversals" not in row.health, where
+        assert abs(row.steady_error) <= row.steady_limit, where
+        assert row.overshoot <= 0.2, where
+        if row.dof == "depth" and row.speed >= cfgs[row.law].switching.u2:
+            assert row.max_pitch_deg >= 0.9 * 15.0, where
+    assert all(r.stable for r in check.loops)
+
+
+def _stretched(folder: Path) -> Path:
+    """REMUS 100 made 20 % longer (its mass and inertia recomputed from the hull, torpedo form)."""
+    text = (ROOT / "hybridauv/vehicle/data/remus100.toml").read_text().replace('name = "remus100"',
+                                                                               'name = "remus120"')
+    text, n = re.subn(r"^length = 1\.6 ", "length = 1.92 ", text, flags=re.M)
+    assert n == 2
+    path = folder / "remus120.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100", "remus100_matrix", "nps_auv2_mss",
+                                     "stretched"])
+def test_design_passes_its_own_checks_full_grid(vehicle, tmp_path):
+    """The full grid (>= 5 speeds, depth 1 and 10 m, heading 10 and 90 deg, a speed step) of
+    every law of the design: every check passes."""
+    v = load_vehicle(_stretched(tmp_path) if vehicle == "stretched" else vehicle)
+    check = check_design(v, design(v), vehicle_facts(v).check_speeds, FULL_GRID)
+    assert check.passed, "\n".join(f"{f.law} {f.dof} at {f.speed:.3g}: {f.reason}" for f in check.failures)
+
+
+def test_cli_design_shows_its_work_and_fails_with_one_line(tmp_path):
+    """`design` prints the DOF x speed table, writes design_report.md and its figure beside the
+    controllers; a vehicle whose rudder is too slow for its specs exits 7 with one line naming
+    the law, DOF and speed; --accept-failures exits 0 with that line as a warning."""
+    text = (ROOT / "hybridauv/vehicle/data/nps_auv2.toml").read_text()
+    rudder = 'time_constant = 0.1\ndescription = "rudder;'
+    assert text.count(rudder) == 1
+    slow = text.replace(rudder, 'time_constant = 0.1\nrate_limit_deg_s = 0.5\ndescription = "rudder;')
+    vehicle = tmp_path / "slow_rudder.toml"
+    vehicle.write_text(slow.replace('name = "nps_auv2"', 'name = "slow_rudder"', 1))
+    out = tmp_path / "ctl"
+    res = CliRunner().invoke(main, ["design", str(vehicle), "--out", str(out)])
+    assert res.exit_code == ExitCode.DESIGN_FAILED, res.output
+    errors = [line for line in res.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and re.search(r"the (msc|splane|pid) design fails its \w+ check at [0-9.]+ m/s",
+                                          errors[0]), res.stderr
+    assert "Traceback" not in res.output
+    assert re.search(r"^law\s+DOF\s+u m/s\s+wn T", res.stdout, flags=re.M)
+    assert {p.name for p in out.iterdir()} >= {"design_report.md", "design_steps.png", "msc_slow_rudder.toml"}
+    report = (out / "design_report.md").read_text()
+    assert "FAILED" in report and "| law | DOF |" in report and "## Failed checks" in report
+    header = (out / "pid_slow_rudder.toml").read_text().split("\n\n")[0]
+    assert "a test checks" not in header and "design_report.md" in header
+    res = CliRunner().invoke(main, ["design", str(vehicle), "--out", str(out), "--accept-failures"])
+    assert res.exit_code == 0 and "warning:" in res.stderr and "fails its" in res.stderr
