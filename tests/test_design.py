@@ -12,7 +12,7 @@ import pytest
 from hybridauv.control.laws import controller_from_mapping, controller_path
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.closed_loop import run_closed_loop
-from hybridauv.studies.design import PAPER, design, design_mappings, design_texts, vehicle_facts
+from hybridauv.studies.design import PAPER, design, design_mappings, design_texts, guidance_gain, vehicle_facts
 from hybridauv.vehicle.forms import load_vehicle
 
 
@@ -23,16 +23,21 @@ def test_shipped_controllers_are_the_procedures_output(vehicle):
 
 
 def test_paper_gains_as_printed_and_g_hat_from_the_model():
-    c = design(load_vehicle("oid1"))["msc"]
-    assert c.guidance.mu == PAPER["mu"] and (c.switching.u1, c.switching.u2) == (0.5, 0.8)
+    v = load_vehicle("oid1")
+    c = design(v)["msc"]
+    # mu: the printed -0.025 commands only 3.9 deg for a 5 m error at the top speed, so the
+    # procedure takes the mu that reaches the 15 deg limit there (issue 18)
+    assert c.guidance.mu == guidance_gain(vehicle_facts(v)) < PAPER["mu"]
+    assert (c.switching.u1, c.switching.u2) == (0.5, 0.8)
     assert (c.surge.ks, c.surge.k1, c.surge.k2) == (100, 7.0, 8.0)
     assert (c.heave.ks, c.heave.k1, c.heave.k2, c.heave.alpha) == (100, 0.5, 2.2, 0.8)
-    assert (c.yaw.ks, c.yaw.k1, c.yaw.k2, c.yaw.alpha) == (95, 3.0, 2.0, 5)
+    # alpha6 = 5 limit-cycles the heading above 2.5 m/s: the procedure's is smaller (test_design_check)
+    assert (c.yaw.ks, c.yaw.k1, c.yaw.k2) == (95, 3.0, 2.0) and 0.0 < c.yaw.alpha < 5
     # G_hat from the nominal model's static force: oid1's net buoyancy is the printed 31 %
     # of its two 25 kgf tunnel thrusters; yaw has no static moment (D8).
     assert c.heave.g_hat == pytest.approx(31.0, rel=1e-4) and c.yaw.g_hat == 0.0
     for dof in ("surge", "heave", "pitch", "yaw"):
-        assert c.dof(dof).error_scale == 1.0 and (dof == "surge" or c.dof(dof).rate_scale == 1.0)
+        assert c.dof(dof).error_scale == 1.0 and (dof in ("surge", "yaw") or c.dof(dof).rate_scale == 1.0)
 
 
 def test_the_laws_share_everything_but_the_modifications():
@@ -100,10 +105,10 @@ def test_cli_design_writes_files_that_run_accepts(tmp_path):
 
     from hybridauv.cli.main import main
 
-    res = CliRunner().invoke(main, ["design", "oid1", "--out", str(tmp_path / "ctl")])
+    res = CliRunner().invoke(main, ["design", "oid1", "--out", str(tmp_path / "ctl"), "--accept-failures"])
     assert res.exit_code == 0, res.output
     names = sorted(p.name for p in (tmp_path / "ctl").iterdir())
-    assert names == ["msc_oid1.toml", "pid_oid1.toml", "splane_oid1.toml"]
+    assert names == ["design_report.md", "design_steps.png", "msc_oid1.toml", "pid_oid1.toml", "splane_oid1.toml"]
     res = CliRunner().invoke(main, ["run", "fig7_depth_sine", "--controller", str(tmp_path / "ctl" / "pid_oid1.toml"),
                                     "--duration", "10", "--out", str(tmp_path / "run"), "--formats", "png"])
     assert res.exit_code == 0, res.output

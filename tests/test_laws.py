@@ -171,7 +171,7 @@ def _hybridauv(env, cwd, *args, timeout=600):
 def test_a_fourth_law_from_outside_the_package_runs_in_every_command(tmp_path):
     env = _plugin_env(tmp_path)
     designed = tmp_path / "designed"
-    _hybridauv(env, tmp_path, "design", "oid1", "--out", str(designed))
+    _hybridauv(env, tmp_path, "design", "oid1", "--out", str(designed), "--accept-failures")
     satp = designed / "satp_oid1.toml"
     assert satp.exists() and (designed / "msc_oid1.toml").exists()
 

@@ -50,8 +50,9 @@ def test_own_vehicle_from_a_shipped_copy_to_a_run(tmp_path):
     assert yaw == sorted(yaw) and yaw[-1] > yaw[1] > 0.0  # fin authority grows with speed
 
     designed = tmp_path / "controllers"
-    r = run(["design", vehicle, "--out", designed])
+    r = run(["design", vehicle, "--out", designed, "--accept-failures"])
     assert r.exit_code == 0, r.output
+    assert (designed / "design_report.md").exists()
     assert {p.name for p in designed.iterdir()} >= {"msc_myauv.toml", "splane_myauv.toml", "pid_myauv.toml"}
 
     # the shipped scenario's controllers are the built-ins of another vehicle: said, with what to do

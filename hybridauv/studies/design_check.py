@@ -248,9 +248,17 @@ def hull_linearisation(hull: _Hull, speed: float) -> dict:
     return out
 
 
-def loop_gains(cfg, dof: str, speed: float, authority: float) -> tuple[float, float, float]:
+#: The laws whose small-signal linearisation :func:`loop_gains` knows (a law registered from
+#: outside is checked by its simulated steps only).
+LINEARISED_LAWS = ("msc", "splane", "pid")
+
+
+def loop_gains(cfg, dof: str, speed: float, authority: float) -> tuple[float, float, float] | None:
     """(Kp N per unit, Kd N per unit/s, Ki N per unit s) of the law linearised at zero error
-    (h(s) ~ s / 2), on ``authority`` (N, N m) of the DOF at ``speed``."""
+    (h(s) ~ s / 2), on ``authority`` (N, N m) of the DOF at ``speed``; None for a law not in
+    :data:`LINEARISED_LAWS`."""
+    if cfg.kind not in LINEARISED_LAWS:
+        return None
     d = cfg.dof(dof)
     scale = d.force_scale
     es, rs = d.error_scale, d.rate_scale
@@ -416,6 +424,8 @@ def loop_check(vehicle, cfg, speed: float, hull: _Hull | None = None, stack: Con
         mass, damping, stiffness = lin[dof]
         m, d_ii = float(mass[-1, -1]), float(damping[-1, -1])
         gains = loop_gains(cfg, dof, speed, float(authority[i]))
+        if gains is None:
+            continue
         stable, radius, upper, lower, pm = loop_margins(mass, damping, stiffness, _lag(vehicle, cfg, dof, speed),
                                                         gains, period, dof == "surge")
         # the small-signal natural frequency and damping of the DOF (continuous, the law's
