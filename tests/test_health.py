@@ -18,6 +18,9 @@ from hybridauv.core.errors import ExitCode
 
 ROOT = Path(__file__).resolve().parents[1]
 OID1 = ROOT / "hybridauv/vehicle/data/oid1.toml"
+#: The controllers the issue's failing runs flew (main before issue 18's design checks): the
+#: shipped ones, designed and checked across the speed envelope, no longer fail these runs.
+BEFORE = ROOT / "tests/data/before_issue18"
 
 
 def run(args):
@@ -63,44 +66,53 @@ def failed(folder: Path, label: str) -> set[str]:
 def test_oid1_shipped_msc_at_3ms_heading_step_is_a_limit_cycle_at_the_rudder_limit(tmp_path):
     sc = step_scenario(tmp_path, "oid1_heading_3ms", 3.0, "heading", 200.0)
     out = tmp_path / "out"
-    r = run(["run", sc, "--controller", "msc", "--out", out, "--formats", "png", "--strict"])
+    r = run(["run", sc, "--controller", BEFORE / "msc_oid1.toml", "--out", out, "--formats", "png", "--strict"])
     assert r.exit_code == ExitCode.UNHEALTHY, r.output
-    assert {"limit_cycle(heading)", "at_limit(rudder)"} <= failed(out, "msc")
-    cycle = next(f for f in health_of(out, "msc")["failures"] if f["check"] == "limit_cycle")
+    label = "msc_oid1"
+    assert {"limit_cycle(heading)", "at_limit(rudder)"} <= failed(out, label)
+    cycle = next(f for f in health_of(out, label)["failures"] if f["check"] == "limit_cycle")
     assert cycle["value"] > 10.0  # deg: the +-17 deg cycle of the issue, not a wobble
-    rudder = next(f for f in health_of(out, "msc")["failures"] if f["subject"] == "rudder")
+    rudder = next(f for f in health_of(out, label)["failures"] if f["subject"] == "rudder")
     assert rudder["value"] > 80.0  # % of the run at full deflection
-    warnings = [line for line in r.stderr.splitlines() if line.startswith("warning: oid1_heading_3ms/msc:")]
-    assert len(warnings) == len(health_of(out, "msc")["failures"])  # one line per failed check
+    warnings = [line for line in r.stderr.splitlines() if line.startswith(f"warning: oid1_heading_3ms/{label}:")]
+    assert len(warnings) == len(health_of(out, label)["failures"])  # one line per failed check
     assert any("sustained oscillation in heading" in w for w in warnings)
     assert r.stderr.strip().splitlines()[-1].startswith("error: 1 unhealthy run")
     metrics = pd.read_csv(out / "metrics.csv")
     assert set(metrics["health"]) == {";".join(f"{f['check']}({f['subject']})"
-                                               for f in health_of(out, "msc")["failures"])}
+                                               for f in health_of(out, label)["failures"])}
     report = (out / "report.md").read_text()
     assert report.splitlines()[0].endswith("with 1 unhealthy run")
-    assert "**msc unhealthy**: sustained oscillation in heading" in report
+    assert f"**{label} unhealthy**: sustained oscillation in heading" in report
+
+
+def test_oid1_designed_msc_at_3ms_heading_step_is_healthy(tmp_path):
+    sc = step_scenario(tmp_path, "oid1_heading_3ms", 3.0, "heading", 200.0)
+    out = tmp_path / "out"
+    r = run(["run", sc, "--controller", "msc", "--out", out, "--formats", "png", "--strict"])
+    assert r.exit_code == 0, r.output
+    assert health_of(out, "msc")["healthy"]
 
 
 def test_oid1_pid_on_fig6_flies_above_the_surface_and_says_so_without_strict_exit_0(tmp_path):
     out = tmp_path / "out"
-    r = run(["run", "fig6_speed_sine_depth", "--controller", "pid", "--duration", "100", "--out", out,
-             "--formats", "png"])
+    r = run(["run", "fig6_speed_sine_depth", "--controller", BEFORE / "pid_oid1.toml", "--duration", "100",
+             "--out", out, "--formats", "png"])
     assert r.exit_code == 0, r.output
-    assert {"above_surface(vehicle)", "at_limit(bow_plane)"} <= failed(out, "pid")
-    above = next(f for f in health_of(out, "pid")["failures"] if f["check"] == "above_surface")
+    assert {"above_surface(vehicle)", "at_limit(bow_plane)"} <= failed(out, "pid_oid1")
+    above = next(f for f in health_of(out, "pid_oid1")["failures"] if f["check"] == "above_surface")
     assert above["value"] > 0.5  # m above the surface
-    assert "warning: fig6_speed_sine_depth/pid: above the surface" in r.stderr
+    assert "warning: fig6_speed_sine_depth/pid_oid1: above the surface" in r.stderr
     assert "with 1 unhealthy run" in (out / "report.md").read_text().splitlines()[0]
 
 
 def test_remus100_shipped_msc_on_fig7_bangs_its_rudder(tmp_path):
     out = tmp_path / "out"
-    r = run(["run", "fig7_depth_sine", "--vehicle", "remus100", "--controller", "msc", "--duration", "120",
-             "--out", out, "--formats", "png", "--strict"])
+    r = run(["run", "fig7_depth_sine", "--vehicle", "remus100", "--controller", BEFORE / "msc_remus100.toml",
+             "--duration", "120", "--out", out, "--formats", "png", "--strict"])
     assert r.exit_code == ExitCode.UNHEALTHY, r.output
-    assert {"reversals(rudder)", "at_limit(rudder)"} <= failed(out, "msc")
-    reversals = next(f for f in health_of(out, "msc")["failures"] if f["check"] == "reversals"
+    assert {"reversals(rudder)", "at_limit(rudder)"} <= failed(out, "msc_remus100")
+    reversals = next(f for f in health_of(out, "msc_remus100")["failures"] if f["check"] == "reversals"
                      and f["subject"] == "rudder")
     assert reversals["value"] > 60.0  # per minute: the rudder reverses every control period or so
 
@@ -108,10 +120,10 @@ def test_remus100_shipped_msc_on_fig7_bangs_its_rudder(tmp_path):
 def test_oid1_splane_depth_step_at_1ms_has_not_settled_and_keeps_a_bias(tmp_path):
     sc = step_scenario(tmp_path, "oid1_depth_1ms", 1.0, "depth", 200.0)
     out = tmp_path / "out"
-    r = run(["run", sc, "--controller", "splane", "--out", out, "--formats", "png"])
+    r = run(["run", sc, "--controller", BEFORE / "splane_oid1.toml", "--out", out, "--formats", "png"])
     assert r.exit_code == 0, r.output
-    assert {"not_settled(depth)", "steady_bias(depth)"} <= failed(out, "splane")
-    bias = next(f for f in health_of(out, "splane")["failures"] if f["check"] == "steady_bias")
+    assert {"not_settled(depth)", "steady_bias(depth)"} <= failed(out, "splane_oid1")
+    bias = next(f for f in health_of(out, "splane_oid1")["failures"] if f["check"] == "steady_bias")
     assert abs(bias["value"]) > 2 * LIMITS.depth_band
 
 
@@ -138,15 +150,18 @@ def test_healthy_runs_pass_oid1_msc_fig7_at_2ms_and_a_depth_step(tmp_path):
     assert r.exit_code == 0, r.output
 
 
-def test_sweep_reports_the_3ms_msc_heading_limit_cycle(tmp_path):
+def test_sweep_shows_no_limit_cycle_at_the_top_speeds_under_any_law(tmp_path):
+    """Issue 18's done-when: the OID-I speed sweep has no limit cycle under any law (the
+    shipped MSC's +-17 deg heading cycle at 2.5-3 m/s is gone), and the sweep says so."""
     from hybridauv.studies.sweep import run_sweep, write_sweep
 
     health = []
-    records = run_sweep(speeds=(3.0,), laws=("msc",), health=health)
-    assert [h.label for h in health] == ["msc@3/depth", "msc@3/heading"]
-    assert "limit_cycle(heading)" in health[1].summary
+    records = run_sweep(speeds=(2.5, 3.0), health=health)
+    assert len(health) == 2 * 3 * 2
+    cycles = [h.label for h in health if any(f.check == "limit_cycle" for f in h.failures)]
+    assert cycles == []
     out = write_sweep(tmp_path, records, health=health)
-    assert out.unhealthy >= 1 and "unhealthy" in out.section.splitlines()[0]
+    assert "limit_cycle" not in out.section
 
 
 def test_a_diverged_run_is_not_judged_and_a_short_log_is_not_either():
@@ -185,12 +200,12 @@ def test_a_key_typo_in_a_scenario_gets_did_you_mean(tmp_path, text, expected):
 
 def test_montecarlo_counts_unhealthy_runs_per_check_and_strict_exits_6(tmp_path):
     out = tmp_path / "mc"
-    r = run(["montecarlo", "fig6_speed_sine_depth", "--controllers", "pid", "--runs", "2", "--seed", "1",
-             "--vary", "mass=normal(0, 0.5%)", "--duration", "100", "--workers", "0", "--no-progress",
+    r = run(["montecarlo", "fig6_speed_sine_depth", "--controllers", BEFORE / "pid_oid1.toml", "--runs", "2",
+             "--seed", "1", "--vary", "mass=normal(0, 0.5%)", "--duration", "100", "--workers", "0", "--no-progress",
              "--out", out, "--strict"])
     assert r.exit_code == ExitCode.UNHEALTHY, r.output
-    assert "warning: fig6_speed_sine_depth/pid: above_surface(vehicle) failed in 2 of 2 runs" in r.stderr
+    assert "warning: fig6_speed_sine_depth/pid_oid1: above_surface(vehicle) failed in 2 of 2 runs" in r.stderr
     runs = pd.read_csv(out / "runs.csv")
     assert all("above_surface(vehicle)" in cell for cell in runs["health"])
     summary = (out / "summary.md").read_text()
-    assert "with 2 unhealthy runs" in summary.splitlines()[0] and "pid: above_surface(vehicle) in 2 runs" in summary
+    assert "with 2 unhealthy runs" in summary.splitlines()[0] and "pid_oid1: above_surface(vehicle) in 2 runs" in summary

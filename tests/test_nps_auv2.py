@@ -641,9 +641,9 @@ def test_closed_loop_depth_step(nps, nps_configs, name):
 def test_msc_pitch_with_the_yaw_exponent_limit_cycles(nps, nps_configs):
     """Why the procedure gives pitch the vertical plane's alpha3 = 0.8, not yaw's alpha6 = 5:
     with alpha5 = 5 the MSC's pitch feedback is exp(5 u_n^2) = 95 x the S-plane's at 1.8 m/s
-    (u_ref = the 1.885 m/s maximum), and the planes limit-cycle over their +-20 deg at the
-    control period; the drag costs speed and the depth step settles short. The shipped MSC
-    (alpha5 = 0.8) holds the planes still."""
+    (u_ref = the 1.885 m/s maximum), and the planes limit-cycle over most of their +-20 deg at
+    the control period (within the feedback bound Ks that every law shares, issue 18); the
+    drag costs speed and the depth step settles short. The shipped MSC holds the planes still."""
     from hybridauv.control.laws import controller_from_mapping
     from hybridauv.simulation.closed_loop import run_closed_loop
 
@@ -653,7 +653,7 @@ def test_msc_pitch_with_the_yaw_exponent_limit_cycles(nps, nps_configs):
     logs = {k: run_closed_loop(nps, c, (DESIGN_SPEED, 0.0, 5.0), 400.0, nu0=[DESIGN_SPEED, 0, 0, 0, 0, 0])
             for k, c in (("alpha5", stiff), ("shipped", nps_configs["msc_nps_auv2"]))}
     late = logs["alpha5"].t >= 300.0
-    assert np.ptp(logs["alpha5"]["cmd_stern_plane"][late]) >= math.radians(35.0)
+    assert np.ptp(logs["alpha5"]["cmd_stern_plane"][late]) >= math.radians(20.0)
     assert np.ptp(logs["shipped"]["cmd_stern_plane"][late]) <= math.radians(1.0)
     assert logs["alpha5"]["u"][late].mean() < logs["shipped"]["u"][late].mean() - 0.05
 
