@@ -31,12 +31,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..actuators.models import build_actuators, command_limits
+from ..actuators.models import PROPELLER, build_actuators, command_limits
 from ..allocation.switching import SWITCH_SMOOTH, _switching_weight_kernel
 from ..analysis.health import HealthLimits, run_health
 from ..analysis.metrics import step_metrics
 from ..control.laws import law_module
-from ..core.state import ACTUATORS_START, NU_START
+from ..core.state import ACTUATORS_START, N_MEAS, NU_START
 from ..scenarios.runner import dof_actuators
 from ..simulation.closed_loop import run_closed_loop
 from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
@@ -44,7 +44,7 @@ from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack
 
 __all__ = ["DesignSpecs", "SPECS", "DESIGN_TARGET", "CheckGrid", "FULL_GRID", "REDUCED_GRID", "LoopRow", "CheckRow",
-           "DesignCheck", "speed_grid", "top_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_verdict", "loop_gains", "loop_check", "settling_limit",
+           "DesignCheck", "speed_grid", "top_speed", "SPEED_BISECTIONS", "surge_acceleration", "full_thrust_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_verdict", "loop_gains", "loop_check", "settling_limit",
            "step_check", "check_design", "START_DEPTH"]
 
 #: m, the depth every check starts from (deep enough that a 10 m step up or down stays far
@@ -186,10 +186,40 @@ def speed_grid(low: float, design_speed: float, top: float, n: int = SPECS.n_spe
     return tuple(float(u) for u in np.concatenate([lo, hi]))
 
 
+#: Bisection steps of the full-thrust speed (the bracket [0, envelope max_speed] shrinks 2^-40).
+SPEED_BISECTIONS = 40
+
+
+def surge_acceleration(plant, u: float, commands: np.ndarray) -> float:
+    """du/dt (m/s^2) straight and level at ``u`` with the actuators at ``commands``."""
+    x = initial_state(plant, eta=[0, 0, 10.0, 0, 0, 0], nu=[u, 0, 0, 0, 0, 0], actuators=commands)
+    out = np.zeros_like(x)
+    _plant_rhs(plant, x, commands, np.zeros(3), _make_workspace(x.shape[0]), out)
+    return float(out[6])
+
+
+def full_thrust_speed(vehicle, plant=None) -> float:
+    """Steady surge speed, m/s, with every propeller at its rpm limit and the other actuators
+    at rest (bisection on du/dt = 0 in [0, envelope.max_speed]); nan without a propeller."""
+    plant = plant or build_plant(vehicle)
+    act = build_actuators(vehicle)
+    props = [j for j in range(plant.n_act) if int(act.kind[j]) == PROPELLER]
+    if not props:
+        return float("nan")
+    cmd = np.zeros(plant.n_act)
+    for j in props:
+        cmd[j] = act.cmd_max[j]
+    lo, hi = 0.0, float(vehicle.envelope.max_speed)
+    if surge_acceleration(plant, hi, cmd) > 0.0:
+        return hi  # faster than the envelope allows
+    for _ in range(SPEED_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if surge_acceleration(plant, mid, cmd) > 0.0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def top_speed(vehicle, specs: DesignSpecs = SPECS, plant=None) -> float:
     """m/s: the top checked speed, ``top_share`` x the speed at full thrust."""
-    from .vehicle_report import full_thrust_speed  # vehicle_report reads the design's facts
-
     return specs.top_share * full_thrust_speed(vehicle, plant)
 
 
@@ -401,7 +431,7 @@ def _lag(vehicle, cfg, dof: str, speed: float) -> float:
 
 def authority_at(stack: ControlStack, speed: float) -> np.ndarray:
     """(6,) the stack's authority per DOF straight and level at ``speed`` (N, N m)."""
-    meas = np.zeros(12)
+    meas = np.zeros(N_MEAS)
     meas[2], meas[6] = START_DEPTH, speed
     return stack.authority(meas)
 
@@ -553,7 +583,7 @@ def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: f
     ``speed``; its verdict against the specs (module doc). ``limits_cache``: settling limits
     by (dof, step, speed), shared by the laws (the limit is the vehicle's, not the law's)."""
     period = float(cfg.controller.control_period)
-    meas = np.zeros(12)
+    meas = np.zeros(N_MEAS)
     meas[2], meas[6] = START_DEPTH, speed
     authority = stack.authority(meas)
     ref0 = np.array([speed, 0.0, START_DEPTH])

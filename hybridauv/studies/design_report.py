@@ -131,15 +131,16 @@ def plot_design_steps(check: DesignCheck, path: Path, formats=("png",)) -> list[
                 continue
             largest = max(abs(r.step) for r in steps)
             for r in steps:
-                if abs(r.step) != largest or r.t is None:
+                # the largest step of each speed (a speed step's size is its own at each speed)
+                if (response != "speed" and abs(r.step) != largest) or r.t is None:
                     continue
                 scale = r.step if response != "heading" else math.radians(r.step)
                 y0 = r.response[0]
                 ax.plot(r.t, (r.response - y0) / scale, label=f"{r.speed:.3g} m/s" + ("" if r.passed else " FAIL"))
             ax.axhline(1.0, color="k", lw=0.6)
             ax.axhline(1.0 + SPECS.max_overshoot, color="grey", lw=0.6, ls="--")
-            ax.set_title(f"{law}: {response} step {largest:g} {'share' if response == 'speed' else _UNITS[response]}",
-                         fontsize=9)
+            size = "+-20 %" if response == "speed" else f"{largest:g} {_UNITS[response]}"
+            ax.set_title(f"{law}: {response} step {size}", fontsize=9)
             ax.set_xlabel("t [s]")
             ax.set_ylabel("response / step")
             ax.legend(fontsize=7)

@@ -14,18 +14,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..actuators.models import PROPELLER, build_actuators
+from ..actuators.models import build_actuators
 from ..allocation.distribution import allocation_masks
 from ..control.config import Allocation
-from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
+from ..simulation.plant import build_plant
 from .design import DOF_INDEX, PAPER, _actuator_groups, _authority
+# the full-thrust speed is also the top of the design's checked envelope: defined there
+from .design_check import SPEED_BISECTIONS, full_thrust_speed, surge_acceleration
 
 __all__ = ["SPEED_BISECTIONS", "VehicleSummary", "surge_acceleration", "full_thrust_speed",
            "vehicle_summary", "summary_lines"]
-
-#: Bisection steps of the full-thrust speed (the bracket [0, envelope max_speed] shrinks 2^-40).
-SPEED_BISECTIONS = 40
-
 
 @dataclass(frozen=True)
 class VehicleSummary:
@@ -43,34 +41,6 @@ class VehicleSummary:
     max_depth: float
     authority: dict
     allocation: dict
-
-
-def surge_acceleration(plant, u: float, commands: np.ndarray) -> float:
-    """du/dt (m/s^2) straight and level at ``u`` with the actuators at ``commands``."""
-    x = initial_state(plant, eta=[0, 0, 10.0, 0, 0, 0], nu=[u, 0, 0, 0, 0, 0], actuators=commands)
-    out = np.zeros_like(x)
-    _plant_rhs(plant, x, commands, np.zeros(3), _make_workspace(x.shape[0]), out)
-    return float(out[6])
-
-
-def full_thrust_speed(vehicle, plant=None) -> float:
-    """Steady surge speed, m/s, with every propeller at its rpm limit and the other actuators
-    at rest (bisection on du/dt = 0 in [0, envelope.max_speed]); nan without a propeller."""
-    plant = plant or build_plant(vehicle)
-    act = build_actuators(vehicle)
-    props = [j for j in range(plant.n_act) if int(act.kind[j]) == PROPELLER]
-    if not props:
-        return float("nan")
-    cmd = np.zeros(plant.n_act)
-    for j in props:
-        cmd[j] = act.cmd_max[j]
-    lo, hi = 0.0, float(vehicle.envelope.max_speed)
-    if surge_acceleration(plant, hi, cmd) > 0.0:
-        return hi  # faster than the envelope allows
-    for _ in range(SPEED_BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if surge_acceleration(plant, mid, cmd) > 0.0 else (lo, mid)
-    return 0.5 * (lo + hi)
 
 
 def vehicle_summary(vehicle, speeds=None) -> VehicleSummary:
