@@ -161,8 +161,9 @@ def test_huge_control_period_names_the_control_period(tmp_path):
 
 
 def test_msc_speed_gain_overflow_is_refused_at_alpha(tmp_path):
-    ctrl = _edited(DATA / "control/data/msc_oid1.toml", tmp_path / "c.toml", r"alpha = 5\.0.*",
-                   "alpha = 1e6")
+    # the printed alpha6 = 5 of the controllers before issue 18 (tests/data/before_issue18), made absurd
+    ctrl = _edited(Path(__file__).parent / "data/before_issue18/msc_oid1.toml", tmp_path / "c.toml",
+                   r"alpha = 5\.0.*", "alpha = 1e6")
     r = invoke(["run", "fig7_depth_sine", "--controller", ctrl, "--duration", "10", "--out", tmp_path / "o"])
     assert_bad_input(r, ".alpha = 1e+06", "overflows")
 

@@ -43,14 +43,16 @@ def test_stuck_bow_plane_aware_tracks_depth_unaware_does_not(bow):
         a, u = runs[f"{law}_aware"], runs[f"{law}_unaware"]
         assert a.diverged is None and u.diverged is None
         ea, eu = _rms_after(a, "depth", t0), _rms_after(u, "depth", t0)
-        # measured (600 s, no noise, from trim): aware 1.06 / 1.04 / 1.04 m, unaware 7.29 / 3.63 / 17.3 m
-        assert ea < 1.6 and ea < 0.5 * eu, (law, ea, eu)
+        # measured (600 s, no noise, from trim; issue 18's checked designs): aware 0.31 / 0.32 / 0.32 m,
+        # unaware 0.74 / 0.61 / 0.61 m (before them: aware 1.06 / 1.04 / 1.04, unaware 7.29 / 3.63 / 17.3)
+        assert ea < 1.6 and ea < 0.6 * eu, (law, ea, eu)
         m = run_fault_metrics(sc, a, OID1)
         assert 0.0 < m["detection_time"] <= 15.0 and m["false_alarms"] == 0.0
         assert m["true_residual_rms_M"] < 0.05 * a.config.pitch.force_scale  # pitch first: met
         mu = run_fault_metrics(sc, u, OID1)
         assert math.isnan(mu.get("detection_time", math.nan))  # no detector in today's stack
-        assert mu["wrong_sign_pitch_steps"] > 100 >= m["wrong_sign_pitch_steps"]
+        # measured: unaware 73 / 55 / 55 steps pitching the wrong way, aware 12 / 13 / 12
+        assert mu["wrong_sign_pitch_steps"] > 3 * m["wrong_sign_pitch_steps"], (law, mu, m)
 
 
 def test_before_the_fault_aware_and_unaware_fly_the_same(bow):

@@ -655,7 +655,7 @@ def test_msc_pitch_with_the_yaw_exponent_limit_cycles(nps, nps_configs):
     late = logs["alpha5"].t >= 300.0
     assert np.ptp(logs["alpha5"]["cmd_stern_plane"][late]) >= math.radians(20.0)
     assert np.ptp(logs["shipped"]["cmd_stern_plane"][late]) <= math.radians(1.0)
-    assert logs["alpha5"]["u"][late].mean() < logs["shipped"]["u"][late].mean() - 0.05
+    assert logs["alpha5"]["u"][late].mean() < logs["shipped"]["u"][late].mean() - 0.015
 
 
 @pytest.mark.parametrize("name", NPS_CONTROLLERS)
