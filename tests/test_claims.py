@@ -59,7 +59,7 @@ def test_claim_against_another_metric_of_the_same_run():
              ("splane", "rms_error_falling", 0.1), ("splane", "rms_error_rising", 0.2))]
     out = {c.claim.variant: c for c in evaluate_claims(sc, rows) if c.claim.other_metric}
     assert out["msc"].verdict == "confirmed" and "rms_error_rising 0.1" in out["msc"].evidence
-    assert out["splane"].verdict == "not confirmed"
+    assert out["splane"].verdict == "contradicted"
 
 
 @pytest.mark.parametrize("claim,needle", [
@@ -122,7 +122,16 @@ def test_a_difference_within_the_tolerance_confirms_nothing():
     rows = [MetricRow(sc.name, "msc", "msc", "depth", "rms_error", close, "m"),
             MetricRow(sc.name, "splane", "splane", "depth", "rms_error", 0.3, "m")]
     (out,) = evaluate_claims(sc, rows)
-    assert out.verdict == "not confirmed" and "≈" in out.evidence
+    assert out.verdict == "indistinguishable" and "≈" in out.evidence
+    # Below the absolute floor (1 cm of depth) a 40 % difference is no evidence either.
+    rows = [MetricRow(sc.name, "msc", "msc", "depth", "rms_error", 0.003, "m"),
+            MetricRow(sc.name, "splane", "splane", "depth", "rms_error", 0.005, "m")]
+    (out,) = evaluate_claims(sc, rows)
+    assert out.verdict == "indistinguishable"
+    rows = [MetricRow(sc.name, "msc", "msc", "depth", "rms_error", 0.5, "m"),
+            MetricRow(sc.name, "splane", "splane", "depth", "rms_error", 0.3, "m")]
+    (out,) = evaluate_claims(sc, rows)
+    assert out.verdict == "contradicted"
     rows[0] = MetricRow(sc.name, "msc", "msc", "depth", "rms_error", 0.2, "m")
     (out,) = evaluate_claims(sc, rows)
     assert out.verdict == "confirmed"

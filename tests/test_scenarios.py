@@ -12,6 +12,7 @@ from click.testing import CliRunner
 
 from hybridauv.analysis.outputs import Timings, write_experiment
 from hybridauv.analysis.report import evaluate_claims, run_metrics
+from hybridauv.analysis.verdicts import VERDICTS
 from hybridauv.cli.main import main
 from hybridauv.core.errors import ConfigError
 from hybridauv.scenarios.runner import prepare, run_scenario, sensor_noise
@@ -110,7 +111,7 @@ def test_report_is_generated_from_runs(tmp_path):
     assert rms_msc == pytest.approx(np.sqrt(np.trapezoid(err**2, results[1].log.t) / results[1].log.t[-1]), rel=1e-6)
     report = (tmp_path / "fig7" / "report.md").read_text()
     for c in out.claims:
-        assert c.claim.text in report and c.verdict in ("confirmed", "not confirmed", "partly confirmed", "not evaluated")
+        assert c.claim.text in report and c.verdict in VERDICTS
     holds = metrics.query("variant == 'msc' and metric == 'eq16_holds_fraction'")["value"].item()
     assert 0.0 <= holds <= 1.0 and (tmp_path / "fig7" / "eq16_margin.png").exists()
     assert metrics.query("variant == 'splane' and metric == 'eq16_holds_fraction'").empty  # MSC only
@@ -128,7 +129,7 @@ def test_claim_verdict_follows_the_numbers():
     assert verdicts["depth", "rms_error"] == "confirmed"
     rows[0] = MetricRow(sc.name, "msc", "msc", "depth", "rms_error", 0.5, "m")
     verdicts = {(c.claim.dof, c.claim.metric): c.verdict for c in evaluate_claims(sc, rows)}
-    assert verdicts["depth", "rms_error"] == "not confirmed"
+    assert verdicts["depth", "rms_error"] == "contradicted"
 
 
 def test_output_folder_is_not_mixed(tmp_path):

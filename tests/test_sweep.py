@@ -13,13 +13,25 @@ from hybridauv.studies.sweep import SPEEDS, SweepRecord, run_one, sweep_claims, 
 from hybridauv.vehicle.forms import load_vehicle
 
 
-def _records(msc, splane):
+def _records(msc, splane, metrics=("iae", "overshoot", "iae_distance")):
     out = []
     for law, values in (("msc", msc), ("splane", splane), ("pid", splane)):
         for speed, v in zip(SPEEDS, values):
             for dof in ("depth", "heading"):
-                out.append(SweepRecord(speed, law, dof, "iae", v, "m s"))
+                for metric in metrics:
+                    # IAE large enough to clear the floors; overshoot as a fraction of the step
+                    scale = {"iae": 100.0, "overshoot": 0.2, "iae_distance": 100.0 * speed, "settling_time": 30.0}[metric]
+                    out.append(SweepRecord(speed, law, dof, metric, v * scale, "x"))
     return out
+
+
+def _verdicts(records, u_design=2.0):
+    return {c.claim.text: c.verdict for c in sweep_claims(records, u_design)}
+
+
+def _one(verdicts, *words):
+    (hit,) = [v for text, v in verdicts.items() if all(w in text for w in words)]
+    return hit
 
 
 def test_sweep_covers_the_band_and_the_top_speed():
@@ -27,28 +39,47 @@ def test_sweep_covers_the_band_and_the_top_speed():
 
 
 def test_claims_follow_the_data():
-    flat_msc = [1.0, 1.1, 1.0, 1.05, 1.0, 1.1]
-    degrading = [3.0, 2.0, 1.2, 1.2, 2.0, 3.0]
-    got = {(c.claim.dof, i % 3): c.verdict for i, c in enumerate(sweep_claims(_records(flat_msc, degrading)))}
-    assert got[("depth", 0)] == "confirmed"  # the MSC's spread is smaller
-    assert got[("depth", 1)] == "confirmed"  # and it is better at every speed
-    assert got[("depth", 2)] == "confirmed"  # the S-plane degrades at both ends
-    # The other way round, the same claims are refuted.
-    got = {(c.claim.dof, i % 3): c.verdict for i, c in enumerate(sweep_claims(_records(degrading, flat_msc)))}
-    assert got[("heading", 0)] == "not confirmed" and got[("heading", 2)] == "not confirmed"
-    assert got[("heading", 1)] == "not confirmed"  # worse at every speed
-    diverged = _records([math.nan] + flat_msc[1:], degrading)
-    assert sweep_claims(diverged)[0].verdict == "not evaluated"
+    flat_msc = [1.0, 1.1, 1.0, 1.05, 1.0, 1.02]
+    # fine up to the design speed (2 m/s), worse above it: the paper's one-sided argument
+    degrading_above = [1.2, 1.2, 1.2, 1.2, 2.0, 3.0]
+    got = _verdicts(_records(flat_msc, degrading_above))
+    assert _one(got, "S-plane's depth step degrades", "overshoot") == "confirmed"
+    assert _one(got, "S-plane's heading step degrades", "IAE per distance") == "confirmed"
+    assert _one(got, "MSC holds its depth step", "overshoot") == "confirmed"
+    assert _one(got, "MSC's depth step is better", "(IAE)") == "confirmed"
+    # The other way round: a flat S-plane has not degraded (within the tolerance), the MSC has.
+    got = _verdicts(_records(degrading_above, flat_msc))
+    assert _one(got, "S-plane's depth step degrades", "overshoot") == "indistinguishable"
+    assert _one(got, "MSC holds its heading step", "overshoot") == "contradicted"
+    assert _one(got, "MSC's heading step is better", "(IAE)") == "contradicted"
+    diverged = _records([math.nan] + flat_msc[1:], degrading_above)
+    assert _one(_verdicts(diverged), "MSC's depth step is better", "(IAE)") == "not evaluated"
+
+
+def test_degradation_is_one_sided():
+    """A law that is worse at low speed and better above its design speed has not degraded
+    (the old max/min spread over speed called it the worse law)."""
+    msc = [1.0] * 6
+    improving = [3.0, 2.5, 2.0, 1.5, 1.0, 0.8]  # worse at low speed, better above 2 m/s
+    got = _verdicts(_records(msc, improving))
+    for dof in ("depth", "heading"):
+        assert _one(got, f"S-plane's {dof} step degrades", "overshoot") == "contradicted"
+    # Within the tolerance is "holds" for the MSC, "indistinguishable" for a claimed degradation.
+    got = _verdicts(_records(msc, [1.0, 1.0, 1.0, 1.0, 1.0, 1.02]))
+    assert _one(got, "S-plane's depth step degrades", "overshoot") == "indistinguishable"
+    assert _one(got, "MSC holds its depth step", "overshoot") == "confirmed"
+    assert _one(got, "MSC's depth step is better", "(IAE)") == "indistinguishable"
 
 
 def test_csv_is_long_format(tmp_path):
-    recs = _records([1.0] * 6, [2.0] * 6)
+    recs = _records([1.0] * 6, [2.0] * 6, metrics=("iae", "overshoot", "iae_distance", "settling_time"))
     rows = list(csv.reader(io.StringIO(sweep_csv(recs))))
     assert rows[0] == ["speed", "controller", "dof", "metric", "value", "unit"]
     assert len(rows) == 1 + len(recs) and float(rows[1][0]) == SPEEDS[0]
     out = write_sweep(tmp_path, recs)
     assert (tmp_path / "speed_sweep" / "sweep.csv").exists() and (tmp_path / "speed_sweep" / "sweep.png").exists()
-    assert len(out.claims) == 6 and "speed_sweep" in out.section
+    # per DOF: degrades / holds x (overshoot, IAE per distance), better at every speed x (IAE, overshoot)
+    assert len(out.claims) == 12 and "speed_sweep" in out.section
 
 
 def test_one_run_of_the_sweep_settles():

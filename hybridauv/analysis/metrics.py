@@ -834,6 +834,7 @@ def squared_integral(t, signal) -> float:
 #: ``{u}`` (e.g. ``METRIC_UNITS["iae"].format(u="m")`` -> ``"m s"``).
 METRIC_UNITS: Mapping[str, str] = MappingProxyType({
     "iae": "{u} s",
+    "iae_distance": "{u} m",  # IAE x speed (the speed sweep)
     "rms_error": "{u}",
     "max_abs_error": "{u}",
     "lag": "s",

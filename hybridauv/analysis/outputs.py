@@ -31,7 +31,7 @@ from .report import (
     scenario_section,
 )
 
-__all__ = ["MANIFEST", "Timings", "ExperimentOutput", "health_column", "evaluate_reading",
+__all__ = ["MANIFEST", "Timings", "ExperimentOutput", "health_column", "run_configs", "evaluate_reading",
            "write_experiment", "experiment_health", "stability_margins", "margin_rows",
            "write_reproduction"]
 
@@ -100,15 +100,21 @@ def _rows_csv(rows: list[MetricRow], health: dict[tuple[str, str], str] | None =
 def _claims_csv(claims: list[ClaimResult], reading: str = "") -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["scenario", "reading", "panel", "claim", "dof", "metric", "verdict", "evidence"])
+    w.writerow(["scenario", "reading", "panel", "claim", "dof", "metric", "kind", "verdict", "evidence", "reason",
+                "flag"])
     for c in claims:
-        w.writerow([c.scenario, reading, c.claim.panel, c.claim.text, c.claim.dof, c.claim.metric, c.verdict,
-                    c.evidence])
+        w.writerow([c.scenario, reading, c.claim.panel, c.claim.text, c.claim.dof, c.claim.metric, c.kind, c.verdict,
+                    c.evidence, c.reason, c.flag])
     return buf.getvalue()
 
 
 def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name.strip().lower())
+
+
+def run_configs(results) -> dict:
+    """Variant label -> the controller that ran (for the identical-law check of the claims)."""
+    return {r.label: r.config for r in results}
 
 
 def evaluate_reading(scenario, timings: Timings) -> tuple[list[MetricRow], list[ClaimResult]]:
@@ -119,7 +125,7 @@ def evaluate_reading(scenario, timings: Timings) -> tuple[list[MetricRow], list[
     results = run_scenario(scenario)
     rows = run_metrics(scenario, results)
     diverged = {r.label: r.diverged for r in results if r.diverged}
-    claims = evaluate_claims(scenario, rows, diverged)
+    claims = evaluate_claims(scenario, rows, diverged, run_configs(results))
     timings.second_reading += time.perf_counter() - t0
     return rows, claims
 
@@ -190,7 +196,7 @@ def _write_experiment(scenario, results, folder, timings, formats, relative_to, 
         rows += margin_rows(scenario.name, label, mg)
     diverged = {r.label: r.stopped for r in results if r.stopped}
     scenario_for_claims = scenario.model_copy(update={"claims": claims_for_variants(scenario, {r.label for r in results})})
-    claims = evaluate_claims(scenario_for_claims, rows, diverged)
+    claims = evaluate_claims(scenario_for_claims, rows, diverged, run_configs(results))
     timings.metrics += time.perf_counter() - t0
     second_claims = None
     if second is not None:

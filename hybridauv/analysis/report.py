@@ -19,9 +19,14 @@ import numpy as np
 from ..scenarios.schema import Claim, Constant, Scenario, Sinusoid, Step
 from . import metrics as m
 from .energy import ENERGY_METRICS, run_energy
+from .verdicts import (CONFIRMED, CONTRADICTED, INDISTINGUISHABLE, NOT_EVALUATED, NOT_TESTABLE, RELATION_SYMBOLS,
+                       RELATIVE_TOLERANCE, absolute_floor, combine, compare, compare_threshold, identical_law_reason,
+                       no_margin, tally,
+                       verdict_counts)
 
 __all__ = ["DOF_SIGNALS", "COMPARISON_TOLERANCE", "REVERSAL_DEADBAND", "MetricRow", "dof_metrics",
-           "metric_unit", "RUN_DOF", "run_metrics", "ClaimResult", "evaluate_claims",
+           "metric_unit", "RUN_DOF", "run_metrics", "CLAIM_KINDS", "ClaimResult", "claim_floor", "judge_claim", "evaluate_claims",
+           "unit_of", "headline_counts", "verdict_cell",
            "claims_for_variants", "markdown_metrics_table", "EQ16_NOTE", "SUMMARY_METRICS",
            "second_reading_cell", "scenario_section", "report_markdown"]
 
@@ -31,9 +36,9 @@ DOF_SIGNALS = {
     "heading": ("psi", "psi_d", True, "rad"),
     "depth": ("z", "z_d", False, "m"),
 }
-#: Relative difference below which two runs' metrics count as equal in a claim (model and
-#: metric uncertainty are larger than that; a 0.02 % "win" is no evidence either way).
-COMPARISON_TOLERANCE = 0.05
+#: Relative difference below which two runs' metrics count as equal in a claim
+#: (hybridauv.analysis.verdicts, where the absolute floors are too).
+COMPARISON_TOLERANCE = RELATIVE_TOLERANCE
 #: Command reversals smaller than this fraction of an actuator's range are ignored.
 REVERSAL_DEADBAND = 0.01
 
@@ -157,12 +162,26 @@ def run_metrics(scenario: Scenario, results) -> list[MetricRow]:
     return rows
 
 
+#: What a claim measures (claims.csv's ``kind``): a comparison of two runs, a threshold the
+#: paper's words give, or a threshold on a quantity our own tuning sets (Claim.basis).
+CLAIM_KINDS = ("comparison", "threshold", "threshold on our tuning")
+
+
 @dataclass(frozen=True)
 class ClaimResult:
     scenario: str
     claim: Claim
-    verdict: str  # "confirmed", "not confirmed", "not evaluated"
+    verdict: str  # one of hybridauv.analysis.verdicts.VERDICTS
     evidence: str  # the measured numbers
+    reason: str = ""  # why a claim is "not testable here"
+    flag: str = ""  # e.g. "no margin to fail: ..." (hybridauv.analysis.verdicts.no_margin)
+
+    @property
+    def kind(self) -> str:
+        """One of :data:`CLAIM_KINDS`."""
+        if self.claim.value is None:
+            return "comparison"
+        return "threshold on our tuning" if self.claim.basis == "our tuning" else "threshold"
 
 
 def _lookup(rows, variant, dof, metric):
@@ -172,46 +191,78 @@ def _lookup(rows, variant, dof, metric):
     return None
 
 
-def evaluate_claims(scenario: Scenario, rows: list[MetricRow], diverged: dict[str, str] | None = None) -> list[ClaimResult]:
-    """Check each claim of the scenario against the measured metrics."""
+def _metrics_window(scenario: Scenario) -> float:
+    """The time the metrics integrate over (s): the run after metrics_start."""
+    info = scenario.scenario
+    start = info.metrics_start or 0.0
+    return info.duration - start if start < info.duration else info.duration
+
+
+def claim_floor(claim: Claim, window: float) -> float:
+    """The absolute floor of a difference in ``claim``'s metric (verdicts.absolute_floor)."""
+    base = "J" if claim.dof == RUN_DOF else DOF_SIGNALS[claim.dof][3]
+    return absolute_floor(metric_unit(claim.metric, claim.dof), base, window)
+
+
+def judge_claim(scenario: str, c: Claim, rows: list[MetricRow], floor: float,
+                diverged: dict[str, str] | None = None) -> ClaimResult:
+    """One claim judged on ``rows`` with the absolute ``floor`` of its metric
+    (hybridauv.analysis.verdicts): every pair it compares, then one verdict."""
     diverged = diverged or {}
+    verdicts, evidence, flags = [], [], []
+    unit = unit_of(c)
+    for a, b in [(c.variant, c.other)] + list(c.also):
+        if a in diverged or (b is not None and b in diverged):
+            evidence.append(f"{a if a in diverged else b} diverged")  # said loudly elsewhere (exit code)
+            verdicts.append(NOT_EVALUATED)
+            continue
+        va = _lookup(rows, a, c.dof, c.metric)
+        vb = c.value if b is None else _lookup(rows, b, c.dof, c.compared_metric)
+        name_a = a if c.other_metric is None else f"{a} {c.metric}"
+        name_b = "" if b is None else (b if c.other_metric is None else f"{b} {c.compared_metric}")
+        if va is None or vb is None or not (math.isfinite(va) and math.isfinite(vb)):
+            evidence.append(f"{name_a}: {va}, {name_b or 'value'}: {vb} (not measurable)")
+            verdicts.append(NOT_EVALUATED)
+            continue
+        if b is None:  # a threshold is the claim's own tolerance (verdicts.compare_threshold)
+            verdict = compare_threshold(va, vb, c.relation)
+            if verdict == CONFIRMED and no_margin(va, vb, c.relation):
+                flags.append(f"no margin to fail: {name_a} {va:.3g} against {vb:.3g}")
+        else:
+            verdict = compare(va, vb, c.relation, floor)
+        verdicts.append(verdict)
+        rel = RELATION_SYMBOLS[c.relation]
+        shown = {CONFIRMED: rel, CONTRADICTED: "not " + rel}[verdict] if verdict != INDISTINGUISHABLE else "≈"
+        evidence.append(f"{name_a} {va:.4g} {shown} {name_b} {vb:.4g}{unit}".replace("  ", " "))
+    tolerance = (f"tolerance max({COMPARISON_TOLERANCE:.0%}, {floor:.3g}{unit})" if c.value is None
+                 else f"tolerance {COMPARISON_TOLERANCE:.0%} of the threshold")
+    text = "; ".join(evidence) + f" ({tolerance}" + (f"; {tally(verdicts)}" if len(verdicts) > 1 else "") + ")"
+    return ClaimResult(scenario, c, combine(verdicts), text, flag="; ".join(flags))
+
+
+def evaluate_claims(scenario: Scenario, rows: list[MetricRow], diverged: dict[str, str] | None = None,
+                    configs: dict | None = None) -> list[ClaimResult]:
+    """Judge each claim of the scenario on the measured metrics (:func:`judge_claim`).
+
+    ``configs``: variant label -> the controller that ran; with it, a claim that compares
+    variants flying the same law in its DOF is ``not testable here`` (its numbers are still
+    shown)."""
+    variants = {v.label: v for v in scenario.variants}
+    window = _metrics_window(scenario)
     out = []
     for c in scenario.claims:
-        pairs = [(c.variant, c.other)] + list(c.also)
-        verdicts, evidence = [], []
-        for a, b in pairs:
-            if a in diverged or (b is not None and b in diverged):
-                evidence.append(f"{a if a in diverged else b} diverged")
-                verdicts.append(False)
-                continue
-            va = _lookup(rows, a, c.dof, c.metric)
-            vb = c.value if b is None else _lookup(rows, b, c.dof, c.compared_metric)
-            name_a = a if c.other_metric is None else f"{a} {c.metric}"
-            name_b = "" if b is None else (b if c.other_metric is None else f"{b} {c.compared_metric}")
-            if va is None or vb is None or not (math.isfinite(va) and math.isfinite(vb)):
-                evidence.append(f"{name_a}: {va}, {name_b or 'value'}: {vb} (not measurable)")
-                verdicts.append(None)
-                continue
-            ok = va < vb if c.relation == "less" else va > vb
-            rel = "<" if c.relation == "less" else ">"
-            # Two runs that differ by less than COMPARISON_TOLERANCE are not told apart: a
-            # claim that one is better is then not confirmed (a threshold `value` is exact).
-            tie = b is not None and abs(va - vb) <= COMPARISON_TOLERANCE * max(abs(va), abs(vb))
-            verdicts.append(ok and not tie)
-            unit = metric_unit(c.metric, c.dof)
-            unit = "" if unit in ("1", "count") else f" {unit}"
-            shown = f"≈ (within {COMPARISON_TOLERANCE:.0%})" if tie else (rel if ok else "not " + rel)
-            evidence.append(f"{name_a} {va:.4g} {shown} {name_b} {vb:.4g}{unit}".replace("  ", " "))
-        if any(v is None for v in verdicts) and not any(v is False for v in verdicts):
-            verdict = "not evaluated"
-        elif all(v is True for v in verdicts):
-            verdict = "confirmed"
-        elif any(v is True for v in verdicts):
-            verdict = "partly confirmed"
-        else:
-            verdict = "not confirmed"
-        out.append(ClaimResult(scenario.name, c, verdict, "; ".join(evidence)))
+        judged = judge_claim(scenario.name, c, rows, claim_floor(c, window), diverged)
+        reason = identical_law_reason(c, variants, configs) if configs else None
+        if reason is not None and judged.verdict != NOT_EVALUATED:
+            judged = ClaimResult(scenario.name, c, NOT_TESTABLE, judged.evidence, reason, judged.flag)
+        out.append(judged)
     return out
+
+
+def unit_of(claim: Claim) -> str:
+    """" m s", " rad" ...: the claim metric's unit as shown after a number ("" if none)."""
+    unit = metric_unit(claim.metric, claim.dof)
+    return "" if unit in ("1", "count") else f" {unit}"
 
 
 def claims_for_variants(scenario: Scenario, labels: set[str]) -> tuple[Claim, ...]:
@@ -292,12 +343,12 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
     if claims and second is not None:
         name, others = second
         parts += [f"| panel | the paper's claim | verdict | measured | {name} |", "|---|---|---|---|---|"]
-        parts += [f"| {c.claim.panel} | {c.claim.text} | **{c.verdict}** | {c.evidence} | "
+        parts += [f"| {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} | "
                   f"{second_reading_cell(c, o)} |" for c, o in zip(claims, others)]
         parts.append("")
     elif claims:
         parts += ["| panel | the paper's claim | verdict | measured |", "|---|---|---|---|"]
-        parts += [f"| {c.claim.panel} | {c.claim.text} | **{c.verdict}** | {c.evidence} |" for c in claims]
+        parts += [f"| {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} |" for c in claims]
         parts.append("")
     present = [k for k in SUMMARY_METRICS if any(r.metric == k for r in rows)]
     dof_rows = [r for r in rows if r.dof in DOF_SIGNALS]
@@ -326,11 +377,33 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
     return "\n".join(parts)
 
 
-def _verdict_counts(claims) -> str:
-    counts: dict[str, int] = {}
-    for c in claims:
-        counts[c.verdict] = counts.get(c.verdict, 0) + 1
-    return ", ".join(f"{n} {v}" for v, n in sorted(counts.items()))
+def headline_counts(claims) -> str:
+    """The report's headline: how many claims were checked and what they gave, the claims
+    that test the paper's laws apart from those that cannot (identical laws) and from the
+    thresholds on our own tuning."""
+    paper = [c for c in claims if c.verdict != NOT_TESTABLE and c.kind != "threshold on our tuning"]
+    same = [c for c in claims if c.verdict == NOT_TESTABLE]
+    ours = [c for c in claims if c.verdict != NOT_TESTABLE and c.kind == "threshold on our tuning"]
+    parts = [f"**Claims checked: {len(claims)}.** Of the {len(paper)} that test the paper's laws: "
+             f"{verdict_counts(c.verdict for c in paper) or 'none'}."]
+    if same:
+        parts.append(f"{len(same)} not testable here (the compared variants fly one and the same law in the "
+                     f"claim's DOF; the reason is in the table).")
+    if ours:
+        parts.append(f"{len(ours)} thresholds on our own tuning (they describe our controllers, not the "
+                     f"paper's laws): {verdict_counts(c.verdict for c in ours)}.")
+    return " ".join(parts)
+
+
+def verdict_cell(c: ClaimResult) -> str:
+    """A claim's verdict as the report's tables show it (with why it is not testable, or
+    that its threshold is on our tuning)."""
+    if c.verdict == NOT_TESTABLE:
+        return f"**{c.verdict}**: {c.reason}"
+    flag = f" ({c.flag})" if c.flag else ""
+    if c.kind == "threshold on our tuning":
+        return f"**{c.verdict}** (threshold on our tuning){flag}"
+    return f"**{c.verdict}**{flag}"
 
 
 def report_markdown(sections: list[str], claim_results: list[ClaimResult], header: str,
@@ -342,13 +415,14 @@ def report_markdown(sections: list[str], claim_results: list[ClaimResult], heade
     under a second reading of its experiment, or None; shown where the verdicts differ.
     """
     seconds = seconds or [None] * len(claim_results)
-    lines = [header, "", f"**Claims checked: {len(claim_results)}** ({_verdict_counts(claim_results)})."]
+    lines = [header, "", headline_counts(claim_results)]
     names = sorted({s[0] for s in seconds if s is not None})
     for name in names:
         theirs = [s[1] for s in seconds if s is not None and s[0] == name]
         differ = sum(1 for c, s in zip(claim_results, seconds) if s is not None and s[0] == name
                      and s[1].verdict != c.verdict)
-        lines.append(f"Under the {name} reading of the same {len(theirs)} claims: {_verdict_counts(theirs)}; "
+        lines.append(f"Under the {name} reading of the same {len(theirs)} claims: "
+                     f"{verdict_counts(t.verdict for t in theirs)}; "
                      f"{differ} verdicts differ (shown in the last column).")
     lines.append("")
     if names:
@@ -356,11 +430,12 @@ def report_markdown(sections: list[str], claim_results: list[ClaimResult], heade
                   "|---|---|---|---|---|---|"]
         for c, s in zip(claim_results, seconds):
             cell = second_reading_cell(c, s[1]) if s is not None else ""
-            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {c.verdict} | {c.evidence} | {cell} |")
+            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} | "
+                         f"{cell} |")
     else:
         lines += ["| experiment | panel | the paper's claim | verdict | measured |", "|---|---|---|---|---|"]
         for c in claim_results:
-            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {c.verdict} | {c.evidence} |")
+            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} |")
     if preamble:
         lines += ["", preamble]
     return "\n".join(lines + [""] + sections)

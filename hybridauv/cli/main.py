@@ -542,12 +542,12 @@ def reproduce_cmd(out, duration, formats, progress, strict):
               "\"Reproduction verdicts changed by the checked design\".")
     write_reproduction(outputs, out_dir, timings, header)
     wall = time.perf_counter() - start
-    counts = {}
+    from ..analysis.report import headline_counts
+
     for o in outputs:
         for c in o.claims:
-            counts[c.verdict] = counts.get(c.verdict, 0) + 1
             click.echo(f"[{c.verdict}] {o.scenario}: {c.claim.text}")
-    click.echo(f"claims: {counts}")
+    click.echo("claims: " + headline_counts([c for o in outputs for c in o.claims]).replace("**", ""))
     unhealthy = sum(echo_health(o.scenario, o.health) for o in outputs)
     if unhealthy:
         click.echo(f"health: {unhealthy} unhealthy runs (report.md says which; docs/health.md)")

@@ -197,6 +197,7 @@ METRIC_NAMES = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio", "
                 "oscillation_rms", "rms_error_rising", "rms_error_falling",
                 "overshoot", "settling_time", "rise_time", "steady_state_error", "response_min",
                 "response_max", "command_reversals", "command_variation",
+                "iae_distance",  # IAE x speed: the speed sweep's speed-normalised measure (sweep only)
                 "propeller_energy", "thruster_energy", "actuator_energy")
 #: Metrics of a whole run (claims on them take dof = "all"); the same names as
 #: :func:`hybridauv.analysis.energy.run_energy` returns.
@@ -210,23 +211,33 @@ class Claim(FrozenModel):
     ``relation`` (less / greater) than ``other_metric`` (default: the same metric) of
     ``other`` (a variant label, which may be ``variant`` itself) or than ``value``. Every
     listed variant pair in ``also`` is checked the same way. ``panel`` names the paper's
-    panel the remark is about (e.g. "4(a)"); ``dof = "all"`` takes the run's energy."""
+    panel the remark is about (e.g. "4(a)"); ``dof = "all"`` takes the run's energy.
+
+    ``basis = "our tuning"`` marks a threshold (``value``) that we chose on a quantity our
+    own controller tuning sets (the paper prints no number, e.g. "lags by several seconds"
+    read as lag > 2 s): its verdict describes our controllers, not the paper's laws, and the
+    report counts it apart (hybridauv.analysis.verdicts)."""
 
     text: str
     dof: Literal["speed", "heading", "depth", "all"]
     metric: Literal[METRIC_NAMES]  # type: ignore[valid-type]
     variant: str
-    relation: Literal["less", "greater"]
+    #: "at_most" / "at_least": "holds" claims (no worse than): a difference within the
+    #: tolerance confirms them (hybridauv.analysis.verdicts.compare)
+    relation: Literal["less", "greater", "at_most", "at_least"]
     other: str | None = None
     other_metric: Literal[METRIC_NAMES] | None = None  # type: ignore[valid-type]
     value: float | None = None
     also: tuple[tuple[str, str], ...] = ()  # further (variant, other) pairs
     panel: str = ""
+    basis: Literal["paper", "our tuning"] = "paper"
 
     @model_validator(mode="after")
     def _target(self) -> "Claim":
         if (self.other is None) == (self.value is None):
             raise ValueError("give exactly one of 'other' (a variant label) or 'value'")
+        if self.basis == "our tuning" and self.value is None:
+            raise ValueError("basis = \"our tuning\" marks a threshold: give 'value'")
         if self.other_metric is not None and self.other is None:
             raise ValueError("'other_metric' compares with a variant: give 'other' too")
         energy = self.metric in ENERGY_METRIC_NAMES

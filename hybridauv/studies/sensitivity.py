@@ -64,7 +64,7 @@ def _verdicts(scenarios, factors: DerivedFactors | None) -> dict[tuple[str, str]
         rows = run_metrics(sc, results)
         diverged = {r.label: r.diverged for r in results if r.diverged}
         scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in results})})
-        for c in evaluate_claims(scoped, rows, diverged):
+        for c in evaluate_claims(scoped, rows, diverged, {r.label: r.config for r in results}):
             out[(sc.name, c.claim.text)] = c.verdict
     return out
 

@@ -26,7 +26,8 @@ from ..analysis.figures import save_figure
 from ..analysis.health import health_section, run_health, unhealthy_count, unhealthy_title
 from ..analysis.metrics import angle_error, iae, step_metrics
 from ..analysis.outputs import ExperimentOutput
-from ..analysis.report import ClaimResult, MetricRow
+from ..analysis.report import ClaimResult, MetricRow, judge_claim, verdict_cell
+from ..analysis.verdicts import UNIT_FLOORS
 from ..control.laws import law_kinds
 from ..scenarios.runner import dof_actuators, resolve_controller
 from ..scenarios.schema import Claim
@@ -40,7 +41,7 @@ from ..stack.stack import ControlStack
 from ..vehicle.forms import load_vehicle
 
 __all__ = ["NAME", "SPEEDS", "DEPTH", "DEPTH_STEP", "HEADING_STEP", "STEP_TIME", "DURATION",
-           "SETTLED_FROM", "UNITS", "SweepRecord", "run_one", "run_sweep", "sweep_claims", "sweep_csv",
+           "SETTLED_FROM", "VEHICLE", "UNITS", "CLAIM_METRICS", "SweepRecord", "design_speed", "run_one", "run_sweep", "sweep_claims", "sweep_csv",
            "plot_sweep", "write_sweep"]
 
 NAME = "speed_sweep"
@@ -52,7 +53,11 @@ HEADING_STEP = math.radians(30.0)
 STEP_TIME = 5.0  # s
 DURATION = {"depth": 200.0, "heading": 150.0}  # s
 SETTLED_FROM = {"depth": 150.0, "heading": 100.0}  # s: "after settling" window for the residual error
-UNITS = {"iae": {"depth": "m s", "heading": "rad s"}, "overshoot": {"depth": "1", "heading": "1"},
+VEHICLE = "oid1"
+#: claim relation -> how a claim's text says it
+RELATION_WORDS = {"greater": "larger than", "at_most": "no larger than"}
+UNITS = {"iae": {"depth": "m s", "heading": "rad s"}, "iae_distance": {"depth": "m m", "heading": "rad m"},
+         "overshoot": {"depth": "1", "heading": "1"},
          "settling_time": {"depth": "s", "heading": "s"}, "settled_error": {"depth": "m", "heading": "rad"}}
 
 
@@ -104,7 +109,8 @@ def _metrics(vehicle, law: str, cfg, speed: float, dof: str, log, diverged) -> t
         err = angle_error(log["psi_d"], log["psi"])
     sm = step_metrics(t, y, initial, target, t_step=STEP_TIME)
     late = t >= SETTLED_FROM[dof]
-    return ({"iae": iae(t, err, t_start=STEP_TIME), "overshoot": sm.overshoot,
+    value = iae(t, err, t_start=STEP_TIME)
+    return ({"iae": value, "iae_distance": value * speed, "overshoot": sm.overshoot,
              "settling_time": sm.settling_time, "settled_error": float(np.abs(err[late]).max())}, checks)
 
 
@@ -119,7 +125,7 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | Non
     return metrics
 
 
-def run_sweep(vehicle_name: str = "oid1", speeds=SPEEDS, laws=None, health: list | None = None) -> list[SweepRecord]:
+def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: list | None = None) -> list[SweepRecord]:
     """Every (speed, law, DOF) run of the sweep, as long-format records (and each run's
     health checks appended to ``health``); ``laws``: kinds, default every registered law.
 
@@ -158,65 +164,79 @@ def _table(records, dof: str, metric: str) -> dict[str, dict[float, float]]:
     return tab
 
 
-def _claim(text: str, dof: str) -> Claim:
-    return Claim(text=text, dof=dof, metric="iae", variant="msc", relation="less", other="splane",
-                 panel="central argument")
+#: The measures of a step the sweep's claims judge: IAE (time-based), overshoot, and the IAE
+#: per distance travelled (IAE x speed: a heading step at 3 m/s turns ~4x faster than at
+#: 0.65 m/s for the same law, so a time-based measure improves with speed by itself).
+CLAIM_METRICS = ("iae", "overshoot", "iae_distance")
 
 
-def _verdict(oks: list[bool | None]) -> str:
-    if any(v is None for v in oks):
-        return "not evaluated"
-    if all(oks):
-        return "confirmed"
-    return "partly confirmed" if any(oks) else "not confirmed"
+def _floor(dof: str, metric: str, speed: float) -> float:
+    """The absolute floor of a difference in ``metric`` (hybridauv.analysis.verdicts): the
+    sensor-level floor of the DOF (1 cm, 0.5 deg) held over the step's window (IAE), over the
+    distance travelled at ``speed`` in it (IAE per distance) or relative to the step (overshoot)."""
+    base = UNIT_FLOORS["m" if dof == "depth" else "rad"]
+    window = DURATION[dof] - STEP_TIME
+    if metric == "overshoot":
+        return base / (DEPTH_STEP if dof == "depth" else HEADING_STEP)
+    if metric == "iae_distance":
+        return base * window * speed
+    return base * window
 
 
-def sweep_claims(records) -> list[ClaimResult]:
-    """The paper's argument as claims on the sweep's IAE (a run that diverged: not evaluated).
+def _rows(records) -> list[MetricRow]:
+    return [MetricRow(NAME, f"{r.controller}@{r.speed:g}", r.controller, r.dof, r.metric, r.value, r.unit)
+            for r in records]
 
-    Per DOF: (1) the MSC holds its performance across speed: the spread of its IAE over the
-    speeds (max / min) is smaller than the S-plane's; (2) the MSC tracks better than the
-    S-plane at every speed (one comparison per speed: some = partly confirmed); (3) the
-    S-plane degrades away from the design speed: its IAE at the lowest and at the highest
-    speed both exceed its best IAE by 50 %.
+
+def design_speed(vehicle_name: str = VEHICLE) -> float:
+    """u*, the speed the shipped controllers were designed at (the vehicle's cruise speed,
+    hybridauv.studies.design), m/s."""
+    return float(load_vehicle(vehicle_name).vehicle.cruise_speed)
+
+
+def sweep_claims(records, u_design: float | None = None) -> list[ClaimResult]:
+    """The paper's argument as claims on the sweep (hybridauv.analysis.verdicts; a run that
+    diverged: not evaluated). The paper's is one-sided: a fixed-gain law tuned at one speed
+    works there and degrades as the speed moves away; the MSC's exp(alpha u^2) and G_hat keep it.
+
+    ``u_design``: the controllers' design speed (default :func:`design_speed`); the sweep's
+    speed nearest it is the reference, the speeds above it are "above the design speed".
+    Per DOF and per measure (overshoot; IAE per distance):
+
+    1. the S-plane degrades above the design speed: its measure there is larger than at the
+       reference speed, by more than the tolerance (at every speed above);
+    2. the MSC holds: its measure there is at most its own at the reference (within it);
+
+    and at every speed, (3) the MSC's IAE is smaller than the S-plane's, (4) its overshoot
+    too. All with the tolerance and floors of the claims of the figures.
     """
+    u_design = design_speed() if u_design is None else float(u_design)
+    rows = _rows(records)
+    speeds = sorted({r.speed for r in records if r.controller in ("msc", "splane")})
     out = []
+    if not speeds:
+        return out
+    ref = min(speeds, key=lambda v: abs(v - u_design))
+    above = [v for v in speeds if v > u_design and v != ref]
     for dof in ("depth", "heading"):
-        tab = _table(records, dof, "iae")
-        m, s = tab.get("msc", {}), tab.get("splane", {})
-        speeds = sorted(set(m) & set(s))
-        finite = all(math.isfinite(m[v]) and math.isfinite(s[v]) for v in speeds) and speeds
-        if finite:
-            sm, ss = max(m.values()) / min(m.values()), max(s.values()) / min(s.values())
-            ok = sm < ss
-            ev = f"max/min IAE over {speeds[0]:g}-{speeds[-1]:g} m/s: msc {sm:.3g} {'<' if ok else 'not <'} splane {ss:.3g}"
-        else:
-            ok, ev = None, "a run diverged"
-        out.append(ClaimResult(NAME, _claim(f"The MSC holds its {dof}-step performance across speed; the "
-                                            f"S-plane's varies more (spread of the IAE over the speeds)", dof),
-                               _verdict([ok]), ev))
-        oks, evs = [], []
-        for v in speeds:
-            if not (math.isfinite(m[v]) and math.isfinite(s[v])):
-                oks.append(None)
-                evs.append(f"{v:g} m/s: diverged")
-                continue
-            oks.append(m[v] < s[v])
-            evs.append(f"{v:g} m/s: msc {m[v]:.3g} {'<' if m[v] < s[v] else 'not <'} splane {s[v]:.3g}")
-        out.append(ClaimResult(NAME, _claim(f"The MSC tracks the {dof} step better than the S-plane at every "
-                                            f"speed (IAE)", dof), _verdict(oks), "; ".join(evs)))
-        if finite:
-            best = min(s.values())
-            lo, hi = s[speeds[0]], s[speeds[-1]]
-            ok = lo > 1.5 * best and hi > 1.5 * best
-            ev = (f"splane IAE {lo:.3g} at {speeds[0]:g} m/s and {hi:.3g} at {speeds[-1]:g} m/s vs best "
-                  f"{best:.3g}: {'both' if ok else 'not both'} > 1.5 x best")
-        else:
-            ok, ev = None, "a run diverged"
-        out.append(ClaimResult(NAME, Claim(text=f"The fixed-gain S-plane degrades away from its design speed in "
-                                                f"{dof} (IAE at the lowest and highest speed > 1.5 x its best)",
-                                           dof=dof, metric="iae", variant="splane", relation="greater",
-                                           value=1.5, panel="central argument"), _verdict([ok]), ev))
+        for metric in ("overshoot", "iae_distance"):
+            what = "overshoot" if metric == "overshoot" else "IAE per distance travelled"
+            for law, relation, says in (("splane", "greater", "the fixed-gain S-plane's {dof} step degrades"),
+                                        ("msc", "at_most", "the MSC holds its {dof} step")):
+                pairs = [(f"{law}@{v:g}", f"{law}@{ref:g}") for v in above]
+                if not pairs:
+                    continue
+                text = (f"Above the design speed ({u_design:.3g} m/s) {says.format(dof=dof)}: {what} at "
+                        f"{', '.join(f'{v:g}' for v in above)} m/s {RELATION_WORDS[relation]} at {ref:g} m/s")
+                claim = Claim(text=text, dof=dof, metric=metric, variant=pairs[0][0], relation=relation,
+                              other=pairs[0][1], also=tuple(pairs[1:]), panel="central argument")
+                out.append(judge_claim(NAME, claim, rows, _floor(dof, metric, ref)))
+        for metric, what in (("iae", "IAE"), ("overshoot", "overshoot")):
+            pairs = [(f"msc@{v:g}", f"splane@{v:g}") for v in speeds]
+            claim = Claim(text=f"The MSC's {dof} step is better than the S-plane's at every speed ({what})",
+                          dof=dof, metric=metric, variant=pairs[0][0], relation="less", other=pairs[0][1],
+                          also=tuple(pairs[1:]), panel="central argument")
+            out.append(judge_claim(NAME, claim, rows, _floor(dof, metric, min(speeds))))
     return out
 
 
@@ -230,25 +250,35 @@ def sweep_csv(records) -> str:
     return buf.getvalue()
 
 
-def plot_sweep(records, path: Path, formats=("png",)) -> list[Path]:
-    """IAE, settled error and overshoot vs speed per law, depth and heading."""
-    fig = Figure(figsize=(12, 8))
-    axes = fig.subplots(2, 3)
+#: What the sweep figure draws: the measures the claims judge, and the settling time beside them.
+PLOTTED = ("iae", "iae_distance", "overshoot", "settling_time")
+#: Line styles per law: the laws' lines overlap where they tie, and must stay visible.
+_STYLES = {"msc": ("-", "o"), "splane": ("--", "s"), "pid": (":", "^")}
+
+
+def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = None) -> list[Path]:
+    """The measures the sweep's claims judge (and the settling time) vs speed per law, depth
+    and heading; the design speed marked."""
+    u_design = design_speed() if u_design is None else u_design
+    fig = Figure(figsize=(15, 8))
+    axes = fig.subplots(2, len(PLOTTED))
     for row, dof in enumerate(("depth", "heading")):
-        for col, metric in enumerate(("iae", "settled_error", "overshoot")):
+        for col, metric in enumerate(PLOTTED):
             ax = axes[row, col]
             for law, values in sorted(_table(records, dof, metric).items()):
                 sp = sorted(values)
-                ax.plot(sp, [values[v] for v in sp], marker="o", label=law)
+                style, marker = _STYLES.get(law, ("-.", "x"))
+                ax.plot(sp, [values[v] for v in sp], linestyle=style, marker=marker, label=law)
             ax.set_xlabel("speed [m/s]")
             ax.set_ylabel(f"{metric} [{UNITS[metric][dof]}]")
             ax.set_title(f"{dof} step: {metric}")
             ax.axvspan(0.5, 0.8, color="0.9", zorder=0)
-            if ax.lines and metric == "iae":
+            ax.axvline(u_design, color="0.4", linestyle=":", linewidth=1.0)
+            if ax.lines and metric in ("iae", "iae_distance"):
                 ax.set_yscale("log")
     axes[0, 0].legend(fontsize=8)  # one legend: every panel draws the laws in the same order
-    fig.suptitle("speed_sweep: gains designed at one speed (switching band shaded)")
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.92, wspace=0.3, hspace=0.35)
+    fig.suptitle(f"speed_sweep: gains designed at u* = {u_design:.3g} m/s (dotted; switching band shaded)")
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.92, wspace=0.35, hspace=0.35)
     return save_figure(fig, path, formats)
 
 
@@ -256,21 +286,25 @@ def _section(records, claims, figure: str, health=()) -> str:
     lines = [f"## {NAME}: performance against speed{unhealthy_title(unhealthy_count(health))}", "",
              f"Depth step {DEPTH:g} -> {DEPTH + DEPTH_STEP:g} m and heading step 0 -> "
              f"{math.degrees(HEADING_STEP):g} deg at t = {STEP_TIME:g} s, from trim, oid1, the shipped "
-             f"controllers (designed at the cruise speed). Data: `{NAME}/sweep.csv`.", "",
+             f"controllers (designed at the cruise speed u* = {design_speed():.3g} m/s). The paper's argument is "
+             f"one-sided: the fixed-gain law degrades away from its design speed, the MSC holds; judged by "
+             f"overshoot and by the IAE per distance travelled (IAE x speed), with the tolerance and floors of "
+             f"the figures' claims. Data: `{NAME}/sweep.csv`.", "",
              f"![sweep]({figure})", ""]
     if health:
         lines += [health_section(health)]
     for dof in ("depth", "heading"):
-        tab = _table(records, dof, "iae")
-        speeds = sorted({v for d in tab.values() for v in d})
-        lines += [f"IAE of the {dof} step [{UNITS['iae'][dof]}]:", "",
-                  "| law | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |",
-                  "|---|" + "---|" * len(speeds)]
-        for law in sorted(tab):
-            lines.append(f"| {law} | " + " | ".join(f"{tab[law].get(v, math.nan):.4g}" for v in speeds) + " |")
-        lines.append("")
+        for metric in CLAIM_METRICS:
+            tab = _table(records, dof, metric)
+            speeds = sorted({v for d in tab.values() for v in d})
+            lines += [f"{metric} of the {dof} step [{UNITS[metric][dof]}]:", "",
+                      "| law | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |",
+                      "|---|" + "---|" * len(speeds)]
+            for law in sorted(tab):
+                lines.append(f"| {law} | " + " | ".join(f"{tab[law].get(v, math.nan):.4g}" for v in speeds) + " |")
+            lines.append("")
     lines += ["| claim | verdict | measured |", "|---|---|---|"]
-    lines += [f"| {c.claim.text} | {c.verdict} | {c.evidence} |" for c in claims]
+    lines += [f"| {c.claim.text} | {verdict_cell(c)} | {c.evidence} |" for c in claims]
     return "\n".join(lines) + "\n"
 
 
@@ -288,6 +322,5 @@ def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | N
     files += plot_sweep(records, folder / "sweep", formats)
     claims = sweep_claims(records)
     figure = str((folder / "sweep.png").relative_to(relative_to)) if relative_to else "sweep.png"
-    rows = [MetricRow(NAME, f"{r.controller}@{r.speed:g}", r.controller, r.dof, r.metric, r.value, r.unit)
-            for r in records]
+    rows = _rows(records)
     return ExperimentOutput(NAME, rows, claims, files, _section(records, claims, figure, health), health=health)
