@@ -366,12 +366,39 @@ def test_the_readme_bench_shows_the_vehicle_state_on_both_terminals():
     assert "stopped at t = " in said_sim and "stopped after " in said_node and "Traceback" not in said_sim + said_node
 
 
-def test_both_nodes_over_the_ros_2_wire_every_sample_decodes_with_rosbags():
-    """--wire ros2: the nodes talk CDR on the keys zenoh-bridge-ros2dds uses; a third
-    session (this process) decodes every sample with rosbags' CDR deserializer, with the
-    shipped .msg definitions and ROS 2 Jazzy's standard types."""
+#: The ROS 2 topics and types of node "w" on a ROS 2 wire (hybridauv/runtime/ros2.py).
+_ROS_TOPICS = {"/hybridauv/w/odometry": "nav_msgs/msg/Odometry", "/hybridauv/w/pose": "geometry_msgs/msg/PoseStamped",
+               "/hybridauv/w/twist": "geometry_msgs/msg/TwistStamped", "/tf": "tf2_msgs/msg/TFMessage",
+               "/hybridauv/w/actuator_states": "hybridauv_msgs/msg/ActuatorState",
+               "/hybridauv/w/command": "hybridauv_msgs/msg/ActuatorCommand",
+               "/hybridauv/w/status": "hybridauv_msgs/msg/NodeStatus",
+               "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+               "/hybridauv/w/clock": "hybridauv_msgs/msg/SimClock", "/clock": "rosgraph_msgs/msg/Clock"}
+_DOMAIN = 7  # a domain id other than the default, so that the keys show it is used
+
+
+def _wire_key(wire: str, topic_name: str, typename: str) -> str:
+    """The Zenoh key of a ROS 2 topic, as each bridge documents it (not our code's function)."""
+    if wire == "ros2":  # zenoh-bridge-ros2dds: the topic name without its leading slash
+        return topic_name[1:]
+    package, _, name = typename.split("/")  # rmw_zenoh_cpp: domain/topic/DDS type/RIHS01 hash
+    from hybridauv.runtime.ros2 import typestore
+
+    return f"{_DOMAIN}/{topic_name[1:]}/{package}::msg::dds_::{name}_/{typestore().hash_rihs01(typename)}"
+
+
+@pytest.mark.parametrize("wire", ["ros2", "rmw-zenoh"])
+def test_both_nodes_over_a_ros_2_wire_every_sample_decodes_with_rosbags(wire):
+    """--wire ros2 / rmw-zenoh: the nodes talk CDR on the keys zenoh-bridge-ros2dds /
+    rmw_zenoh_cpp use; a third session (this process) subscribes to each exact key and decodes
+    every sample with rosbags' CDR deserializer, with the shipped .msg definitions and ROS 2
+    Jazzy's standard types. On rmw-zenoh every sample carries rmw_zenoh's attachment
+    (sequence numbers counting up by one per publisher, wall-clock source time) and the graph
+    has a liveliness token for both nodes and every publisher."""
     from pathlib import Path
 
+    import zenoh
+    import zenoh.ext
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     import hybridauv.runtime
@@ -380,40 +407,49 @@ def test_both_nodes_over_the_ros_2_wire_every_sample_decodes_with_rosbags():
     msg_dir = Path(hybridauv.runtime.__file__).parent / "msg"
     for path in sorted(msg_dir.glob("*.msg")):
         store.register(get_types_from_msg(path.read_text(), f"hybridauv_msgs/msg/{path.stem}"))
-    types = {"hybridauv/w/odometry": "nav_msgs/msg/Odometry", "hybridauv/w/pose": "geometry_msgs/msg/PoseStamped",
-             "hybridauv/w/twist": "geometry_msgs/msg/TwistStamped", "tf": "tf2_msgs/msg/TFMessage",
-             "hybridauv/w/actuator_states": "hybridauv_msgs/msg/ActuatorState",
-             "hybridauv/w/command": "hybridauv_msgs/msg/ActuatorCommand",
-             "hybridauv/w/status": "hybridauv_msgs/msg/NodeStatus", "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-             "hybridauv/w/clock": "hybridauv_msgs/msg/SimClock", "clock": "rosgraph_msgs/msg/Clock"}
-    lock, decoded, failed = threading.Lock(), {}, []
+    types = {_wire_key(wire, t, typ): typ for t, typ in _ROS_TOPICS.items()}
+    lock, decoded, attachments, failed = threading.Lock(), {}, {}, []
 
     def on_sample(sample):
         key = str(sample.key_expr)
         try:
             msg = store.deserialize_cdr(sample.payload.to_bytes(), types[key])
+            extra = sample.attachment
+            if wire == "rmw-zenoh":  # what zenoh-cpp's Deserializer reads for (int64, int64, array<uint8, 16>)
+                extra = zenoh.ext.z_deserialize(tuple[zenoh.ext.Int64, zenoh.ext.Int64, list[zenoh.ext.UInt8]], extra)
         except Exception as err:  # noqa: BLE001 - any failure is the finding
             with lock:
                 failed.append((key, repr(err)))
             return
         with lock:
             decoded.setdefault(key, []).append(msg)
+            attachments.setdefault(key, []).append((extra, time.time_ns()))
 
     p_onboard, p_obs = free_tcp_port(), free_tcp_port()
     onboard = _hybridauv("onboard", "--controller", "msc", "--scenario", "fig7_depth_sine", "--id", "w",
-                         "--clock", "sim", "--listen", _ep(p_onboard), "--wire", "ros2")
+                         "--clock", "sim", "--listen", _ep(p_onboard), "--wire", wire, "--ros-domain-id", str(_DOMAIN))
     session = open_session(listen=[_ep(p_obs)], connect=[_ep(p_onboard)])  # the simulator connects here too
-    subscribers = [session.declare_subscriber(k, on_sample) for k in ("hybridauv/w/**", "tf", "clock", "diagnostics")]
+    subscribers = [session.declare_subscriber(k, on_sample) for k in types]
+    tokens = []  # the graph as a ROS node sees it: every liveliness token declared, with those already there
+    subscribers.append(session.liveliness().declare_subscriber(
+        f"@ros2_lv/{_DOMAIN}/**", lambda sample: tokens.append(str(sample.key_expr)) if sample.kind == zenoh.SampleKind.PUT else None,
+        history=True))
+    status_key = _wire_key(wire, "/hybridauv/w/status", _ROS_TOPICS["/hybridauv/w/status"])
     sim = None
     try:
-        end = time.monotonic() + WAIT
-        while "hybridauv/w/status" not in decoded:  # the node is up and this session connected
+        end = time.monotonic() + 2 * WAIT
+        while status_key not in decoded:  # the node is up and this session connected
             assert time.monotonic() < end and not failed, failed[:3]
             time.sleep(0.05)
         sim = _hybridauv("vehicle-sim", "--scenario", "fig7_depth_sine", "--controller", "msc", "--rate", str(RATE),
-                         "--id", "w", "--connect", _ep(p_onboard), "--connect", _ep(p_obs), "--wire", "ros2",
-                         "--duration", "6")
-        said_sim, _ = sim.communicate(timeout=WAIT + 30)
+                         "--id", "w", "--connect", _ep(p_onboard), "--connect", _ep(p_obs), "--wire", wire,
+                         "--ros-domain-id", str(_DOMAIN), "--duration", "6")
+        odometry_key = _wire_key(wire, "/hybridauv/w/odometry", _ROS_TOPICS["/hybridauv/w/odometry"])
+        end = time.monotonic() + 2 * WAIT
+        while len(decoded.get(odometry_key, [])) < 5:  # both nodes up: the graph is complete
+            assert time.monotonic() < end and sim.poll() is None and not failed, failed[:3]
+            time.sleep(0.05)
+        said_sim, _ = sim.communicate(timeout=2 * WAIT + 30)
         time.sleep(0.3)
     finally:
         if sim is not None:
@@ -425,11 +461,31 @@ def test_both_nodes_over_the_ros_2_wire_every_sample_decodes_with_rosbags():
     assert sim.returncode == 0, said_sim
     assert not failed, failed[:3]
     assert set(decoded) == set(types), set(types) - set(decoded)
-    commands = decoded["hybridauv/w/command"]
+    key = {t: _wire_key(wire, t, typ) for t, typ in _ROS_TOPICS.items()}
+    commands = decoded[key["/hybridauv/w/command"]]
     assert sum(c.mode == "control" for c in commands) >= 10  # the loop closed over CDR
     assert {a.name: a.value for a in commands[0].actuators}["propeller_port"] > 700.0
-    odometry = decoded["hybridauv/w/odometry"]
+    odometry = decoded[key["/hybridauv/w/odometry"]]
     assert len(odometry) >= 55 and odometry[0].pose.pose.position.z == -5.0  # ENU: 5 m deep is z = -5
     assert odometry[0].header.frame_id == "map" and odometry[0].child_frame_id == "base_link"
-    assert any(s.health == "ok" and s.state == "control" for s in decoded["hybridauv/w/status"])
-    assert "wire ros2" in said_sim and "0 refused" in said_sim
+    assert any(s.health == "ok" and s.state == "control" for s in decoded[key["/hybridauv/w/status"]])
+    assert f"wire {wire}" in said_sim and "0 refused" in said_sim
+    if wire == "ros2":
+        assert all(extra is None for samples in attachments.values() for extra, _ in samples)
+        return
+    assert f"(ROS domain {_DOMAIN})" in said_sim
+    gids = set()
+    for k, samples in attachments.items():  # one publisher per key (the simulator's or the node's)
+        seqs = [seq for (seq, _, _), _ in samples]
+        assert seqs[0] >= 1 and all(b > a for a, b in zip(seqs, seqs[1:])), (k, seqs[:10])
+        assert all(abs(received - stamp) < 10e9 for (_, stamp, _), received in samples)  # wall time, ns
+        gids |= {bytes(g) for (_, _, g), _ in samples}
+    assert len(gids) == len(types)  # a GID per publisher
+    parts = [t.split("/") for t in tokens]
+    assert {(p[5], p[7], p[8]) for p in parts if len(p) == 9} == {("NN", "%hybridauv%w", "onboard"),
+                                                                  ("NN", "%hybridauv%w", "vehicle_sim")}
+    published = {(p[9].replace("%", "/"), p[10], p[11]) for p in parts if len(p) == 13 and p[5] == "MP"}
+    for t, typ in _ROS_TOPICS.items():  # every data key is a publisher of the graph
+        package, _, name = typ.split("/")
+        assert (t, f"{package}::msg::dds_::{name}_", key[t].rsplit("/", 1)[1]) in published, (t, published)
+    assert all(p[0] == "@ros2_lv" and p[1] == str(_DOMAIN) and all(p) for p in parts)

@@ -158,13 +158,19 @@ def _start_live_view(link, node_id: str, port: int | None):
 
 
 def _wire_option(f):
-    return click.option("--wire", type=click.Choice(["json", "ros2"]), default="json", show_default=True,
+    f = click.option("--ros-domain-id", type=click.IntRange(0, 232), default=0, show_default=True,
+                     envvar="ROS_DOMAIN_ID", help="ROS domain id of the rmw-zenoh wire's keys (or $ROS_DOMAIN_ID)")(f)
+    return click.option("--wire", type=click.Choice(["json", "ros2", "rmw-zenoh"]), default="json",
+                        show_default=True,
                         help="json: our JSON messages on hybridauv/<id>/<kind>; ros2: ROS 2 messages (CDR) on the "
-                             "Zenoh keys zenoh-bridge-ros2dds maps to ROS 2 topics (docs/onboard.md)")(f)
+                             "Zenoh keys zenoh-bridge-ros2dds maps to ROS 2 topics; rmw-zenoh: the same messages on "
+                             "rmw_zenoh_cpp's keys <domain>/<topic>/<type>/<hash>, with its attachment and graph "
+                             "tokens (docs/onboard.md)")(f)
 
 
-def _open_link(listen, connect, node_id: str, wire: str):
-    """The node's link on a new session: our JSON wire, or the ROS 2 wire."""
+def _open_link(listen, connect, node_id: str, wire: str, node_name: str, domain_id: int):
+    """The node's link on a new session: our JSON wire, or a ROS 2 wire (``node_name``: the
+    ROS node it is in the ROS graph on the rmw-zenoh wire)."""
     from ..runtime.transport import Link, open_session
 
     session = open_session(listen, connect)
@@ -172,7 +178,15 @@ def _open_link(listen, connect, node_id: str, wire: str):
         from ..runtime.ros2_transport import Ros2Link
 
         return Ros2Link(session, node_id)
+    if wire == "rmw-zenoh":
+        from ..runtime.ros2_transport import RmwZenohLink
+
+        return RmwZenohLink(session, node_id, node_name, domain_id)
     return Link(session, node_id)
+
+
+def _wire_said(wire: str, domain_id: int) -> str:
+    return f"wire {wire}" + (f" (ROS domain {domain_id})" if wire == "rmw-zenoh" else "")
 
 
 def _log_options(f):
@@ -217,7 +231,7 @@ def _report(link, report, skip=()) -> None:
 @_log_options
 @_wire_option
 def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, timeout_periods,
-                resume_periods, phase, foxglove, foxglove_port, log_level, quiet, wire):
+                resume_periods, phase, foxglove, foxglove_port, log_level, quiet, wire, ros_domain_id):
     """The control stack as a node: measurement + reference in, command + status out.
 
     Without --listen/--connect it listens on tcp/127.0.0.1:7447. SIGINT/SIGTERM: the safe
@@ -245,13 +259,13 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
     listen, connect = _endpoints(listen, connect, default_listen=True)
     node_clock = SimClock(grace=0.75 * stack.period) if clock == "sim" else WallClock()
     with _stop_on_signals() as stop:
-        link = _open_link(listen, connect, node_id, wire)
+        link = _open_link(listen, connect, node_id, wire, "onboard", ros_domain_id)
         _watch_peers(link.session, connect, f"onboard {node_id}", stop, logger)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         _report(link, NodeReport(node_id, logger, timeout_periods=timeout_periods, resume_periods=resume_periods))
         logger.info(f"onboard {node_id}: {veh.name} under {cfg.kind}, period {stack.period:g} s, {clock} clock, "
                     f"safe action '{node.safe_action}' after {timeout_periods} periods; listen {list(listen)} "
-                    f"connect {list(connect)}, wire {wire}")
+                    f"connect {list(connect)}, {_wire_said(wire, ros_domain_id)}")
         try:
             stats = run_onboard(node, link, node_clock, stop, phase=phase)
         finally:
@@ -291,7 +305,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
 @_wire_option
 def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connect, duration, sensor_rate, clock_rate,
                     plant_step, seed, wait_for_controller, watchdog, stop_after, foxglove,
-                    foxglove_port, log_level, quiet, wire):
+                    foxglove_port, log_level, quiet, wire, ros_domain_id):
     """The plant as a node: command in, measurement + simulated clock out, at RATE x real time.
 
     Without --listen/--connect it connects to tcp/127.0.0.1:7447. With no command for
@@ -347,7 +361,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
         encode("measurement", probe.measurement_message())
     listen, connect = _endpoints(listen, connect, default_listen=False)
     with _stop_on_signals() as stop:
-        link = _open_link(listen, connect, node_id, wire)
+        link = _open_link(listen, connect, node_id, wire, "vehicle_sim", ros_domain_id)
         _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop, logger)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
         report = SimulatorReport(node_id, logger)
@@ -356,7 +370,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
         ends = f", stops after {stop_after:g} s without one" if stop_after else ""
         logger.info(f"vehicle-sim {node_id}: {veh.name} at {rate:g}x real time, plant step {h:g} s, {at_start}, "
                     f"watchdog {watchdog:g} s ('{veh.safe_action.name}'){ends}; listen {list(listen)} "
-                    f"connect {list(connect)}, wire {wire}")
+                    f"connect {list(connect)}, {_wire_said(wire, ros_domain_id)}")
         try:
             t_end = run_vehicle_sim(sim, link, rate, stop, duration, 1.0 / sensor_rate, 1.0 / clock_rate,
                                     wait_for_controller if wait_for_controller > 0 else None, watchdog,
