@@ -31,7 +31,7 @@ NonNeg = Annotated[float, Field(ge=0.0)]
 Pos = Annotated[float, Field(gt=0.0)]
 
 __all__ = ["ControllerInfo", "Switching", "Guidance", "DofActuators", "Allocation", "DofBase",
-           "AccumulatedSurge", "Detection", "DesignInputs", "accumulated_surge_section", "ControllerBase", "CONTROLLED_DOFS", "NonNeg", "Pos"]
+           "AccumulatedSurge", "Detection", "DesignInputs", "accumulated_surge_section", "surface_section", "ControllerBase", "CONTROLLED_DOFS", "NonNeg", "Pos"]
 
 
 class ControllerInfo(FrozenModel):
@@ -173,6 +173,15 @@ def accumulated_surge_section(d: DesignInputs) -> dict:
     """The gain procedure's :class:`AccumulatedSurge` section (the MSC's and the S-plane's
     surge): the surface, T_acc and the +-100 % bound of eq. 17 (i = 1)."""
     return dict(d.base, ks=d.ks, k1=d.k1, k2=d.k2, accumulation_time=d.accumulation_time, output_limit=100.0)
+
+
+def surface_section(d: DesignInputs, **law_keys) -> dict:
+    """The gain procedure's section for a law built on the S surface (the MSC, the S-plane):
+    surge accumulated (:func:`accumulated_surge_section`); heave, pitch and yaw the surface
+    (Ks, k1, k2) bounded at Ks, plus the law's own ``law_keys``."""
+    if d.dof == "surge":
+        return accumulated_surge_section(d)
+    return dict(d.base, ks=d.ks, k1=d.k1, k2=d.k2, output_limit=d.ks, **law_keys)
 
 
 class ControllerBase(FrozenModel):

@@ -46,8 +46,9 @@ from ..core.files import atomic_write_text
 from ..core.state import ACTUATORS_START, CONTROLLED_DOFS, NU_START
 from ..stack.stack import ControlStack
 from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
-from .design_check import (DESIGN_TARGET, SPECS, authority_at, hull_linearisation, loop_check, speed_grid, top_speed,
-                           _Hull)
+from .design_check import (DESIGN_TARGET, FULL_GRID, SPECS, authority_at, hull_linearisation, loop_check,
+                           loop_gains, loop_step_response, settling_limit, speed_grid, top_speed, _guidance_weight,
+                           _Hull, _lag)
 from .tuning import controller_to_toml
 
 __all__ = ["PAPER", "MAX_PITCH_DEG", "MIN_GUIDANCE_SPEED", "INTEGRAL_DECADE", "INTEGRAL_DOFS",
@@ -67,7 +68,7 @@ PAPER = {
 MAX_PITCH_DEG = 15.0
 MIN_GUIDANCE_SPEED = 0.25  # m/s
 #: Rule constants (the "10" of a decade, the "2" of twice the hull's instability, ...).
-INTEGRAL_DECADE = 10.0  # T_i = 10 / omega_n: the integral a decade below the loop's natural frequency
+INTEGRAL_DECADE = 10.0  # the integral's pole at omega_n / 10: a decade below the loop's natural frequency
 #: DOFs with integral action in the baselines: where eq. 7's static force G acts (residual
 #: buoyancy in heave, restoring moment in pitch), the MSC's G_hat answers it; yaw has none (D8).
 INTEGRAL_DOFS = ("heave", "pitch")
@@ -93,7 +94,8 @@ class DerivedFactors:
     surge_rate_scale : R = factor x the rate scale that makes the surge loop critically damped
     pitch_stiffness : k15 = factor x the rule's value (stiffness 2 x the hull's slope)
     pitch_rate : k25 = factor x k15 k26 / k16
-    integral_time : T_i = factor x 10 / omega_n, omega_n = sqrt(Ks k1 / 200 A(u*) / M_ii)
+    integral_time : the integral's pole = omega_n / (factor x 10), omega_n of the DOF's loop
+        (hull stiffness + Ks k1 / 200 A) at the least authority over the checked speeds
     integral_band : band = factor x 2 atanh(0.5) / k1 (S-plane offset, PID integral)
     """
 
@@ -120,6 +122,7 @@ class VehicleFacts:
     check_speeds: tuple  # m/s, the speeds the design is checked at
     surge_time_constant: float  # s, m_x / D_x at u*
     pitch_slope: float  # N m/rad, u* dM/dw at u* (> 0: destabilising, the Munk moment)
+    righting_stiffness: float  # N m/rad, -dM/dtheta at rest, level (the righting moment's slope)
     static_force: np.ndarray  # (6,) N / N m that cancels the restoring forces at rest, level
     inertia: dict  # DOF -> kg or kg m^2, diagonal of M_RB + M_A
     force_scale: dict  # DOF -> N / N m (the fixed 100 %)
@@ -215,6 +218,8 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
         return M @ xdot[NU_START:ACTUATORS_START]
 
     static = -force(np.zeros(6))
+    d_theta = 1e-3
+    righting_stiffness = -float(force(np.zeros(6), d_theta)[4] - force(np.zeros(6), -d_theta)[4]) / (2 * d_theta)
     du = 1e-3 * u
     slope_u = (force([u + du, 0, 0, 0, 0, 0])[0] - force([u - du, 0, 0, 0, 0, 0])[0]) / (2 * du)
     if not slope_u < 0.0:
@@ -260,6 +265,7 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
     return VehicleFacts(design_speed=u, max_speed=float(vehicle.vehicle.max_speed), top_speed=top, low_speed=low,
                         check_speeds=speeds, authority_low=authority_low, inertia=inertia,
                         surge_time_constant=float(M[0, 0] / -slope_u), pitch_slope=float(u * slope_w),
+                        righting_stiffness=righting_stiffness,
                         static_force=static, force_scale=scale, authority_design=auth, allocation=groups)
 
 
@@ -286,7 +292,7 @@ def _common(vehicle, facts: VehicleFacts, kind: str, description: str) -> dict:
     }
 
 
-def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) -> dict:
+def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors(), pitch_multiple: float = 1.0) -> dict:
     """The sliding surfaces (Ks, k1, k2) and the MSC's alpha, G_hat per DOF, and T_acc.
 
     Paper values where printed; pitch (not printed): Ks5 = Ks6 (pitch and yaw of a body of
@@ -294,7 +300,8 @@ def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) ->
     the vertical plane's printed speed exponent; with yaw's alpha6 = 5 the MSC's planes
     limit-cycle on NPS AUV II and REMUS 100, docs/control.md), k15 such that the surface's small-signal stiffness at
     u*, Ks5/100 A_M(u*) k15 / 2, is twice the hull's pitch-moment slope |u* dM/dw| (the
-    Munk moment that a pitch change at speed excites), k25 = k15 k26 / k16. G_hat from the
+    Munk moment that a pitch change at speed excites), times ``pitch_multiple``
+    (:func:`_fit_pitch_stiffness`: the righting moment), k25 = k15 k26 / k16. G_hat from the
     nominal model's static force (oid1: 31 % heave, the printed G_hat3; 0 % yaw, D8).
     """
     p = PAPER
@@ -302,7 +309,7 @@ def surfaces(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) ->
     ks5 = yaw["ks"]
     # At least yaw's printed k16 (the same weight on an attitude error): a hull without a
     # pitch-moment slope at u* (REMUS 100 in its MSS form) still gets a pitch loop.
-    k15 = factors.pitch_stiffness * max(2.0 * STIFFNESS_RATIO * abs(facts.pitch_slope) / (
+    k15 = factors.pitch_stiffness * pitch_multiple * max(2.0 * STIFFNESS_RATIO * abs(facts.pitch_slope) / (
         ks5 / 100.0 * facts.authority_design["pitch"]), yaw["k1"])
     k25 = factors.pitch_rate * k15 * yaw["k2"] / yaw["k1"]
     g_hat = {}
@@ -339,11 +346,15 @@ def surge_rate_scale(facts: VehicleFacts, accumulation_time: float) -> float:
 def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFactors) -> tuple[float, float]:
     """(rate 1/s of the normalised offset, band on |e|) of a DOF's integral (S-plane, PID).
 
-    T_i = 10 / omega_n, omega_n = sqrt(K / M_ii) the natural frequency of the surface's
-    small-signal stiffness K = Ks k1 / 200 A on the DOF's inertia, A the least authority over
-    the checked speeds (the slowest loop of the envelope: at u* alone the integral is a
-    decade below the loop there but overshoots a 1 m depth step by 44 % on OID-I's tunnel
-    thrusters at u1, issue 18): the integral a decade below the loop at every speed.
+    The integral's pole a decade below the loop's natural frequency, at the least authority A
+    over the checked speeds (the slowest loop of the envelope): the loop's stiffness
+    K = K_hull + Ks k1 / 200 A (K_hull the righting moment's slope in pitch, 0 in heave),
+    omega_n = sqrt(K / M_ii), and the integral gain Ki (N per unit error and second) such
+    that its slow pole Ki / K = omega_n / 10. In % of force_scale per unit error and second,
+    rate = 100 Ki / (Ks force_scale). (An earlier rule, Ki = Ks k1 / 200 force_scale x
+    omega_n / 10 with omega_n from the law's stiffness alone, left out the hull's: REMUS 100's
+    righting moment is 2.7 x its pitch law's stiffness at 1.1 m/s, so the offset that makes
+    the pitch follow theta_d crept in over ~130 s and a 1 m depth step took 190 s.)
     Integrating only while |h(k1 e)| <= 0.5 (band = 2 atanh(0.5) / k1).
     Rate 0 outside :data:`INTEGRAL_DOFS`.
     """
@@ -352,16 +363,19 @@ def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFact
     if dof not in INTEGRAL_DOFS:
         return 0.0, band
     low = facts.authority_low[dof]
-    stiffness = surface["ks"] * k1 / 200.0 * (min(facts.authority_design[dof], low) if low > 0.0
-                                               else facts.authority_design[dof])
+    authority = min(facts.authority_design[dof], low) if low > 0.0 else facts.authority_design[dof]
+    hull = max(facts.righting_stiffness, 0.0) if dof == "pitch" else 0.0
+    stiffness = hull + surface["ks"] * k1 / 200.0 * authority
     omega_n = math.sqrt(stiffness / facts.inertia[dof])
-    integral_time = factors.integral_time * INTEGRAL_DECADE / omega_n
-    return k1 / (2.0 * integral_time), band
+    ki = stiffness * omega_n / (factors.integral_time * INTEGRAL_DECADE)
+    return 100.0 * ki / (surface["ks"] * facts.force_scale[dof]), band
 
 
-def design_inputs(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors()) -> dict[str, DesignInputs]:
-    """What the procedure hands every law for each DOF section (the same for every law)."""
-    surf = surfaces(facts, factors)
+def design_inputs(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors(),
+                  pitch_multiple: float = 1.0) -> dict[str, DesignInputs]:
+    """What the procedure hands every law for each DOF section (the same for every law;
+    ``pitch_multiple``: see :func:`surfaces`)."""
+    surf = surfaces(facts, factors, pitch_multiple)
     out = {}
     for dof in DOF_INDEX:
         s = surf[dof]
@@ -398,8 +412,10 @@ def design_mappings(vehicle, design_speed: float | None = None,
                      f"{math.degrees(abs(PAPER['mu']) * PITCH_LIMIT_ERROR / math.sqrt(facts.top_speed)):.3g} deg "
                      f"of the {MAX_PITCH_DEG:g} deg pitch limit")
     hull = _Hull(vehicle)
+    inputs = _fit_pitch_stiffness(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_accumulation_time(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_rate_scales(vehicle, facts, inputs, hull, notes)
+    inputs = _fit_integral_rates(vehicle, facts, inputs, hull, notes)
     out = {}
     for kind in law_kinds():
         law = law_module(kind)
@@ -417,6 +433,21 @@ def design_mappings(vehicle, design_speed: float | None = None,
 ALPHA_BISECTIONS = 14
 #: The smallest rate normalisation tried, as a share of the rule's (x64 the derivative weight).
 MIN_RATE_SHARE = 1.0 / 64.0
+
+
+def _boundary(passes, good: float, bad: float) -> float:
+    """The value nearest ``bad`` that still passes: bisection (:data:`ALPHA_BISECTIONS`
+    steps) between ``good`` (passes) and ``bad`` (fails); ``passes(value) -> bool``."""
+    for _ in range(ALPHA_BISECTIONS):
+        mid = 0.5 * (good + bad)
+        good, bad = (mid, bad) if passes(mid) else (good, mid)
+    return good
+
+
+def _rounded(value: float, passes) -> float:
+    """``value`` to 3 significant digits where that still passes, else ``value``."""
+    short = float(f"{value:.3g}")
+    return short if passes(short) else value
 
 
 def _loop_points(vehicle, cfg, facts: VehicleFacts, hull) -> list:
@@ -439,6 +470,77 @@ def _splane_config(vehicle, facts: VehicleFacts, inputs: dict):
     for dof, d in inputs.items():
         data[dof] = law.design_section(d)
     return controller_from_mapping(data, f"design of {vehicle.name} (trial)")
+
+
+def _fit_pitch_stiffness(vehicle, facts: VehicleFacts, inputs: dict, factors: DerivedFactors, hull,
+                         notes: list) -> dict:
+    """k15 (and k25 = k15 k26 / k16 with it), as a multiple c of the rule's (:func:`surfaces`),
+    checked on the S-plane's sampled pitch loop with and without its integral (the MSC's at
+    alpha = 0) at every checked speed:
+
+    * the rule's fails the spec (the Munk-moment rule is too stiff for the top speed:
+      REMUS 100 in matrix form, gain margin 3.6 dB at 2.42 m/s): the largest c < 1 that
+      meets the design target (the spec where the target cannot be met);
+    * the rule's meets the design target and the law's small-signal pitch stiffness at the
+      least pitch authority, Ks5 / 200 A k15, is below :data:`STIFFNESS_RATIO` x the righting
+      moment's slope: the largest c, up to the one that reaches it, that still meets the
+      target. Without it the pitch follows theta_d only by Kp / (Kp + K_righting) until an
+      integral makes up the rest (REMUS 100 at 1.1 m/s: 27 %), and a law without integral
+      (the MSC) approaches a new depth that much slower (136 s for 1 m against its 106 s);
+    * otherwise the rule's.
+
+    c is found with the derived factors at 1 and applied under them (the sensitivity
+    study's pitch_stiffness factor scales the result)."""
+    if "splane" not in law_kinds() or not (facts.allocation["pitch"]["thrusters"] or
+                                           facts.allocation["pitch"]["surfaces"]):
+        return inputs
+    unit = replace(factors, pitch_stiffness=1.0)
+    rule = design_inputs(facts, unit)["pitch"]
+    authority = facts.authority_low["pitch"]
+    points = _loop_points(vehicle, _splane_config(vehicle, facts, inputs), facts, hull)
+
+    def failing(c, specs=DESIGN_TARGET):
+        pitch = design_inputs(facts, unit, pitch_multiple=c)["pitch"]
+        for trial in (pitch, pitch._replace(integral_rate=0.0)):
+            cfg = _splane_config(vehicle, facts, dict(inputs, pitch=trial))
+            row = _first_loop_failure(vehicle, cfg, points, "pitch", hull, specs)
+            if row is not None:
+                return row
+        return None
+
+    def largest(lo, hi, specs=DESIGN_TARGET):  # lo passes, hi fails
+        def passes(c):
+            return failing(c, specs) is None
+
+        return _rounded(_boundary(passes, lo, hi), passes)
+
+    stiff = rule.ks / 200.0 * authority * rule.k1 if authority > 0.0 else 0.0
+    first = failing(1.0)
+    if first is None:
+        top = STIFFNESS_RATIO * max(facts.righting_stiffness, 0.0) / stiff if stiff > 0.0 else 0.0
+        if not top > 1.0:
+            return inputs
+        chosen = top if failing(top) is None else largest(1.0, top)
+        reach = (f"x{chosen:.3g} makes the law's {STIFFNESS_RATIO:g} x" if chosen >= top else
+                 f"x{chosen:.3g} is the largest for which the pitch loop meets the design target at every checked "
+                 f"speed ({100 * chosen / top:.0f} % of the {STIFFNESS_RATIO:g} x the rule aims at)")
+        why = (f"the righting moment's slope {facts.righting_stiffness:.4g} N m/rad is "
+               f"{facts.righting_stiffness / stiff:.3g} x the rule's pitch stiffness at the least pitch authority "
+               f"({authority:.4g} N m); {reach}")
+    elif failing(1.0, SPECS) is None:
+        return inputs  # the rule's misses the target but meets the spec: it stays (as alpha's rule)
+    else:
+        c = 0.5
+        while c > MIN_RATE_SHARE and failing(c) is not None:
+            c *= 0.5
+        specs = DESIGN_TARGET if failing(c) is None else SPECS
+        if failing(c, specs) is not None:
+            return inputs  # no k15 meets even the spec: the rule's stays (the check says so)
+        chosen = largest(c, min(2.0 * c, 1.0), specs)
+        why = (f"with the rule's the pitch loop fails at {first.speed:.3g} m/s ({first.reason}); x{chosen:.3g} is the "
+               f"largest that meets the {'design target' if specs is DESIGN_TARGET else 'spec'} at every checked speed")
+    notes.append(f"pitch k15 = {chosen * rule.k1:.4g} /rad (rule: {rule.k1:.4g}, x{chosen:.3g}): {why}")
+    return dict(inputs, pitch=design_inputs(facts, factors, pitch_multiple=chosen)["pitch"])
 
 
 #: The largest accumulation time tried, as a multiple of the rule's (the hull's m_x / D_x).
@@ -472,10 +574,7 @@ def _fit_accumulation_time(vehicle, facts: VehicleFacts, inputs: dict, factors: 
         hi *= 2.0
     if failing(hi) is not None:
         return inputs  # no accumulation time meets the target: the rule's stays (the check says if the spec fails)
-    lo = hi / 2.0
-    for _ in range(ALPHA_BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if failing(mid) is None else (mid, hi)
+    hi = _boundary(lambda c: failing(c) is None, hi, hi / 2.0)
     chosen = trial(hi)
     rule = inputs["surge"].accumulation_time
     notes.append(f"surge accumulation_time = {chosen['surge'].accumulation_time:.4g} s (rule: the hull's "
@@ -519,17 +618,77 @@ def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: li
             lo *= 0.5
         if failing(lo) is not None:
             continue  # no rate weight reaches the target: the rule's stays (the check says if the spec fails)
-        hi = min(2.0 * lo, rule)
-        for _ in range(ALPHA_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if failing(mid) is None else (lo, mid)
-        chosen = float(f"{lo:.3g}")
-        chosen = chosen if failing(chosen) is None else lo
+        def passes(scale):
+            return failing(scale) is None
+
+        chosen = _rounded(_boundary(passes, lo, min(2.0 * lo, rule)), passes)
         inputs = dict(inputs, **{dof: d._replace(base=dict(d.base, rate_scale=chosen))})
         notes.append(f"{dof} rate_scale = {chosen:.3g} (rule: {rule:.4g}): with {rule:.4g} the {dof} loop fails at "
                      f"{first.speed:.3g} m/s ({first.reason}); {chosen:.3g} is the largest that passes at every "
                      f"checked speed")
     return inputs
+
+
+def _fit_integral_rates(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
+    """The heave integral's rate (S-plane offset, PID Ki): the rule's (:func:`_integral`)
+    unless, at a checked speed where the heave alone holds the depth (the guidance commands
+    no pitch there, eps(u) = 0), the sampled small-signal heave loop of the S-plane (h
+    linearised, with the integral) overshoots the smallest checked depth step by more than
+    the spec or settles later than the design target's share of its settling limit; then the
+    largest rate below the rule's that meets both at every such speed. Why: a slow loop's
+    integral winds up while the vehicle approaches the new depth, and the overshoot it leaves
+    decays at the integral's own slow pole (OID-I's tunnel thrusters at 0.5 m/s, omega_n =
+    0.087 rad/s: a 1 m step overshot by 18 % and took 150 s against its 113 s limit)."""
+    if "splane" not in law_kinds() or not INTEGRAL_DOFS.count("heave"):
+        return inputs
+    d = inputs["heave"]
+    if not (facts.allocation["heave"]["thrusters"] or facts.allocation["heave"]["surfaces"]) or \
+            not d.integral_rate > 0.0:
+        return inputs
+    base = _splane_config(vehicle, facts, inputs)
+    points = [(u, auth, lin) for u, auth, lin in _loop_points(vehicle, base, facts, hull)
+              if _guidance_weight(base, u) == 0.0 and auth[DOF_INDEX["heave"]] > 0.0]
+    if not points:
+        return inputs
+    step = min(FULL_GRID.depth_steps)
+    period = float(base.controller.control_period)
+    limits = [settling_limit("depth", step, u, hull, auth, base) for u, auth, _ in points]
+    i = DOF_INDEX["heave"]
+
+    def failing(rate):
+        cfg = _splane_config(vehicle, facts, dict(inputs, heave=d._replace(integral_rate=rate)))
+        for (u, auth, lin), limit in zip(points, limits):
+            mass, damping, stiffness = lin["heave"]
+            duration = period * math.ceil(max(3.0 * limit, 120.0) / period)
+            y = loop_step_response(mass, damping, stiffness, _lag(vehicle, cfg, "heave", u),
+                                   loop_gains(cfg, "heave", u, float(auth[i])), period, duration)
+            t = period * np.arange(1, y.size + 1)
+            outside = np.flatnonzero(np.abs(y - 1.0) > SPECS.settling_band)
+            settled = float(t[outside[-1]]) if outside.size else 0.0
+            overshoot = max(float(y.max()) - 1.0, 0.0)
+            if overshoot > DESIGN_TARGET.max_overshoot or settled > DESIGN_TARGET.settling_share * limit:
+                return (f"its small-signal {step:g} m step at {u:.3g} m/s overshoots by {100 * overshoot:.1f} % "
+                        f"and settles after {settled:.4g} s (target: {100 * DESIGN_TARGET.max_overshoot:.0f} %, "
+                        f"{DESIGN_TARGET.settling_share:g} x the {limit:.4g} s limit)")
+        return None
+
+    rule = d.integral_rate
+    first = failing(rule)
+    if first is None:
+        return inputs
+    lo = rule
+    while lo > rule * MIN_RATE_SHARE and failing(lo) is not None:
+        lo *= 0.5
+    if failing(lo) is not None:
+        return inputs  # no integral rate meets the target: the rule's stays (the check says if the spec fails)
+    def passes(rate):
+        return failing(rate) is None
+
+    chosen = _rounded(_boundary(passes, lo, min(2.0 * lo, rule)), passes)
+    notes.append(f"heave integral rate = {chosen:.3g} /s (rule: {rule:.4g} /s, the integral's pole a decade below "
+                 f"the slowest loop): with the rule's, {first}; {chosen:.3g} is the largest that meets the target "
+                 f"at every checked speed where the heave alone holds the depth")
+    return dict(inputs, heave=d._replace(integral_rate=chosen))
 
 
 def _fit_speed_exponents(vehicle, data: dict, facts: VehicleFacts, notes: list) -> None:
@@ -544,46 +703,40 @@ def _fit_speed_exponents(vehicle, data: dict, facts: VehicleFacts, notes: list) 
     hull = _Hull(vehicle)
     points = _loop_points(vehicle, controller_from_mapping(data, f"design of {vehicle.name} (msc)"), facts, hull)
 
-    def failing(alpha, dof):
+    def failing(alpha, dof, specs=DESIGN_TARGET):
         trial = controller_from_mapping(dict(data, **{dof: dict(data[dof], alpha=alpha)}))
-        return _first_loop_failure(vehicle, trial, points, dof, hull)
+        return _first_loop_failure(vehicle, trial, points, dof, hull, specs)
 
     for dof in ("heave", "pitch", "yaw"):
         alpha = float(data[dof]["alpha"])
         first = failing(alpha, dof) if alpha > 0.0 else None
         if first is None:
             continue
+        specs = DESIGN_TARGET
         if failing(0.0, dof) is not None:
             # even the S-plane's loop misses the target: the speed factor may still not break the spec
-            if _first_loop_failure(vehicle, controller_from_mapping(data), points, dof, hull, SPECS) is None:
+            if failing(alpha, dof, SPECS) is None:
                 continue
-            zero = controller_from_mapping(dict(data, **{dof: dict(data[dof], alpha=0.0)}))
-            worst = _first_loop_failure(vehicle, zero, points, dof, hull, SPECS)
+            worst = failing(0.0, dof, SPECS)
             if worst is not None:
                 data[dof] = dict(data[dof], alpha=0.0)
                 notes.append(f"msc {dof}.alpha = 0 (rule: {alpha:g}): the {dof} loop fails its spec at "
                              f"{worst.speed:.3g} m/s even without the speed factor ({worst.reason})")
                 continue
-            lo, hi = 0.0, alpha
-            for _ in range(ALPHA_BISECTIONS):
-                mid = 0.5 * (lo + hi)
-                trial = controller_from_mapping(dict(data, **{dof: dict(data[dof], alpha=mid)}))
-                lo, hi = (mid, hi) if _first_loop_failure(vehicle, trial, points, dof, hull, SPECS) is None else (lo, mid)
-            chosen = float(f"{lo:.3g}")
-            data[dof] = dict(data[dof], alpha=chosen)
+            specs = SPECS
+
+        def passes(a):
+            return failing(a, dof, specs) is None
+
+        chosen = _rounded(_boundary(passes, 0.0, alpha), passes)
+        data[dof] = dict(data[dof], alpha=chosen)
+        if specs is SPECS:
             notes.append(f"msc {dof}.alpha = {chosen:.3g} (rule: {alpha:g}): with {alpha:g} the {dof} loop fails "
                          f"the spec; {chosen:.3g} is the largest that keeps it at every checked speed")
-            continue
-        lo, hi = 0.0, alpha
-        for _ in range(ALPHA_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if failing(mid, dof) is None else (lo, mid)
-        chosen = float(f"{lo:.3g}")
-        chosen = chosen if failing(chosen, dof) is None else lo
-        data[dof] = dict(data[dof], alpha=chosen)
-        notes.append(f"msc {dof}.alpha = {chosen:.3g} (rule: {alpha:g}): with {alpha:g} the {dof} loop fails at "
-                     f"{first.speed:.3g} m/s ({first.reason}); {chosen:.3g} is the largest that passes at every "
-                     f"checked speed")
+        else:
+            notes.append(f"msc {dof}.alpha = {chosen:.3g} (rule: {alpha:g}): with {alpha:g} the {dof} loop fails at "
+                         f"{first.speed:.3g} m/s ({first.reason}); {chosen:.3g} is the largest that passes at every "
+                         f"checked speed")
 
 
 def design(vehicle, design_speed: float | None = None,

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..actuators.models import PROPELLER, build_actuators, command_limits
 from ..allocation.switching import SWITCH_SMOOTH, _switching_weight_kernel
-from ..analysis.health import HealthLimits, run_health
+from ..analysis.health import LIMITS, HealthLimits, run_health
 from ..analysis.metrics import step_metrics
 from ..control.laws import law_module
 from ..core.state import ACTUATORS_START, N_MEAS, NU_START
@@ -44,7 +44,7 @@ from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack
 
 __all__ = ["DesignSpecs", "SPECS", "DESIGN_TARGET", "CheckGrid", "FULL_GRID", "REDUCED_GRID", "LoopRow", "CheckRow",
-           "DesignCheck", "speed_grid", "top_speed", "SPEED_BISECTIONS", "surge_acceleration", "full_thrust_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_verdict", "loop_gains", "loop_check", "settling_limit",
+           "DesignCheck", "speed_grid", "top_speed", "SPEED_BISECTIONS", "surge_acceleration", "full_thrust_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_step_response", "loop_verdict", "loop_gains", "loop_check", "settling_limit",
            "step_check", "check_design", "START_DEPTH"]
 
 #: m, the depth every check starts from (deep enough that a 10 m step up or down stays far
@@ -59,10 +59,9 @@ class DesignSpecs:
 
     #: largest overshoot of a step, share of the step
     max_overshoot: float = 0.20
-    #: steady errors: speed as a share of the speed reference, depth m, heading rad
-    speed_error: float = 0.02
-    depth_error: float = 0.1
-    heading_error: float = math.radians(1.0)
+    #: the health checks every step passes; their bands are the steady-error specs (speed
+    #: share of the speed reference, depth m, heading rad: one place for the thresholds)
+    health: HealthLimits = LIMITS
     #: settling band, share of the step (the settling time is measured in it)
     settling_band: float = 0.05
     #: the settling limit is this many times the vehicle's own time scale for the step
@@ -84,13 +83,18 @@ class DesignSpecs:
     #: full thrust itself the surge loop has no authority left to regulate with)
     n_speeds: int = 5
     top_share: float = 0.95
+    #: share of the settling limit a constant the procedure chooses from the small-signal
+    #: loop aims at (the sampled linear loop settles OID-I's 1 m heave step at 0.5 m/s 20-30 %
+    #: sooner than the simulated nonlinear plant: 71 s against 92 s)
+    settling_share: float = 1.0
 
 
 SPECS = DesignSpecs()
-#: What the procedure aims at where it chooses a constant (rate normalisation, alpha): a
-#: phase margin of 55 deg (OID-I's heading overshoots a 10 deg step by 28 % at 45 deg and
-#: by 21 % at 50 deg; a second-order loop with 55 deg overshoots by about 15 %).
-DESIGN_TARGET = DesignSpecs(phase_margin_deg=55.0, inner_phase_margin_deg=45.0)
+#: What the procedure aims at where it chooses a constant (rate normalisation, alpha, the
+#: heave integral): a phase margin of 55 deg (OID-I's heading overshoots a 10 deg step by
+#: 28 % at 45 deg and by 21 % at 50 deg; a second-order loop with 55 deg overshoots by
+#: about 15 %), a small-signal settling time within 0.6 x the limit.
+DESIGN_TARGET = DesignSpecs(phase_margin_deg=55.0, inner_phase_margin_deg=45.0, settling_share=0.6)
 
 
 @dataclass(frozen=True)
@@ -322,11 +326,13 @@ def _expm(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def _sampled_loop(mass, damping, stiffness, lag, kp, kd, ki, period, surge):
+def _sampled_loop(mass, damping, stiffness, lag, kp, kd, ki, period, surge, push=None):
     """(Ad, Bd, K) of the zero-order-hold loop (``mass``, ``damping``: the hull's k x k
     matrices over (coupled DOF,) DOF, the DOF last): states [position, velocities, actuator
     force] (+ the integral of the position where Ki > 0; surge: [speed, actuator force
-    (, integral)], its rate measured as the acceleration); the control is f_k = -K x_k."""
+    (, integral)], its rate measured as the acceleration); the control is f_k = -K x_k.
+    With ``push`` (N, N m; not surge), also Gd: the state change over one period that a
+    constant force ``push`` on the DOF makes (x_k+1 = Ad x_k + Bd f_k + Gd)."""
     m_inv = np.linalg.inv(mass)
     k = mass.shape[0]
     if surge:
@@ -356,11 +362,15 @@ def _sampled_loop(mass, damping, stiffness, lag, kp, kd, ki, period, surge):
     tau = lag if lag > 0.0 else 0.01 * period
     a[force, force] = -1.0 / tau
     b[force] = 1.0 / tau
-    aug = np.zeros((n + 1, n + 1))
+    inputs = [b] if push is None else [b, np.concatenate([[0.0], m_inv[:, -1] * push, np.zeros(n - k - 1)])]
+    aug = np.zeros((n + len(inputs), n + len(inputs)))
     aug[:n, :n] = a * period
-    aug[:n, n] = b * period
+    for c, column in enumerate(inputs):
+        aug[:n, n + c] = column * period
     e = _expm(aug)
-    return e[:n, :n], e[:n, n], k_row
+    if push is None:
+        return e[:n, :n], e[:n, n], k_row
+    return e[:n, :n], e[:n, n], k_row, e[:n, n + 1]
 
 
 def _margins(ad, bd, k_row, period) -> tuple[float, float, float]:
@@ -401,6 +411,23 @@ def loop_margins(mass, damping, stiffness, lag, gains, period, surge=False) -> t
     ad, bd, k_row = _sampled_loop(mass, damping, stiffness, lag, *gains, period, surge)
     radius = float(np.max(np.abs(np.linalg.eigvals(ad - np.outer(bd, k_row)))))
     return (radius < 1.0, radius) + _margins(ad, bd, k_row, period)
+
+
+def loop_step_response(mass, damping, stiffness, lag, gains, period, duration) -> np.ndarray:
+    """The DOF's position (share of the step) at every control period over ``duration`` s
+    after a unit step of its reference, on its sampled small-signal loop (``gains`` =
+    (Kp, Kd, Ki), SI; the law acts on the error, the hull's stiffness pulls towards 0)."""
+    # in the error's coordinates (position - 1) the loop is f = -K x plus the hull's
+    # stiffness at the reference: a constant force -stiffness on the DOF
+    ad, bd, k_row, gd = _sampled_loop(mass, damping, stiffness, lag, *gains, period, False, push=-stiffness)
+    closed = ad - np.outer(bd, k_row)
+    x = np.zeros(ad.shape[0])
+    x[0] = -1.0
+    out = np.empty(int(round(duration / period)))
+    for j in range(out.size):
+        x = closed @ x + gd
+        out[j] = 1.0 + x[0]
+    return out
 
 
 def loop_verdict(stable, radius, upper, lower, pm, specs: DesignSpecs = SPECS, inner: bool = False) -> str:
@@ -619,10 +646,9 @@ def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: f
     t, y = log.t, log[signal]
     metrics = step_metrics(t, y, float(ref0[{"z": 2, "psi": 1, "u": 0}[signal]]),
                            float(ref[{"z": 2, "psi": 1, "u": 0}[signal]]), band=specs.settling_band)
-    steady_limit = {"depth": specs.depth_error, "heading": specs.heading_error,
-                    "speed": specs.speed_error * abs(ref[0])}[dof]
-    limits = HealthLimits(speed_band=specs.speed_error, depth_band=specs.depth_error,
-                          heading_band=specs.heading_error)
+    limits = specs.health
+    steady_limit = {"depth": limits.depth_band, "heading": limits.heading_band,
+                    "speed": limits.speed_band * abs(ref[0])}[dof]
     health = run_health(f"{cfg.kind} {dof} {step:g} at {speed:.3g} m/s", log, dof_actuators(cfg),
                         command_limits(vehicle), vehicle.envelope.max_depth, None, limits)
     health_failures = list(health.failures)

@@ -165,8 +165,8 @@ def design_report_text(check: DesignCheck, command: str, notes: list[str], files
              f"- overshoot <= {100 * specs.max_overshoot:.0f} % of the step; settling into "
              f"{100 * specs.settling_band:.0f} % of the step within {specs.settling_factor:g} x the vehicle's own "
              f"time for it (its bang-bang minimum time on full authority plus its approach time constant)",
-             f"- steady error <= {100 * specs.speed_error:.0f} % of the speed reference, {specs.depth_error:g} m "
-             f"in depth, {math.degrees(specs.heading_error):g} deg in heading",
+             f"- steady error <= {100 * specs.health.speed_band:.0f} % of the speed reference, "
+             f"{specs.health.depth_band:g} m in depth, {math.degrees(specs.health.heading_band):g} deg in heading",
              f"- a 10 m depth step commands >= {100 * specs.pitch_share:.0f} % of the guidance's pitch limit where "
              f"the planes hold the depth",
              f"- sampled small-signal loop (control period and actuator lags): stable, gain margin >= "

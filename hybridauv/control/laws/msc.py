@@ -18,7 +18,7 @@ from numba import njit
 
 from ...core.errors import ConfigError
 from ...core.state import CONTROLLED_DOFS, CONTROLLED_INDEX
-from ..config import AccumulatedSurge, ControllerBase, DesignInputs, DofBase, NonNeg, accumulated_surge_section
+from ..config import AccumulatedSurge, ControllerBase, DesignInputs, DofBase, NonNeg, surface_section
 from ..shapes import _accumulated_surge_kernel, _clip, _s_curve_kernel, _surface_kernel
 
 __all__ = ["KIND", "SUMMARY", "Dof", "Config", "Gains", "gains", "INTERNALS", "TUNED", "GAIN_KEYS",
@@ -155,18 +155,16 @@ def _trim_memory(g, trim_pct, mem_out):
         mem_out[i] = _clip(trim_pct[i], -100.0, 100.0) if i == 0 else 0.0
 
 
-step = _step
-trim_memory = _trim_memory
+def design_section(d: DesignInputs) -> dict:
+    """The gain procedure's section for one DOF: the surfaces, alpha and G_hat as derived."""
+    return surface_section(d, alpha=d.alpha, g_hat=d.g_hat)
 
 
 def design_description(vehicle_name: str, design_speed: float) -> str:
-    """The ``[controller] description`` of the designed file (design speed in m/s)."""
-    return (f"MSC (eq. 4-6, 17) for {vehicle_name}: the paper's gains, the rest by the gain procedure "
-            f"at u* = {design_speed:.4g} m/s")
+    """The designed file's ``[controller] description``: the paper's gains and the design speed u* (m/s)."""
+    return f"MSC (eq. 4-6, 17) for {vehicle_name}: the paper's gains, the rest by the gain procedure at u* = " \
+           f"{design_speed:.4g} m/s"
 
 
-def design_section(d: DesignInputs) -> dict:
-    """The gain procedure's section for one DOF: the surfaces, alpha and G_hat as derived."""
-    if d.dof == "surge":
-        return accumulated_surge_section(d)
-    return dict(d.base, ks=d.ks, k1=d.k1, k2=d.k2, alpha=d.alpha, g_hat=d.g_hat, output_limit=d.ks)
+step = _step
+trim_memory = _trim_memory

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from ...core.state import CONTROLLED_DOFS, CONTROLLED_INDEX
-from ..config import AccumulatedSurge, ControllerBase, DesignInputs, DofBase, NonNeg, accumulated_surge_section
+from ..config import AccumulatedSurge, ControllerBase, DesignInputs, DofBase, NonNeg, surface_section
 from ..shapes import _accumulated_surge_kernel, _clip, _surface_kernel
 
 __all__ = ["KIND", "SUMMARY", "Dof", "Config", "Gains", "gains", "INTERNALS", "TUNED", "GAIN_KEYS",
@@ -195,7 +195,4 @@ def design_description(vehicle_name: str, design_speed: float) -> str:
 
 def design_section(d: DesignInputs) -> dict:
     """The MSC's surfaces without alpha and G_hat; the offset integrates as the PID does."""
-    if d.dof == "surge":
-        return accumulated_surge_section(d)
-    return dict(d.base, ks=d.ks, k1=d.k1, k2=d.k2, offset_rate=d.integral_rate, offset_band=d.integral_band,
-                offset_max=1.0, output_limit=d.ks)
+    return surface_section(d, offset_rate=d.integral_rate, offset_band=d.integral_band, offset_max=1.0)
