@@ -43,15 +43,16 @@ def test_stuck_bow_plane_aware_tracks_depth_unaware_does_not(bow):
         a, u = runs[f"{law}_aware"], runs[f"{law}_unaware"]
         assert a.diverged is None and u.diverged is None
         ea, eu = _rms_after(a, "depth", t0), _rms_after(u, "depth", t0)
-        # measured (600 s, no noise, from trim; issue 18's checked designs): aware 0.31 / 0.32 / 0.32 m,
-        # unaware 0.74 / 0.61 / 0.61 m (before them: aware 1.06 / 1.04 / 1.04, unaware 7.29 / 3.63 / 17.3)
-        assert ea < 1.6 and ea < 0.6 * eu, (law, ea, eu)
+        # measured (600 s, no noise, from trim; issue 18's checked designs): aware 0.31 / 0.31 / 0.31 m,
+        # unaware 0.74 / 0.52 / 0.53 m (before them: aware 1.06 / 1.04 / 1.04, unaware 7.29 / 3.63 / 17.3;
+        # the unaware S-plane and PID hold better since their pitch integral counts the hull's stiffness)
+        assert ea < 1.6 and ea < 0.7 * eu, (law, ea, eu)
         m = run_fault_metrics(sc, a, OID1)
         assert 0.0 < m["detection_time"] <= 15.0 and m["false_alarms"] == 0.0
         assert m["true_residual_rms_M"] < 0.05 * a.config.pitch.force_scale  # pitch first: met
         mu = run_fault_metrics(sc, u, OID1)
         assert math.isnan(mu.get("detection_time", math.nan))  # no detector in today's stack
-        # measured: unaware 73 / 55 / 55 steps pitching the wrong way, aware 12 / 13 / 12
+        # measured: unaware 73 / 68 / 67 steps pitching the wrong way, aware 12 / 10 / 10
         assert mu["wrong_sign_pitch_steps"] > 3 * m["wrong_sign_pitch_steps"], (law, mu, m)
 
 
@@ -70,7 +71,7 @@ def test_stern_thruster_loss_at_low_speed():
     for law in ("msc", "pid"):
         a, u = runs[f"{law}_aware"], runs[f"{law}_unaware"]
         ea, eu = _rms_after(a, "depth", t0), _rms_after(u, "depth", t0)
-        # measured: aware 0.29 / 0.11 m, unaware 2.61 / 5.06 m (heave first: depth held, trim given up)
+        # measured: aware 0.29 / 0.18 m, unaware 2.60 / 8.37 m (heave first: depth held, trim given up)
         assert ea < 0.4 and ea < 0.25 * eu, (law, ea, eu)
         assert _rms_after(a, "speed", t0) < 0.01
         m = run_fault_metrics(sc, a, OID1)
@@ -83,7 +84,7 @@ def test_propeller_loss_keeps_heading_and_speed():
     runs = {r.label: r for r in run_scenario(sc, labels=["msc_aware", "msc_unaware"])}
     t0 = sc.faults[0].start
     a, u = runs["msc_aware"], runs["msc_unaware"]
-    # measured: speed RMS aware 0.037, unaware 0.045 m/s; heading 0.094 vs 0.095 rad (mostly the step)
+    # measured: speed RMS aware 0.031, unaware 0.047 m/s; heading 0.095 vs 0.099 rad (mostly the step)
     assert _rms_after(a, "speed", t0) < 0.9 * _rms_after(u, "speed", t0)
     assert _rms_after(a, "heading", t0) <= 1.05 * _rms_after(u, "heading", t0)
     log = a.log

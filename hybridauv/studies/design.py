@@ -415,7 +415,7 @@ def design_mappings(vehicle, design_speed: float | None = None,
     inputs = _fit_pitch_stiffness(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_accumulation_time(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_rate_scales(vehicle, facts, inputs, hull, notes)
-    inputs = _fit_integral_rates(vehicle, facts, inputs, hull, notes)
+    inputs = _weigh_integral_rate(vehicle, facts, inputs, hull, notes)
     out = {}
     for kind in law_kinds():
         law = law_module(kind)
@@ -629,16 +629,20 @@ def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: li
     return inputs
 
 
-def _fit_integral_rates(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
-    """The heave integral's rate (S-plane offset, PID Ki): the rule's (:func:`_integral`)
-    unless, at a checked speed where the heave alone holds the depth (the guidance commands
-    no pitch there, eps(u) = 0), the sampled small-signal heave loop of the S-plane (h
-    linearised, with the integral) overshoots the smallest checked depth step by more than
-    the spec or settles later than the design target's share of its settling limit; then the
-    largest rate below the rule's that meets both at every such speed. Why: a slow loop's
-    integral winds up while the vehicle approaches the new depth, and the overshoot it leaves
-    decays at the integral's own slow pole (OID-I's tunnel thrusters at 0.5 m/s, omega_n =
-    0.087 rad/s: a 1 m step overshot by 18 % and took 150 s against its 113 s limit)."""
+def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
+    """The heave integral's rate (S-plane offset, PID Ki) stays the rule's (:func:`_integral`);
+    this says what it costs. At a checked speed where the heave alone holds the depth (the
+    guidance commands no pitch there, eps(u) = 0), the sampled small-signal heave loop of the
+    S-plane (h linearised, with the integral) may overshoot the smallest checked depth step
+    by more than the spec or settle later than the design target's share of its settling
+    limit: a slow loop's integral winds up while the vehicle approaches the new depth, and the
+    overshoot decays at the integral's own slow pole (OID-I's tunnel thrusters at 0.5 m/s,
+    omega_n = 0.087 rad/s: a 1 m step from trim overshoots by 18 % and settles after 150 s
+    against its 113 s limit). The largest rate that would meet both (bisection) learns a
+    static force from a reset start that much slower (OID-I: 0.00034 /s, time constant
+    Kp / Ki 570 s instead of 115 s; 29 min instead of 6 to hold a 5 m depth within 0.1 m at
+    0.3 m/s): the procedure keeps the learning, writes both in a note, and the check reports
+    the step. ``inputs`` are returned unchanged."""
     if "splane" not in law_kinds() or not INTEGRAL_DOFS.count("heave"):
         return inputs
     d = inputs["heave"]
@@ -685,10 +689,18 @@ def _fit_integral_rates(vehicle, facts: VehicleFacts, inputs: dict, hull, notes:
         return failing(rate) is None
 
     chosen = _rounded(_boundary(passes, lo, min(2.0 * lo, rule)), passes)
-    notes.append(f"heave integral rate = {chosen:.3g} /s (rule: {rule:.4g} /s, the integral's pole a decade below "
-                 f"the slowest loop): with the rule's, {first}; {chosen:.3g} is the largest that meets the target "
-                 f"at every checked speed where the heave alone holds the depth")
-    return dict(inputs, heave=d._replace(integral_rate=chosen))
+    u, auth, _ = points[0]
+    kp, _, ki_rule = loop_gains(_splane_config(vehicle, facts, inputs), "heave", u, float(auth[i]))
+
+    def learning(rate):  # s: Kp / Ki, the time constant of learning a static force from zero
+        return kp / (ki_rule * rate / rule)
+
+    notes.append(f"heave integral rate kept at the rule's {rule:.4g} /s (the integral's pole a decade below the "
+                 f"slowest loop): with it {first}; {chosen:.3g} /s would meet the target at every checked speed "
+                 f"where the heave alone holds the depth, but would learn a static force from a reset start with "
+                 f"a time constant of {learning(chosen):.0f} s instead of {learning(rule):.0f} s (at {u:.3g} m/s), "
+                 f"so the design keeps the learning and the check reports the step")
+    return inputs
 
 
 def _fit_speed_exponents(vehicle, data: dict, facts: VehicleFacts, notes: list) -> None:
