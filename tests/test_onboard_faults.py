@@ -39,17 +39,16 @@ def test_second_node_is_refused_then_takes_over_and_the_watchdog_ends_the_run_in
         node_b = _onboard(p_b)
         second = obs.wait_for("command", lambda m: m["instance"] != first["instance"])
         # B hears no command of A (they are not connected): the vehicle's commanded_by tells it
-        obs.wait_for("status", lambda m: m["flags"]["duplicate_node"], timeout=10)
+        obs.wait_for("status", lambda m: m["flags"]["duplicate_node"])
         node_a.send_signal(signal.SIGKILL)  # B takes over once A is silent
-        node_a.wait(10)
+        node_a.wait(WAIT)
         time.sleep(1.5)  # 0.5 s of silence, then B's commands are followed
         node_b.send_signal(signal.SIGHUP)  # a closed terminal: handled as SIGTERM
-        assert node_b.wait(10) == 0
-        shutdown = obs.wait_for("command", lambda m: m["mode"] == "shutdown" and m["instance"] == second["instance"],
-                                timeout=5)
+        assert node_b.wait(WAIT) == 0
+        shutdown = obs.wait_for("command", lambda m: m["mode"] == "shutdown" and m["instance"] == second["instance"])
         time.sleep(2.0 / RATE + 1.0)  # the simulator's clock passes its 2 s watchdog (it publishes to nobody here)
         sim.send_signal(signal.SIGTERM)
-        output, _ = sim.communicate(timeout=10)
+        output, _ = sim.communicate(timeout=WAIT)
     finally:
         for proc in (sim, node_a, node_b):
             if proc is not None:
@@ -95,6 +94,9 @@ def test_the_simulator_refuses_and_counts_hostile_commands_and_keeps_running():
     refused command as the one applied; Ctrl-C ends the run, under the watchdog (exit 1)."""
     import json
 
+    import zenoh
+
+    from hybridauv.runtime.messages import topic
     from hybridauv.runtime.transport import Link
 
     port = free_tcp_port()
@@ -103,7 +105,10 @@ def test_the_simulator_refuses_and_counts_hostile_commands_and_keeps_running():
     measurements = []
     link.subscribe("measurement", measurements.append)
     sim = _start("vehicle-sim", "--vehicle", "oid1", "--rate", str(RATE), "--id", "h", "--connect", _ep(port),
-                 "--wait-for-controller", "0")
+                 "--wait-for-controller", "0", "--stop-after", "0")  # runs until the SIGINT, however loaded
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(sim.stdout.readline, "")), daemon=True)
+    reader.start()
     try:
         end = time.monotonic() + 2 * WAIT
         while not measurements and time.monotonic() < end:
@@ -118,15 +123,23 @@ def test_the_simulator_refuses_and_counts_hostile_commands_and_keeps_running():
         text = json.dumps(good)
         for payload in (text.replace('"seq": 0', '"seq": ' + "9" * 400),  # a 400-digit number
                         text.replace('"value": 0.0, "unit": "rpm"', '"value": 1e6, "unit": "rpm"', 1),  # 1e6 rpm
-                        text[:-5],  # not JSON
-                        "x" * 10_000_000):  # 10 MB
+                        text[:-5]):  # not JSON
             link.publish_raw("command", payload.encode())
-        time.sleep(1.0)
+        # 10 MB: Zenoh's default congestion control may drop a message that size on a loaded
+        # machine (then nothing arrives to refuse); this one is sent to block until it is out
+        session.put(topic("h", "command"), b"x" * 10_000_000, congestion_control=zenoh.CongestionControl.BLOCK)
+        # each refusal is logged as it happens (the 10 MB one can take seconds to arrive on a
+        # loaded machine): wait for all four before the stop
+        end = time.monotonic() + WAIT
+        while sum("so far)" in line for line in lines) < 4 and time.monotonic() < end:
+            time.sleep(0.05)
         n_seen = len(measurements)
         time.sleep(0.5)
         assert len(measurements) > n_seen and sim.poll() is None  # still simulating
         sim.send_signal(signal.SIGINT)
-        output, _ = sim.communicate(timeout=WAIT)
+        sim.wait(timeout=WAIT)
+        reader.join(timeout=WAIT)
+        output = "".join(lines)
     finally:
         _stop(sim)
         link.close()
@@ -135,7 +148,38 @@ def test_the_simulator_refuses_and_counts_hostile_commands_and_keeps_running():
     assert "commands in mode" not in output and "last command" not in output  # a refused one is not reported
     for reason in ("out_of_range", "envelope", "bad_json", "too_large"):
         assert f"'{reason}': 1" in output, (reason, output)
+        assert f"({reason}; 1 so far)" in output, (reason, output)  # said when it happened
     assert "Traceback" not in output
+
+
+_STUCK_NODE = """
+import ctypes, logging, os, signal, sys, time
+from hybridauv.cli.onboard_commands import _stop_on_signals
+logging.basicConfig(format="%(message)s")
+with _stop_on_signals("onboard stuck", logging.getLogger("stuck")) as stop:
+    os.kill(os.getpid(), signal.SIGINT)
+    if sys.argv[1] == "gil":
+        ctypes.PyDLL(None).sleep(60)  # a C call that keeps the GIL: no Python thread runs
+    else:
+        time.sleep(60)  # a call that does not return (the GIL free)
+print("returned")
+"""
+
+
+def test_a_node_that_does_not_stop_is_ended_after_the_stop_deadline():
+    """A node whose stop hangs (a Zenoh call that never returns, as once in CI) still ends
+    after a SIGINT: STOP_DEADLINE s later with exit 130 and one line, or, if the hung call
+    holds the GIL, by the fault handler 3 s later (exit 1, no traceback to the user)."""
+    from hybridauv.cli.onboard_commands import STOP_DEADLINE
+
+    for kind, code, said in (("free", 130, "not stopped 5 s after SIGINT"), ("gil", 1, "")):
+        t0 = time.monotonic()
+        proc = subprocess.run([sys.executable, "-c", _STUCK_NODE, kind], capture_output=True, text=True,
+                              timeout=STOP_DEADLINE + WAIT)
+        took = time.monotonic() - t0
+        assert proc.returncode == code, (kind, proc.returncode, proc.stderr)
+        assert said in proc.stderr and "returned" not in proc.stdout and "Traceback" not in proc.stderr, proc.stderr
+        assert took >= STOP_DEADLINE, took  # a stopping node gets its STOP_DEADLINE
 
 
 def test_a_node_stopped_while_it_compiles_leaves_at_once_without_a_traceback(tmp_path):
@@ -153,7 +197,7 @@ def test_a_node_stopped_while_it_compiles_leaves_at_once_without_a_traceback(tmp
         assert proc.poll() is None, proc.communicate()
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
-        output, _ = proc.communicate(timeout=10)
+        output, _ = proc.communicate(timeout=WAIT)
         elapsed = time.monotonic() - t0
     finally:
         _stop(proc)

@@ -18,8 +18,9 @@ import threading
 import time
 
 import pytest
+import zenoh
 
-from hybridauv.runtime.messages import MessageError, decode, encode
+from hybridauv.runtime.messages import MessageError, decode, encode, topic
 from hybridauv.runtime.transport import Link, free_tcp_port, open_session
 
 RATE = 20.0
@@ -74,7 +75,7 @@ class Observer:
 def _stop(proc):
     if proc.poll() is None:
         proc.kill()
-    proc.wait(10)
+    proc.wait(WAIT)
 
 
 def _foxglove_channels(port: int, timeout: float) -> list[str]:
@@ -201,7 +202,7 @@ def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
         live = _foxglove_channels(p_live, timeout=WAIT)
         assert {f"hybridauv/k/{k}" for k in ("measurement", "command", "status", "pose", "tf")} <= set(live)
         sim.send_signal(signal.SIGKILL)
-        sim.wait(10)
+        sim.wait(WAIT)
         safe = obs.wait_for("command", lambda m: m["mode"] == "safe")
         # the last period controlled from a measurement came after (or at) the last
         # measurement before the kill, so this bounds the delay from the kill itself
@@ -219,7 +220,7 @@ def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
         assert "resuming" in modes  # blended back, not a jump
         # SIGTERM: the safe command once, then exit
         onboard.send_signal(signal.SIGTERM)
-        assert onboard.wait(10) == 0
+        assert onboard.wait(WAIT) == 0
         said = onboard.stdout.read()
         # one line per mode change, with its reason, and the status lines in between
         assert "-> safe: no valid measurement for 3 periods (measurement timeout)" in said, said
@@ -227,7 +228,7 @@ def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
         assert "mode safe -> resuming: measurements again" in said and "mode resuming -> control" in said
         assert "mode control -> shutdown: stop requested" in said
         assert " mode control, health ok; depth " in said and " m (ref 5.00), speed " in said
-        final = obs.wait_for("command", lambda m: m["mode"] == "shutdown", timeout=5)
+        final = obs.wait_for("command", lambda m: m["mode"] == "shutdown")
         assert {a["name"]: a["value"] for a in final["actuators"]} == values
         assert len([m for m in obs.of("command") if m["mode"] == "shutdown"]) == 1
     finally:
@@ -257,7 +258,7 @@ def test_a_flood_of_malformed_messages_is_counted_and_survived(wall_node):
            json.dumps({**good, "schema_version": 1, "extra": 1}).encode()]
     for i in range(1000):
         obs.link.publish_raw("measurement", bad[i % len(bad)])
-    status = obs.wait_for("status", lambda m: m["counters"]["malformed"] >= 1000, timeout=10)
+    status = obs.wait_for("status", lambda m: m["counters"]["malformed"] >= 1000)
     assert status["counters"]["malformed"] == 1000 and status["counters"]["measurements"] == 0
     assert status["malformed"]["bad_json"] == 400 and status["malformed"]["non_finite"] == 200
     n = len(obs.of("status"))
@@ -270,7 +271,7 @@ def test_another_schema_version_is_refused_with_a_clear_status(wall_node):
     proc, obs = wall_node
     payload = json.dumps({"schema_version": 2, "seq": 0, "stamp": 0.0, "eta": [0.0] * 6, "nu": [0.0] * 6})
     obs.link.publish_raw("measurement", payload.encode())
-    status = obs.wait_for("status", lambda m: m["flags"]["schema_mismatch"], timeout=10)
+    status = obs.wait_for("status", lambda m: m["flags"]["schema_mismatch"])
     assert status["malformed"]["schema_version"] == 1
     assert "schema_version 2" in status["last_error"] and "speaks 1" in status["last_error"]
     assert proc.poll() is None
@@ -285,16 +286,20 @@ def test_hostile_numbers_and_a_flood_cost_no_control_period(wall_node):
     obs.link.publish_raw("measurement", (raw % ("9" * 400)).encode())
     obs.link.publish_raw("measurement", (raw % "1e300").encode())
     obs.link.publish_raw("measurement", (raw % "5e5").encode())  # deeper than the 300 m envelope
-    obs.link.publish_raw("measurement", b"[" * 10_000_000)
-    refused = obs.wait_for("status", lambda m: m["malformed"]["too_large"] >= 1, timeout=10)
+    # sent to block until it is out: Zenoh's default congestion control may drop 10 MB on a loaded machine
+    blocking = obs.link.session.declare_publisher(topic(obs.link.node_id, "measurement"),
+                                                  congestion_control=zenoh.CongestionControl.BLOCK)
+    blocking.put(b"[" * 10_000_000)
+    refused = obs.wait_for("status", lambda m: m["malformed"]["too_large"] >= 1)
     assert refused["malformed"]["out_of_range"] - before["malformed"]["out_of_range"] == 2
     assert refused["malformed"]["envelope"] - before["malformed"]["envelope"] == 1  # the latest is checked
     assert refused["flags"]["implausible"] or any(m["flags"]["implausible"] for m in obs.of("status"))
     flood_start = time.monotonic()
     for k in range(10_000):
-        obs.link.publish("measurement", {"seq": k, "stamp": 1e-4 * k, "eta": [0.0] * 6, "nu": [0.0] * 6})
+        blocking.put(encode("measurement", {"seq": k, "stamp": 1e-4 * k, "eta": [0.0] * 6, "nu": [0.0] * 6}))
     flood_end = time.monotonic()
-    obs.wait_for("status", lambda m: m["counters"]["measurements"] + m["counters"]["stale"] >= 10_000, timeout=10)
+    blocking.undeclare()
+    obs.wait_for("status", lambda m: m["counters"]["measurements"] + m["counters"]["stale"] >= 10_000)
     time.sleep(1.0)
     statuses = [m for m in obs.of("status") if m["seq"] > before["seq"]]
     stamps = [m["stamp"] for m in statuses]
@@ -315,7 +320,7 @@ def test_the_simulator_says_its_controller_shut_down_and_stops_by_itself():
     try:
         obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 4.0)
         onboard.send_signal(signal.SIGTERM)
-        assert onboard.wait(10) == 0
+        assert onboard.wait(WAIT) == 0
         said_sim, _ = sim.communicate(timeout=WAIT)  # it stops by itself: 4 s simulated, 0.2 s at 20x
     finally:
         _stop(sim)

@@ -135,8 +135,8 @@ def test_kill_9_of_sil_ends_its_nodes_and_leaves_a_readable_prefix(tmp_path):
         children = _children(sil.pid)
         assert len(children) == 2 and partial.stat().st_size > 100_000
         sil.send_signal(signal.SIGKILL)
-        sil.wait(10)
-        end = time.monotonic() + 10
+        sil.wait(30)
+        end = time.monotonic() + 30
         alive = children
         while alive and time.monotonic() < end:
             time.sleep(0.1)

@@ -29,18 +29,53 @@ __all__ = ["DEFAULT_ENDPOINT", "onboard_cmd", "vehicle_sim_cmd", "sil_cmd", "exp
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
+#: s a node may take to stop after a stop signal (its safe command sent, its Zenoh session
+#: closed); past it the process exits at once (exit 130), saying so: a Ctrl-C always ends it.
+STOP_DEADLINE = 5.0
+
+
 @contextlib.contextmanager
-def _stop_on_signals():
+def _stop_on_signals(name: str | None = None, logger: logging.Logger | None = None):
     """An event set by SIGINT, SIGTERM or SIGHUP (a closed terminal: handled as SIGTERM; the
-    loops check it at least every 50 ms); the previous handlers are restored on leaving."""
+    loops check it at least every 50 ms); the previous handlers are restored on leaving.
+
+    With a ``name`` (a node), the stop is bounded: a second signal, or STOP_DEADLINE s
+    without the process gone, exits at once with exit 130 and one line. (A Zenoh call that
+    never returns, e.g. a session close while a large message is in flight on a loaded
+    machine, once held a node past a CI test's 30 s.) Should that call also hold the GIL, the
+    interpreter's fault handler, which needs no GIL, ends the process 3 s later (exit 1)."""
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+
+    def on_signal(signum, frame):
+        if stop.is_set() and name is not None:
+            logger.error(f"{name}: {signal.Signals(signum).name} again while stopping: exiting now")
+            _exit_now(ExitCode.INTERRUPTED)
+        stop.set()
+        if name is not None:
+            _bound_the_stop(name, signal.Signals(signum).name, logger)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         yield stop
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _bound_the_stop(name: str, signame: str, logger: logging.Logger) -> None:
+    """Arm the STOP_DEADLINE of :func:`_stop_on_signals` (daemon timer + fault handler)."""
+    import faulthandler
+
+    def leave():
+        logger.error(f"{name}: not stopped {STOP_DEADLINE:g} s after {signame} (a Zenoh call did not return): "
+                     f"exiting now")
+        _exit_now(ExitCode.INTERRUPTED)
+
+    timer = threading.Timer(STOP_DEADLINE, leave)
+    timer.daemon = True
+    timer.start()
+    # the fault handler's watchdog thread writes its thread dump to the null device, not to the user
+    faulthandler.dump_traceback_later(STOP_DEADLINE + 3.0, exit=True, file=open(os.devnull, "w"))  # noqa: SIM115
 
 
 @contextlib.contextmanager
@@ -70,6 +105,16 @@ def _watch_peers(session, connect, name: str, stop, logger: logging.Logger) -> N
 
     threading.Thread(target=report_unreachable, daemon=True,
                      args=(session, connect, lambda line: logger.warning(f"{name}: {line}"), stop)).start()
+
+
+#: s a node waits for its Zenoh session to close before it leaves it behind
+CLOSE_TIMEOUT = 2.0
+
+
+def _close_link(link, name: str, logger: logging.Logger) -> None:
+    """Close a node's link within CLOSE_TIMEOUT s (a warning if Zenoh did not finish)."""
+    if not link.close(timeout=CLOSE_TIMEOUT):
+        logger.warning(f"{name}: the Zenoh session did not close within {CLOSE_TIMEOUT:g} s; left to the exit")
 
 
 def _exit_now(code: int) -> None:
@@ -258,7 +303,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
         raise ConfigError(f"--phase {phase}: must be in [0, {stack.period}) s")
     listen, connect = _endpoints(listen, connect, default_listen=True)
     node_clock = SimClock(grace=0.75 * stack.period) if clock == "sim" else WallClock()
-    with _stop_on_signals() as stop:
+    with _stop_on_signals(f"onboard {node_id}", logger) as stop:
         link = _open_link(listen, connect, node_id, wire, "onboard", ros_domain_id)
         _watch_peers(link.session, connect, f"onboard {node_id}", stop, logger)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
@@ -269,7 +314,7 @@ def onboard_cmd(vehicle, controller, node_id, listen, connect, clock, scenario, 
         try:
             stats = run_onboard(node, link, node_clock, stop, phase=phase)
         finally:
-            link.close()
+            _close_link(link, f"onboard {node_id}", logger)
             if live is not None:
                 live.stop()
     s = stats.summary()
@@ -360,7 +405,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
         probe.step()
         encode("measurement", probe.measurement_message())
     listen, connect = _endpoints(listen, connect, default_listen=False)
-    with _stop_on_signals() as stop:
+    with _stop_on_signals(f"vehicle-sim {node_id}", logger) as stop:
         link = _open_link(listen, connect, node_id, wire, "vehicle_sim", ros_domain_id)
         _watch_peers(link.session, connect, f"vehicle-sim {node_id}", stop, logger)
         live = _start_live_view(link, node_id, foxglove_port if foxglove else None)
@@ -378,7 +423,7 @@ def vehicle_sim_cmd(vehicle, scenario, controller, rate, node_id, listen, connec
         except SimulationDiverged as err:
             raise SimulationDiverged(f"vehicle-sim {node_id}: {err}", err.time, err.state) from None
         finally:
-            link.close()
+            _close_link(link, f"vehicle-sim {node_id}", logger)
             if live is not None:
                 live.stop()
         refused = {k: v for k, v in sim.malformed.items() if v}

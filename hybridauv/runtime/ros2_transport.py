@@ -161,11 +161,11 @@ class RmwZenohLink(Ros2Link):
                     self._tokens.append(self.session.liveliness().declare_token(
                         self._entity_token("MS", topic_name, typename)))
 
-    def close(self) -> None:
+    def _close(self) -> None:
         for token in self._tokens:
             token.undeclare()
         self._tokens.clear()
-        super().close()
+        super()._close()
 
 
 class _RmwZenohPublisher:

@@ -146,7 +146,20 @@ class Link:
 
         self._subscribers.append(self.session.declare_subscriber(prefix + "*", on_sample))
 
-    def close(self) -> None:
+    def close(self, timeout: float | None = None) -> bool:
+        """Undeclare everything and close the session. With ``timeout`` (s) the teardown runs on
+        a daemon thread and is left behind if it has not finished by then (False returned):
+        a node that stops must not wait on a Zenoh call that does not return (the process
+        exits next, which ends the thread)."""
+        if timeout is None:
+            self._close()
+            return True
+        closing = threading.Thread(target=self._close, daemon=True, name="zenoh-close")
+        closing.start()
+        closing.join(timeout)
+        return not closing.is_alive()
+
+    def _close(self) -> None:
         for s in self._subscribers:
             s.undeclare()
         self._subscribers.clear()

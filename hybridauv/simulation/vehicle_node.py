@@ -14,7 +14,8 @@ time on the monotonic clock and talks over a link:
   last command received by then.
 
 Commands are checked before use: schema, actuator names and units, and each value inside
-its actuator's limits (reason ``envelope``). The first onboard node heard commands the
+its actuator's limits (reason ``envelope``); a refused one is counted by reason and logged
+(the first of each reason, then at most every 5 s). The first onboard node heard commands the
 vehicle; commands of another node instance with the same id are refused (reason
 ``second_node``) and reported, until the first has been silent for the watchdog time.
 
@@ -88,6 +89,7 @@ class VehicleSimulator:
         self.commands_received = 0
         self.malformed = dict.fromkeys((*MALFORMED_REASONS, "second_node"), 0)
         self.last_error = ""
+        self._refusal_logged_at: dict[str, float] = {}  # reason -> monotonic s of its last log line
         self._seq = 0
         self.units = command_units(self.plant.act)
         self._log = log or (lambda line: None)
@@ -127,9 +129,7 @@ class VehicleSimulator:
                 cmd[j] = item["value"]
             self._check_instance(msg)
         except MessageError as err:
-            with self._lock:
-                self.malformed[err.reason] += 1
-                self.last_error = str(err)
+            self.refuse(err.reason, str(err))
             return False
         with self._lock:
             self._pending = cmd
@@ -137,6 +137,22 @@ class VehicleSimulator:
             self.last_command_t = self.t
         self.on_accepted(msg)
         return True
+
+    def refuse(self, reason: str, why: str) -> None:
+        """Count a refused command under ``reason`` and say so: the first of each reason at
+        once, later ones at most every REFUSAL_LOG_INTERVAL s (wall) per reason, with the count,
+        so that a flood does not flood the log (a second node is logged by its own line)."""
+        now = time.monotonic()
+        with self._lock:
+            self.malformed[reason] += 1
+            self.last_error = why
+            n = self.malformed[reason]
+            last = self._refusal_logged_at.get(reason, -math.inf)
+            due = reason != "second_node" and now - last >= REFUSAL_LOG_INTERVAL
+            if due:
+                self._refusal_logged_at[reason] = now
+        if due:
+            self._log(f"vehicle-sim: {why} ({reason}; {n} so far)")
 
     def _check_instance(self, msg: dict) -> None:
         """One node commands the vehicle: another instance is refused while it is heard."""
@@ -208,6 +224,9 @@ def _steps(period: float, h: float, what: str) -> int:
     return n
 
 
+#: Wall s between two log lines of refused commands of one reason.
+REFUSAL_LOG_INTERVAL = 5.0
+
 #: Default watchdog, s of simulated time (4 control periods of 0.5 s).
 DEFAULT_WATCHDOG = 2.0
 
@@ -243,9 +262,7 @@ def run_vehicle_sim(sim: VehicleSimulator, link, rate: float, stop: threading.Ev
     sim.takeover_after = max(0.5, watchdog / rate)
 
     def too_large(size):
-        with sim._lock:
-            sim.malformed["too_large"] += 1
-            sim.last_error = f"command refused: {size} bytes, at most {MAX_MESSAGE_BYTES}"
+        sim.refuse("too_large", f"command refused: {size} bytes, at most {MAX_MESSAGE_BYTES}")
 
     link.subscribe("command", sim.receive_command, too_large=too_large)
     if wait_for_controller is not None:
