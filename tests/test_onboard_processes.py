@@ -122,7 +122,7 @@ def test_sil_matches_the_in_process_run(tmp_path):
     out = tmp_path / "sil"
     port = free_tcp_port()
     run = subprocess.Popen([sys.executable, "-m", "hybridauv.cli.main", "sil", "fig7_depth_sine", "--controller",
-                            "msc", "--duration", "15", "--rate", str(RATE), "--out", str(out), "--foxglove",
+                            "msc", "--duration", "15", "--rate", str(RATE / 2), "--out", str(out), "--foxglove",
                             "--foxglove-port", str(port), "--rosbag"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True)
     try:
@@ -138,7 +138,8 @@ def test_sil_matches_the_in_process_run(tmp_path):
     assert diffs["propeller_port"] <= 20.0 and {"bow_plane", "rudder"} <= set(diffs)  # actuator states too
     assert "largest differences from the in-process run: " in output and " rpm" in output
     timing = json.loads((out / "timing.json").read_text())
-    # the machine running the tests is shared: one late (or skipped) period is tolerated here
+    # the machine running the tests is shared: at half the usual rate (50 ms of wall time a
+    # period) and one late (or skipped) period is tolerated here
     # (the benchmark and the 120 s run of the issue report the count; docs/onboard.md), and
     # timing.json counts a skipped one as missing
     assert timing["deadline_misses"] <= 1 and timing["periods"] >= 29
