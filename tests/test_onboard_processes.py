@@ -174,7 +174,7 @@ def test_sil_matches_the_in_process_run(tmp_path):
     assert first["hybridauv/sil/tf"][1]["translation"]["z"] == -5.0  # ENU: 5 m deep is z = -5
     info = metadata["hybridauv"]
     assert (info["scenario"], info["controller"], info["vehicle"], info["rate"]) == ("fig7_depth_sine", "msc",
-                                                                                     "oid1", "20.0")
+                                                                                     "oid1", str(RATE / 2))
     from hybridauv.core.provenance import source_fingerprint
 
     assert info["source_fingerprint"] == source_fingerprint() and info["hybridauv_version"]
