@@ -403,6 +403,7 @@ def test_both_nodes_over_a_ros_2_wire_every_sample_decodes_with_rosbags(wire):
     has a liveliness token for both nodes and every publisher."""
     from pathlib import Path
 
+    import xxhash
     import zenoh
     import zenoh.ext
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -490,8 +491,11 @@ def test_both_nodes_over_a_ros_2_wire_every_sample_decodes_with_rosbags(wire):
     parts = [t.split("/") for t in tokens]
     assert {(p[5], p[7], p[8]) for p in parts if len(p) == 9} == {("NN", "%hybridauv%w", "onboard"),
                                                                   ("NN", "%hybridauv%w", "vehicle_sim")}
-    published = {(p[9].replace("%", "/"), p[10], p[11]) for p in parts if len(p) == 13 and p[5] == "MP"}
-    for t, typ in _ROS_TOPICS.items():  # every data key is a publisher of the graph
+    published = {(p[9].replace("%", "/"), p[10], p[11]): "/".join(p) for p in parts if len(p) == 13 and p[5] == "MP"}
+    for t, typ in _ROS_TOPICS.items():  # every data key is a publisher of the graph, its GID its token's XXH3-128
         package, _, name = typ.split("/")
-        assert (t, f"{package}::msg::dds_::{name}_", key[t].rsplit("/", 1)[1]) in published, (t, published)
+        token = published.get((t, f"{package}::msg::dds_::{name}_", key[t].rsplit("/", 1)[1]))
+        assert token is not None, (t, published)
+        assert {bytes(g) for (_, _, g), _ in attachments[key[t]]} == {
+            xxhash.xxh3_128_intdigest(token.encode()).to_bytes(16, "little")}, t
     assert all(p[0] == "@ros2_lv" and p[1] == str(_DOMAIN) and all(p) for p in parts)

@@ -123,3 +123,10 @@ def test_liveliness_tokens_have_rmw_zenohs_parts():
         rmw_zenoh.entity_token(0, "z", 0, 1, "SS", "/", "n", "/t", "std_msgs/msg/String")
     assert rmw_zenoh.gid(pub) != rmw_zenoh.gid(node) and len(rmw_zenoh.gid(pub)) == 16
 
+
+def test_a_gid_is_the_xxh3_128_of_the_token_low_half_first():
+    """XXH3-128 of "abc" is 06b05ab6733a618578af5f94892f3950 (xxHash's canonical, big-endian
+    form, a known answer); rmw_zenoh copies the low 64 bits, then the high 64, each as the
+    machine (little endian) stores them."""
+    assert rmw_zenoh.gid("abc") == bytes.fromhex("78af5f94892f3950")[::-1] + bytes.fromhex("06b05ab6733a6185")[::-1]
+

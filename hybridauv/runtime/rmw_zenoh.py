@@ -20,15 +20,16 @@ backport), with Zenoh 1.x:
   publisher (``MP``) and subscription (``MS``), extended by
   ``/<topic>/<DDS type name>/<type hash>/<qos>``, every ``/`` inside a part written ``%``.
 
-Not reproduced: rmw_zenoh's GID is a 128-bit XXH3 of the entity's token; here it is the first
-16 bytes of the token's SHA-256 (a subscriber only passes it on as the message's publisher GID).
+An entity's GID (in the attachment) is, as rmw_zenoh computes it, the XXH3-128 of its token
+(seed 0, default secret): the low 64 bits then the high 64 bits, each little endian.
 """
 
 from __future__ import annotations
 
-import hashlib
 import struct
 from functools import lru_cache
+
+import xxhash
 
 from .ros2 import typestore
 
@@ -107,5 +108,5 @@ def entity_token(domain_id: int, zid: str, node_number: int, entity_number: int,
 
 
 def gid(token: str) -> bytes:
-    """A 16-byte GID for the entity of ``token`` (module doc: not rmw_zenoh's XXH3)."""
-    return hashlib.sha256(token.encode()).digest()[:_GID_BYTES]
+    """The 16-byte GID of the entity of ``token`` (module doc)."""
+    return xxhash.xxh3_128_intdigest(token.encode()).to_bytes(_GID_BYTES, "little")
