@@ -452,12 +452,16 @@ def test_both_nodes_over_a_ros_2_wire_every_sample_decodes_with_rosbags(wire):
                          "--id", "w", "--connect", _ep(p_onboard), "--connect", _ep(p_obs), "--wire", wire,
                          "--ros-domain-id", str(_DOMAIN), "--duration", "6")
         odometry_key = _wire_key(wire, "/hybridauv/w/odometry", _ROS_TOPICS["/hybridauv/w/odometry"])
-        end = time.monotonic() + 2 * WAIT
-        while len(decoded.get(odometry_key, [])) < 5:  # both nodes up: the graph is complete
-            assert time.monotonic() < end and sim.poll() is None and not failed, failed[:3]
+        said_sim, _ = sim.communicate(timeout=2 * WAIT + 30)  # 6 s simulated: the run is over
+        # the last samples may still be on their way or being decoded on a loaded machine:
+        # wait until the simulator's odometry count has been still for a second
+        n, still_since, end = -1, time.monotonic(), time.monotonic() + WAIT
+        while time.monotonic() - still_since < 1.0 and time.monotonic() < end:
+            with lock:
+                now_n = len(decoded.get(odometry_key, []))
+            if now_n != n:
+                n, still_since = now_n, time.monotonic()
             time.sleep(0.05)
-        said_sim, _ = sim.communicate(timeout=2 * WAIT + 30)
-        time.sleep(0.3)
     finally:
         if sim is not None:
             _stop(sim)
