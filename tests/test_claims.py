@@ -139,26 +139,32 @@ def test_a_difference_within_the_tolerance_confirms_nothing():
 
 def test_report_shows_the_reset_start_reading_beside_the_trim_start(tmp_path):
     from hybridauv.analysis.outputs import Timings, write_experiment
+    from hybridauv.studies.readings import Reading, reading_judges
 
     sc = load_scenario("fig7_depth_sine").with_duration(320.0)
-    name, reset = sc.reset_reading()
-    assert name == "reset start" and sc.initial.start == "trim" and reset.initial.start == "reset"
+    assert sc.initial.start == "trim"
+    judges = reading_judges([Reading("start", "start", "reset")])
     results = run_scenario(sc)
-    out = write_experiment(sc, results, tmp_path / "fig7", Timings(), formats=("png",), second=(name, reset))
-    assert out.second is not None and len(out.second[1]) == len(out.claims)
-    assert (tmp_path / "fig7" / "metrics_reset_start.csv").exists()
-    assert (tmp_path / "fig7" / "claims_reset_start.csv").exists()
+    out = write_experiment(sc, results, tmp_path / "fig7", Timings(), formats=("png",), readings=judges)
+    ((name, axis, theirs),) = out.readings
+    assert name == "start: reset" and axis == "start" and len(theirs) == len(out.claims)
+    assert (tmp_path / "fig7" / "metrics_start__reset.csv").exists()
+    assert (tmp_path / "fig7" / "claims_start__reset.csv").exists()
     report = (tmp_path / "fig7" / "report.md").read_text()
-    assert "| reset start |" in report
-    for first, second in zip(out.claims, out.second[1]):
+    assert "| start: reset |" in report
+    for first, second, label in zip(out.claims, theirs, out.labels):
         assert first.claim == second.claim
         cell = "same" if first.verdict == second.verdict else f"**{second.verdict}**: {second.evidence}"
         assert cell in report
+        assert ("depends on start" in label) == ((first.verdict == "confirmed") != (second.verdict == "confirmed"))
     # A reset start starts the memories from zero: the two readings are different runs.
-    assert any(a.evidence != b.evidence for a, b in zip(out.claims, out.second[1]))
+    assert any(a.evidence != b.evidence for a, b in zip(out.claims, theirs))
 
 
-def test_no_second_reading_where_a_variant_sets_its_start():
+def test_no_start_reading_where_a_variant_sets_its_start():
+    from hybridauv.studies.readings import APPLY
+
     sc = load_scenario("fig7_depth_sine")
+    assert APPLY["start"](sc, "reset", {}) is not None
     variants = tuple(v.model_copy(update={"start": "reset"}) if v.label == "msc" else v for v in sc.variants)
-    assert sc.model_copy(update={"variants": variants}).reset_reading() is None
+    assert APPLY["start"](sc.model_copy(update={"variants": variants}), "reset", {}) is None

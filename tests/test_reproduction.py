@@ -13,6 +13,7 @@ from hybridauv.analysis.outputs import Timings
 from hybridauv.scenarios.schema import load_scenario
 from hybridauv.simulation.log import SimulationLog, nine_significant_digits
 from hybridauv.simulation.warmup import warmup
+from hybridauv.studies.readings import reading_judges
 from hybridauv.studies.reproduction import ExperimentJob, run_jobs
 
 # Short versions of experiments of different sizes (6 and 3 variants, one with a second
@@ -24,7 +25,7 @@ def _jobs(out):
     jobs = []
     for name in NAMES:
         sc = load_scenario(name).with_duration(30.0)
-        jobs.append(ExperimentJob(sc, out / name, sc.reset_reading() if name == "fig7_depth_sine" else None))
+        jobs.append(ExperimentJob(sc, out / name, reading_judges() if name == "fig7_depth_sine" else ()))
     return jobs
 
 
@@ -47,7 +48,7 @@ def test_two_processes_give_the_numbers_of_one_in_the_listed_order(tmp_path):
         for ra, rb in zip(rows_a, rows_b):
             assert ra[:3] == rb[:3]
             assert ra[3] == rb[3] or (math.isnan(ra[3]) and math.isnan(rb[3])), (name, ra, rb)
-    assert parallel[0].second is not None and parallel[1].second is None
+    assert parallel[0].readings and not parallel[1].readings
     # The workers' own timings come back to the parent.
     assert timings.simulation > 0 and timings.figures > 0 and timings.second_reading > 0
     for name in NAMES:

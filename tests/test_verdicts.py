@@ -107,7 +107,7 @@ def test_tuning_thresholds_and_untestable_claims_are_counted_apart():
     out = evaluate_claims(sc.model_copy(update={"claims": tuple(ours)}), rows)
     assert {c.kind for c in out} == {"threshold on our tuning"}
     head = headline_counts(out)
-    assert "Of the 0 that test the paper's laws" in head and "4 thresholds on our own tuning" in head
+    assert "Of the 0 that test the paper's laws, on the nominal reading" in head and "4 thresholds on our own tuning" in head
     assert "4 contradicted" in head
 
 
@@ -122,3 +122,16 @@ def test_iae_floor_follows_the_metrics_window():
     iae = next(c for c in sc.claims if c.metric == "iae")
     window = sc.scenario.duration - (sc.scenario.metrics_start or 0.0)
     assert claim_floor(iae, window) == pytest.approx(UNIT_FLOORS["m"] * window)
+
+
+def test_the_label_names_the_axes_that_flip_a_claim():
+    from hybridauv.analysis.verdicts import FAILS, HOLDS, robustness_label
+
+    assert robustness_label(CONFIRMED, [("start", CONFIRMED), ("S-plane gain", CONFIRMED)]) == HOLDS
+    assert robustness_label(CONTRADICTED, [("start", INDISTINGUISHABLE)]) == FAILS
+    assert robustness_label(CONFIRMED, [("start", CONFIRMED), ("S-plane gain", INDISTINGUISHABLE)]) == \
+        "depends on S-plane gain"
+    assert robustness_label(INDISTINGUISHABLE, [("start", CONFIRMED), ("S-plane gain", CONFIRMED)]) == \
+        "depends on S-plane gain, start"
+    assert robustness_label(NOT_TESTABLE, [("start", CONFIRMED)]) == NOT_TESTABLE
+    assert robustness_label(CONFIRMED, []) == HOLDS

@@ -14,7 +14,8 @@ from ..core.files import atomic_write
 from ..core.state import CHANNELS
 from ..simulation.log import SimulationLog
 
-__all__ = ["FIGURE_DPI", "save_figure", "plot_maneuver", "plot_comparison", "plot_experiment",
+__all__ = ["FIGURE_DPI", "VERDICT_COLOURS", "plot_robustness", "save_figure", "plot_maneuver", "plot_comparison",
+           "plot_experiment",
            "plot_stability_margin"]
 
 #: PNG resolution (the SVG is resolution-free). 100 dpi keeps a CLI manoeuvre's plot cheap.
@@ -224,3 +225,41 @@ def plot_stability_margin(margins: dict[str, dict], title: str, path: str | Path
     ax.legend(fontsize=7, ncol=4)
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.14, top=0.9)
     return save_figure(fig, path, formats)
+
+
+#: Verdict -> colour of the robustness figure (green / red / grey; white: not applicable).
+VERDICT_COLOURS = {"confirmed": "#4daf4a", "contradicted": "#e41a1c", "indistinguishable": "#bdbdbd",
+                   "not testable here": "#ffffff", "not evaluated": "#ffff99"}
+
+
+def plot_robustness(rows: list[tuple[str, list[str]]], readings: list[str], path: str | Path,
+                    formats=("png",)) -> list[Path]:
+    """Claims x readings, each cell coloured by the claim's verdict under that reading
+    (:data:`VERDICT_COLOURS`; hatched where the reading does not apply). ``rows``: (claim
+    label, verdict per reading, "" where it does not apply); ``readings``: the column names."""
+    from matplotlib.patches import Patch
+
+    n, m = len(rows), len(readings)
+    fig = Figure(figsize=(4.0 + 1.3 * m, 1.2 + 0.22 * n))
+    ax = fig.add_subplot(1, 1, 1)
+    for i, (_, verdicts) in enumerate(rows):
+        for j, v in enumerate(verdicts):
+            ax.add_patch(_cell(j, n - 1 - i, VERDICT_COLOURS.get(v, "#ffffff"), hatch="" if v else "//"))
+    ax.set_xlim(0, m)
+    ax.set_ylim(0, n)
+    ax.set_xticks(np.arange(m) + 0.5, readings, rotation=20, ha="right", fontsize=8)
+    ax.set_yticks(np.arange(n) + 0.5, [label for label, _ in reversed(rows)], fontsize=6)
+    ax.tick_params(length=0)
+    handles = [Patch(facecolor=c, edgecolor="0.5", label=v) for v, c in VERDICT_COLOURS.items()]
+    handles.append(Patch(facecolor="#ffffff", edgecolor="0.5", hatch="//", label="reading does not apply"))
+    ax.legend(handles=handles, fontsize=7, loc="lower left", bbox_to_anchor=(1.01, 0.0))
+    ax.set_title("Each claim under each reading of the paper", fontsize=9)
+    fig.subplots_adjust(left=min(0.6, 3.6 / fig.get_figwidth()), right=1.0 - 2.0 / fig.get_figwidth(),
+                        bottom=0.9 / fig.get_figheight(), top=1.0 - 0.35 / fig.get_figheight())
+    return save_figure(fig, path, formats)
+
+
+def _cell(x: float, y: float, colour: str, hatch: str = ""):
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((x, y), 1.0, 1.0, facecolor=colour, edgecolor="0.6", linewidth=0.5, hatch=hatch)

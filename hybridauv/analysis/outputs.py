@@ -17,8 +17,9 @@ from pathlib import Path
 
 from ..core.files import atomic_write_text
 from .faults import compares_faults, fault_rows, fault_section
-from .figures import plot_experiment, plot_stability_margin
+from .figures import plot_experiment, plot_robustness, plot_stability_margin
 from .health import RunHealth, result_health, unhealthy_count, unhealthy_title
+from .verdicts import robustness_label
 from .report import (
     EQ16_NOTE,
     ClaimResult,
@@ -31,8 +32,8 @@ from .report import (
     scenario_section,
 )
 
-__all__ = ["MANIFEST", "Timings", "ExperimentOutput", "health_column", "run_configs", "evaluate_reading",
-           "write_experiment", "experiment_health", "stability_margins", "margin_rows",
+__all__ = ["MANIFEST", "Timings", "ExperimentOutput", "health_column", "run_configs",
+           "write_experiment", "experiment_health", "claims_wide_csv", "robustness_rows", "stability_margins", "margin_rows",
            "write_reproduction"]
 
 MANIFEST = "manifest.json"
@@ -58,14 +59,21 @@ class ExperimentOutput:
     claims: list[ClaimResult]
     files: list[Path]
     section: str
-    #: the same claims under a second reading of the scenario (name, results in claim order)
-    second: tuple[str, list[ClaimResult]] | None = None
+    #: the same claims under each other reading of the paper that applies to the scenario:
+    #: (reading name, axis title, results in claim order) (hybridauv.studies.readings)
+    readings: list[tuple[str, str, list[ClaimResult]]] = field(default_factory=list)
     #: the health of every run (hybridauv.analysis.health)
     health: list[RunHealth] = field(default_factory=list)
 
     @property
     def unhealthy(self) -> int:
         return unhealthy_count(self.health)
+
+    @property
+    def labels(self) -> list[str]:
+        """The robustness label of each claim over the readings (verdicts.robustness_label)."""
+        return [robustness_label(c.verdict, [(axis, claims[i].verdict) for _, axis, claims in self.readings])
+                for i, c in enumerate(self.claims)]
 
 
 def health_column(outputs) -> dict[tuple[str, str], str]:
@@ -117,26 +125,15 @@ def run_configs(results) -> dict:
     return {r.label: r.config for r in results}
 
 
-def evaluate_reading(scenario, timings: Timings) -> tuple[list[MetricRow], list[ClaimResult]]:
-    """Run every variant of ``scenario`` and check its claims (no figures, no logs kept)."""
-    from ..scenarios.runner import run_scenario
-
-    t0 = time.perf_counter()
-    results = run_scenario(scenario)
-    rows = run_metrics(scenario, results)
-    diverged = {r.label: r.diverged for r in results if r.diverged}
-    claims = evaluate_claims(scenario, rows, diverged, run_configs(results))
-    timings.second_reading += time.perf_counter() - t0
-    return rows, claims
-
-
 def write_experiment(scenario, results, folder: Path, timings: Timings, formats=("png", "svg"),
-                     relative_to: Path | None = None, second=None) -> ExperimentOutput:
+                     relative_to: Path | None = None, readings=()) -> ExperimentOutput:
     """Data (CSV + Parquet per variant), the figure, metrics and claims of one scenario.
 
-    ``second``: optional (name, scenario), a second reading of the same experiment (e.g. the
-    reset start of a trim-start scenario): its runs are simulated here, its metrics and claims
-    written as ``metrics_<name>.csv`` / ``claims_<name>.csv`` and shown beside the first's.
+    ``readings``: (name, axis title, judge) per other reading of the paper
+    (hybridauv.studies.readings.reading_judges): ``judge(scenario, results, rows, timings)``
+    runs what the reading changes and gives (rows, claims), or None where it does not apply;
+    its metrics and claims are written as ``metrics_<name>.csv`` / ``claims_<name>.csv`` and
+    shown beside the nominal ones, with each claim's robustness label.
 
     No ``formats``: no figures (an interrupted run writes its data at once). If writing
     fails, the files this call wrote are removed and the manifest lists what is left of
@@ -147,7 +144,7 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
     before = {p.name for p in folder.iterdir()}
     written: list[Path] = []
     try:
-        return _write_experiment(scenario, results, folder, timings, formats, relative_to, written, second)
+        return _write_experiment(scenario, results, folder, timings, formats, relative_to, written, readings)
     except BaseException as err:
         _discard_failed_write(folder, before, written, err)
         raise
@@ -161,7 +158,7 @@ def experiment_health(scenario, results) -> list[RunHealth]:
     return [result_health(r, max_depth) for r in results]
 
 
-def _write_experiment(scenario, results, folder, timings, formats, relative_to, written, second) -> ExperimentOutput:
+def _write_experiment(scenario, results, folder, timings, formats, relative_to, written, readings) -> ExperimentOutput:
     t0 = time.perf_counter()
     health = experiment_health(scenario, results)
     unhealthy = unhealthy_count(health)
@@ -198,27 +195,28 @@ def _write_experiment(scenario, results, folder, timings, formats, relative_to, 
     scenario_for_claims = scenario.model_copy(update={"claims": claims_for_variants(scenario, {r.label for r in results})})
     claims = evaluate_claims(scenario_for_claims, rows, diverged, run_configs(results))
     timings.metrics += time.perf_counter() - t0
-    second_claims = None
-    if second is not None:
-        name, other = second
-        other = other.model_copy(update={"claims": scenario_for_claims.claims})
-        other_rows, other_claims = evaluate_reading(other, timings)
-        second_claims = (name, other_claims)
+    judged = []
+    for name, axis, judge in (readings if scenario_for_claims.claims else ()):
+        got = judge(scenario_for_claims, results, rows, timings)
+        if got is None:
+            continue
+        other_rows, other_claims = got
+        judged.append((name, axis, other_claims))
         written.append(atomic_write_text(folder / f"metrics_{_slug(name)}.csv", _rows_csv(other_rows)))
         written.append(atomic_write_text(folder / f"claims_{_slug(name)}.csv", _claims_csv(other_claims, name)))
     t0 = time.perf_counter()
-    output = ExperimentOutput(scenario.name, rows, claims, written, "", second_claims, health)
+    output = ExperimentOutput(scenario.name, rows, claims, written, "", judged, health)
     written.append(atomic_write_text(folder / "metrics.csv", _rows_csv(rows, health_column([output]))))
     written.append(atomic_write_text(folder / "metrics.md", markdown_metrics_table(rows) + "\n"))
     written.append(atomic_write_text(folder / "claims.csv", _claims_csv(claims)))
     pngs = [p for p in figs if p.suffix == ".png"]
-    local = scenario_section(scenario, rows, claims, [p.name for p in pngs], diverged, second_claims, health)
+    local = scenario_section(scenario, rows, claims, [p.name for p in pngs], diverged, judged, health)
     if compares_faults(scenario):
         local += "\n" + fault_section(scenario, rows, diverged)
     written.append(atomic_write_text(folder / "report.md", local + "\n"))
     base = relative_to or folder
     section = scenario_section(scenario, rows, claims, [str(p.relative_to(base)) for p in pngs], diverged,
-                               second_claims, health)
+                               judged, health)
     if compares_faults(scenario):
         section += "\n" + fault_section(scenario, rows, diverged)
     _replace_manifest(folder, written, health)
@@ -291,20 +289,52 @@ def _discard_failed_write(folder: Path, before: set[str], written: list[Path], e
         pass  # the folder itself is failing; the original error says why
 
 
-def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timings, header: str) -> list[Path]:
-    """The top-level report, metrics and claims of a whole reproduction."""
+def claims_wide_csv(outputs: list[ExperimentOutput]) -> str:
+    """One row per claim: its robustness label, its nominal verdict and evidence, then one
+    ``verdict: <reading>`` column per reading of the paper ("" where it does not apply)."""
+    names = list(dict.fromkeys(name for o in outputs for name, _, _ in o.readings))
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["scenario", "panel", "claim", "dof", "metric", "kind", "label", "verdict", "evidence", "reason", "flag"]
+               + [f"verdict: {n}" for n in names])
+    for o in outputs:
+        by_name = {name: claims for name, _, claims in o.readings}
+        for i, (c, label) in enumerate(zip(o.claims, o.labels)):
+            w.writerow([c.scenario, c.claim.panel, c.claim.text, c.claim.dof, c.claim.metric, c.kind, label,
+                        c.verdict, c.evidence, c.reason, c.flag]
+                       + [by_name[n][i].verdict if n in by_name else "" for n in names])
+    return buf.getvalue()
+
+
+def robustness_rows(outputs: list[ExperimentOutput]) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """The robustness figure's rows (claim, verdict per reading, "" where it does not
+    apply) and columns ("nominal", then every other reading)."""
+    names = list(dict.fromkeys(name for o in outputs for name, _, _ in o.readings))
+    rows = []
+    for o in outputs:
+        by_name = {name: claims for name, _, claims in o.readings}
+        for i, c in enumerate(o.claims):
+            text = c.claim.text if len(c.claim.text) <= 70 else c.claim.text[:67] + "..."
+            rows.append((f"{o.scenario}: {text}", [c.verdict] + [by_name[n][i].verdict if n in by_name else ""
+                                                                 for n in names]))
+    return rows, ["nominal"] + names
+
+
+def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timings, header: str,
+                       formats=("png",)) -> list[Path]:
+    """The top-level report, metrics and claims of a whole reproduction, and the robustness
+    figure (claims x readings, ``robustness.<format>``; none without ``formats``)."""
     claims = [c for o in outputs for c in o.claims]
     rows = [r for o in outputs for r in o.rows]
-    seconds = {o.scenario: o.second for o in outputs if o.second is not None}
-    # The second reading of each claim, aligned with ``claims`` (None where there is none).
-    second_of_claims = [(o.second[0], o.second[1][i]) if o.second is not None else None
-                        for o in outputs for i in range(len(o.claims))]
+    # The other readings of each claim, aligned with ``claims``: name -> (axis, result).
+    readings_of_claims = [{name: (axis, theirs[i]) for name, axis, theirs in o.readings}
+                          for o in outputs for i in range(len(o.claims))]
     t0 = time.perf_counter()
     timing_md = ("\n\n## Where the time went\n\n| work | time [s] |\n|---|---|\n"
                  + "".join(f"| {k} | {v:.2f} |\n" for k, v in
                            (("simulation", timings.simulation), ("figures", timings.figures),
                             ("metrics", timings.metrics), ("files", timings.files),
-                            ("second reading (simulation and metrics)", timings.second_reading)))
+                            ("other readings (simulation and metrics)", timings.second_reading)))
                  + "".join(f"| {k.replace('_', ' ')} (wall) | {v:.2f} |\n" for k, v in timings.extra.items())
                  + "\nThe experiments run on parallel processes: the rows without \"(wall)\" add up those "
                    "processes' time.\n")
@@ -312,15 +342,23 @@ def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timi
     if unhealthy:  # said in the title: a claim "confirmed" over an unhealthy run is no reproduction
         first, _, rest = header.partition("\n")
         header = first + unhealthy_title(unhealthy) + ("\n" + rest if rest else "")
-    text = report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE, second_of_claims) + timing_md
-    claims_csv = _claims_csv(claims, "as configured")
-    for name, second in seconds.values():
-        claims_csv += _claims_csv(second, name).split("\n", 1)[1]
+    figures = []
+    if formats and claims:
+        t1 = time.perf_counter()
+        figures = plot_robustness(*robustness_rows(outputs), out / "robustness", formats)
+        timings.figures += time.perf_counter() - t1
+    shown = next((p.name for p in figures if p.suffix == ".png"), figures[0].name if figures else "")
+    robustness = (f"\n\n## Every claim under every reading\n\n![robustness]({shown})\n\nGreen confirmed, red "
+                  "contradicted, grey indistinguishable, white not testable here, hatched: the reading does not apply "
+                  "to the experiment (`hybridauv/studies/data/readings.toml`).\n") if figures else ""
+    text = (report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE, readings_of_claims)
+            + robustness + timing_md)
+    claims_csv = claims_wide_csv(outputs)
     files = [
         atomic_write_text(out / "report.md", text),
         atomic_write_text(out / "metrics.csv", _rows_csv(rows, health_column(outputs))),
         atomic_write_text(out / "claims.csv", claims_csv),
         atomic_write_text(out / "timings.json", json.dumps(asdict(timings), indent=1) + "\n"),
-    ]
+    ] + figures
     timings.files += time.perf_counter() - t0
     return files

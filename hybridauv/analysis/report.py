@@ -19,14 +19,14 @@ import numpy as np
 from ..scenarios.schema import Claim, Constant, Scenario, Sinusoid, Step
 from . import metrics as m
 from .energy import ENERGY_METRICS, run_energy
-from .verdicts import (CONFIRMED, CONTRADICTED, INDISTINGUISHABLE, NOT_EVALUATED, NOT_TESTABLE, RELATION_SYMBOLS,
+from .verdicts import (CONFIRMED, CONTRADICTED, FAILS, HOLDS, INDISTINGUISHABLE, NOT_EVALUATED, NOT_TESTABLE, RELATION_SYMBOLS,
                        RELATIVE_TOLERANCE, absolute_floor, combine, compare, compare_threshold, identical_law_reason,
-                       no_margin, tally,
+                       no_margin, robustness_label, tally,
                        verdict_counts)
 
 __all__ = ["DOF_SIGNALS", "COMPARISON_TOLERANCE", "REVERSAL_DEADBAND", "MetricRow", "dof_metrics",
            "metric_unit", "RUN_DOF", "run_metrics", "CLAIM_KINDS", "ClaimResult", "claim_floor", "judge_claim", "evaluate_claims",
-           "unit_of", "headline_counts", "verdict_cell",
+           "unit_of", "headline_counts", "verdict_cell", "claims_table", "label_counts",
            "claims_for_variants", "markdown_metrics_table", "EQ16_NOTE", "SUMMARY_METRICS",
            "second_reading_cell", "scenario_section", "report_markdown"]
 
@@ -320,8 +320,7 @@ def second_reading_cell(first: ClaimResult, second: ClaimResult | None) -> str:
 
 
 def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[ClaimResult], figures: list[str],
-                     diverged: dict[str, str], second: tuple[str, list[ClaimResult]] | None = None,
-                     health=()) -> str:
+                     diverged: dict[str, str], readings=(), health=()) -> str:
     """The Markdown section of one experiment (``second``: the claims under a second reading;
     ``health``: the runs' health checks, hybridauv.analysis.health)."""
     from .health import health_section, unhealthy_count, unhealthy_title
@@ -340,16 +339,8 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
         parts += [f"**{label} diverged**: {msg}", ""]
     if health:
         parts += [health_section(health)]
-    if claims and second is not None:
-        name, others = second
-        parts += [f"| panel | the paper's claim | verdict | measured | {name} |", "|---|---|---|---|---|"]
-        parts += [f"| {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} | "
-                  f"{second_reading_cell(c, o)} |" for c, o in zip(claims, others)]
-        parts.append("")
-    elif claims:
-        parts += ["| panel | the paper's claim | verdict | measured |", "|---|---|---|---|"]
-        parts += [f"| {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} |" for c in claims]
-        parts.append("")
+    if claims:
+        parts += [claims_table(claims, [(name, axis, theirs) for name, axis, theirs in readings]), ""]
     present = [k for k in SUMMARY_METRICS if any(r.metric == k for r in rows)]
     dof_rows = [r for r in rows if r.dof in DOF_SIGNALS]
     parts += ["Metrics (errors are reference - response; SI units: m, m/s, rad, s; all in metrics.csv):", "",
@@ -377,15 +368,22 @@ def scenario_section(scenario: Scenario, rows: list[MetricRow], claims: list[Cla
     return "\n".join(parts)
 
 
-def headline_counts(claims) -> str:
+def headline_counts(claims, labels: list[str] | None = None) -> str:
     """The report's headline: how many claims were checked and what they gave, the claims
     that test the paper's laws apart from those that cannot (identical laws) and from the
-    thresholds on our own tuning."""
-    paper = [c for c in claims if c.verdict != NOT_TESTABLE and c.kind != "threshold on our tuning"]
+    thresholds on our own tuning; with ``labels`` (aligned), the robustness labels over
+    the readings of the paper first."""
+    labels = labels if labels is not None else [None] * len(claims)
+    paper = [(c, lab) for c, lab in zip(claims, labels)
+             if c.verdict != NOT_TESTABLE and c.kind != "threshold on our tuning"]
     same = [c for c in claims if c.verdict == NOT_TESTABLE]
     ours = [c for c in claims if c.verdict != NOT_TESTABLE and c.kind == "threshold on our tuning"]
-    parts = [f"**Claims checked: {len(claims)}.** Of the {len(paper)} that test the paper's laws: "
-             f"{verdict_counts(c.verdict for c in paper) or 'none'}."]
+    parts = [f"**Claims checked: {len(claims)}.**"]
+    if any(lab is not None for _, lab in paper):
+        parts.append(f"Over the readings of the paper, of the {len(paper)} that test the paper's laws: "
+                     f"**{label_counts([lab for _, lab in paper])}**.")
+    parts.append(f"Of the {len(paper)} that test the paper's laws, on the nominal reading: "
+                 f"{verdict_counts(c.verdict for c, _ in paper) or 'none'}.")
     if same:
         parts.append(f"{len(same)} not testable here (the compared variants fly one and the same law in the "
                      f"claim's DOF; the reason is in the table).")
@@ -406,36 +404,59 @@ def verdict_cell(c: ClaimResult) -> str:
     return f"**{c.verdict}**{flag}"
 
 
-def report_markdown(sections: list[str], claim_results: list[ClaimResult], header: str,
-                    preamble: str = "", seconds: list | None = None) -> str:
-    """The whole report: every claim with its verdict and measured evidence, ``preamble``
-    (e.g. what eq. 16 guarantees), then one section per experiment.
+def claims_table(claims: list[ClaimResult], readings=(), experiment: bool = False) -> str:
+    """Markdown: per claim its robustness label first, then its verdict and numbers on the
+    nominal reading, then its verdict under each other reading ("same", or the verdict with
+    its numbers). ``readings``: (name, axis title, results aligned with ``claims`` or a dict
+    claim index -> result for a subset); ``experiment``: a first column naming it."""
+    readings = [(name, axis, dict(enumerate(theirs)) if isinstance(theirs, list) else theirs)
+                for name, axis, theirs in readings]
+    head = (["experiment"] if experiment else []) + ["panel", "the paper's claim", "label", "verdict", "measured"]
+    head += [name for name, _, _ in readings]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, c in enumerate(claims):
+        others = [(axis, theirs[i]) for _, axis, theirs in readings if i in theirs]
+        label = robustness_label(c.verdict, [(axis, o.verdict) for axis, o in others])
+        cells = ([c.scenario] if experiment else []) + [c.claim.panel, c.claim.text, f"**{label}**", verdict_cell(c),
+                                                        c.evidence]
+        cells += [second_reading_cell(c, theirs.get(i)) for _, _, theirs in readings]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
-    ``seconds``: per claim (aligned with ``claim_results``), ``(reading name, ClaimResult)``
-    under a second reading of its experiment, or None; shown where the verdicts differ.
+
+def label_counts(labels: list[str]) -> str:
+    """"12 holds under every reading, 3 depends on start": the labels of a list."""
+    counts: dict[str, int] = {}
+    for label in labels:
+        counts[label] = counts.get(label, 0) + 1
+    order = [HOLDS, FAILS]
+    keys = [k for k in order if k in counts] + sorted(k for k in counts if k not in order)
+    return ", ".join(f"{counts[k]} {k}" for k in keys)
+
+
+def report_markdown(sections: list[str], claim_results: list[ClaimResult], header: str,
+                    preamble: str = "", readings: list | None = None) -> str:
+    """The whole report: every claim with its robustness label, its verdict and measured
+    evidence, its verdict under each other reading; ``preamble`` (e.g. what eq. 16
+    guarantees); then one section per experiment.
+
+    ``readings``: per claim (aligned with ``claim_results``), a dict reading name ->
+    (axis title, ClaimResult) of the other readings that apply to its experiment.
     """
-    seconds = seconds or [None] * len(claim_results)
-    lines = [header, "", headline_counts(claim_results)]
-    names = sorted({s[0] for s in seconds if s is not None})
+    readings = readings or [{} for _ in claim_results]
+    names = list(dict.fromkeys(n for r in readings for n in r))
+    labels = [robustness_label(c.verdict, [(axis, o.verdict) for axis, o in r.values()])
+              for c, r in zip(claim_results, readings)]
+    lines = [header, "", headline_counts(claim_results, labels)]
     for name in names:
-        theirs = [s[1] for s in seconds if s is not None and s[0] == name]
-        differ = sum(1 for c, s in zip(claim_results, seconds) if s is not None and s[0] == name
-                     and s[1].verdict != c.verdict)
-        lines.append(f"Under the {name} reading of the same {len(theirs)} claims: "
-                     f"{verdict_counts(t.verdict for t in theirs)}; "
-                     f"{differ} verdicts differ (shown in the last column).")
+        pairs = [(c, r[name][1]) for c, r in zip(claim_results, readings) if name in r]
+        differ = sum(1 for c, o in pairs if o.verdict != c.verdict)
+        lines.append(f"Under the reading \"{name}\" ({len(pairs)} claims): "
+                     f"{verdict_counts(o.verdict for _, o in pairs)}; {differ} verdicts differ from the nominal.")
     lines.append("")
-    if names:
-        lines += [f"| experiment | panel | the paper's claim | verdict | measured | {' / '.join(names)} |",
-                  "|---|---|---|---|---|---|"]
-        for c, s in zip(claim_results, seconds):
-            cell = second_reading_cell(c, s[1]) if s is not None else ""
-            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} | "
-                         f"{cell} |")
-    else:
-        lines += ["| experiment | panel | the paper's claim | verdict | measured |", "|---|---|---|---|---|"]
-        for c in claim_results:
-            lines.append(f"| {c.scenario} | {c.claim.panel} | {c.claim.text} | {verdict_cell(c)} | {c.evidence} |")
+    table = [(name, next(r[name][0] for r in readings if name in r),
+              {i: r[name][1] for i, r in enumerate(readings) if name in r}) for name in names]
+    lines.append(claims_table(claim_results, table, experiment=True))
     if preamble:
         lines += ["", preamble]
     return "\n".join(lines + [""] + sections)

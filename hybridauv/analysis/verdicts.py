@@ -34,7 +34,7 @@ import math
 
 __all__ = ["CONFIRMED", "CONTRADICTED", "INDISTINGUISHABLE", "NOT_TESTABLE", "NOT_EVALUATED", "VERDICTS",
            "PAPER_VERDICTS", "RELATIVE_TOLERANCE", "RELATION_SYMBOLS", "UNIT_FLOORS", "LAW_SECTIONS", "absolute_floor", "compare",
-           "compare_threshold", "NO_MARGIN_RATIO", "no_margin", "combine", "tally", "identical_law_reason", "verdict_counts"]
+           "compare_threshold", "NO_MARGIN_RATIO", "no_margin", "combine", "tally", "HOLDS", "FAILS", "DEPENDS", "robustness_label", "identical_law_reason", "verdict_counts"]
 
 CONFIRMED = "confirmed"
 CONTRADICTED = "contradicted"
@@ -185,3 +185,24 @@ def verdict_counts(verdicts) -> str:
     known = [v for v in VERDICTS if v in verdicts]
     other = sorted(set(verdicts) - set(VERDICTS))
     return ", ".join(f"{verdicts.count(v)} {v}" for v in known + other)
+
+
+HOLDS = "holds under every reading"
+FAILS = "fails under every reading"
+DEPENDS = "depends on"
+
+
+def robustness_label(nominal: str, others: list[tuple[str, str]]) -> str:
+    """One label for a claim over the readings of the paper (hybridauv.studies.readings):
+    ``nominal`` its verdict on the nominal reading, ``others`` (axis, verdict) per other
+    reading. ``holds under every reading``: confirmed under each; ``fails under every
+    reading``: confirmed under none (contradicted or indistinguishable, the verdict per
+    reading says which); ``depends on AXIS, ...``: confirmed under some, naming the axes
+    whose value flips it; ``not testable here`` / ``not evaluated``: the nominal verdict."""
+    if nominal in (NOT_TESTABLE, NOT_EVALUATED):
+        return nominal
+    held = nominal == CONFIRMED
+    flips = sorted({axis for axis, v in others if (v == CONFIRMED) != held})
+    if not flips:
+        return HOLDS if held else FAILS
+    return f"{DEPENDS} " + ", ".join(flips)

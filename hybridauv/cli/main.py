@@ -504,6 +504,7 @@ def reproduce_cmd(out, duration, formats, progress, strict):
     from ..scenarios.runner import prepare
     from ..scenarios.schema import load_scenario
     from ..simulation.warmup import warmup
+    from ..studies.readings import reading_judges
     from ..studies.reproduction import ExperimentJob, SweepJob, reproduced_scenarios, run_jobs
     from ..studies.sensitivity import SHIPPED, stored_sensitivity_section
 
@@ -516,8 +517,10 @@ def reproduce_cmd(out, duration, formats, progress, strict):
     t0 = time.perf_counter()
     warmup()  # in this process, before the fork: the workers inherit the loaded kernels
     timings.extra["compile_or_cache_load"] = time.perf_counter() - t0
-    # The reset-start reading only matters where it can change a verdict: scenarios with claims.
-    jobs = [ExperimentJob(sc, out_dir / sc.name, sc.reset_reading() if sc.claims else None) for sc in scenarios]
+    # Every claim under each other reading of the paper (hybridauv.studies.readings); only
+    # scenarios with claims run them, only the variants a reading changes are run again.
+    judges = reading_judges()
+    jobs = [ExperimentJob(sc, out_dir / sc.name, judges if sc.claims else ()) for sc in scenarios]
     jobs.append(SweepJob(out_dir))  # the paper's central argument: performance against speed
     t0 = time.perf_counter()
     workers = min(2, os.cpu_count() or 1)
@@ -540,20 +543,21 @@ def reproduce_cmd(out, duration, formats, progress, strict):
               "(`hybridauv design`; their reports in docs/design/). The verdicts that changed when the "
               "procedure began to check its own designs (issue 18), and why, are listed in docs/control.md, "
               "\"Reproduction verdicts changed by the checked design\".")
-    write_reproduction(outputs, out_dir, timings, header)
+    write_reproduction(outputs, out_dir, timings, header, fmt)
     wall = time.perf_counter() - start
     from ..analysis.report import headline_counts
 
     for o in outputs:
-        for c in o.claims:
-            click.echo(f"[{c.verdict}] {o.scenario}: {c.claim.text}")
-    click.echo("claims: " + headline_counts([c for o in outputs for c in o.claims]).replace("**", ""))
+        for c, label in zip(o.claims, o.labels):
+            click.echo(f"[{c.verdict}; {label}] {o.scenario}: {c.claim.text}")
+    click.echo("claims: " + headline_counts([c for o in outputs for c in o.claims],
+                                            [lab for o in outputs for lab in o.labels]).replace("**", ""))
     unhealthy = sum(echo_health(o.scenario, o.health) for o in outputs)
     if unhealthy:
         click.echo(f"health: {unhealthy} unhealthy runs (report.md says which; docs/health.md)")
     click.echo(f"wall time {wall:.1f} s: compile/cache load {timings.extra['compile_or_cache_load']:.1f}, "
                f"experiments {timings.extra['experiments']:.1f} on {workers} processes (their time: simulation "
-               f"{timings.simulation:.1f}, second reading {timings.second_reading:.1f}, figures {timings.figures:.1f}, "
+               f"{timings.simulation:.1f}, other readings {timings.second_reading:.1f}, figures {timings.figures:.1f}, "
                f"metrics {timings.metrics:.1f}, files {timings.files:.1f}); report: {out_dir / 'report.md'}")
     for name, label, message in diverged:
         click.echo(f"error: {name}/{label}: {message} (log kept in {out_dir / name})", err=True)

@@ -392,14 +392,6 @@ class Scenario(FrozenModel):
             check_faults(self.faults, loaded, f"--vehicle {vehicle}: the faults of scenario '{self.name}'")
         return self.model_copy(update={"scenario": self.scenario.model_copy(update={"vehicle": name})})
 
-    def reset_reading(self) -> tuple[str, "Scenario"] | None:
-        """("reset start", the same scenario started from a reset stack) for a scenario that
-        starts every variant from trim; None when a variant sets its own start (the scenario
-        then compares the two starts itself) or the scenario already starts reset."""
-        if self.initial.start != "trim" or any(v.start is not None for v in self.variants):
-            return None
-        return "reset start", self.model_copy(update={"initial": self.initial.model_copy(update={"start": "reset"})})
-
     def reference_table(self, t: np.ndarray) -> np.ndarray:
         """(n, 3) references (u_d m/s, psi_d rad, z_d m) at times ``t``."""
         r = self.references

@@ -1,7 +1,8 @@
 """The reproduction's jobs: each built-in experiment simulated and written by one process.
 
 ``reproduce`` is mostly CPU work that does not share state between experiments: simulate a
-scenario's variants (and its second reading), then draw and write its folder. Each
+scenario's variants (and the variants each other reading of the paper changes,
+:mod:`hybridauv.studies.readings`), then draw and write its folder. Each
 experiment is therefore one job, and the jobs run on a pool of forked processes (the
 compiled kernels are loaded once in the parent, before the fork). Jobs are handed out
 longest first, so the last one to finish is a short one (a longest-processing-time
@@ -47,16 +48,17 @@ class JobInterrupted(Exception):
 
 @dataclass(frozen=True)
 class ExperimentJob:
-    """Simulate every variant of ``scenario`` (and its ``second`` reading) and write ``folder``."""
+    """Simulate every variant of ``scenario`` (and under each of its ``readings``,
+    hybridauv.studies.readings.reading_judges) and write ``folder``."""
 
     scenario: object
     folder: Path
-    second: tuple | None = None
+    readings: tuple = ()
 
     def estimated_seconds(self) -> float:
         info = self.scenario.scenario
         steps = len(self.scenario.variants) * info.duration / info.plant_step
-        readings = 2 if self.second is not None else 1
+        readings = 1 + (len(self.readings) if self.scenario.claims else 0)
         return (steps * readings * SECONDS_PER_PLANT_STEP
                 + len(self.scenario.variants) * SECONDS_PER_FIGURE_PANEL)
 
@@ -70,7 +72,7 @@ class ExperimentJob:
         stopped = [r.interrupted for r in results if r.interrupted]
         if stopped:
             raise JobInterrupted(f"{stopped[0]}; nothing written")
-        output = write_experiment(self.scenario, results, self.folder, timings, formats, relative_to, self.second)
+        output = write_experiment(self.scenario, results, self.folder, timings, formats, relative_to, self.readings)
         diverged = [(r.label, r.diverged) for r in results if r.diverged]
         return output, timings, diverged
 
@@ -86,11 +88,12 @@ class SweepJob:
         from ..control.laws import law_kinds
         from .sweep import DURATION, SPEEDS
 
-        steps = len(SPEEDS) * len(law_kinds()) * sum(DURATION.values()) / DEFAULT_PLANT_STEP
+        runs = len(SPEEDS) * (len(law_kinds()) + 1)  # + the S-plane under the matched-gain reading
+        steps = runs * sum(DURATION.values()) / DEFAULT_PLANT_STEP
         return steps * SECONDS_PER_PLANT_STEP + SECONDS_PER_FIGURE_PANEL
 
     def run(self, formats, relative_to) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
-        from .sweep import run_sweep, write_sweep
+        from .sweep import matched_records, run_sweep, write_sweep
 
         timings = Timings()
         t0 = time.perf_counter()
@@ -98,7 +101,10 @@ class SweepJob:
         records = run_sweep(health=health)
         timings.simulation += time.perf_counter() - t0
         t0 = time.perf_counter()
-        output = write_sweep(self.out, records, formats, relative_to, health)
+        matched = matched_records(records)
+        timings.second_reading += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        output = write_sweep(self.out, records, formats, relative_to, health, matched)
         timings.figures += time.perf_counter() - t0
         return output, timings, []
 

@@ -26,7 +26,7 @@ from ..analysis.figures import save_figure
 from ..analysis.health import health_section, run_health, unhealthy_count, unhealthy_title
 from ..analysis.metrics import angle_error, iae, step_metrics
 from ..analysis.outputs import ExperimentOutput
-from ..analysis.report import ClaimResult, MetricRow, judge_claim, verdict_cell
+from ..analysis.report import ClaimResult, MetricRow, claims_table, judge_claim
 from ..analysis.verdicts import UNIT_FLOORS
 from ..control.laws import law_kinds
 from ..scenarios.runner import dof_actuators, resolve_controller
@@ -41,7 +41,8 @@ from ..stack.stack import ControlStack
 from ..vehicle.forms import load_vehicle
 
 __all__ = ["NAME", "SPEEDS", "DEPTH", "DEPTH_STEP", "HEADING_STEP", "STEP_TIME", "DURATION",
-           "SETTLED_FROM", "VEHICLE", "UNITS", "CLAIM_METRICS", "SweepRecord", "design_speed", "run_one", "run_sweep", "sweep_claims", "sweep_csv",
+           "SETTLED_FROM", "VEHICLE", "UNITS", "CLAIM_METRICS", "MATCHED_READING", "SweepRecord", "design_speed",
+           "matched_records", "run_one", "run_sweep", "sweep_claims", "sweep_csv",
            "plot_sweep", "write_sweep"]
 
 NAME = "speed_sweep"
@@ -125,25 +126,36 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | Non
     return metrics
 
 
-def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: list | None = None) -> list[SweepRecord]:
+def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: list | None = None,
+              matched_gain: bool = False) -> list[SweepRecord]:
     """Every (speed, law, DOF) run of the sweep, as long-format records (and each run's
     health checks appended to ``health``); ``laws``: kinds, default every registered law.
+    ``matched_gain``: the reading "S-plane gain: equal small-signal gain"
+    (hybridauv.studies.readings): at each speed the S-plane has the MSC's gain there.
 
     The speeds of one (law, DOF) are the lanes of one batched kernel call
     (:mod:`hybridauv.simulation.batched`); records and checks come in (speed, law, DOF) order.
     """
+    from .readings import matched_splane
+
     laws = law_kinds() if laws is None else laws
     speeds = tuple(speeds)
     vehicle = load_vehicle(vehicle_name)
     plant = build_plant(vehicle)
     results = {}
     for law in laws:
-        stack = ControlStack(vehicle, resolve_controller(law, vehicle))
+        cfg = resolve_controller(law, vehicle)
+        if matched_gain and law == "splane":
+            msc = resolve_controller("msc", vehicle)
+            stacks = [ControlStack(vehicle, matched_splane(cfg, msc, speed)) for speed in speeds]
+        else:
+            stacks = [ControlStack(vehicle, cfg)] * len(speeds)
         for dof in ("depth", "heading"):
-            def done(i, log, diverged, law=law, dof=dof, stack=stack):
-                results[(speeds[i], law, dof)] = _metrics(vehicle, law, stack.config, speeds[i], dof, log, diverged)
+            def done(i, log, diverged, law=law, dof=dof, stacks=stacks):
+                results[(speeds[i], law, dof)] = _metrics(vehicle, law, stacks[i].config, speeds[i], dof, log,
+                                                          diverged)
 
-            run_lanes((_prepare(vehicle, plant, stack, speed, dof) for speed in speeds), done)
+            run_lanes((_prepare(vehicle, plant, st, speed, dof) for st, speed in zip(stacks, speeds)), done)
     out = []
     for speed in speeds:
         for law in laws:
@@ -282,7 +294,7 @@ def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = N
     return save_figure(fig, path, formats)
 
 
-def _section(records, claims, figure: str, health=()) -> str:
+def _section(records, claims, figure: str, health=(), readings=()) -> str:
     lines = [f"## {NAME}: performance against speed{unhealthy_title(unhealthy_count(health))}", "",
              f"Depth step {DEPTH:g} -> {DEPTH + DEPTH_STEP:g} m and heading step 0 -> "
              f"{math.degrees(HEADING_STEP):g} deg at t = {STEP_TIME:g} s, from trim, oid1, the shipped "
@@ -303,15 +315,31 @@ def _section(records, claims, figure: str, health=()) -> str:
             for law in sorted(tab):
                 lines.append(f"| {law} | " + " | ".join(f"{tab[law].get(v, math.nan):.4g}" for v in speeds) + " |")
             lines.append("")
-    lines += ["| claim | verdict | measured |", "|---|---|---|"]
-    lines += [f"| {c.claim.text} | {verdict_cell(c)} | {c.evidence} |" for c in claims]
+    lines += [claims_table(claims, readings)]
+    if readings:
+        lines += ["", f"Under \"{MATCHED_READING[0]}\" the S-plane has, at each speed, the MSC's small-signal gain "
+                      f"there (Ks x exp(alpha u_n^2), hybridauv.studies.readings): data `{NAME}/sweep_matched_gain.csv`."]
     return "\n".join(lines) + "\n"
 
 
+#: The reading of the paper the sweep is also judged under (hybridauv.studies.readings);
+#: the start axis does not apply: the sweep measures steps from steady trim by design.
+MATCHED_READING = ("S-plane gain: equal small-signal gain", "S-plane gain")
+
+
+def matched_records(records, vehicle_name: str = VEHICLE, health: list | None = None) -> list[SweepRecord]:
+    """The sweep under :data:`MATCHED_READING`: the S-plane run again with the MSC's gain at
+    each speed, every other law's records kept."""
+    fresh = run_sweep(vehicle_name, sorted({r.speed for r in records}), ["splane"], health, matched_gain=True)
+    return [r for r in records if r.controller != "splane"] + fresh
+
+
 def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | None = None,
-                health: list | None = None) -> ExperimentOutput:
+                health: list | None = None, matched=None) -> ExperimentOutput:
     """Run (unless ``records`` are given) and write the sweep into ``out / speed_sweep``;
-    ``health``: the runs' health checks (computed with the runs when they are run here)."""
+    ``health``: the runs' health checks (computed with the runs when they are run here);
+    ``matched``: the records under :data:`MATCHED_READING` (:func:`matched_records`; None:
+    the sweep is judged on the nominal reading only)."""
     if records is None:
         health = []
         records = run_sweep(health=health)
@@ -321,6 +349,11 @@ def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | N
     files = [atomic_write_text(folder / "sweep.csv", sweep_csv(records))]
     files += plot_sweep(records, folder / "sweep", formats)
     claims = sweep_claims(records)
+    readings = []
+    if matched is not None:
+        files.append(atomic_write_text(folder / "sweep_matched_gain.csv", sweep_csv(matched)))
+        readings.append((*MATCHED_READING, sweep_claims(matched)))
     figure = str((folder / "sweep.png").relative_to(relative_to)) if relative_to else "sweep.png"
     rows = _rows(records)
-    return ExperimentOutput(NAME, rows, claims, files, _section(records, claims, figure, health), health=health)
+    return ExperimentOutput(NAME, rows, claims, files, _section(records, claims, figure, health, readings),
+                            readings=readings, health=health)

@@ -1,0 +1,193 @@
+"""Readings of the paper as declared axes, and the robustness label of each claim (issue 19).
+
+A *reading* is one documented interpretation choice where the paper is silent or
+ambiguous. Each axis, its values, its nominal value and the paper's text it interprets are
+data (``studies/data/readings.toml``, :func:`reading_axes`); how a value changes an
+experiment is one function per axis (:data:`APPLY`). ``reproduce`` judges every claim under
+the nominal reading and under each other value of each axis, one axis at a time
+(:func:`judge_reading`: only the variants the reading changes are run again), and gives
+each claim one label over them (:func:`hybridauv.analysis.verdicts.robustness_label`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, model_validator
+
+from ..analysis.report import MetricRow, evaluate_claims, run_metrics
+from ..core.config import FrozenModel
+from ..core.errors import ConfigError
+
+__all__ = ["READINGS_FILE", "ReadingAxis", "Reading", "reading_axes", "readings_of", "APPLY", "matched_splane",
+           "scenario_speed", "judge_reading", "reading_judges"]
+
+READINGS_FILE = Path(__file__).resolve().parent / "data" / "readings.toml"
+
+
+class ReadingAxis(FrozenModel):
+    """One interpretation choice: ``values`` (the first listed need not be the nominal),
+    the ``nominal`` one the experiments are written with, the ``paper``'s text it reads."""
+
+    name: Annotated[str, Field(pattern=r"^[a-z_]+$")]
+    title: str
+    nominal: str
+    values: tuple[str, ...]
+    paper: str
+
+    @model_validator(mode="after")
+    def _nominal_is_a_value(self) -> "ReadingAxis":
+        if self.nominal not in self.values or len(set(self.values)) != len(self.values) or len(self.values) < 2:
+            raise ValueError(f"axis '{self.name}': values {list(self.values)} must be at least two distinct "
+                             f"values including the nominal '{self.nominal}'")
+        return self
+
+
+class _ReadingsFile(FrozenModel):
+    axis: tuple[ReadingAxis, ...]
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One non-nominal value of one axis."""
+
+    axis: str
+    title: str
+    value: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.title}: {self.value}"
+
+
+def reading_axes(path: Path = READINGS_FILE) -> tuple[ReadingAxis, ...]:
+    """The declared axes (validated; unknown keys are errors; an axis without an
+    implementation in :data:`APPLY` is refused)."""
+    try:
+        data = tomllib.loads(Path(path).read_text())
+        axes = _ReadingsFile.model_validate(data).axis
+    except (OSError, tomllib.TOMLDecodeError, ValueError) as err:
+        raise ConfigError(f"{path}: {err}".splitlines()[0] if not hasattr(err, "errors") else
+                          f"{path}: {err.errors()[0]['loc']}: {err.errors()[0]['msg']}") from None
+    for a in axes:
+        if a.name not in APPLY:
+            raise ConfigError(f"{path}: axis '{a.name}' has no implementation (known: {sorted(APPLY)})")
+    return axes
+
+
+def readings_of(axes: tuple[ReadingAxis, ...] | None = None) -> list[Reading]:
+    """Every non-nominal value of every axis, one reading each (one axis at a time)."""
+    axes = reading_axes() if axes is None else axes
+    return [Reading(a.name, a.title, v) for a in axes for v in a.values if v != a.nominal]
+
+
+# ----------------------------------------------------------------------------- the axes
+def _start(scenario, value: str, configs: dict):
+    """Every variant from ``value`` (trim / reset); not applicable where a variant sets its
+    own start (the scenario compares the starts itself) or the scenario already does."""
+    if scenario.initial.start == value or any(v.start is not None for v in scenario.variants):
+        return None
+    other = scenario.model_copy(update={"initial": scenario.initial.model_copy(update={"start": value})})
+    return other, dict(configs)
+
+
+def scenario_speed(scenario) -> float:
+    """The speed a scenario tests at: the mean of its speed reference over the run, m/s."""
+    import numpy as np
+
+    t = np.linspace(0.0, scenario.scenario.duration, 2001)
+    return float(np.mean(scenario.reference_table(t)[:, 0]))
+
+
+def matched_splane(splane, msc, speed: float):
+    """The S-plane ``splane`` with the MSC's small-signal gain at ``speed``: per DOF with a
+    speed factor in the MSC (heave, pitch, yaw), Ks x exp(alpha u_n^2) (eq. 4, u_n = speed /
+    the MSC's reference speed), its offset's rate / that factor (the offset's integral gain
+    Ks x offset_rate unchanged). Surge is one law for both already."""
+    data = splane.model_dump()
+    u_n = speed / msc.controller.reference_speed
+    for dof in ("heave", "pitch", "yaw"):
+        factor = math.exp(msc.dof(dof).alpha * u_n ** 2)
+        data[dof]["ks"] = splane.dof(dof).ks * factor
+        data[dof]["offset_rate"] = splane.dof(dof).offset_rate / factor
+        data[dof]["output_limit"] = splane.dof(dof).output_limit
+    cfg = type(splane).model_validate(data)
+    cfg._source = f"{splane.source} (Ks matched to the MSC's gain at {speed:.3g} m/s)"
+    return cfg
+
+
+def _settings(variant) -> tuple:
+    return (variant.start, variant.switching_mode, variant.switching_speed, variant.fault_tolerant)
+
+
+def _splane_gain(scenario, value: str, configs: dict):
+    """Each S-plane variant with the gain of the MSC variant of the same settings at the
+    scenario's test speed; not applicable without such a pair."""
+    if value != "equal small-signal gain":
+        return None
+    variants = {v.label: v for v in scenario.variants}
+    speed = scenario_speed(scenario)
+    rerun = {}
+    for label, cfg in configs.items():
+        if cfg is None or cfg.kind != "splane":
+            continue
+        partner = next((c for other, c in configs.items() if c is not None and c.kind == "msc"
+                        and _settings(variants[other]) == _settings(variants[label])), None)
+        if partner is not None:
+            rerun[label] = matched_splane(cfg, partner, speed)
+    return (scenario, rerun) if rerun else None
+
+
+#: axis name -> (scenario, value, {label: config that ran}) -> (scenario, {label: config
+#: of each variant to run again}) or None where the reading does not apply.
+APPLY = {"start": _start, "splane_gain": _splane_gain}
+
+
+def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], timings=None):
+    """The claims of ``scenario`` under ``reading``: (rows, claims) with the variants it
+    changes run again and the others' ``rows`` kept, or None where it does not apply.
+    ``timings.second_reading`` adds the time taken."""
+    from ..scenarios.runner import prepare, run_variant
+    from ..simulation.plant import build_plant
+
+    t0 = time.perf_counter()
+    configs = {r.label: r.config for r in results}
+    applied = APPLY[reading.axis](scenario, reading.value, configs)
+    if applied is None:
+        return None
+    other, rerun = applied
+    vehicle, _, duration = prepare(other)
+    plant = build_plant(vehicle)
+    fresh = [run_variant(other, vehicle, v, rerun[v.label], duration, plant)
+             for v in other.variants if v.label in rerun]
+    kept = [r for r in rows if r.variant not in rerun]
+    new_rows = kept + run_metrics(other, fresh)
+    diverged = {r.label: r.stopped for r in results if r.stopped and r.label not in rerun}
+    diverged.update({r.label: r.stopped for r in fresh if r.stopped})
+    claims = evaluate_claims(other, new_rows, diverged, {**configs, **{r.label: r.config for r in fresh}})
+    if timings is not None:
+        timings.second_reading += time.perf_counter() - t0
+    return new_rows, claims
+
+
+def reading_judges(readings: list[Reading] | None = None) -> tuple:
+    """(reading name, axis title, judge) per reading, for
+    :func:`hybridauv.analysis.outputs.write_experiment`: ``judge(scenario, results, rows,
+    timings)`` gives (rows, claims) or None (:func:`judge_reading`)."""
+    readings = readings_of() if readings is None else readings
+    return tuple((r.name, r.title, _Judge(r)) for r in readings)
+
+
+@dataclass(frozen=True)
+class _Judge:
+    """A picklable judge of one reading (the reproduction's jobs run on forked workers)."""
+
+    reading: Reading
+
+    def __call__(self, scenario, results, rows, timings=None):
+        return judge_reading(scenario, self.reading, results, rows, timings)
