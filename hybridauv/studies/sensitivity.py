@@ -4,7 +4,8 @@ For every derived constant of :class:`hybridauv.studies.design.DerivedFactors` a
 factor in :data:`FACTORS` (x0.5, x2), the procedure designs all three controllers of the
 scenarios' vehicle with that one constant scaled, the paper's figure experiments are rerun
 with them (same overrides: switching mode, switch speed, control period), and every claim
-is judged again. :func:`sensitivity_table` gives, per claim, the nominal verdict and the
+is judged again, the speed sweep's claims too (its controllers re-designed the same way).
+:func:`sensitivity_table` gives, per claim, the nominal verdict and the
 verdicts that differ; :func:`sensitivity_section` the markdown the report and
 ``docs/control.md`` include (``hybridauv sensitivity --out DIR`` writes it).
 """
@@ -23,7 +24,9 @@ from ..scenarios.runner import prepare, run_variant
 from ..scenarios.schema import builtin_scenarios, load_scenario
 from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
+from ..vehicle.forms import load_vehicle
 from .design import DerivedFactors, design_mappings
+from .sweep import NAME as SWEEP_NAME, VEHICLE as SWEEP_VEHICLE, run_sweep, sweep_claims
 
 __all__ = ["FACTORS", "PROVENANCE", "SHIPPED", "SensitivityRow", "sensitivity_settings", "sensitivity_table",
            "sensitivity_section", "write_sensitivity", "stored_sensitivity_section"]
@@ -43,9 +46,9 @@ class SensitivityRow:
     verdicts: dict  # "constant x factor" -> verdict
 
 
-def _verdicts(scenarios, factors: DerivedFactors | None) -> dict[tuple[str, str], str]:
+def _verdicts(scenarios, factors: DerivedFactors | None, with_sweep: bool = False) -> dict[tuple[str, str], str]:
     """(scenario, claim text) -> verdict, with the controllers designed under ``factors``
-    (None: the shipped controllers)."""
+    (None: the shipped controllers); ``with_sweep``: the speed sweep's claims too."""
     out = {}
     designed = {}
     for sc in scenarios:
@@ -66,6 +69,14 @@ def _verdicts(scenarios, factors: DerivedFactors | None) -> dict[tuple[str, str]
         scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in results})})
         for c in evaluate_claims(scoped, rows, diverged, {r.label: r.config for r in results}):
             out[(sc.name, c.claim.text)] = c.verdict
+    if with_sweep:
+        configs = None
+        if factors is not None:  # the same design as the figures' when they fly the same vehicle
+            maps = designed.get(SWEEP_VEHICLE) or design_mappings(load_vehicle(SWEEP_VEHICLE), None, factors)
+            configs = {kind: controller_from_mapping(dict(data), f"{kind} with {factors}")
+                       for kind, data in maps.items() if kind in law_kinds()}
+        for c in sweep_claims(run_sweep(configs=configs)):
+            out[(SWEEP_NAME, c.claim.text)] = c.verdict
     return out
 
 
@@ -77,13 +88,16 @@ def sensitivity_settings() -> list[tuple[str, DerivedFactors | None]]:
 
 
 def sensitivity_table(scenario_names=None, duration: float | None = None, progress=None,
-                      workers: int = 1) -> list[SensitivityRow]:
+                      workers: int = 1, sweep: bool | None = None) -> list[SensitivityRow]:
     """Every claim's verdict nominally and under x0.5, x2 of each derived constant; the
-    variations run on ``workers`` forked processes (same verdicts on any number)."""
+    variations run on ``workers`` forked processes (same verdicts on any number).
+    ``sweep``: judge the speed sweep's claims too (default: when every figure experiment
+    is judged at full length)."""
     names = scenario_names or [n for n in builtin_scenarios() if n.startswith("fig")]
+    sweep = (scenario_names is None and duration is None) if sweep is None else sweep
     scenarios = [load_scenario(n).with_duration(duration) for n in names]
     settings = sensitivity_settings()
-    tasks = [(scenarios, label, factors) for label, factors in settings]
+    tasks = [(scenarios, label, factors, sweep) for label, factors in settings]
     verdicts = {}
     if workers <= 1:
         for task in tasks:
@@ -105,8 +119,8 @@ def sensitivity_table(scenario_names=None, duration: float | None = None, progre
 
 
 def _judged(task):
-    scenarios, label, factors = task
-    return label, _verdicts(scenarios, factors)
+    scenarios, label, factors, sweep = task
+    return label, _verdicts(scenarios, factors, sweep)
 
 
 def sensitivity_section(rows: list[SensitivityRow]) -> str:

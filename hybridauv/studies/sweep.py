@@ -127,11 +127,13 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | Non
 
 
 def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: list | None = None,
-              matched_gain: bool = False) -> list[SweepRecord]:
+              matched_gain: bool = False, configs: dict | None = None) -> list[SweepRecord]:
     """Every (speed, law, DOF) run of the sweep, as long-format records (and each run's
     health checks appended to ``health``); ``laws``: kinds, default every registered law.
     ``matched_gain``: the reading "S-plane gain: equal small-signal gain"
     (hybridauv.studies.readings): at each speed the S-plane has the MSC's gain there.
+    ``configs``: law -> the controller to fly (default: the shipped one; the sensitivity
+    study gives its re-designed ones).
 
     The speeds of one (law, DOF) are the lanes of one batched kernel call
     (:mod:`hybridauv.simulation.batched`); records and checks come in (speed, law, DOF) order.
@@ -143,10 +145,15 @@ def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: lis
     vehicle = load_vehicle(vehicle_name)
     plant = build_plant(vehicle)
     results = {}
+    configs = configs or {}
+
+    def controller(law):
+        return configs[law] if law in configs else resolve_controller(law, vehicle)
+
     for law in laws:
-        cfg = resolve_controller(law, vehicle)
+        cfg = controller(law)
         if matched_gain and law == "splane":
-            msc = resolve_controller("msc", vehicle)
+            msc = controller("msc")
             stacks = [ControlStack(vehicle, matched_splane(cfg, msc, speed)) for speed in speeds]
         else:
             stacks = [ControlStack(vehicle, cfg)] * len(speeds)
