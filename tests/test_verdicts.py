@@ -60,10 +60,10 @@ def test_thresholds_are_their_own_tolerance_and_a_claim_that_cannot_fail_is_flag
     assert compare_threshold(1.5, 2.0, "greater") == CONTRADICTED
     assert no_margin(0.0, 0.1, "less") and no_margin(0.0008, 0.01, "less")
     assert not no_margin(0.05, 0.1, "less") and not no_margin(2.5, 2.0, "greater")
-    sc = load_scenario("fig1b_switching_energy_hold")
-    claim = next(c for c in sc.claims if c.value == 0.1)
-    rows = [MetricRow(sc.name, claim.variant, "msc", "depth", "max_abs_error", 0.0, "m")]
-    (out,) = [judge_claim(sc.name, claim, rows, 0.01)]
+    claim = Claim(text="holds within 0.1 m", dof="depth", metric="max_abs_error", variant="msc_thrusters",
+                  relation="less", value=0.1)
+    rows = [MetricRow("fig1b", claim.variant, "msc", "depth", "max_abs_error", 0.0, "m")]
+    (out,) = [judge_claim("fig1b", claim, rows, 0.01)]
     assert out.verdict == CONFIRMED and out.flag.startswith("no margin to fail")
     assert "no margin to fail" in verdict_cell(out)
 
