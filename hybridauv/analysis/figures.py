@@ -14,7 +14,7 @@ from ..core.files import atomic_write
 from ..core.state import CHANNELS
 from ..simulation.log import SimulationLog
 
-__all__ = ["FIGURE_DPI", "VERDICT_COLOURS", "plot_robustness", "save_figure", "plot_maneuver", "plot_comparison",
+__all__ = ["FIGURE_DPI", "MIN_SPAN", "VERDICT_COLOURS", "plot_robustness", "save_figure", "plot_maneuver", "plot_comparison",
            "plot_experiment",
            "plot_stability_margin"]
 
@@ -94,6 +94,20 @@ _PANELS = {
     "depth": ("z", "z_d", "depth z [m]", 1.0),
 }
 _COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
+#: Line styles per variant: where two laws' lines overlap, both stay visible.
+_STYLES = ("-", (0, (5, 2)), "-.", (0, (1, 1)), (0, (3, 1, 1, 1, 1, 1)), (0, (8, 3)))
+#: Least span of a response panel's axis, in its displayed unit (m/s, deg, m): a +-2 mm/s
+#: wiggle drawn on a 5 mm/s axis looks like an oscillation; on 0.2 m/s it is the flat line it is.
+MIN_SPAN = {"speed": 0.2, "heading": 5.0, "depth": 1.0}
+
+
+def _at_least_span(ax, span: float) -> None:
+    """Widen the y-axis about its centre to at least ``span`` (an inverted axis stays inverted)."""
+    lo, hi = ax.get_ylim()
+    if abs(hi - lo) >= span:
+        return
+    mid, half = 0.5 * (lo + hi), 0.5 * span
+    ax.set_ylim((mid + half, mid - half) if lo > hi else (mid - half, mid + half))
 
 
 def plot_comparison(run: dict, recording: dict, title: str, path: str | Path, formats=("png",)) -> list[Path]:
@@ -153,10 +167,11 @@ def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"),
         ax.plot(first.t, ref_values * scale, "k--", lw=1.2, label="reference")
         for i, r in enumerate(results):
             y = np.unwrap(r.log[resp]) if dof == "heading" else r.log[resp]
-            ax.plot(r.log.t, y * scale, color=_COLORS[i % len(_COLORS)], lw=1.1,
+            ax.plot(r.log.t, y * scale, color=_COLORS[i % len(_COLORS)], lw=1.1, ls=_STYLES[i % len(_STYLES)],
                     label=r.label + (" (diverged)" if r.diverged else ""))
         if dof == "depth":
             ax.invert_yaxis()
+        _at_least_span(ax, MIN_SPAN[dof])
         ax.set_xlabel("t [s]")
         ax.set_ylabel(label)
         ax.set_title(f"({'ab'[k]}) {dof}", y=1.0)
