@@ -9,7 +9,7 @@ import math
 import pytest
 
 from hybridauv.simulation.plant import build_plant
-from hybridauv.studies.sweep import SPEEDS, SweepRecord, run_one, sweep_claims, sweep_csv, write_sweep
+from hybridauv.studies.sweep import SPEEDS, SweepRecord, ballasted, run_one, sweep_claims, sweep_csv, write_sweep
 from hybridauv.vehicle.forms import load_vehicle
 
 
@@ -87,3 +87,28 @@ def test_one_run_of_the_sweep_settles():
     m = run_one(v, build_plant(v), "msc", 2.0, "depth")
     assert all(math.isfinite(x) for x in m.values())
     assert m["settled_error"] <= 0.05 and m["iae"] > 0.0
+
+
+def test_the_ballast_error_is_a_share_of_the_net_buoyancy_and_judged_at_every_speed():
+    v = load_vehicle("oid1")
+    env = v.environment
+
+    def net(x):
+        return env.rho * env.g * x.rigid_body.displaced_volume - x.rigid_body.mass * env.g
+
+    heavy = ballasted(v, 0.5)
+    assert net(heavy) == pytest.approx(0.5 * net(v)) and heavy.rigid_body.mass == v.rigid_body.mass
+    recs = _records([1.0] * 6, [1.0] * 6)
+    for speed in SPEEDS:
+        recs += [SweepRecord(speed, "msc", "depth", "steady_state_error", 0.002, "m"),
+                 SweepRecord(speed, "splane", "depth", "steady_state_error", 0.3, "m")]
+    got = _verdicts(recs)
+    assert _one(got, "ballast error") == "confirmed"
+    recs[-1] = SweepRecord(SPEEDS[-1], "splane", "depth", "steady_state_error", 0.005, "m")  # under 1 cm
+    assert _one(_verdicts(recs), "ballast error") == "indistinguishable"
+
+
+def test_the_ballast_hold_runs_on_the_heavier_vehicle():
+    v = load_vehicle("oid1")
+    m = run_one(v, build_plant(v), "splane", 2.0, "ballast")
+    assert set(m) == {"steady_state_error"} and math.isfinite(m["steady_state_error"])

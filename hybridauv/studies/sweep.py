@@ -41,7 +41,7 @@ from ..stack.stack import ControlStack
 from ..vehicle.forms import load_vehicle
 
 __all__ = ["NAME", "SPEEDS", "DEPTH", "DEPTH_STEP", "HEADING_STEP", "STEP_TIME", "DURATION",
-           "SETTLED_FROM", "VEHICLE", "UNITS", "CLAIM_METRICS", "MATCHED_READING", "SweepRecord", "design_speed",
+           "SETTLED_FROM", "RUNS", "RECORD_DOF", "BALLAST_ERROR", "RUN_METRICS", "ballasted", "VEHICLE", "UNITS", "CLAIM_METRICS", "MATCHED_READING", "SweepRecord", "design_speed",
            "matched_records", "run_one", "run_sweep", "sweep_claims", "sweep_csv",
            "plot_sweep", "write_sweep"]
 
@@ -52,14 +52,28 @@ DEPTH = 5.0  # m, the depth the runs start at
 DEPTH_STEP = 2.0  # m, deeper
 HEADING_STEP = math.radians(30.0)
 STEP_TIME = 5.0  # s
-DURATION = {"depth": 200.0, "heading": 150.0}  # s
-SETTLED_FROM = {"depth": 150.0, "heading": 100.0}  # s: "after settling" window for the residual error
+#: The runs at each speed: a depth step, a heading step, and a depth hold of a vehicle whose
+#: ballast differs from the controllers' model (the paper's argument is about residual
+#: buoyancy, which G_hat and the adaptive offset are there for); the hold's records are depth's.
+RUNS = ("depth", "heading", "ballast")
+RECORD_DOF = {"depth": "depth", "heading": "heading", "ballast": "depth"}
+#: The ballast error: the true vehicle has lost this share of the nominal net buoyancy
+#: (oid1: 152 N -> 76 N, ~7.6 kg of water taken on); the controllers and the trim start keep
+#: the nominal model, so the hold starts off its true trim.
+BALLAST_ERROR = 0.5
+DURATION = {"depth": 200.0, "heading": 150.0, "ballast": 200.0}  # s
+SETTLED_FROM = {"depth": 150.0, "heading": 100.0, "ballast": 150.0}  # s: "after settling" window
 VEHICLE = "oid1"
 #: claim relation -> how a claim's text says it
 RELATION_WORDS = {"greater": "larger than", "at_most": "no larger than"}
 UNITS = {"iae": {"depth": "m s", "heading": "rad s"}, "iae_distance": {"depth": "m m", "heading": "rad m"},
          "overshoot": {"depth": "1", "heading": "1"},
-         "settling_time": {"depth": "s", "heading": "s"}, "settled_error": {"depth": "m", "heading": "rad"}}
+         "settling_time": {"depth": "s", "heading": "s"}, "settled_error": {"depth": "m", "heading": "rad"},
+         "steady_state_error": {"depth": "m"}}
+#: The metrics of each run.
+RUN_METRICS = {"depth": ("iae", "iae_distance", "overshoot", "settling_time", "settled_error"),
+               "heading": ("iae", "iae_distance", "overshoot", "settling_time", "settled_error"),
+               "ballast": ("steady_state_error",)}
 
 
 @dataclass(frozen=True)
@@ -78,20 +92,30 @@ def _references(speed: float, dof: str, n: int, period: float) -> np.ndarray:
     after = t >= STEP_TIME
     if dof == "depth":
         refs[after, 2] = DEPTH + DEPTH_STEP
-    else:
+    elif dof == "heading":
         refs[after, 1] = HEADING_STEP
-    return refs
+    return refs  # ballast: a hold
 
 
-def _prepare(vehicle, plant, stack: ControlStack, speed: float, dof: str) -> PreparedRun:
-    """The step at ``speed`` of ``dof`` from steady trim, as a lane of the batched kernel."""
+def ballasted(vehicle, error: float = BALLAST_ERROR):
+    """``vehicle`` with ``error`` of its net buoyancy lost (displaced volume reduced; mass,
+    inertia and centres unchanged)."""
+    body, env = vehicle.rigid_body, vehicle.environment
+    net = env.rho * env.g * body.displaced_volume - body.mass * env.g  # N, B - W
+    volume = body.displaced_volume - error * net / (env.rho * env.g)
+    return vehicle.model_copy(update={"rigid_body": body.model_copy(update={"displaced_volume": volume})})
+
+
+def _prepare(vehicle, plant, stack: ControlStack, speed: float, dof: str, true_plant=None) -> PreparedRun:
+    """The run ``dof`` (:data:`RUNS`) at ``speed`` from steady trim of the nominal ``plant``,
+    as a lane of the batched kernel; ``true_plant``: the plant flown (default ``plant``)."""
     period = stack.period
     n = int(round(DURATION[dof] / period))
     refs = _references(speed, dof, n, period)
     eta0, nu0 = [0, 0, DEPTH, 0, 0, 0], [speed, 0, 0, 0, 0, 0]
     state, act0 = trimmed_start(stack, eta0, nu0, refs[0], plant=plant)
     return prepare_run(vehicle, stack.config, refs, n * period, eta0=eta0, nu0=nu0, actuators0=act0,
-                       plant=plant, stack=stack, stack_state=state)
+                       plant=true_plant or plant, stack=stack, stack_state=state)
 
 
 def _metrics(vehicle, law: str, cfg, speed: float, dof: str, log, diverged) -> tuple[dict[str, float], object]:
@@ -99,9 +123,12 @@ def _metrics(vehicle, law: str, cfg, speed: float, dof: str, log, diverged) -> t
     ``law@speed/dof``, :mod:`hybridauv.analysis.health`)."""
     label = f"{law}@{speed:g}/{dof}"
     if diverged is not None:
-        return {m: math.nan for m in UNITS}, run_health(label, log, None, None, stopped=str(diverged))
+        return {m: math.nan for m in RUN_METRICS[dof]}, run_health(label, log, None, None, stopped=str(diverged))
     checks = run_health(label, log, dof_actuators(cfg), command_limits(vehicle), float(vehicle.envelope.max_depth))
     t = log.t
+    if dof == "ballast":
+        err = log["z_d"] - log["z"]
+        return {"steady_state_error": float(np.abs(err[t >= SETTLED_FROM[dof]]).max())}, checks
     if dof == "depth":
         y, target, initial = log["z"], DEPTH + DEPTH_STEP, DEPTH
         err = log["z_d"] - y
@@ -119,7 +146,8 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | Non
     """Metrics of one step at one speed under one law (NaN where the run diverged); the run's
     health checks (hybridauv.analysis.health, label ``law@speed/dof``) appended to ``health``."""
     stack = ControlStack(vehicle, resolve_controller(law, vehicle))
-    (log, diverged), = run_lane_list([_prepare(vehicle, plant, stack, speed, dof)])
+    true_plant = build_plant(ballasted(vehicle)) if dof == "ballast" else None
+    (log, diverged), = run_lane_list([_prepare(vehicle, plant, stack, speed, dof, true_plant)])
     metrics, checks = _metrics(vehicle, law, stack.config, speed, dof, log, diverged)
     if health is not None:
         health.append(checks)
@@ -144,6 +172,7 @@ def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: lis
     speeds = tuple(speeds)
     vehicle = load_vehicle(vehicle_name)
     plant = build_plant(vehicle)
+    true_plants = {"ballast": build_plant(ballasted(vehicle))}
     results = {}
     configs = configs or {}
 
@@ -157,21 +186,23 @@ def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: lis
             stacks = [ControlStack(vehicle, matched_splane(cfg, msc, speed)) for speed in speeds]
         else:
             stacks = [ControlStack(vehicle, cfg)] * len(speeds)
-        for dof in ("depth", "heading"):
+        for dof in RUNS:
             def done(i, log, diverged, law=law, dof=dof, stacks=stacks):
                 results[(speeds[i], law, dof)] = _metrics(vehicle, law, stacks[i].config, speeds[i], dof, log,
                                                           diverged)
 
-            run_lanes((_prepare(vehicle, plant, st, speed, dof) for st, speed in zip(stacks, speeds)), done)
+            run_lanes((_prepare(vehicle, plant, st, speed, dof, true_plants.get(dof))
+                       for st, speed in zip(stacks, speeds)), done)
     out = []
     for speed in speeds:
         for law in laws:
-            for dof in ("depth", "heading"):
+            for dof in RUNS:
                 metrics, checks = results[(speed, law, dof)]
                 if health is not None:
                     health.append(checks)
+                kept = RECORD_DOF[dof]
                 for metric, value in metrics.items():
-                    out.append(SweepRecord(float(speed), law, dof, metric, float(value), UNITS[metric][dof]))
+                    out.append(SweepRecord(float(speed), law, kept, metric, float(value), UNITS[metric][kept]))
     return out
 
 
@@ -256,6 +287,13 @@ def sweep_claims(records, u_design: float | None = None) -> list[ClaimResult]:
                           dof=dof, metric=metric, variant=pairs[0][0], relation="less", other=pairs[0][1],
                           also=tuple(pairs[1:]), panel="central argument")
             out.append(judge_claim(NAME, claim, rows, _floor(dof, metric, min(speeds))))
+    pairs = [(f"msc@{v:g}", f"splane@{v:g}") for v in speeds]
+    if any(r.metric == "steady_state_error" for r in records):
+        claim = Claim(text=f"With a ballast error ({BALLAST_ERROR:.0%} of the net buoyancy lost) the MSC holds the "
+                           f"depth better than the S-plane at every speed (depth error after settling)",
+                      dof="depth", metric="steady_state_error", variant=pairs[0][0], relation="less",
+                      other=pairs[0][1], also=tuple(pairs[1:]), panel="central argument")
+        out.append(judge_claim(NAME, claim, rows, UNIT_FLOORS["m"]))
     return out
 
 
@@ -270,7 +308,7 @@ def sweep_csv(records) -> str:
 
 
 #: What the sweep figure draws: the measures the claims judge, and the settling time beside them.
-PLOTTED = ("iae", "iae_distance", "overshoot", "settling_time")
+PLOTTED = ("iae", "iae_distance", "overshoot", "settling_time", "steady_state_error")
 #: Line styles per law: the laws' lines overlap where they tie, and must stay visible.
 _STYLES = {"msc": ("-", "o"), "splane": ("--", "s"), "pid": (":", "^")}
 
@@ -279,7 +317,7 @@ def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = N
     """The measures the sweep's claims judge (and the settling time) vs speed per law, depth
     and heading; the design speed marked."""
     u_design = design_speed() if u_design is None else u_design
-    fig = Figure(figsize=(15, 8))
+    fig = Figure(figsize=(18, 8))
     axes = fig.subplots(2, len(PLOTTED))
     for row, dof in enumerate(("depth", "heading")):
         for col, metric in enumerate(PLOTTED):
@@ -295,6 +333,9 @@ def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = N
             ax.axvline(u_design, color="0.4", linestyle=":", linewidth=1.0)
             if ax.lines and metric in ("iae", "iae_distance"):
                 ax.set_yscale("log")
+            if metric == "steady_state_error":
+                ax.set_title(f"depth hold, {BALLAST_ERROR:.0%} of the net buoyancy lost", fontsize=9)
+                ax.set_visible(bool(ax.lines))
     axes[0, 0].legend(fontsize=8)  # one legend: every panel draws the laws in the same order
     fig.suptitle(f"speed_sweep: gains designed at u* = {u_design:.3g} m/s (dotted; switching band shaded)")
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.92, wspace=0.35, hspace=0.35)
@@ -308,15 +349,21 @@ def _section(records, claims, figure: str, health=(), readings=()) -> str:
              f"controllers (designed at the cruise speed u* = {design_speed():.3g} m/s). The paper's argument is "
              f"one-sided: the fixed-gain law degrades away from its design speed, the MSC holds; judged by "
              f"overshoot and by the IAE per distance travelled (IAE x speed), with the tolerance and floors of "
-             f"the figures' claims. Data: `{NAME}/sweep.csv`.", "",
+             f"the figures' claims. At each speed a depth hold of a vehicle that lost {BALLAST_ERROR:.0%} of its net "
+             f"buoyancy (the controllers and the trim start keep the nominal model) measures the residual-buoyancy "
+             f"argument itself. Data: `{NAME}/sweep.csv`.", "",
              f"![sweep]({figure})", ""]
     if health:
         lines += [health_section(health)]
     for dof in ("depth", "heading"):
-        for metric in CLAIM_METRICS:
+        for metric in CLAIM_METRICS + ("steady_state_error",):
             tab = _table(records, dof, metric)
             speeds = sorted({v for d in tab.values() for v in d})
-            lines += [f"{metric} of the {dof} step [{UNITS[metric][dof]}]:", "",
+            if not speeds:
+                continue
+            what = (f"depth error after settling of the hold with {BALLAST_ERROR:.0%} of the net buoyancy lost"
+                    if metric == "steady_state_error" else f"{metric} of the {dof} step")
+            lines += [f"{what} [{UNITS[metric][dof]}]:", "",
                       "| law | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |",
                       "|---|" + "---|" * len(speeds)]
             for law in sorted(tab):
