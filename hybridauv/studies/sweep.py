@@ -327,7 +327,7 @@ def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = N
                 style, marker = _STYLES.get(law, ("-.", "x"))
                 ax.plot(sp, [values[v] for v in sp], linestyle=style, marker=marker, label=law)
             ax.set_xlabel("speed [m/s]")
-            ax.set_ylabel(f"{metric} [{UNITS[metric][dof]}]")
+            ax.set_ylabel(f"{metric} [{UNITS[metric].get(dof, '')}]")
             ax.set_title(f"{dof} step: {metric}")
             ax.axvspan(0.5, 0.8, color="0.9", zorder=0)
             ax.axvline(u_design, color="0.4", linestyle=":", linewidth=1.0)
