@@ -135,3 +135,21 @@ def test_the_label_names_the_axes_that_flip_a_claim():
         "depends on S-plane gain, start"
     assert robustness_label(NOT_TESTABLE, [("start", CONFIRMED)]) == NOT_TESTABLE
     assert robustness_label(CONFIRMED, []) == HOLDS
+
+
+def test_fig1b_equal_performance_is_judged_where_the_hold_moves():
+    """Issue 19: from exact trim with no disturbance a depth hold does not move, so "holds
+    within 0.1 m" could not fail. Through the vertical current both vehicles' depths move by
+    more than the floor: the comparison is decided by the data."""
+    from hybridauv.analysis.report import run_metrics
+    from hybridauv.scenarios.runner import run_scenario
+
+    sc = load_scenario("fig1b_switching_energy_hold")
+    assert sc.current.table is not None and max(row[3] for row in sc.current.table) > 0.0
+    results = run_scenario(sc, duration=320.0, labels=["msc_switched", "msc_thrusters"])
+    rows = run_metrics(sc, results)
+    err = {r.variant: r.value for r in rows if r.dof == "depth" and r.metric == "max_abs_error"}
+    assert min(err.values()) > UNIT_FLOORS["m"]
+    claim = next(c for c in sc.claims if c.variant == "msc_thrusters" and c.relation == "at_most")
+    out = judge_claim(sc.name, claim, rows, UNIT_FLOORS["m"])
+    assert out.verdict in (CONFIRMED, CONTRADICTED) and not out.flag
