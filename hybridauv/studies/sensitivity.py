@@ -163,7 +163,7 @@ def stored_sensitivity_section(*folders: Path) -> str:
             provenance = json.loads(meta.read_text())
             return table.read_text() + "\n" + _provenance_note(Path(folder), provenance) + "\n"
     return ("## Sensitivity of the verdicts to the derived constants\n\n"
-            "No stored study found. `hybridauv sensitivity --out OUT/sensitivity` (about half a minute on 2 cores) re-judges "
+            "No stored study found. `hybridauv sensitivity --out OUT/sensitivity` (about two and a half minutes on 2 cores) re-judges "
             "every claim with each derived constant of the gain procedure x0.5 and x2; a later `reproduce` into "
             "the same folder includes its table here.\n")
 
@@ -179,5 +179,5 @@ def _provenance_note(folder: Path, provenance: dict) -> str:
         version = (f"on an **earlier version** of the code or data (source fingerprint "
                    f"{provenance.get('fingerprint')}, this version {current}): the verdicts above this section are "
                    "this version's, the table may be out of date; `hybridauv sensitivity --out OUT/sensitivity` "
-                   "(about half a minute on 2 cores) measures it again")
+                   "(about two and a half minutes on 2 cores) measures it again")
     return f"Measured by `hybridauv sensitivity` on {when}, {span}, {version}. Table: `{folder}`."
