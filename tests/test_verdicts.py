@@ -153,3 +153,27 @@ def test_fig1b_equal_performance_is_judged_where_the_hold_moves():
     claim = next(c for c in sc.claims if c.variant == "msc_thrusters" and c.relation == "at_most")
     out = judge_claim(sc.name, claim, rows, UNIT_FLOORS["m"])
     assert out.verdict in (CONFIRMED, CONTRADICTED) and not out.flag
+
+
+def test_claims_csv_has_the_label_and_a_column_per_reading(tmp_path):
+    import csv
+
+    from hybridauv.analysis.outputs import ExperimentOutput, Timings, write_reproduction
+    from hybridauv.analysis.report import ClaimResult
+
+    sc = load_scenario("fig7_depth_sine")
+    a, b = sc.claims[:2]
+    nominal = [ClaimResult(sc.name, a, CONFIRMED, "x"), ClaimResult(sc.name, b, CONTRADICTED, "y")]
+    reset = [ClaimResult(sc.name, a, INDISTINGUISHABLE, "x'"), ClaimResult(sc.name, b, CONTRADICTED, "y'")]
+    gain = [ClaimResult(sc.name, a, CONFIRMED, "x''"), ClaimResult(sc.name, b, CONTRADICTED, "y''")]
+    out = ExperimentOutput(sc.name, [], nominal, [], "", [("start: reset", "start", reset),
+                                                          ("S-plane gain: matched", "S-plane gain", gain)])
+    assert out.labels == ["depends on start", "fails under every reading"]
+    write_reproduction([out], tmp_path, Timings(), "# test", formats=("png",))
+    rows = list(csv.DictReader((tmp_path / "claims.csv").open()))
+    assert [r["label"] for r in rows] == out.labels
+    assert [r["verdict: start: reset"] for r in rows] == [INDISTINGUISHABLE, CONTRADICTED]
+    assert [r["verdict: S-plane gain: matched"] for r in rows] == [CONFIRMED, CONTRADICTED]
+    report = (tmp_path / "report.md").read_text()
+    assert "1 fails under every reading, 1 depends on start" in report
+    assert (tmp_path / "robustness.png").is_file() and "![robustness](robustness.png)" in report
