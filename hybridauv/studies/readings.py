@@ -121,25 +121,24 @@ def matched_splane(splane, msc, speed: float):
     return cfg
 
 
-def _settings(variant) -> tuple:
-    return (variant.start, variant.switching_mode, variant.switching_speed, variant.fault_tolerant)
+def _compared_pairs(scenario) -> set[tuple[str, str]]:
+    """Every (variant, other) pair the scenario's claims compare."""
+    return {(a, b) for c in scenario.claims for a, b in [(c.variant, c.other)] + list(c.also) if b is not None}
 
 
 def _splane_gain(scenario, value: str, configs: dict):
-    """Each S-plane variant with the gain of the MSC variant of the same settings at the
-    scenario's test speed; not applicable without such a pair."""
+    """Each S-plane variant that a claim compares with an MSC variant gets the gain of that
+    MSC variant at the scenario's test speed (the control experiment is about those claims;
+    the other variants' runs and verdicts are kept); not applicable without such a claim."""
     if value != "equal small-signal gain":
         return None
-    variants = {v.label: v for v in scenario.variants}
     speed = scenario_speed(scenario)
+    kinds = {label: (cfg.kind if cfg is not None else None) for label, cfg in configs.items()}
     rerun = {}
-    for label, cfg in configs.items():
-        if cfg is None or cfg.kind != "splane":
-            continue
-        partner = next((c for other, c in configs.items() if c is not None and c.kind == "msc"
-                        and _settings(variants[other]) == _settings(variants[label])), None)
-        if partner is not None:
-            rerun[label] = matched_splane(cfg, partner, speed)
+    for a, b in _compared_pairs(scenario):
+        for splane, msc in ((a, b), (b, a)):
+            if kinds.get(splane) == "splane" and kinds.get(msc) == "msc" and splane not in rerun:
+                rerun[splane] = matched_splane(configs[splane], configs[msc], speed)
     return (scenario, rerun) if rerun else None
 
 

@@ -307,17 +307,17 @@ def sweep_csv(records) -> str:
     return buf.getvalue()
 
 
-#: What the sweep figure draws: the measures the claims judge, and the settling time beside them.
-PLOTTED = ("iae", "iae_distance", "overshoot", "settling_time", "steady_state_error")
+#: What the sweep figure draws: the measures the claims judge (the settling time is in sweep.csv).
+PLOTTED = ("iae", "iae_distance", "overshoot", "steady_state_error")
 #: Line styles per law: the laws' lines overlap where they tie, and must stay visible.
 _STYLES = {"msc": ("-", "o"), "splane": ("--", "s"), "pid": (":", "^")}
 
 
 def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = None) -> list[Path]:
-    """The measures the sweep's claims judge (and the settling time) vs speed per law, depth
-    and heading; the design speed marked."""
+    """The measures the sweep's claims judge vs speed per law, depth and heading; the design
+    speed marked."""
     u_design = design_speed() if u_design is None else u_design
-    fig = Figure(figsize=(18, 8))
+    fig = Figure(figsize=(15, 8))
     axes = fig.subplots(2, len(PLOTTED))
     for row, dof in enumerate(("depth", "heading")):
         for col, metric in enumerate(PLOTTED):
