@@ -72,8 +72,11 @@ def reading_axes(path: Path = READINGS_FILE) -> tuple[ReadingAxis, ...]:
         data = tomllib.loads(Path(path).read_text())
         axes = _ReadingsFile.model_validate(data).axis
     except (OSError, tomllib.TOMLDecodeError, ValueError) as err:
-        raise ConfigError(f"{path}: {err}".splitlines()[0] if not hasattr(err, "errors") else
-                          f"{path}: {err.errors()[0]['loc']}: {err.errors()[0]['msg']}") from None
+        if not hasattr(err, "errors"):
+            raise ConfigError(f"{path}: {err}".splitlines()[0]) from None
+        first = err.errors()[0]
+        key = ".".join(str(k) for k in first["loc"])
+        raise ConfigError(f"{path}: {key} = {first.get('input')!r}: {first['msg']}") from None
     for a in axes:
         if a.name not in APPLY:
             raise ConfigError(f"{path}: axis '{a.name}' has no implementation (known: {sorted(APPLY)})")
