@@ -153,11 +153,11 @@ def test_healthy_runs_pass_oid1_msc_fig7_at_2ms_and_a_depth_step(tmp_path):
 def test_sweep_shows_no_limit_cycle_at_the_top_speeds_under_any_law(tmp_path):
     """Issue 18's done-when: the OID-I speed sweep has no limit cycle under any law (the
     shipped MSC's +-17 deg heading cycle at 2.5-3 m/s is gone), and the sweep says so."""
-    from hybridauv.studies.sweep import run_sweep, write_sweep
+    from hybridauv.studies.sweep import RUNS, run_sweep, write_sweep
 
     health = []
     records = run_sweep(speeds=(2.5, 3.0), health=health)
-    assert len(health) == 2 * 3 * 2
+    assert len(health) == 2 * 3 * len(RUNS)  # speeds x laws x runs (depth, heading, ballast)
     cycles = [h.label for h in health if any(f.check == "limit_cycle" for f in h.failures)]
     assert cycles == []
     out = write_sweep(tmp_path, records, health=health)
