@@ -415,7 +415,7 @@ def design_mappings(vehicle, design_speed: float | None = None,
     inputs = _fit_pitch_stiffness(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_accumulation_time(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_rate_scales(vehicle, facts, inputs, hull, notes)
-    inputs = _weigh_integral_rate(vehicle, facts, inputs, hull, notes)
+    _weigh_integral_rate(vehicle, facts, inputs, hull, notes)
     out = {}
     for kind in law_kinds():
         law = law_module(kind)
@@ -629,7 +629,7 @@ def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: li
     return inputs
 
 
-def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
+def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> None:
     """The heave integral's rate (S-plane offset, PID Ki) stays the rule's (:func:`_integral`);
     this says what it costs. At a checked speed where the heave alone holds the depth (the
     guidance commands no pitch there, eps(u) = 0), the sampled small-signal heave loop of the
@@ -642,18 +642,16 @@ def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes
     static force from a reset start that much slower (OID-I: 0.00034 /s, time constant
     Kp / Ki 570 s instead of 115 s; 29 min instead of 6 to hold a 5 m depth within 0.1 m at
     0.3 m/s): the procedure keeps the learning, writes both in a note, and the check reports
-    the step. ``inputs`` are returned unchanged."""
-    if "splane" not in law_kinds() or not INTEGRAL_DOFS.count("heave"):
-        return inputs
+    the step."""
     d = inputs["heave"]
-    if not (facts.allocation["heave"]["thrusters"] or facts.allocation["heave"]["surfaces"]) or \
-            not d.integral_rate > 0.0:
-        return inputs
+    if "splane" not in law_kinds() or "heave" not in INTEGRAL_DOFS or not d.integral_rate > 0.0 or \
+            not (facts.allocation["heave"]["thrusters"] or facts.allocation["heave"]["surfaces"]):
+        return
     base = _splane_config(vehicle, facts, inputs)
     points = [(u, auth, lin) for u, auth, lin in _loop_points(vehicle, base, facts, hull)
               if _guidance_weight(base, u) == 0.0 and auth[DOF_INDEX["heave"]] > 0.0]
     if not points:
-        return inputs
+        return
     step = min(FULL_GRID.depth_steps)
     period = float(base.controller.control_period)
     limits = [settling_limit("depth", step, u, hull, auth, base) for u, auth, _ in points]
@@ -679,12 +677,13 @@ def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes
     rule = d.integral_rate
     first = failing(rule)
     if first is None:
-        return inputs
+        return
     lo = rule
     while lo > rule * MIN_RATE_SHARE and failing(lo) is not None:
         lo *= 0.5
     if failing(lo) is not None:
-        return inputs  # no integral rate meets the target: the rule's stays (the check says if the spec fails)
+        return  # no integral rate meets the target (the check says if the spec fails)
+
     def passes(rate):
         return failing(rate) is None
 
@@ -700,7 +699,6 @@ def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes
                  f"where the heave alone holds the depth, but would learn a static force from a reset start with "
                  f"a time constant of {learning(chosen):.0f} s instead of {learning(rule):.0f} s (at {u:.3g} m/s), "
                  f"so the design keeps the learning and the check reports the step")
-    return inputs
 
 
 def _fit_speed_exponents(vehicle, data: dict, facts: VehicleFacts, notes: list) -> None:
