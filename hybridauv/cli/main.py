@@ -433,6 +433,73 @@ def sensitivity_cmd(out, duration, progress):
         click.echo(f"wrote {path}")
 
 
+@main.command("robustness")
+@click.option("--vehicles", type=int, default=64, show_default=True,
+              help="vehicles drawn from OID-I's family (hybridauv/studies/data/oid1_family.toml)")
+@click.option("--seed", type=int, default=0, show_default=True, help="root seed; vehicle k uses the stream (seed, k)")
+@click.option("--experiments", default=None, metavar="NAMES",
+              help="comma-separated figure experiments (default: every fig* one, and then the speed sweep too)")
+@click.option("--duration", type=float, default=None, help="override every experiment's duration, s (no sweep)")
+@click.option("--constants/--no-constants", default=True, show_default=True,
+              help="also judge every claim under each constant of the gain procedure x0.5 and x2")
+@click.option("--workers", type=int, default=None,
+              help="worker processes of the embedded Dask cluster (default: one per core; 0: no Dask)")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
+@out_option("robustness")
+@progress_option
+def robustness_cmd(vehicles, seed, experiments, duration, constants, workers, scheduler, out, progress):
+    """Every claim of the figure experiments (and the speed sweep) judged on VEHICLES vehicles
+    drawn from OID-I's family, each with its controllers re-designed by the gain procedure,
+    and under each constant of the procedure x0.5 and x2: each claim's share of vehicles where
+    it holds and its label. Writes robustness.md, robustness.csv, robustness_claims.csv,
+    vehicles.csv and robustness.json (the version of the code and data it ran on)."""
+    from tqdm import tqdm
+
+    from ..scenarios.runner import prepare
+    from ..scenarios.schema import builtin_scenarios, load_scenario
+    from ..studies.execution import open_executor
+    from ..studies.robustness import robustness_tasks, run_robustness, write_robustness
+    from ..studies.vehicle_family import load_family
+
+    if vehicles < 1:
+        raise ConfigError(f"--vehicles {vehicles}: must be >= 1")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"--duration {duration:g}: must be a positive number of seconds")
+    figures = [n for n in builtin_scenarios() if n.startswith("fig")]
+    names = figures
+    if experiments is not None:
+        names = distinct([n.strip() for n in experiments.split(",") if n.strip()], "--experiments")
+        unknown = [n for n in names if n not in figures]
+        if unknown or not names:
+            raise ConfigError(f"--experiments {experiments}: {', '.join(unknown) or 'none given'} "
+                              f"not among the figure experiments ({', '.join(figures)})")
+    scenarios = [load_scenario(n).with_duration(duration) for n in names]
+    for sc in scenarios:  # every file checked before the cluster starts
+        prepare(sc)
+    sweep = experiments is None and duration is None
+    n_tasks = len(robustness_tasks(vehicles, seed, load_family(), constants))
+    folder = check_output_folder(out or default_out("robustness"))
+    try:
+        with open_executor(workers, scheduler) as executor:
+            click.echo(f"robustness: {n_tasks} settings ({vehicles} vehicles) x {len(scenarios)} experiments"
+                       f"{' + the speed sweep' if sweep else ''} on {executor.description}", err=True)
+            with tqdm(total=n_tasks, desc="robustness", unit="setting", file=sys.stderr,
+                      disable=not progress) as bar:
+                def judged(label):
+                    bar.set_postfix_str(label)
+                    bar.update(1)
+
+                result = run_robustness(executor, scenarios, vehicles, seed, sweep=sweep, constants=constants,
+                                        duration=duration, progress=judged)
+    except KeyboardInterrupt as err:  # at once: the cluster's processes end with this one
+        _fail(f"interrupted{': ' + str(err) if str(err) else ''}; nothing written", ExitCode.INTERRUPTED)
+    for path in write_robustness(folder, result):
+        click.echo(f"wrote {path}")
+    for label, message in sorted(result.failed.items()):
+        click.echo(f"warning: {label} failed: {message}", err=True)
+    click.echo(f"{len(result.rows)} claims, {n_tasks} settings in {result.wall_seconds:.1f} s")
+
+
 @main.command("scenarios")
 def scenarios_cmd():
     """List the built-in scenarios."""
@@ -718,7 +785,7 @@ def tune_cmd(scenarios, controller, budget, seed, gains, factor, draws, vary, du
 from .onboard_commands import register as _register_onboard_commands  # noqa: E402
 
 __all__ = ["parse_value", "check_command", "parse_settings", "main", "vehicles_cmd", "maneuver_cmd",
-           "design_cmd", "sensitivity_cmd", "scenarios_cmd", "run_cmd", "compare_cmd", "reproduce_cmd",
+           "design_cmd", "sensitivity_cmd", "robustness_cmd", "scenarios_cmd", "run_cmd", "compare_cmd", "reproduce_cmd",
            "montecarlo_cmd", "tune_cmd"]
 
 _register_onboard_commands(main)

@@ -14,9 +14,14 @@ __all__ = ["PACKAGE", "FINGERPRINTED", "STORED_RESULTS", "source_fingerprint"]
 
 PACKAGE = Path(__file__).resolve().parent.parent
 #: What decides a simulated result: the code and every data file (vehicles, controllers,
-#: scenarios). Stored results themselves are left out, or storing one would change it.
+#: scenarios, the readings and the vehicle family under studies/data). Only the stored
+#: results' own folders are left out, or storing one would change it.
 FINGERPRINTED = ("*.py", "*.toml", "*.csv")
-STORED_RESULTS = "studies/data"
+STORED_RESULTS = ("studies/data/sensitivity", "studies/data/robustness")
+
+
+def _stored_result(relative: str) -> bool:
+    return any(relative == folder or relative.startswith(folder + "/") for folder in STORED_RESULTS)
 
 
 def source_fingerprint(root: Path = PACKAGE) -> str:
@@ -24,7 +29,7 @@ def source_fingerprint(root: Path = PACKAGE) -> str:
     relative path and content; independent of file times and of the machine."""
     digest = hashlib.sha256()
     files = sorted({p for pattern in FINGERPRINTED for p in root.rglob(pattern)
-                    if STORED_RESULTS not in p.relative_to(root).as_posix() and "__pycache__" not in p.parts})
+                    if not _stored_result(p.relative_to(root).as_posix()) and "__pycache__" not in p.parts})
     for path in files:
         digest.update(path.relative_to(root).as_posix().encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")

@@ -1,8 +1,9 @@
 """How much each verdict owes to the derived constants of the gain procedure.
 
-For every derived constant of :class:`hybridauv.studies.design.DerivedFactors` and each
-factor in :data:`FACTORS` (x0.5, x2), the procedure designs all three controllers of the
-scenarios' vehicle with that one constant scaled, the paper's figure experiments are rerun
+For every derived constant of :class:`hybridauv.studies.design.DerivedFactors` (the
+integral band among them) and each of the constants the procedure fits (:data:`FITTED`: the
+MSC's alpha and the rate normalisation), and each factor in :data:`FACTORS` (x0.5, x2), the
+procedure designs all three controllers of the scenarios' vehicle with that one constant scaled, the paper's figure experiments are rerun
 with them (same overrides: switching mode, switch speed, control period), and every claim
 is judged again, the speed sweep's claims too (its controllers re-designed the same way).
 :func:`sensitivity_table` gives, per claim, the nominal verdict and the
@@ -28,7 +29,7 @@ from ..vehicle.forms import load_vehicle
 from .design import DerivedFactors, design_mappings
 from .sweep import NAME as SWEEP_NAME, VEHICLE as SWEEP_VEHICLE, run_sweep, sweep_claims
 
-__all__ = ["FACTORS", "PROVENANCE", "SHIPPED", "SensitivityRow", "sensitivity_settings", "sensitivity_table",
+__all__ = ["FACTORS", "FITTED", "DesignSetting", "claim_verdicts", "provenance_note", "PROVENANCE", "SHIPPED", "SensitivityRow", "sensitivity_settings", "sensitivity_table",
            "sensitivity_section", "write_sensitivity", "stored_sensitivity_section"]
 
 FACTORS = (0.5, 2.0)
@@ -46,24 +47,62 @@ class SensitivityRow:
     verdicts: dict  # "constant x factor" -> verdict
 
 
-def _verdicts(scenarios, factors: DerivedFactors | None, with_sweep: bool = False) -> dict[tuple[str, str], str]:
-    """(scenario, claim text) -> verdict, with the controllers designed under ``factors``
-    (None: the shipped controllers); ``with_sweep``: the speed sweep's claims too."""
+#: Constants the procedure fits after its rules (docs/control.md, "T_acc, rate normalisation,
+#: alpha"), scaled on the fitted value: the MSC's speed exponents alpha (heave, pitch, yaw)
+#: and every law's e_dot normalisation rate_scale of heave, pitch and yaw (surge's is
+#: ``surge_rate_scale`` of DerivedFactors).
+FITTED = ("alpha", "rate_normalisation")
+_FITTED_DOFS = ("heave", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class DesignSetting:
+    """How a study designs the controllers: the procedure with its derived constants scaled
+    (``factors``), then the fitted ``alpha`` (MSC) and ``rate_normalisation`` (every law)
+    multiplied (:data:`FITTED`)."""
+
+    factors: DerivedFactors = DerivedFactors()
+    alpha: float = 1.0
+    rate_normalisation: float = 1.0
+
+    def mappings(self, vehicle) -> dict[str, dict]:
+        """Every registered law's controller mapping for ``vehicle`` under this setting."""
+        maps = design_mappings(vehicle, None, self.factors)
+        for kind, data in maps.items():
+            for dof in _FITTED_DOFS:
+                section = dict(data[dof])
+                if "alpha" in section and self.alpha != 1.0:
+                    section["alpha"] = section["alpha"] * self.alpha
+                if "rate_scale" in section and self.rate_normalisation != 1.0:
+                    section["rate_scale"] = section["rate_scale"] * self.rate_normalisation
+                data[dof] = section
+        return maps
+
+
+def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = False,
+              vehicle=None) -> dict[tuple[str, str], str]:
+    """(scenario, claim text) -> verdict, with the controllers designed under ``setting``
+    (None: the shipped controllers); ``with_sweep``: the speed sweep's claims too;
+    ``vehicle``: fly this vehicle instead of each scenario's (its controllers designed for
+    it: ``setting`` None means the nominal procedure then)."""
     out = {}
     designed = {}
+    if vehicle is not None and setting is None:
+        setting = DesignSetting()
     for sc in scenarios:
-        vehicle, configs, duration = prepare(sc)
-        plant = build_plant(vehicle)
-        if factors is not None and vehicle.name not in designed:
-            designed[vehicle.name] = design_mappings(vehicle, None, factors)
+        named, configs, duration = prepare(sc)
+        flown = named if vehicle is None else vehicle
+        plant = build_plant(flown)
+        if setting is not None and named.name not in designed:
+            designed[named.name] = setting.mappings(flown)
         results = []
         for variant, cfg in configs:
-            if factors is not None and variant.controller in law_kinds():
-                data = dict(designed[vehicle.name][cfg.kind])
+            if setting is not None and variant.controller in law_kinds():
+                data = dict(designed[named.name][cfg.kind])
                 data["switching"] = cfg.switching.model_dump()
                 data["controller"] = cfg.controller.model_dump()
-                cfg = controller_from_mapping(data, f"{cfg.kind} with {factors}")
-            results.append(run_variant(sc, vehicle, variant, cfg, duration, plant))
+                cfg = controller_from_mapping(data, f"{cfg.kind} with {setting}")
+            results.append(run_variant(sc, flown, variant, cfg, duration, plant))
         rows = run_metrics(sc, results)
         diverged = {r.label: r.diverged for r in results if r.diverged}
         scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in results})})
@@ -71,20 +110,23 @@ def _verdicts(scenarios, factors: DerivedFactors | None, with_sweep: bool = Fals
             out[(sc.name, c.claim.text)] = c.verdict
     if with_sweep:
         configs = None
-        if factors is not None:  # the same design as the figures' when they fly the same vehicle
-            maps = designed.get(SWEEP_VEHICLE) or design_mappings(load_vehicle(SWEEP_VEHICLE), None, factors)
-            configs = {kind: controller_from_mapping(dict(data), f"{kind} with {factors}")
+        if setting is not None:  # the same design as the figures' when they fly the same vehicle
+            maps = designed.get(SWEEP_VEHICLE) or setting.mappings(vehicle or load_vehicle(SWEEP_VEHICLE))
+            configs = {kind: controller_from_mapping(dict(data), f"{kind} with {setting}")
                        for kind, data in maps.items() if kind in law_kinds()}
-        for c in sweep_claims(run_sweep(configs=configs)):
+        for c in sweep_claims(run_sweep(configs=configs, vehicle=vehicle)):
             out[(SWEEP_NAME, c.claim.text)] = c.verdict
     return out
 
 
-def sensitivity_settings() -> list[tuple[str, DerivedFactors | None]]:
-    """(label, factors) of each setting the study judges every claim with: the nominal
-    procedure (None), then each derived constant x each of :data:`FACTORS`."""
-    return [("nominal", None)] + [(f"{name} x{f:g}", replace(DerivedFactors(), **{name: f}))
-                                  for name in DerivedFactors.names() for f in FACTORS]
+def sensitivity_settings() -> list[tuple[str, DesignSetting | None]]:
+    """(label, setting) of each setting the study judges every claim with: the nominal
+    procedure (None: the shipped controllers), then each derived constant x each of
+    :data:`FACTORS`, then each fitted constant (:data:`FITTED`) x each of them."""
+    return ([("nominal", None)]
+            + [(f"{name} x{f:g}", DesignSetting(replace(DerivedFactors(), **{name: f})))
+               for name in DerivedFactors.names() for f in FACTORS]
+            + [(f"{name} x{f:g}", DesignSetting(**{name: f})) for name in FITTED for f in FACTORS])
 
 
 def sensitivity_table(scenario_names=None, duration: float | None = None, progress=None,
@@ -97,7 +139,7 @@ def sensitivity_table(scenario_names=None, duration: float | None = None, progre
     sweep = (scenario_names is None and duration is None) if sweep is None else sweep
     scenarios = [load_scenario(n).with_duration(duration) for n in names]
     settings = sensitivity_settings()
-    tasks = [(scenarios, label, factors, sweep) for label, factors in settings]
+    tasks = [(scenarios, label, setting, sweep) for label, setting in settings]
     verdicts = {}
     if workers <= 1:
         for task in tasks:
@@ -119,8 +161,8 @@ def sensitivity_table(scenario_names=None, duration: float | None = None, progre
 
 
 def _judged(task):
-    scenarios, label, factors, sweep = task
-    return label, _verdicts(scenarios, factors, sweep)
+    scenarios, label, setting, sweep = task
+    return label, claim_verdicts(scenarios, setting, sweep)
 
 
 def sensitivity_section(rows: list[SensitivityRow]) -> str:
@@ -161,14 +203,18 @@ def stored_sensitivity_section(*folders: Path) -> str:
         table, meta = Path(folder) / "sensitivity.md", Path(folder) / PROVENANCE
         if table.is_file() and meta.is_file():
             provenance = json.loads(meta.read_text())
-            return table.read_text() + "\n" + _provenance_note(Path(folder), provenance) + "\n"
+            return table.read_text() + "\n" + provenance_note(Path(folder), provenance) + "\n"
     return ("## Sensitivity of the verdicts to the derived constants\n\n"
             "No stored study found. `hybridauv sensitivity --out OUT/sensitivity` (about two and a half minutes on 2 cores) re-judges "
             "every claim with each derived constant of the gain procedure x0.5 and x2; a later `reproduce` into "
             "the same folder includes its table here.\n")
 
 
-def _provenance_note(folder: Path, provenance: dict) -> str:
+def provenance_note(folder: Path, provenance: dict, command: str = "hybridauv sensitivity",
+                    rerun: str = "`hybridauv sensitivity --out OUT/sensitivity` (about two and a half minutes on 2 cores)") -> str:
+    """One sentence: when ``command`` measured the stored study in ``folder``, on full or
+    shortened runs, and whether on this version of the code and data (its ``fingerprint``)
+    or an earlier one (then how to measure it again: ``rerun``)."""
     current = source_fingerprint()
     when = provenance.get("written", "an unknown date")
     span = ("full-length runs" if provenance.get("duration") is None
@@ -178,6 +224,5 @@ def _provenance_note(folder: Path, provenance: dict) -> str:
     else:
         version = (f"on an **earlier version** of the code or data (source fingerprint "
                    f"{provenance.get('fingerprint')}, this version {current}): the verdicts above this section are "
-                   "this version's, the table may be out of date; `hybridauv sensitivity --out OUT/sensitivity` "
-                   "(about two and a half minutes on 2 cores) measures it again")
-    return f"Measured by `hybridauv sensitivity` on {when}, {span}, {version}. Table: `{folder}`."
+                   f"this version's, the table may be out of date; {rerun} measures it again")
+    return f"Measured by `{command}` on {when}, {span}, {version}. Table: `{folder}`."

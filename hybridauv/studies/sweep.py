@@ -155,13 +155,14 @@ def run_one(vehicle, plant, law: str, speed: float, dof: str, health: list | Non
 
 
 def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: list | None = None,
-              matched_gain: bool = False, configs: dict | None = None) -> list[SweepRecord]:
+              matched_gain: bool = False, configs: dict | None = None, vehicle=None) -> list[SweepRecord]:
     """Every (speed, law, DOF) run of the sweep, as long-format records (and each run's
     health checks appended to ``health``); ``laws``: kinds, default every registered law.
     ``matched_gain``: the reading "S-plane gain: equal small-signal gain"
     (hybridauv.studies.readings): at each speed the S-plane has the MSC's gain there.
     ``configs``: law -> the controller to fly (default: the shipped one; the sensitivity
-    study gives its re-designed ones).
+    study gives its re-designed ones). ``vehicle``: fly this vehicle instead of
+    ``vehicle_name``'s (the robustness study's sampled ones, with their own ``configs``).
 
     The speeds of one (law, DOF) are the lanes of one batched kernel call
     (:mod:`hybridauv.simulation.batched`); records and checks come in (speed, law, DOF) order.
@@ -170,7 +171,7 @@ def run_sweep(vehicle_name: str = VEHICLE, speeds=SPEEDS, laws=None, health: lis
 
     laws = law_kinds() if laws is None else laws
     speeds = tuple(speeds)
-    vehicle = load_vehicle(vehicle_name)
+    vehicle = load_vehicle(vehicle_name) if vehicle is None else vehicle
     plant = build_plant(vehicle)
     true_plants = {"ballast": build_plant(ballasted(vehicle))}
     results = {}

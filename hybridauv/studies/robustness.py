@@ -1,0 +1,250 @@
+"""``hybridauv robustness``: every claim judged on sampled vehicles and under the gain
+procedure's constants (issue 19, the vehicle axis and the constants axis).
+
+One *setting* is one way of making the experiments: the nominal (the scenarios' vehicle,
+the shipped controllers), each constant of the sensitivity study x0.5 / x2
+(:func:`hybridauv.studies.sensitivity.sensitivity_settings`: the derived constants, the
+integral band among them, and the fitted alpha and rate normalisation), and each vehicle
+drawn from OID-I's family (:mod:`hybridauv.studies.vehicle_family`) with its controllers
+re-designed for it by the gain procedure (:func:`hybridauv.studies.design.design_mappings`:
+the rules and the sampled small-signal loop fits; the envelope's simulated checks of
+``hybridauv design`` are not run). Each setting is one task on the executor (the embedded
+Dask cluster or ``--scheduler``, :mod:`hybridauv.studies.execution`): it runs the figure
+experiments (and the speed sweep) and judges every claim
+(:func:`~hybridauv.studies.sensitivity.claim_verdicts`).
+
+Per claim: the nominal verdict, the verdict on each setting, the *share of sampled vehicles
+where it holds* (confirmed, over the vehicles whose verdict is not "not testable here"), and
+one label over every setting (:func:`~hybridauv.analysis.verdicts.robustness_label`, with
+the axes ``vehicle`` and each constant's name). :func:`write_robustness` writes
+``robustness.csv`` (scenario, claim, setting, verdict), ``robustness_claims.csv`` (one row
+per claim), ``vehicles.csv`` (each drawn vehicle's values), ``robustness.json`` (the source
+fingerprint, seed, count, wall time, shares) and ``robustness.md``, each atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..analysis.verdicts import CONFIRMED, NOT_TESTABLE, VERDICTS, NOT_EVALUATED, robustness_label
+from ..core.files import atomic_write_text
+from ..core.provenance import source_fingerprint
+from .sensitivity import DesignSetting, claim_verdicts, provenance_note, sensitivity_settings
+from .vehicle_family import FAMILY_FILE, VehicleFamily, calibrated_inputs, draw_family, load_family, sampled_vehicle
+
+__all__ = ["NOMINAL", "VEHICLE_AXIS", "PROVENANCE", "SHIPPED", "COMMAND", "RobustnessTask", "RobustnessRow",
+           "RobustnessResult", "robustness_tasks", "run_robustness", "robustness_rows", "robustness_section",
+           "write_robustness", "stored_robustness_section"]
+
+NOMINAL = "nominal"
+VEHICLE_AXIS = "vehicle"
+PROVENANCE = "robustness.json"
+#: The study as last measured by the project, shown by ``reproduce`` when its output folder
+#: holds no study of its own (``hybridauv robustness --vehicles 64 --out`` this folder).
+SHIPPED = Path(__file__).resolve().parent / "data" / "robustness"
+COMMAND = "hybridauv robustness --vehicles 64 --out hybridauv/studies/data/robustness"
+
+
+@dataclass(frozen=True)
+class RobustnessTask:
+    """One setting: ``label``, its ``axis`` (None for the nominal), the design ``setting``
+    (None: the shipped controllers) and the drawn ``values`` of a sampled vehicle (None:
+    the scenarios' own vehicle)."""
+
+    label: str
+    axis: str | None
+    setting: DesignSetting | None = None
+    values: dict | None = None
+
+
+def robustness_tasks(vehicles: int, seed: int, family: VehicleFamily, constants: bool = True) -> list[RobustnessTask]:
+    """The nominal, each sensitivity constant's settings (``constants``), then the
+    ``vehicles`` drawn vehicles of ``seed``."""
+    tasks = [RobustnessTask(NOMINAL, None)]
+    if constants:
+        tasks += [RobustnessTask(label, label.rsplit(" x", 1)[0], setting)
+                  for label, setting in sensitivity_settings()[1:]]
+    tasks += [RobustnessTask(f"{VEHICLE_AXIS} {k}", VEHICLE_AXIS, None, values)
+              for k, values in enumerate(draw_family(family, vehicles, seed))]
+    return tasks
+
+
+@dataclass(frozen=True)
+class _Shared:
+    """What every task needs (sent to each worker once): the experiments, whether to run
+    the sweep, whether to calibrate the drawn vehicles' surge drag."""
+
+    scenarios: tuple
+    sweep: bool
+    calibrate: bool
+
+
+def _judge_task(shared: _Shared, task: RobustnessTask) -> dict:
+    """One task on a worker: (scenario, claim) -> verdict."""
+    vehicle = None if task.values is None else sampled_vehicle(task.values, shared.calibrate, task.label)
+    return claim_verdicts(list(shared.scenarios), task.setting, shared.sweep, vehicle)
+
+
+@dataclass(frozen=True)
+class RobustnessRow:
+    scenario: str
+    claim: str
+    nominal: str
+    label: str
+    share: float | None  # of the sampled vehicles where the claim holds; None: none testable
+    verdicts: dict  # setting label -> verdict
+
+
+@dataclass
+class RobustnessResult:
+    rows: list
+    tasks: list
+    seed: int
+    family_file: str
+    duration: float | None
+    wall_seconds: float
+    executor: str
+    failed: dict = field(default_factory=dict)  # setting label -> error message
+    cd_surge: dict = field(default_factory=dict)  # vehicle label -> calibrated C_d
+
+
+def robustness_rows(verdicts: dict[str, dict], tasks: list[RobustnessTask]) -> list[RobustnessRow]:
+    """Per claim of the nominal setting: its verdict on each setting (a failed or missing
+    setting: "not evaluated"), the share of vehicles where it holds and its label."""
+    nominal = verdicts[NOMINAL]
+    rows = []
+    vehicles = [t for t in tasks if t.axis == VEHICLE_AXIS]
+    others = [t for t in tasks if t.axis is not None]
+    for key, verdict in nominal.items():
+        per = {t.label: verdicts.get(t.label, {}).get(key, NOT_EVALUATED) for t in others}
+        on_vehicles = [per[t.label] for t in vehicles if per[t.label] != NOT_TESTABLE]
+        share = (sum(v == CONFIRMED for v in on_vehicles) / len(on_vehicles)) if on_vehicles else None
+        label = robustness_label(verdict, [(t.axis, per[t.label]) for t in others])
+        rows.append(RobustnessRow(key[0], key[1], verdict, label, share, per))
+    return rows
+
+
+def run_robustness(executor, scenarios, vehicles: int, seed: int, family_file: Path = FAMILY_FILE,
+                   sweep: bool = True, constants: bool = True, duration: float | None = None,
+                   progress=None) -> RobustnessResult:
+    """Every task (:func:`robustness_tasks`) on ``executor``; ``progress(label)`` as each ends.
+    A task that fails (a design that raises, a lost worker) is recorded in ``failed`` and its
+    verdicts are "not evaluated"; a failed nominal is an error."""
+    t0 = time.perf_counter()
+    family = load_family(family_file)
+    tasks = robustness_tasks(vehicles, seed, family, constants)
+    verdicts, failed = {}, {}
+    shared = _Shared(tuple(scenarios), sweep, family.calibrate_surge_drag)
+    for (task,), out in executor.map_unordered(_judge_task, shared, [(t,) for t in tasks]):
+        if isinstance(out, BaseException):
+            failed[task.label] = f"{type(out).__name__}: {out}".splitlines()[0]
+        else:
+            verdicts[task.label] = out
+        if progress is not None:
+            progress(task.label)
+    if NOMINAL not in verdicts:
+        raise RuntimeError(f"the nominal setting failed: {failed.get(NOMINAL)}")
+    cd = {t.label: calibrated_inputs(t.values, family.calibrate_surge_drag).cd_surge
+          for t in tasks if t.values is not None}
+    return RobustnessResult(robustness_rows(verdicts, tasks), tasks, seed, str(family_file), duration,
+                            time.perf_counter() - t0, getattr(executor, "description", ""), failed, cd)
+
+
+def _share_text(share: float | None) -> str:
+    return "-" if share is None else f"{100.0 * share:.0f} %"
+
+
+def robustness_section(result: RobustnessResult) -> str:
+    """Markdown: the label counts, then per claim its label, nominal verdict, share of
+    vehicles where it holds and the constants that change it."""
+    rows = result.rows
+    n_veh = sum(t.axis == VEHICLE_AXIS for t in result.tasks)
+    n_const = sum(t.axis not in (None, VEHICLE_AXIS) for t in result.tasks)
+    labels: dict[str, int] = {}
+    for r in rows:
+        labels[r.label] = labels.get(r.label, 0) + 1
+    counts = ", ".join(f"{n} {lab}" for lab, n in sorted(labels.items(), key=lambda kv: -kv[1]))
+    cds = sorted(result.cd_surge.values())
+    lines = ["## Robustness of the verdicts: sampled vehicles and the gain procedure's constants", "",
+             f"{n_veh} vehicles drawn from OID-I's family (`{Path(result.family_file).name}`, seed {result.seed}; "
+             f"every decided quantity of docs/vehicles.md within its range, controllers re-designed for each) and "
+             f"{n_const} constant settings (x0.5, x2), `hybridauv robustness`. Labels: {counts}."]
+    if cds:
+        lines.append(f"Calibrated surge drag coefficients of the vehicles: {cds[0]:.3g} to {cds[-1]:.3g} "
+                     f"(nominal 0.13).")
+    if result.failed:
+        lines.append(f"Failed settings (their verdicts \"not evaluated\"): "
+                     + "; ".join(f"{k}: {v}" for k, v in sorted(result.failed.items())))
+    lines += ["", "| experiment | claim | label | nominal | holds on vehicles | changed by constants |",
+              "|---|---|---|---|---|---|"]
+    for r in rows:
+        changed = [f"{k}: {v}" for k, v in r.verdicts.items()
+                   if not k.startswith(VEHICLE_AXIS + " ") and v != r.nominal]
+        lines.append(f"| {r.scenario} | {r.claim} | {r.label} | {r.nominal} | {_share_text(r.share)} | "
+                     f"{'; '.join(changed) or 'none'} |")
+    return "\n".join(lines) + "\n"
+
+
+def _csv(header, rows) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def write_robustness(out: Path, result: RobustnessResult) -> list[Path]:
+    """The study's files in ``out`` (module doc), each written atomically."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    long = [(r.scenario, r.claim, NOMINAL, r.nominal) for r in result.rows]
+    long += [(r.scenario, r.claim, k, v) for r in result.rows for k, v in r.verdicts.items()]
+    vehicles = [t for t in result.tasks if t.axis == VEHICLE_AXIS]
+
+    def count(r, verdict):
+        return sum(r.verdicts[t.label] == verdict for t in vehicles)
+
+    claims = [(r.scenario, r.claim, r.label, r.nominal, "" if r.share is None else f"{r.share:.6g}",
+               *(count(r, v) for v in VERDICTS)) for r in result.rows]
+    names = [q for q in (vehicles[0].values if vehicles else {})]
+    vehicle_rows = [(t.label, *(f"{t.values[q]:.8g}" for q in names), f"{result.cd_surge[t.label]:.8g}")
+                    for t in vehicles]
+    provenance = {"fingerprint": source_fingerprint(), "written": time.strftime("%Y-%m-%d", time.gmtime()),
+                  "duration": result.duration, "seed": result.seed, "vehicles": len(vehicles),
+                  "settings": [t.label for t in result.tasks], "family": Path(result.family_file).name,
+                  "wall_seconds": round(result.wall_seconds, 1), "executor": result.executor,
+                  "failed": result.failed,
+                  "shares": {f"{r.scenario}: {r.claim}": r.share for r in result.rows}}
+    return [atomic_write_text(out / "robustness.md", robustness_section(result)),
+            atomic_write_text(out / "robustness.csv", _csv(("scenario", "claim", "setting", "verdict"), long)),
+            atomic_write_text(out / "robustness_claims.csv",
+                              _csv(("scenario", "claim", "label", "nominal", "vehicle_share",
+                                    *(f"vehicles_{v.replace(' ', '_')}" for v in VERDICTS)), claims)),
+            atomic_write_text(out / "vehicles.csv", _csv(("vehicle", *names, "cd_surge"), vehicle_rows)),
+            atomic_write_text(out / PROVENANCE, json.dumps(provenance, indent=1) + "\n")]
+
+
+def stored_robustness_section(*folders: Path) -> str:
+    """The report's robustness section from the first of ``folders`` that holds a written
+    study, with where and on which version it was measured; else one that says so."""
+    for folder in folders:
+        table, meta = Path(folder) / "robustness.md", Path(folder) / PROVENANCE
+        if table.is_file() and meta.is_file():
+            provenance = json.loads(meta.read_text())
+            note = provenance_note(Path(folder), provenance, "hybridauv robustness",
+                                   f"`{COMMAND}` (about {_minutes(provenance)} on 2 cores)")
+            return table.read_text() + "\n" + note + "\n"
+    return ("## Robustness of the verdicts: sampled vehicles and the gain procedure's constants\n\n"
+            f"No stored study found. `hybridauv robustness --vehicles 64 --out OUT/robustness` judges every claim "
+            "on 64 vehicles drawn from OID-I's family and under each constant of the gain procedure x0.5 and x2; "
+            "a later `reproduce` into the same folder includes its table here.\n")
+
+
+def _minutes(provenance: dict) -> str:
+    wall = provenance.get("wall_seconds")
+    return "twenty minutes" if not wall else f"{wall / 60.0:.0f} minutes"
