@@ -15,11 +15,14 @@ from hybridauv.studies.sensitivity import (SHIPPED, SensitivityRow, stored_sensi
 
 def _tree(root):
     (root / "vehicle").mkdir(parents=True)
-    (root / "studies" / "data").mkdir(parents=True)
+    (root / "studies" / "data" / "sensitivity").mkdir(parents=True)
+    (root / "studies" / "data" / "robustness").mkdir(parents=True)
     (root / "vehicle" / "model.py").write_text("MASS = 1.0\n")
     (root / "vehicle" / "oid1.toml").write_text("mass = 1.0\n")
-    (root / "studies" / "data" / "table.md").write_text("stored result\n")
-    (root / "studies" / "data" / "meta.csv").write_text("a,b\n")
+    (root / "studies" / "data" / "readings.toml").write_text("[[axis]]\n")
+    (root / "studies" / "data" / "sensitivity" / "table.md").write_text("stored result\n")
+    (root / "studies" / "data" / "sensitivity" / "meta.csv").write_text("a,b\n")
+    (root / "studies" / "data" / "robustness" / "robustness.csv").write_text("a,b\n")
     return root
 
 
@@ -29,7 +32,12 @@ def test_fingerprint_follows_content_not_file_times(tmp_path):
     assert first == source_fingerprint(root) and len(first) == 16
     os.utime(root / "vehicle" / "model.py", (1, 1))  # a touch is not a change
     assert source_fingerprint(root) == first
-    (root / "studies" / "data" / "meta.csv").write_text("a,b\n1,2\n")  # stored results do not count
+    (root / "studies" / "data" / "sensitivity" / "meta.csv").write_text("a,b\n1,2\n")  # stored results do not count
+    (root / "studies" / "data" / "robustness" / "robustness.csv").write_text("a,b\n1,2\n")
+    assert source_fingerprint(root) == first
+    (root / "studies" / "data" / "readings.toml").write_text("[[axis]]\nname = 'x'\n")  # the readings decide results
+    assert source_fingerprint(root) != first
+    (root / "studies" / "data" / "readings.toml").write_text("[[axis]]\n")
     assert source_fingerprint(root) == first
     (root / "vehicle" / "oid1.toml").write_text("mass = 1.5\n")  # data do
     changed = source_fingerprint(root)

@@ -14,7 +14,8 @@ experiments (and the speed sweep) and judges every claim
 (:func:`~hybridauv.studies.sensitivity.claim_verdicts`).
 
 Per claim: the nominal verdict, the verdict on each setting, the *share of sampled vehicles
-where it holds* (confirmed, over the vehicles whose verdict is not "not testable here"), and
+where it holds* (confirmed, over the vehicles whose verdict is not "not testable here"; a
+vehicle whose task failed counts as not holding; none for a claim not testable nominally), and
 one label over every setting (:func:`~hybridauv.analysis.verdicts.robustness_label`, with
 the axes ``vehicle`` and each constant's name). :func:`write_robustness` writes
 ``robustness.csv`` (scenario, claim, setting, verdict), ``robustness_claims.csv`` (one row
@@ -123,7 +124,8 @@ def robustness_rows(verdicts: dict[str, dict], tasks: list[RobustnessTask]) -> l
     for key, verdict in nominal.items():
         per = {t.label: verdicts.get(t.label, {}).get(key, NOT_EVALUATED) for t in others}
         on_vehicles = [per[t.label] for t in vehicles if per[t.label] != NOT_TESTABLE]
-        share = (sum(v == CONFIRMED for v in on_vehicles) / len(on_vehicles)) if on_vehicles else None
+        testable = on_vehicles and verdict != NOT_TESTABLE
+        share = sum(v == CONFIRMED for v in on_vehicles) / len(on_vehicles) if testable else None
         label = robustness_label(verdict, [(t.axis, per[t.label]) for t in others])
         rows.append(RobustnessRow(key[0], key[1], verdict, label, share, per))
     return rows

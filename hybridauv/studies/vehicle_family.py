@@ -88,7 +88,10 @@ class VehicleFamily(FrozenModel):
 def load_family(path: str | Path = FAMILY_FILE) -> VehicleFamily:
     """The validated family file (unknown keys, a name that is not an OID-I design input, a
     nominal value that is not the design's, an empty range: a :class:`ConfigError`)."""
-    return validate_mapping(VehicleFamily, read_toml(path), str(path))
+    try:
+        return validate_mapping(VehicleFamily, read_toml(path), str(path))
+    except ConfigError as err:  # one line: the first error (the file's others follow once it is fixed)
+        raise ConfigError(str(err).splitlines()[0]) from None
 
 
 def draw_inputs(family: VehicleFamily, seed: int, index: int) -> dict[str, float]:

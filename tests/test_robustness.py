@@ -1,0 +1,200 @@
+"""The robustness study (issue 19): OID-I's vehicle family and its draws, the shares and
+labels of the claims, and ``hybridauv robustness`` through the CLI on a real Dask cluster."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+
+from hybridauv.analysis.verdicts import CONFIRMED, CONTRADICTED, INDISTINGUISHABLE, NOT_TESTABLE
+from hybridauv.cli.main import main
+from hybridauv.core.errors import ConfigError, ExitCode
+from hybridauv.core.provenance import source_fingerprint
+from hybridauv.studies.robustness import (NOMINAL, RobustnessTask, robustness_rows, stored_robustness_section,
+                                          write_robustness, RobustnessResult)
+from hybridauv.studies.vehicle_family import (FAMILY_FILE, calibrated_inputs, draw_family, draw_inputs, load_family,
+                                              sampled_vehicle)
+from hybridauv.vehicle import geometry
+from hybridauv.vehicle.geometry import OidInputs
+
+CLI = [sys.executable, "-m", "hybridauv.cli.main"]
+FAST = ["--experiments", "fig7_depth_sine", "--duration", "120", "--no-constants", "--no-progress"]
+
+
+# ----------------------------------------------------------------------------- the family
+def test_every_drawn_vehicle_is_inside_its_ranges_and_valid():
+    family = load_family()
+    ranges = {q.name: (q.low, q.high) for q in family.quantity}
+    assert len(ranges) >= 17  # every decision of docs/vehicles.md that has a number
+    target = geometry.oid1_surge_model().steady_speed(OidInputs().prop_rpm_limit)
+    for values in draw_family(family, 12, seed=5):
+        assert set(values) == set(ranges)
+        for name, value in values.items():
+            lo, hi = ranges[name]
+            assert lo <= value <= hi, (name, value)
+        vehicle = sampled_vehicle(values)  # validated by the vehicle schema
+        assert vehicle.rigid_body.r_g[2] == pytest.approx(values["z_g"])
+        rudder = next(a for a in vehicle.actuators if a.name == "rudder")
+        assert rudder.area == pytest.approx(values["rudder_area"])
+        # derived quantities recomputed, and full thrust still gives the nominal top speed
+        p = calibrated_inputs(values)
+        model = geometry.oid1_surge_model(p)
+        assert model.steady_speed(p.prop_rpm_limit) == pytest.approx(target, rel=1e-9)
+        assert vehicle.vehicle.diameter == pytest.approx(geometry.oid1_hull(p).diameter)
+
+
+def test_same_seed_same_vehicles_and_a_vehicle_does_not_depend_on_the_count():
+    family = load_family()
+    assert draw_family(family, 6, seed=3) == draw_family(family, 6, seed=3)
+    assert draw_family(family, 3, seed=3) == draw_family(family, 6, seed=3)[:3]
+    assert draw_inputs(family, 3, 0) != draw_inputs(family, 4, 0)
+    assert draw_inputs(family, 3, 0) != draw_inputs(family, 3, 1)
+
+
+def test_the_nominal_values_give_the_shipped_vehicle():
+    family = load_family()
+    nominal = {q.name: q.nominal for q in family.quantity}
+    assert calibrated_inputs(nominal).cd_surge == pytest.approx(OidInputs().cd_surge, rel=1e-9)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace('name = "z_g"', 'name = "z_g"\nspread = 2'), "spread"),
+    (lambda t: t.replace('name = "z_g"\nnominal = 0.05', 'name = "z_g"\nnominal = 0.04'), "not the OID-I design's"),
+    (lambda t: t.replace("low = 0.02\n", "low = 0.07\n"), "low < high"),
+    (lambda t: t.replace('name = "z_g"', 'name = "z_gravity"'), "not a number of the OID-I design"),
+])
+def test_a_bad_family_file_is_a_one_line_error(tmp_path, edit, message):
+    path = tmp_path / "family.toml"
+    path.write_text(edit(FAMILY_FILE.read_text()))
+    with pytest.raises(ConfigError, match=message) as err:
+        load_family(path)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+# ----------------------------------------------------------------------------- the logic
+def test_a_claims_share_and_label_are_computed_from_the_vehicles():
+    tasks = [RobustnessTask(NOMINAL, None), RobustnessTask("pitch_rate x2", "pitch_rate")]
+    tasks += [RobustnessTask(f"vehicle {k}", "vehicle", None, {}) for k in range(4)]
+    a, b, c = ("fig", "claim a"), ("fig", "claim b"), ("fig", "claim c")
+    verdicts = {NOMINAL: {a: CONFIRMED, b: CONFIRMED, c: NOT_TESTABLE},
+                "pitch_rate x2": {a: CONFIRMED, b: CONTRADICTED, c: NOT_TESTABLE},
+                "vehicle 0": {a: CONFIRMED, b: CONFIRMED, c: NOT_TESTABLE},
+                "vehicle 1": {a: CONFIRMED, b: INDISTINGUISHABLE, c: NOT_TESTABLE},
+                "vehicle 2": {a: CONFIRMED, b: CONFIRMED, c: NOT_TESTABLE}}  # vehicle 3 failed: not evaluated
+    rows = {r.claim: r for r in robustness_rows(verdicts, tasks)}
+    assert rows["claim a"].share == pytest.approx(3 / 4) and rows["claim a"].verdicts["vehicle 3"] == "not evaluated"
+    assert rows["claim a"].label == "depends on vehicle"
+    assert rows["claim b"].share == pytest.approx(2 / 4) and rows["claim b"].label == "depends on pitch_rate, vehicle"
+    assert rows["claim c"].share is None and rows["claim c"].label == NOT_TESTABLE
+
+
+def test_the_report_says_whether_the_stored_study_is_current(tmp_path):
+    tasks = [RobustnessTask(NOMINAL, None), RobustnessTask("vehicle 0", "vehicle", None, {"z_g": 0.03})]
+    rows = robustness_rows({NOMINAL: {("fig7", "c"): CONFIRMED}, "vehicle 0": {("fig7", "c"): CONTRADICTED}}, tasks)
+    result = RobustnessResult(rows, tasks, 1, str(FAMILY_FILE), 60.0, 12.0, "test", {}, {"vehicle 0": 0.12})
+    write_robustness(tmp_path / "own", result)
+    text = stored_robustness_section(tmp_path / "own")
+    assert "| fig7 | c | depends on vehicle | confirmed | 0 % |" in text
+    assert "on this version of the code and data" in text and "shortened to 60 s" in text
+    meta = tmp_path / "own" / "robustness.json"
+    meta.write_text(json.dumps(json.loads(meta.read_text()) | {"fingerprint": "0" * 16}))
+    text = stored_robustness_section(tmp_path / "own")
+    assert "earlier version" in text and "0" * 16 in text and source_fingerprint() in text
+    assert "No stored study" in stored_robustness_section(tmp_path / "none")
+    assert not list((tmp_path / "own").glob(".*.tmp"))
+
+
+# ----------------------------------------------------------------------------- the CLI
+def _claims(folder):
+    with open(folder / "robustness_claims.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_robustness_on_two_vehicles_through_the_cli_on_a_dask_cluster(tmp_path):
+    """The embedded Dask cluster (2 worker processes on 127.0.0.1), then the same study in
+    this process (--workers 0): the same verdicts, shares in [0, 1] and computed from the
+    per-vehicle verdicts, the vehicles those of the seed."""
+    runs = {}
+    for workers in ("2", "0"):
+        out = tmp_path / f"w{workers}"
+        res = CliRunner().invoke(main, ["robustness", "--vehicles", "2", "--seed", "7", "--workers", workers,
+                                        "--out", str(out)] + FAST)
+        assert res.exit_code == 0, res.output
+        runs[workers] = out
+    with open(runs["2"] / "robustness.csv") as a, open(runs["0"] / "robustness.csv") as b:
+        assert sorted(a.read().splitlines()) == sorted(b.read().splitlines())
+    with open(runs["2"] / "robustness.csv") as fh:
+        long = list(csv.DictReader(fh))
+    claims = _claims(runs["2"])
+    assert claims
+    for row in claims:
+        per = [r["verdict"] for r in long if r["claim"] == row["claim"] and r["setting"].startswith("vehicle ")]
+        assert len(per) == 2
+        testable = [v for v in per if v != NOT_TESTABLE]
+        if testable:
+            share = float(row["vehicle_share"])
+            assert 0.0 <= share <= 1.0 and share == pytest.approx(testable.count(CONFIRMED) / len(testable))
+        else:
+            assert row["vehicle_share"] == ""
+    meta = json.loads((runs["2"] / "robustness.json").read_text())
+    assert meta["fingerprint"] == source_fingerprint() and meta["vehicles"] == 2 and meta["seed"] == 7
+    with open(runs["2"] / "vehicles.csv") as fh:
+        drawn = list(csv.DictReader(fh))
+    expected = draw_family(load_family(), 2, 7)
+    for row, values in zip(drawn, expected):
+        assert all(math.isclose(float(row[k]), v, rel_tol=1e-7) for k, v in values.items())
+
+
+def test_robustness_bad_input_is_one_line_before_any_work(tmp_path):
+    out = tmp_path / "never"
+    for args, message in ((["--vehicles", "0"], "--vehicles 0: must be >= 1"),
+                          (["--experiments", "fig99"], "fig99 not among the figure experiments"),
+                          (["--duration", "-5"], "--duration -5")):
+        res = CliRunner().invoke(main, ["robustness", "--out", str(out)] + args)
+        assert res.exit_code == ExitCode.BAD_INPUT and message in res.output, res.output
+        assert len(res.output.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_ctrl_c_stops_robustness_within_2_s(tmp_path):
+    out = tmp_path / "rb"
+    proc = subprocess.Popen(CLI + ["robustness", "--vehicles", "16", "--out", str(out), "--experiments",
+                                   "fig4_speed_sine_heading,fig7_depth_sine", "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr.readline().startswith("robustness: "), proc.communicate()
+        time.sleep(3.0)  # the workers are running tasks
+        assert proc.poll() is None, proc.communicate()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == ExitCode.INTERRUPTED, err
+    assert "interrupted" in err and "Traceback" not in err, err
+    assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
+    assert not out.exists() or not list(out.iterdir())
+
+
+@pytest.mark.slow
+def test_robustness_with_8_vehicles_through_the_cli(tmp_path):
+    out = tmp_path / "rb8"
+    res = CliRunner().invoke(main, ["robustness", "--vehicles", "8", "--out", str(out), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    claims = _claims(out)
+    assert any(r["scenario"] == "speed_sweep" for r in claims)
+    for row in claims:
+        if row["vehicle_share"]:
+            assert 0.0 <= float(row["vehicle_share"]) <= 1.0
+        assert sum(int(row[k]) for k in row if k.startswith("vehicles_")) == 8
+    meta = json.loads((out / "robustness.json").read_text())
+    assert meta["vehicles"] == 8 and not meta["failed"]
