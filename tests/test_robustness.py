@@ -119,16 +119,28 @@ def _claims(folder):
 
 
 def test_robustness_on_two_vehicles_through_the_cli_on_a_dask_cluster(tmp_path):
-    """The embedded Dask cluster (2 worker processes on 127.0.0.1), then the same study in
-    this process (--workers 0): the same verdicts, shares in [0, 1] and computed from the
-    per-vehicle verdicts, the vehicles those of the seed."""
-    runs = {}
-    for workers in ("2", "0"):
-        out = tmp_path / f"w{workers}"
-        res = CliRunner().invoke(main, ["robustness", "--vehicles", "2", "--seed", "7", "--workers", workers,
-                                        "--out", str(out)] + FAST)
-        assert res.exit_code == 0, res.output
-        runs[workers] = out
+    """A real Dask cluster on 127.0.0.1 (2 worker processes) given by --scheduler, then the
+    same study in this process (--workers 0): the same verdicts, shares in [0, 1] and
+    computed from the per-vehicle verdicts, the vehicles those of the seed."""
+    from distributed import Client
+
+    from hybridauv.studies.execution import local_cluster
+
+    cluster = local_cluster(2)
+    try:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        runs = {}
+        for where, option in (("dask", ["--scheduler", cluster.scheduler_address]), ("serial", ["--workers", "0"])):
+            out = tmp_path / where
+            res = CliRunner().invoke(main, ["robustness", "--vehicles", "2", "--seed", "7", "--out", str(out)]
+                                     + option + FAST)
+            assert res.exit_code == 0, res.output
+            runs[where] = out
+        with Client(cluster) as client:
+            assert len(client.scheduler_info()["workers"]) == 2
+    finally:
+        cluster.close()
+    runs["2"], runs["0"] = runs["dask"], runs["serial"]
     with open(runs["2"] / "robustness.csv") as a, open(runs["0"] / "robustness.csv") as b:
         assert sorted(a.read().splitlines()) == sorted(b.read().splitlines())
     with open(runs["2"] / "robustness.csv") as fh:
