@@ -86,7 +86,7 @@ def test_csv_log_reads_back_to_nine_digits(tmp_path):
 
 def test_reproduce_command_writes_the_whole_report(tmp_path):
     """The main job end to end on short runs: exit 0, every experiment's folder, the sweep, the
-    sensitivity section with its provenance, and the timings."""
+    sensitivity and robustness sections with their provenance, and the timings."""
     import json
     import subprocess
     import sys
@@ -100,6 +100,9 @@ def test_reproduce_command_writes_the_whole_report(tmp_path):
         assert (out / name / ("sweep.png" if name == "speed_sweep" else "figure.png")).is_file(), name
     assert "## Sensitivity of the verdicts to the derived constants" in report
     assert "Measured by `hybridauv sensitivity`" in report
+    # the robustness study: the shipped one with its fingerprint, or how to run it
+    assert "## Robustness of the verdicts: sampled vehicles" in report
+    assert "Measured by `hybridauv robustness`" in report or "No stored study found" in report
     assert "## Where the time went" in report and "Traceback" not in proc.stderr
     timings = json.loads((out / "timings.json").read_text())
     assert timings["simulation"] > 0 and timings["extra"]["experiments"] > 0

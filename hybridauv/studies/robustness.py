@@ -39,7 +39,7 @@ from .sensitivity import DesignSetting, claim_verdicts, provenance_note, sensiti
 from .vehicle_family import FAMILY_FILE, VehicleFamily, calibrated_inputs, draw_family, load_family, sampled_vehicle
 
 __all__ = ["NOMINAL", "VEHICLE_AXIS", "PROVENANCE", "SHIPPED", "COMMAND", "RobustnessTask", "RobustnessRow",
-           "RobustnessResult", "robustness_tasks", "run_robustness", "robustness_rows", "robustness_section",
+           "RobustnessResult", "TaskFailed", "robustness_tasks", "run_robustness", "robustness_rows", "robustness_section",
            "write_robustness", "stored_robustness_section"]
 
 NOMINAL = "nominal"
@@ -85,10 +85,21 @@ class _Shared:
     calibrate: bool
 
 
-def _judge_task(shared: _Shared, task: RobustnessTask) -> dict:
-    """One task on a worker: (scenario, claim) -> verdict."""
-    vehicle = None if task.values is None else sampled_vehicle(task.values, shared.calibrate, task.label)
-    return claim_verdicts(list(shared.scenarios), task.setting, shared.sweep, vehicle)
+@dataclass(frozen=True)
+class TaskFailed:
+    """A task whose design or runs raised: the one-line reason (returned, not raised, so
+    that the worker logs no traceback)."""
+
+    message: str
+
+
+def _judge_task(shared: _Shared, task: RobustnessTask) -> dict | TaskFailed:
+    """One task on a worker: (scenario, claim) -> verdict, or why it could not be judged."""
+    try:
+        vehicle = None if task.values is None else sampled_vehicle(task.values, shared.calibrate, task.label)
+        return claim_verdicts(list(shared.scenarios), task.setting, shared.sweep, vehicle)
+    except Exception as err:  # a design or a vehicle the checks refuse: recorded, the study goes on
+        return TaskFailed(f"{type(err).__name__}: {err}".splitlines()[0])
 
 
 @dataclass(frozen=True)
@@ -143,8 +154,9 @@ def run_robustness(executor, scenarios, vehicles: int, seed: int, family_file: P
     verdicts, failed = {}, {}
     shared = _Shared(tuple(scenarios), sweep, family.calibrate_surge_drag)
     for (task,), out in executor.map_unordered(_judge_task, shared, [(t,) for t in tasks]):
-        if isinstance(out, BaseException):
-            failed[task.label] = f"{type(out).__name__}: {out}".splitlines()[0]
+        if isinstance(out, (BaseException, TaskFailed)):
+            failed[task.label] = out.message if isinstance(out, TaskFailed) else \
+                f"{type(out).__name__}: {out}".splitlines()[0]
         else:
             verdicts[task.label] = out
         if progress is not None:
