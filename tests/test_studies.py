@@ -20,7 +20,7 @@ from hybridauv.studies import execution
 from hybridauv.studies.execution import DaskExecutor, SerialExecutor, connect
 from hybridauv.studies.montecarlo import (StudyStore, make_study, nominal_rows, run_seeds, run_study,
                                           simulate_run)
-from hybridauv.studies.perturbation import (check_perturbations, load_vary_file, parse_vary,
+from hybridauv.studies.perturbation import (PerturbationSet, check_perturbations, load_vary_file, parse_vary,
                                             parse_vary_options)
 from hybridauv.studies.report import envelopes, status_counts, summary_table, write_study_outputs
 from hybridauv.vehicle.forms import load_vehicle
@@ -377,3 +377,15 @@ def test_a_run_that_loses_tracking_is_lost_not_ok():
     assert rows[0]["status"] == "ok"
     with pytest.raises(ConfigError, match="lost bound"):
         make_study(SCENARIO, 1, [], ["msc"], SHORT, lost_bounds={"roll": 1.0})
+
+
+def test_mass_and_buoyancy_perturbations_are_stated_in_newtons():
+    """A 1 % mass change of OID-I is 4x its net buoyancy: the summary says so in newtons."""
+    study = make_study(SCENARIO, 5, ["mass=normal(0, 1%)", "buoyancy=uniform(-50, 50)"], ["msc"], SHORT)
+    veh = study.vehicle
+    weight_sigma = 0.01 * veh.rigid_body.mass * veh.environment.g
+    net = veh.environment.rho * veh.environment.g * veh.rigid_body.displaced_volume - veh.rigid_body.mass * veh.environment.g
+    mass_text, buoyancy_text = study.perturbations.in_newtons(veh, study.scenario)
+    assert f"1 sigma {weight_sigma:.4g} N" in mass_text and f"{3 * weight_sigma:+.4g} N" in mass_text
+    assert "-50 N to +50 N" in buoyancy_text and f"B - W = {net:.4g} N" in buoyancy_text
+    assert PerturbationSet(()).in_newtons(veh, study.scenario) == []

@@ -765,6 +765,30 @@ class PerturbationSet:
     def describe(self) -> list[str]:
         return [p.label() for p in self.items]
 
+    def in_newtons(self, vehicle, scenario) -> list[str]:
+        """The perturbations of the vertical force balance (``mass``, ``buoyancy``) stated in
+        newtons, beside the vehicle's net buoyancy B - W (a 1 % mass change of OID-I is
+        647 N of weight against its 152 N net buoyancy): a normal's 1 sigma and support, a
+        uniform's range, of the weight or buoyancy change."""
+        if not any(p.parameter in ("mass", "buoyancy") and p.distribution != "choice" for p in self.items):
+            return []
+        state = _State(vehicle, scenario, True)
+        g = float(state.vehicle["environment"]["g"])
+        net = _buoyancy_get(state) - g * float(vehicle.rigid_body.mass)
+        out = []
+        for p in self.items:
+            if p.parameter not in ("mass", "buoyancy") or p.distribution == "choice":
+                continue
+            nominal = p.info.get(state)
+            per_unit = g if p.parameter == "mass" else 1.0  # N of weight per kg; N per N
+            scale = nominal * per_unit if p.relative else per_unit
+            lo, hi = p.support()
+            what = "weight" if p.parameter == "mass" else "buoyancy"
+            spread = f"1 sigma {abs(p.std) * scale:.4g} N, " if p.distribution == "normal" else ""
+            out.append(f"`{p.label()}`: {spread}{what} change {lo * scale:+.4g} N to {hi * scale:+.4g} N "
+                       f"(net buoyancy B - W = {net:.4g} N)")
+        return out
+
 
 def check_perturbations(items, vehicle, scenario) -> PerturbationSet:
     """Validate perturbations against the vehicle and scenario (module doc); before any run."""

@@ -107,9 +107,12 @@ def summary_markdown(study: MonteCarloStudy, table, summary, counts) -> str:
              f"{table['run'].nunique() if len(table) else 0} runs x {len(study.labels)} controllers, "
              f"seed {study.seed}, duration {study.duration:g} s.", "",
              "Perturbations: " + (", ".join(f"`{d}`" for d in study.perturbations.describe()) or "none")
-             + " (relative numbers in %).", "",
-             "## Runs by status", "", "| controller | " + " | ".join(counts.columns) + " |",
-             "|---|" + "---|" * len(counts.columns)]
+             + " (relative numbers in %).", ""]
+    forces = study.perturbations.in_newtons(study.vehicle, study.scenario)
+    if forces:
+        lines += ["In newtons: " + "; ".join(forces) + ".", ""]
+    lines += ["## Runs by status", "", "| controller | " + " | ".join(counts.columns) + " |",
+              "|---|" + "---|" * len(counts.columns)]
     for lab, row in counts.iterrows():
         lines.append(f"| {lab} | " + " | ".join(str(int(v)) for v in row) + " |")
     from .montecarlo import health_counts, unhealthy_runs
