@@ -13,6 +13,8 @@ import re
 import signal
 import sys
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
@@ -202,10 +204,41 @@ def _start_live_view(link, node_id: str, port: int | None):
     return live
 
 
+def _json_link(session, node_id: str, node_name: str, domain_id: int):
+    from ..runtime.transport import Link
+
+    return Link(session, node_id)
+
+
+def _ros2_link(session, node_id: str, node_name: str, domain_id: int):
+    from ..runtime.ros2_transport import Ros2Link
+
+    return Ros2Link(session, node_id)
+
+
+def _rmw_zenoh_link(session, node_id: str, node_name: str, domain_id: int):
+    from ..runtime.ros2_transport import RmwZenohLink
+
+    return RmwZenohLink(session, node_id, node_name, domain_id)
+
+
+@dataclass(frozen=True)
+class _Wire:
+    """One wire a node speaks: its link on a session (the ROS 2 wires import their codecs
+    only when chosen) and whether its keys carry a ROS domain."""
+
+    link: Callable
+    has_domain: bool = False
+
+
+#: The wires, by the name ``--wire`` takes (docs/onboard.md).
+WIRES = {"json": _Wire(_json_link), "ros2": _Wire(_ros2_link), "rmw-zenoh": _Wire(_rmw_zenoh_link, has_domain=True)}
+
+
 def _wire_option(f):
     f = click.option("--ros-domain-id", type=click.IntRange(0, 232), default=0, show_default=True,
                      envvar="ROS_DOMAIN_ID", help="ROS domain id of the rmw-zenoh wire's keys (or $ROS_DOMAIN_ID)")(f)
-    return click.option("--wire", type=click.Choice(["json", "ros2", "rmw-zenoh"]), default="json",
+    return click.option("--wire", type=click.Choice(list(WIRES)), default="json",
                         show_default=True,
                         help="json: our JSON messages on hybridauv/<id>/<kind>; ros2: ROS 2 messages (CDR) on the "
                              "Zenoh keys zenoh-bridge-ros2dds maps to ROS 2 topics; rmw-zenoh: the same messages on "
@@ -214,24 +247,15 @@ def _wire_option(f):
 
 
 def _open_link(listen, connect, node_id: str, wire: str, node_name: str, domain_id: int):
-    """The node's link on a new session: our JSON wire, or a ROS 2 wire (``node_name``: the
-    ROS node it is in the ROS graph on the rmw-zenoh wire)."""
-    from ..runtime.transport import Link, open_session
+    """The node's link on a new session on ``wire`` (``node_name``: the ROS node it is in the
+    ROS graph on the rmw-zenoh wire)."""
+    from ..runtime.transport import open_session
 
-    session = open_session(listen, connect)
-    if wire == "ros2":
-        from ..runtime.ros2_transport import Ros2Link
-
-        return Ros2Link(session, node_id)
-    if wire == "rmw-zenoh":
-        from ..runtime.ros2_transport import RmwZenohLink
-
-        return RmwZenohLink(session, node_id, node_name, domain_id)
-    return Link(session, node_id)
+    return WIRES[wire].link(open_session(listen, connect), node_id, node_name, domain_id)
 
 
 def _wire_said(wire: str, domain_id: int) -> str:
-    return f"wire {wire}" + (f" (ROS domain {domain_id})" if wire == "rmw-zenoh" else "")
+    return f"wire {wire}" + (f" (ROS domain {domain_id})" if WIRES[wire].has_domain else "")
 
 
 def _log_options(f):
