@@ -13,6 +13,7 @@ from hybridauv.cli.main import main
 from hybridauv.control.laws import builtin_controllers, load_controller
 from hybridauv.core.errors import ConfigError
 from hybridauv.studies.execution import SerialExecutor
+from hybridauv.studies.montecarlo import simulate_run
 from hybridauv.studies.tuning import (TuneCost, controller_to_toml, make_tuning, parse_gains, run_cost,
                                       run_tuning, with_gains, write_tuning_outputs)
 from hybridauv.vehicle.forms import load_vehicle
@@ -106,6 +107,12 @@ def test_robust_tuning_averages_over_draws():
     ev = res.trials[0].evaluations
     assert len(ev) == 3 and len({e["run"] for e in ev}) == 3
     assert res.trials[0].cost == pytest.approx(sum(e["cost"] for e in ev) / 3)
+    # the draws ran as lanes of one call; each costs what its run alone costs
+    task, study = setup.task, setup.task.studies[0]
+    window = study.duration - study.scenario.scenario.metrics_start
+    for (run, seed), e in zip(task.draws, ev):
+        alone = run_cost(simulate_run(study, run, seed)[0][0], task.cost, study.duration, window)
+        assert e["cost"] == pytest.approx(alone["cost"], rel=1e-9)
 
 
 def test_tune_bad_input_is_refused_before_any_run(tmp_path):

@@ -45,7 +45,7 @@ from ..core.state import CONTROLLED_DOFS
 from ..core.config import FrozenModel, toml_document
 from ..core.errors import ConfigError
 from ..core.files import atomic_write
-from .montecarlo import COMPLETED, MonteCarloStudy, make_study, run_seeds, simulate_run
+from .montecarlo import COMPLETED, MonteCarloStudy, make_study, run_seeds, simulate_runs
 
 __all__ = ["DOF_SECTIONS", "TuneCost", "run_cost", "GainRange", "parse_gains", "with_gains",
            "controller_to_toml", "TuneTask", "TrialResult", "evaluate", "TuneSetup", "make_tuning",
@@ -209,9 +209,9 @@ def evaluate(task: TuneTask, trial: int, values) -> TrialResult:
         tuned = replace(study, controllers=(replace(entry, config=cfg),))
         start = study.scenario.scenario.metrics_start
         window = study.duration - (start if start < study.duration else 0.0)
-        for run, seed in task.draws:
-            rows, _ = simulate_run(tuned, run, seed)
-            row = rows[0]
+        # a scenario's draws are lanes of one batched-kernel call (same results as run by run)
+        rows, _ = simulate_runs(tuned, [run for run, _ in task.draws], [seed for _, seed in task.draws])
+        for (run, _), row in zip(task.draws, rows):
             terms = run_cost(row, task.cost, study.duration, window)
             evals.append({"scenario": study.scenario.name, "run": run, "status": row["status"], **terms})
     costs = [e["cost"] for e in evals]
