@@ -31,7 +31,7 @@ reproduce: $(STAMP) cache-check
 JIT_OFF_TESTS := tests/test_laws.py tests/test_forms.py tests/test_control_laws.py
 
 test: $(STAMP) cache-check
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=20
 	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q -p no:cacheprovider $(JIT_OFF_TESTS) -k "not fourth_law"
 
 bench: $(STAMP) cache-check
