@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -41,6 +42,27 @@ def wait_for(predicate, timeout: float, what: str):
             return
         time.sleep(0.05)
     raise AssertionError(f"timed out waiting for {what}")
+
+
+class StderrLines:
+    """A child's stderr lines, read by a thread as they come (a bare ``readline`` would block
+    for ever on a child that never writes)."""
+
+    def __init__(self, proc):
+        self.lines: list[str] = []
+        self.reader = threading.Thread(target=self._read, args=(proc.stderr,), daemon=True)
+        self.reader.start()
+
+    def _read(self, stream) -> None:
+        for line in stream:
+            self.lines.append(line)
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+    def wait(self, predicate, timeout: float) -> None:
+        wait_for(lambda: any(predicate(line) for line in list(self.lines)), timeout,
+                 f"a line on the child's stderr; it wrote:\n{self.text()}")
 
 
 def children(pid: int) -> list[int]:
@@ -167,20 +189,20 @@ def test_a_signal_stops_tune_within_2_s_and_keeps_the_finished_trials(tmp_path, 
     out = tmp_path / "tune"
     proc = subprocess.Popen(CLI + ["tune", "fig7_depth_sine", "--controller", "msc", "--budget", "100000",
                                    "--workers", workers, "--duration", "20", "--out", str(out), "--no-progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    lines = StderrLines(proc)
     try:
-        assert proc.stderr.readline().startswith("tuning "), proc.communicate()
+        lines.wait(lambda line: line.startswith("tuning "), 120)
         time.sleep(3.0 if workers == "0" else 8.0)  # some trials done (a Dask cluster first starts)
-        assert proc.poll() is None, proc.communicate()
+        assert proc.poll() is None, lines.text()
         t0 = time.monotonic()
         proc.send_signal(sig)
-        lines = []
-        while not lines or "stopped; writing the" not in lines[-1]:
-            lines.append(proc.stderr.readline())
-            assert lines[-1], "".join(lines)
+        # bounded: a signal that is lost must fail the test, not hang the suite
+        lines.wait(lambda line: "stopped; writing the" in line, 30)
         elapsed = time.monotonic() - t0
-        _, err = proc.communicate(timeout=60)
-        err = "".join(lines) + err
+        proc.wait(timeout=60)
+        lines.reader.join(timeout=10)
+        err = lines.text()
     finally:
         if proc.poll() is None:
             proc.kill()
