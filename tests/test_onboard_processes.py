@@ -319,7 +319,9 @@ def test_the_simulator_says_its_controller_shut_down_and_stops_by_itself():
                      "--id", "q", "--connect", _ep(p_onboard), "--stop-after", "4", "--quiet")
     obs = Observer("q", p_onboard)
     try:
-        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 4.0)
+        # 1.5 wall seconds under control, so the node has said at least one status line
+        # (STATUS_INTERVAL 1 s of wall time; 4 s simulated at 20x are only 0.2 s)
+        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 4.0 + 1.5 * RATE)
         onboard.send_signal(signal.SIGTERM)
         assert onboard.wait(WAIT) == 0
         said_sim, _ = sim.communicate(timeout=WAIT)  # it stops by itself: 4 s simulated, 0.2 s at 20x
