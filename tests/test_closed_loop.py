@@ -50,7 +50,8 @@ def test_depth_step_at_2_mps(oid1, configs, name):
     assert np.all(np.abs(z[_after(log, 120.0)] - 5.0) <= 0.25)
     assert z.max() <= 5.25
     # reset start: the S-plane's and the PID's integrals learn the trim from zero, their pole a
-    # decade below the slowest loop of the envelope (issue 18): measured 0.11 m short after 400 s
+    # decade below the slowest loop of the envelope (issue 18), gated (it holds while the
+    # descent closes the error): measured 0.117 / 0.116 m short after 400 s (0.11 m ungated)
     assert abs(z[-1] - 5.0) <= (0.05 if name == "msc_oid1" else 0.12)
     assert np.all(np.abs(log["u"][_after(log, 60.0)] - 2.0) <= 0.1)
     # At 2 m/s the planes do the work: the tunnel thrusters stay off (eps = 1).
@@ -85,7 +86,8 @@ def test_depth_hold_at_0_3_mps_thrusters_only(oid1, configs, name):
     err = np.abs(log["z"] - 5.0)
     # reset start: the S-plane and PID learn the 152 N buoyancy from zero, the integral's pole a
     # decade below the slowest loop of the envelope (issue 18: Kp / Ki = 115 s at 0.5 m/s;
-    # measured: in the band from 341 / 346 s, largest error 1.40 / 1.36 m)
+    # measured with the integral gate: in the band from 341.5 / 346.0 s, largest error
+    # 1.40 / 1.35 m; the gate keeps the learning: ungated 341 / 346 s)
     assert np.all(err[_after(log, 360.0)] <= 0.1)
     assert err.max() <= 1.45
     assert np.all(log["eps"] == 0.0)

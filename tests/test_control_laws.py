@@ -77,6 +77,24 @@ def test_offset_law_integrates_errors_in_its_band_and_is_bounded():
     assert off == pytest.approx(0.4)
 
 
+def test_integral_gate_holds_the_offset_and_the_integral_while_the_error_closes_fast():
+    """The gate (conditional integration, D3): with T_g = 10 s, an error of 0.2 closing at
+    0.05 /s (it would vanish in 4 s by the feedback alone) does not integrate, one closing at
+    0.01 /s (20 s) or growing does; the S-plane's offset and the PID's integral the same."""
+    args = (0.1, 0.2, 0.3, 0.5, 0.5, 0.25, 1.0)
+    assert splane_offset_update(*args, e_dot_n=-0.05, gate_time=10.0) == 0.1
+    assert splane_offset_update(*args, e_dot_n=-0.01, gate_time=10.0) == pytest.approx(0.15)
+    assert splane_offset_update(*args, e_dot_n=0.05, gate_time=10.0) == pytest.approx(0.15)
+    assert splane_offset_update(*args, e_dot_n=-0.05) == pytest.approx(0.15)  # no gate
+    for rate, grows in ((-0.05, False), (-0.01, True), (0.05, True)):
+        _, i = pid_output(0.2, rate, 1.0, 1.0, 2.0, 0.0, 0.5, integral_gate=10.0)
+        assert i == (pytest.approx(1.2) if grows else 1.0)
+    # the same on the other side of the target
+    assert splane_offset_update(0.1, -0.2, 0.3, 0.5, 0.5, 0.25, 1.0, e_dot_n=0.05, gate_time=10.0) == 0.1
+    with pytest.raises(ValueError):
+        splane_offset_update(*args, gate_time=-1.0)
+
+
 def test_msc_output_eq4_and_speed_compensation():
     s, g, ks, a, un = 0.7, 31.0, 100.0, 0.8, 0.5
     assert msc_output(s, g, ks, a, un) == pytest.approx(g + ks * math.exp(a * un * un) * math.tanh(s / 2))

@@ -149,35 +149,36 @@ def test_remus100_follows_a_small_depth_step_at_the_low_edge(law):
     assert row.settling_time < 0.95 * row.settling_limit
 
 
-def test_oid1_heave_integral_keeps_learning_and_says_what_the_small_step_costs():
+def test_oid1_heave_integral_gate_meets_the_small_step_and_keeps_the_learning_rate():
     """OID-I at 0.5 m/s (tunnel thrusters alone, omega_n = 0.087 rad/s): with the rule's heave
-    integral (its pole a decade below the loop) the S-plane's 1 m depth step from trim
-    overshoots beyond the settling band and decays at the integral's slow pole, past its
-    limit. The rate that would meet the step (the note's, from the sampled loop) does meet it
-    in the simulation, but learns a static force from zero 5 x slower; the design keeps the
-    rule's and its note says both. The sampled loop predicts the simulated overshoot within
-    2 % of the step."""
+    integral (its pole a decade below the loop) and no gate, the S-plane's 1 m depth step from
+    trim overshoots beyond the settling band (the integral winds up on the slow approach) and
+    decays at the integral's slow pole, past its limit (measured 18.4 %, 150 s against 113 s).
+    With the design's gate (the integral holds while e + T_g e_dot has crossed zero) the same
+    rate meets the step (measured 5.2 %, 66 s), so the procedure keeps the rule's rate (the
+    reset-start learning: tests/test_closed_loop.py) and writes no note. The gated sampled loop
+    predicts the simulated overshoot within 2 % of the step."""
     v = load_vehicle("oid1")
     facts = vehicle_facts(v)
     notes = []
     maps = design_mappings(v, notes=notes)
-    rule = design_inputs(facts)["heave"].integral_rate
-    assert maps["splane"]["heave"]["offset_rate"] == rule
-    note = [n for n in notes if n.startswith("heave integral rate kept")]
-    assert len(note) == 1
-    slower = float(re.search(r"; ([0-9.e-]+) /s would meet", note[0]).group(1))
-    taus = [float(t) for t in re.search(r"time constant of ([0-9]+) s instead of ([0-9]+) s", note[0]).groups()]
-    assert slower < 0.5 * rule and taus[0] > 3.0 * taus[1]
+    rule = design_inputs(facts)["heave"]
+    heave = maps["splane"]["heave"]
+    assert heave["offset_rate"] == rule.integral_rate and heave["offset_gate_time"] == rule.integral_gate_time > 0.0
+    assert maps["pid"]["heave"]["integral_gate_time"] == rule.integral_gate_time
+    assert not [n for n in notes if "heave integral" in n]
     cfg = controller_from_mapping(maps["splane"])
-    late = _one_m_step(v, cfg, 0.5)
-    assert late.overshoot > 0.1 and not late.settling_time <= late.settling_limit
-    cut = controller_from_mapping(dict(maps["splane"], heave=dict(maps["splane"]["heave"], offset_rate=slower)))
-    row = _one_m_step(v, cut, 0.5)
-    assert row.passed, row.reason
+    row = _one_m_step(v, cfg, 0.5)
+    assert row.passed and row.overshoot < 0.1, row.reason
+    ungated = controller_from_mapping(dict(maps["splane"], heave=dict(heave, offset_gate_time=0.0)))
+    late = _one_m_step(v, ungated, 0.5)
+    assert late.overshoot > 0.15 and not late.settling_time <= late.settling_limit
     stack = ControlStack(v, cfg)
     mass, damping, stiffness = hull_linearisation(_Hull(v), 0.5)["heave"]
     authority = authority_at(stack, 0.5)[2]
-    gains = (0.25 * authority, 1.1 * authority, cfg.heave.force_scale * rule)  # Ks k1 / 200 A, Ks k2 / 200 A, Ks rate F
+    gains = (0.25 * authority, 1.1 * authority, cfg.heave.force_scale * rule.integral_rate)  # Ks k1 / 200 A, ...
+    y = loop_step_response(mass, damping, stiffness, 0.0, gains, 0.5, 400.0, gate=cfg.heave.offset_gate_time)
+    assert y.max() - 1.0 == pytest.approx(row.overshoot, abs=0.02)
     y = loop_step_response(mass, damping, stiffness, 0.0, gains, 0.5, 400.0)
     assert y.max() - 1.0 == pytest.approx(late.overshoot, abs=0.02)
 
@@ -215,27 +216,38 @@ def _stretched(folder: Path) -> Path:
 
 
 #: The failed checks docs/control.md ("What the shipped designs do") states, by vehicle:
-#: (law, DOF, step, speed m/s). OID-I: the heave integral keeps learning the trim (the note
-#: in its design); the stretched REMUS: its printed yaw gains on a longer hull at 1.2 m/s
-#: settle a 10 deg step 2.5 % past the limit.
+#: (law, DOF, step (3 significant digits), speed m/s). The stretched REMUS: its printed yaw
+#: gains on a longer hull at 1.2 m/s settle a 10 deg step 2.5 % past the limit (the hull's yaw
+#: damping dominates: the loop is overdamped there, damping 1.45). REMUS 100 in matrix form:
+#: with its surge placed on the propeller's 1 s lag (modulus optimum) every loop is stable
+#: with its margins, but the speed steps at 1.19-2.42 m/s settle in 13-24 s against their
+#: 10.5-11 s limits (the PI's zero sits on the hull's slowest pole, at 0.887 m/s: at speed it
+#: leaves a slow tail), the 10 deg heading step at 0.887 m/s is overdamped as the stretched
+#: REMUS's (23.5-26.1 s against 23.2 s), and the MSC's 1 m depth step at 0.887 m/s takes
+#: 134 s against 120 s (no integral, k15 x0.761 for the top speed's gain margin).
 STATED_FAILURES = {
-    "oid1": {("splane", "depth", 1.0, 0.5), ("pid", "depth", 1.0, 0.5)},
     "stretched": {("splane", "heading", 10.0, 1.2), ("pid", "heading", 10.0, 1.2)},
+    "remus100_matrix": {("splane", "heading", 10.0, 0.887), ("msc", "heading", 10.0, 0.887),
+                        ("pid", "heading", 10.0, 0.887), ("msc", "depth", 1.0, 0.887)}
+    | {(law, "speed", step, u) for law in ("splane", "msc")
+       for step, u in ((0.239, 1.19), (0.3, 1.5), (0.392, 1.96), (-0.483, 2.42))}
+    | {("pid", "speed", step, u) for step, u in ((0.3, 1.5), (0.392, 1.96), (-0.483, 2.42))},
 }
 
 
+def _rounded(value):
+    return None if value is None else float(f"{value:.3g}")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100", "nps_auv2_mss", "stretched",
-                                     pytest.param("remus100_matrix", marks=pytest.mark.xfail(
-                                         strict=True, reason="docs/control.md: its propeller's 1 s rpm lag makes "
-                                                             "the accumulated surge loop unstable at 0.5 s"))])
+@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100", "nps_auv2_mss", "stretched", "remus100_matrix"])
 def test_design_passes_its_own_checks_full_grid(vehicle, tmp_path):
     """The full grid (>= 5 speeds, depth 1 and 10 m, heading 10 and 90 deg, a speed step) of
     every law of the design: every check passes but the ones the docs state (and those still
     fail: a stated failure that passes is a stale statement)."""
     v = load_vehicle(_stretched(tmp_path) if vehicle == "stretched" else vehicle)
     check = check_design(v, design(v), vehicle_facts(v).check_speeds, FULL_GRID)
-    failed = {(f.law, f.dof, getattr(f, "step", None), float(f"{f.speed:.3g}")): f for f in check.failures}
+    failed = {(f.law, f.dof, _rounded(getattr(f, "step", None)), _rounded(f.speed)): f for f in check.failures}
     assert set(failed) == STATED_FAILURES.get(vehicle, set()), \
         "\n".join(f"{f.law} {f.dof} at {f.speed:.3g}: {f.reason}" for f in check.failures)
 

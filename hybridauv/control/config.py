@@ -165,6 +165,7 @@ class DesignInputs(NamedTuple):
     accumulation_time: float  # s, surge's T_acc (eq. 17, i = 1; 0 for the other DOFs)
     integral_rate: float  # 1/s, the integral's rate on the normalised offset (0: no integral)
     integral_band: float  # error units: integrate only while |e| <= band (inf for surge)
+    integral_gate_time: float  # s: integrate only while e (e + T_g e_dot) >= 0 (0: no gate)
     force_scale: float  # N or N m, the DOF's fixed 100 %
     authority: float  # N or N m, the DOF's authority at the design speed
 

@@ -51,9 +51,9 @@ from .design_check import (DESIGN_TARGET, FULL_GRID, SPECS, authority_at, hull_l
                            _Hull, _lag)
 from .tuning import controller_to_toml
 
-__all__ = ["PAPER", "MAX_PITCH_DEG", "MIN_GUIDANCE_SPEED", "INTEGRAL_DECADE", "INTEGRAL_DOFS",
+__all__ = ["PAPER", "MAX_PITCH_DEG", "MIN_GUIDANCE_SPEED", "INTEGRAL_DECADE", "INTEGRAL_DOFS", "INTEGRAL_GATE_SHARE",
            "STIFFNESS_RATIO", "LINEAR_H", "MIN_SHARE", "DOF_INDEX", "DerivedFactors", "VehicleFacts",
-           "vehicle_facts", "surfaces", "surge_rate_scale", "design_inputs", "design_mappings", "design",
+           "vehicle_facts", "surfaces", "surge_rate_scale", "surge_lag", "lagged_surge_gains", "design_inputs", "design_mappings", "design",
            "design_texts", "write_design", "design_command", "guidance_gain",
            "PITCH_LIMIT_ERROR"]
 
@@ -74,6 +74,12 @@ INTEGRAL_DECADE = 10.0  # the integral's pole at omega_n / 10: a decade below th
 INTEGRAL_DOFS = ("heave", "pitch")
 STIFFNESS_RATIO = 2.0  # pitch stiffness = 2 x the hull's pitch-moment slope
 LINEAR_H = 0.5  # integrate while |h(k1 e)| <= 0.5: the near-linear part of the S curve
+#: The integral's gate time T_g as a share of its learning time constant K / Ki (= 10 / omega_n
+#: with the rule's Ki): the integral stays out while the feedback alone closes the error
+#: faster than |e| / T_g. A step's approach closes at about omega_n / (2 zeta) (OID-I's heave
+#: at 0.5 m/s: ~17 s), the integral's learning at about Ki / K (96-123 s); half of K / Ki lies
+#: between them with a factor 2 to spare on the learning's side.
+INTEGRAL_GATE_SHARE = 0.5
 #: A DOF's actuator counts when it gives at least this share of the DOF's largest one.
 MIN_SHARE = 1e-3
 #: m: the depth error at which the guidance (eq. 1) reaches its pitch limit at the top
@@ -121,6 +127,7 @@ class VehicleFacts:
     low_speed: float  # m/s, the lowest checked speed (u1, or where the planes alone hold the pitch limit)
     check_speeds: tuple  # m/s, the speeds the design is checked at
     surge_time_constant: float  # s, m_x / D_x at u*
+    surge_time_constant_low: float  # s, m_x / D_x at the lowest checked speed (the largest over them)
     pitch_slope: float  # N m/rad, u* dM/dw at u* (> 0: destabilising, the Munk moment)
     righting_stiffness: float  # N m/rad, -dM/dtheta at rest, level (the righting moment's slope)
     static_force: np.ndarray  # (6,) N / N m that cancels the restoring forces at rest, level
@@ -259,12 +266,17 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
                     else (lo_u, mid)
             low = min(float(f"{hi_u:.3g}") + 0.0, top)
     speeds = speed_grid(low, u, top)
+    du_low = 1e-3 * speeds[0]
+    slope_low = (force([speeds[0] + du_low, 0, 0, 0, 0, 0])[0] - force([speeds[0] - du_low, 0, 0, 0, 0, 0])[0]) / (
+        2 * du_low)
     authority_low = {}
     for dof, i in DOF_INDEX.items():
         authority_low[dof] = min(float(_authority(act, thr, srf, v, u1, u2)[i]) for v in speeds)
     return VehicleFacts(design_speed=u, max_speed=float(vehicle.vehicle.max_speed), top_speed=top, low_speed=low,
                         check_speeds=speeds, authority_low=authority_low, inertia=inertia,
-                        surge_time_constant=float(M[0, 0] / -slope_u), pitch_slope=float(u * slope_w),
+                        surge_time_constant=float(M[0, 0] / -slope_u),
+                        surge_time_constant_low=float(M[0, 0] / -slope_low) if slope_low < 0.0 else math.inf,
+                        pitch_slope=float(u * slope_w),
                         righting_stiffness=righting_stiffness,
                         static_force=static, force_scale=scale, authority_design=auth, allocation=groups)
 
@@ -343,8 +355,9 @@ def surge_rate_scale(facts: VehicleFacts, accumulation_time: float) -> float:
     return c * p["k2"] / kp_needed
 
 
-def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFactors) -> tuple[float, float]:
-    """(rate 1/s of the normalised offset, band on |e|) of a DOF's integral (S-plane, PID).
+def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFactors) -> tuple[float, float, float]:
+    """(rate 1/s of the normalised offset, band on |e|, gate time T_g s) of a DOF's integral
+    (S-plane, PID).
 
     The integral's pole a decade below the loop's natural frequency, at the least authority A
     over the checked speeds (the slowest loop of the envelope): the loop's stiffness
@@ -355,20 +368,26 @@ def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFact
     omega_n / 10 with omega_n from the law's stiffness alone, left out the hull's: REMUS 100's
     righting moment is 2.7 x its pitch law's stiffness at 1.1 m/s, so the offset that makes
     the pitch follow theta_d crept in over ~130 s and a 1 m depth step took 190 s.)
-    Integrating only while |h(k1 e)| <= 0.5 (band = 2 atanh(0.5) / k1).
+    Integrating only while |h(k1 e)| <= 0.5 (band = 2 atanh(0.5) / k1) and while the error
+    extrapolated T_g ahead keeps its sign, e (e + T_g e_dot) >= 0, T_g =
+    :data:`INTEGRAL_GATE_SHARE` x the learning time constant K / Ki (conditional integration:
+    the integral does not wind up while the feedback alone closes a step's error; OID-I's
+    heave at 0.5 m/s, without the gate: a 1 m step from trim overshot 18 % and settled after
+    150 s against its 113 s limit, the integral's slow pole decaying the overshoot).
     Rate 0 outside :data:`INTEGRAL_DOFS`.
     """
     k1 = surface["k1"]
     band = factors.integral_band * 2.0 * math.atanh(LINEAR_H) / k1
     if dof not in INTEGRAL_DOFS:
-        return 0.0, band
+        return 0.0, band, 0.0
     low = facts.authority_low[dof]
     authority = min(facts.authority_design[dof], low) if low > 0.0 else facts.authority_design[dof]
     hull = max(facts.righting_stiffness, 0.0) if dof == "pitch" else 0.0
     stiffness = hull + surface["ks"] * k1 / 200.0 * authority
     omega_n = math.sqrt(stiffness / facts.inertia[dof])
     ki = stiffness * omega_n / (factors.integral_time * INTEGRAL_DECADE)
-    return 100.0 * ki / (surface["ks"] * facts.force_scale[dof]), band
+    gate = INTEGRAL_GATE_SHARE * stiffness / ki
+    return 100.0 * ki / (surface["ks"] * facts.force_scale[dof]), band, float(f"{gate:.4g}")
 
 
 def design_inputs(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors(),
@@ -382,12 +401,13 @@ def design_inputs(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors(
         base = {"force_scale": facts.force_scale[dof], "error_scale": 1.0, "rate_scale": 1.0}
         if dof == "surge":
             base["rate_scale"] = s["rate_scale"]
-            rate, band = 0.0, math.inf
+            rate, band, gate = 0.0, math.inf, 0.0
         else:
-            rate, band = _integral(dof, s, facts, factors)
+            rate, band, gate = _integral(dof, s, facts, factors)
         out[dof] = DesignInputs(dof=dof, base=base, ks=s["ks"], k1=s["k1"], k2=s["k2"], alpha=s.get("alpha", 0.0),
                                 g_hat=s.get("g_hat", 0.0), accumulation_time=s.get("accumulation_time", 0.0),
-                                integral_rate=rate, integral_band=band, force_scale=facts.force_scale[dof],
+                                integral_rate=rate, integral_band=band, integral_gate_time=gate,
+                                force_scale=facts.force_scale[dof],
                                 authority=facts.authority_design[dof])
     return out
 
@@ -573,7 +593,7 @@ def _fit_accumulation_time(vehicle, facts: VehicleFacts, inputs: dict, factors: 
     while hi < MAX_ACCUMULATION_FACTOR and failing(hi) is not None:
         hi *= 2.0
     if failing(hi) is not None:
-        return inputs  # no accumulation time meets the target: the rule's stays (the check says if the spec fails)
+        return _place_lagged_surge(vehicle, facts, inputs, factors, hull, points, first, notes)
     hi = _boundary(lambda c: failing(c) is None, hi, hi / 2.0)
     chosen = trial(hi)
     rule = inputs["surge"].accumulation_time
@@ -581,6 +601,59 @@ def _fit_accumulation_time(vehicle, facts: VehicleFacts, inputs: dict, factors: 
                  f"{rule:.4g} s): with {rule:.4g} s the surge loop fails at {first.speed:.3g} m/s ({first.reason}); "
                  f"x{hi:.3g} is the least that passes at every checked speed")
     return dict(inputs, surge=chosen["surge"])
+
+
+def surge_lag(vehicle, facts: VehicleFacts) -> float:
+    """s: the slowest first-order lag of the surge's propellers (their rpm time constant)."""
+    act = build_actuators(vehicle)
+    names = [a.name for a in vehicle.actuators]
+    lags = [float(act.time_constant[names.index(n)]) for n in facts.allocation["surge"]["thrusters"] if n in names]
+    return max(lags) if lags else 0.0
+
+
+def lagged_surge_gains(facts: VehicleFacts, lag: float, period: float) -> tuple[float, float]:
+    """(T_acc s, R m/s^2) of the accumulated surge law placed by the modulus optimum on the
+    loop that includes the actuator's lag: the small lags lumped into T_sigma = lag + period / 2
+    (the zero-order hold's half period), the PI's zero on the hull's slowest surge pole
+    (T_i = m_x / D_x at the lowest checked speed, the largest over the envelope) and
+    Kp = m_x / (2 T_sigma), so that the open loop is about 1 / (2 T_sigma s (1 + T_sigma s)):
+    phase margin ~63 deg, crossover 1 / (2 T_sigma). The accumulated law linearised
+    (:func:`surge_rate_scale`) is the PI Kp = c k21 / R, Ki = c k11, c = Ks1 F / (200 T_acc):
+    T_acc = Ks1 F k11 / (200 Ki), R = (k21 / k11) / T_i."""
+    p = PAPER["surge"]
+    m = facts.inertia["surge"]
+    t_sigma = lag + 0.5 * period
+    t_i = facts.surge_time_constant_low
+    kp = m / (2.0 * t_sigma)
+    ki = kp / t_i
+    return p["ks"] * facts.force_scale["surge"] * p["k1"] / (200.0 * ki), (p["k2"] / p["k1"]) / t_i
+
+
+def _place_lagged_surge(vehicle, facts: VehicleFacts, inputs: dict, factors: DerivedFactors, hull, points,
+                        first, notes: list) -> dict:
+    """Where no multiple of the hull's time constant gives the sampled surge loop its target
+    (the actuator's lag, not the hull, sets its phase: REMUS 100 in matrix form, a 1 s rpm lag
+    on a 1.7 s hull: unstable with the rule's, 47 deg at 64 x), the PI placed on the loop
+    with the lag (:func:`lagged_surge_gains`); kept if it meets the target at every checked
+    speed (else the rule's stays and the check says if the spec fails)."""
+    lag = surge_lag(vehicle, facts)
+    if not lag > 0.0 or not math.isfinite(facts.surge_time_constant_low):
+        return inputs
+    t_acc, rate = lagged_surge_gains(facts, lag, PAPER["control_period"])
+    d = inputs["surge"]
+    placed = d._replace(accumulation_time=factors.accumulation_time * t_acc,
+                        base=dict(d.base, rate_scale=factors.surge_rate_scale * rate))
+    trial = dict(inputs, surge=placed)
+    if _first_loop_failure(vehicle, _splane_config(vehicle, facts, trial), points, "surge", hull) is not None:
+        return inputs
+    notes.append(f"surge accumulation_time = {placed.accumulation_time:.4g} s, rate_scale = "
+                 f"{placed.base['rate_scale']:.4g} m/s^2 (rule: {d.accumulation_time:.4g} s, "
+                 f"{d.base['rate_scale']:.4g} m/s^2): with the rule's the surge loop fails at {first.speed:.3g} m/s "
+                 f"({first.reason}) and no multiple of the hull's time constant up to x{MAX_ACCUMULATION_FACTOR:g} "
+                 f"meets the target: the propellers' {lag:g} s lag sets the loop's phase; the PI is placed on the "
+                 f"loop with the lag (modulus optimum: T_sigma = lag + T/2 = {lag + 0.5 * PAPER['control_period']:g} s, "
+                 f"its zero on the hull's {facts.surge_time_constant_low:.4g} s pole at {facts.check_speeds[0]:.3g} m/s)")
+    return trial
 
 
 def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
@@ -631,18 +704,18 @@ def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: li
 
 def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> None:
     """The heave integral's rate (S-plane offset, PID Ki) stays the rule's (:func:`_integral`);
-    this says what it costs. At a checked speed where the heave alone holds the depth (the
-    guidance commands no pitch there, eps(u) = 0), the sampled small-signal heave loop of the
-    S-plane (h linearised, with the integral) may overshoot the smallest checked depth step
-    by more than the spec or settle later than the design target's share of its settling
-    limit: a slow loop's integral winds up while the vehicle approaches the new depth, and the
-    overshoot decays at the integral's own slow pole (OID-I's tunnel thrusters at 0.5 m/s,
-    omega_n = 0.087 rad/s: a 1 m step from trim overshoots by 18 % and settles after 150 s
-    against its 113 s limit). The largest rate that would meet both (bisection) learns a
-    static force from a reset start that much slower (OID-I: 0.00034 /s, time constant
-    Kp / Ki 570 s instead of 115 s; 29 min instead of 6 to hold a 5 m depth within 0.1 m at
-    0.3 m/s): the procedure keeps the learning, writes both in a note, and the check reports
-    the step."""
+    this says what it costs where it costs something. At a checked speed where the heave alone
+    holds the depth (the guidance commands no pitch there, eps(u) = 0), the sampled
+    small-signal heave loop of the S-plane (h linearised, with the gated integral) may
+    overshoot the smallest checked depth step by more than the spec or settle later than the
+    design target's share of its settling limit: a slow loop's integral winds up while the
+    vehicle approaches the new depth, and the overshoot decays at the integral's own slow pole.
+    The integral's gate (:data:`INTEGRAL_GATE_SHARE`) holds it while the feedback alone closes
+    the error, and meets the step on every shipped vehicle (OID-I at 0.5 m/s, omega_n = 0.087
+    rad/s: without the gate a 1 m step from trim overshoots by 18 % and settles after 150 s
+    against its 113 s limit; with it 5 %, 66 s). Where it still misses, the largest rate that
+    would meet both (bisection) and its learning time constant go into a note (OID-I without
+    the gate: 0.00034 /s, Kp / Ki 573 s instead of 115 s); the procedure keeps the learning."""
     d = inputs["heave"]
     if "splane" not in law_kinds() or "heave" not in INTEGRAL_DOFS or not d.integral_rate > 0.0 or \
             not (facts.allocation["heave"]["thrusters"] or facts.allocation["heave"]["surfaces"]):
@@ -663,7 +736,8 @@ def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes
             mass, damping, stiffness = lin["heave"]
             duration = period * math.ceil(max(3.0 * limit, 120.0) / period)
             y = loop_step_response(mass, damping, stiffness, _lag(vehicle, cfg, "heave", u),
-                                   loop_gains(cfg, "heave", u, float(auth[i])), period, duration)
+                                   loop_gains(cfg, "heave", u, float(auth[i])), period, duration,
+                                   gate=cfg.heave.offset_gate_time)
             t = period * np.arange(1, y.size + 1)
             outside = np.flatnonzero(np.abs(y - 1.0) > SPECS.settling_band)
             settled = float(t[outside[-1]]) if outside.size else 0.0

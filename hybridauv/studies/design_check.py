@@ -413,19 +413,27 @@ def loop_margins(mass, damping, stiffness, lag, gains, period, surge=False) -> t
     return (radius < 1.0, radius) + _margins(ad, bd, k_row, period)
 
 
-def loop_step_response(mass, damping, stiffness, lag, gains, period, duration) -> np.ndarray:
+def loop_step_response(mass, damping, stiffness, lag, gains, period, duration, gate: float = 0.0) -> np.ndarray:
     """The DOF's position (share of the step) at every control period over ``duration`` s
     after a unit step of its reference, on its sampled small-signal loop (``gains`` =
-    (Kp, Kd, Ki), SI; the law acts on the error, the hull's stiffness pulls towards 0)."""
+    (Kp, Kd, Ki), SI; the law acts on the error, the hull's stiffness pulls towards 0).
+    ``gate`` (s): the integral's gate time T_g (the integral holds over a period that starts
+    with e (e + T_g e_dot) < 0, as the laws' conditional integration; 0: always integrates)."""
     # in the error's coordinates (position - 1) the loop is f = -K x plus the hull's
     # stiffness at the reference: a constant force -stiffness on the DOF
     ad, bd, k_row, gd = _sampled_loop(mass, damping, stiffness, lag, *gains, period, False, push=-stiffness)
     closed = ad - np.outer(bd, k_row)
     x = np.zeros(ad.shape[0])
     x[0] = -1.0
+    rate = mass.shape[0]  # the DOF's velocity (e_dot = -velocity)
+    gated = gate > 0.0 and gains[2] > 0.0
     out = np.empty(int(round(duration / period)))
     for j in range(out.size):
+        held = gated and x[0] * (x[0] + gate * x[rate]) < 0.0
+        integral = x[-1]
         x = closed @ x + gd
+        if held:
+            x[-1] = integral
         out[j] = 1.0 + x[0]
     return out
 

@@ -22,6 +22,7 @@ from pydantic import Field
 from ...core.state import CONTROLLED_DOFS, CONTROLLED_INDEX, N_DOF
 from ..config import ControllerBase, DesignInputs, DofBase, NonNeg
 from ..shapes import _clip
+from .splane import _integral_gate_open
 
 __all__ = ["KIND", "SUMMARY", "Dof", "Config", "Gains", "gains", "INTERNALS", "TUNED", "GAIN_KEYS",
            "check_vehicle", "design_section", "design_description", "pid_output"]
@@ -38,6 +39,9 @@ class Dof(DofBase):
     kd: NonNeg = 0.0
     integral_limit: NonNeg = 100.0  # %, bound on |ki int e|
     integral_band: Annotated[float, Field(gt=0.0, allow_inf_nan=True)] = math.inf  # error units (after error_scale): integrate only while |e| <= band
+    #: s: integrate only while the error extrapolated this far ahead, e + T_g e_dot, keeps
+    #: the error's sign (0: no gate; the S-plane offset's rule, docs/control.md "integral gate")
+    integral_gate_time: NonNeg = 0.0
 
 
 class Config(ControllerBase):
@@ -58,15 +62,17 @@ class Gains(NamedTuple):
     kd: np.ndarray
     integral_limit: np.ndarray  # %, bound on the stored integral term
     integral_band: np.ndarray  # normalised error units
+    integral_gate: np.ndarray  # gate time in normalised units, T_g rate_scale / error_scale (s)
 
 
 def gains(cfg: Config) -> Gains:
     """The kernel arrays of a validated PID configuration."""
-    g = Gains(np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), np.full(6, np.inf))
+    g = Gains(np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), np.full(6, np.inf), np.zeros(6))
     for name, i in CONTROLLED_DOFS.items():
         d = cfg.dof(name)
         g.kp[i], g.ki[i], g.kd[i] = d.kp, d.ki, d.kd
         g.integral_limit[i], g.integral_band[i] = d.integral_limit, d.integral_band
+        g.integral_gate[i] = d.integral_gate_time * d.rate_scale / d.error_scale
     return g
 
 
@@ -80,7 +86,7 @@ def check_vehicle(cfg: Config, vehicle) -> None:
 
 
 @njit(cache=True)
-def _pid_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral_limit, integral_band):
+def _pid_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral_limit, integral_band, integral_gate):
     """PID with anti-windup; returns (f, new_integral), percent (module doc).
 
     f = clip(kp e + kd e_dot, f_min, f_max) + new_integral: the proportional and derivative
@@ -102,10 +108,14 @@ def _pid_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral_limit
         Bound on the integral term |I|, %.
     integral_band : float
         The integral only runs while |e| <= integral_band (error units; inf = always).
+    integral_gate : float
+        Gate time T_g (s, normalised units; 0 = no gate): the integral only runs while
+        e (e + T_g e_dot) >= 0 (the S-plane offset's gate, :func:`~hybridauv.control.laws.splane._integral_gate_open`).
     """
     pd = kp * e + kd * e_dot
     new_integral = integral
-    if abs(e) <= integral_band and not ((pd >= f_max and e > 0.0) or (pd <= f_min and e < 0.0)):
+    if abs(e) <= integral_band and _integral_gate_open(e, e_dot, integral_gate) and \
+            not ((pd >= f_max and e > 0.0) or (pd <= f_min and e < 0.0)):
         new_integral = integral + ki * e * dt
         if new_integral > integral_limit:
             new_integral = integral_limit
@@ -120,15 +130,17 @@ def _pid_kernel(e, e_dot, integral, kp, ki, kd, dt, f_min, f_max, integral_limit
 
 def pid_output(e: float, e_dot: float, integral: float, kp: float, ki: float, kd: float,
                dt: float, f_min: float = -100.0, f_max: float = 100.0,
-               integral_limit: float = 100.0, integral_band: float = math.inf) -> tuple[float, float]:
+               integral_limit: float = 100.0, integral_band: float = math.inf,
+               integral_gate: float = 0.0) -> tuple[float, float]:
     """PID with anti-windup (conditional integration + bounded integral term) and the P + D
     part bounded to [f_min, f_max]; returns (f %, new integral term %). ``integral`` is
     ki x int e dt (module doc)."""
-    if min(kp, ki, kd) < 0.0 or dt <= 0.0 or f_min >= f_max or integral_limit < 0.0 or integral_band < 0.0:
+    if min(kp, ki, kd) < 0.0 or dt <= 0.0 or f_min >= f_max or integral_limit < 0.0 or integral_band < 0.0 \
+            or integral_gate < 0.0:
         raise ValueError("PID needs kp, ki, kd >= 0, dt > 0, f_min < f_max, integral_limit >= 0, "
-                         "integral_band >= 0")
+                         "integral_band >= 0, integral_gate >= 0")
     return _pid_kernel(float(e), float(e_dot), float(integral), float(kp), float(ki), float(kd), float(dt),
-                       float(f_min), float(f_max), float(integral_limit), float(integral_band))
+                       float(f_min), float(f_max), float(integral_limit), float(integral_band), float(integral_gate))
 
 
 @njit(cache=True)
@@ -138,7 +150,8 @@ def _step(g, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, internals):
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
         f, mem_out[i] = _pid_kernel(e_n[i], ed_n[i], mem[i], g.kp[i], g.ki[i], g.kd[i], dt,
-                                    -limit[i], limit[i], g.integral_limit[i], g.integral_band[i])
+                                    -limit[i], limit[i], g.integral_limit[i], g.integral_band[i],
+                                    g.integral_gate[i])
         internals[i] = g.kp[i] * e_n[i]
         internals[N_DOF + i] = mem_out[i]
         internals[2 * N_DOF + i] = g.kd[i] * ed_n[i]
@@ -175,4 +188,5 @@ def design_section(d: DesignInputs) -> dict:
         return dict(d.base, kp=kp, ki=k_acc * d.k1, kd=0.0, integral_limit=100.0, integral_band=math.inf,
                     output_limit=100.0)
     return dict(d.base, kp=d.ks * d.k1 / 2.0, ki=d.ks * d.integral_rate, kd=d.ks * d.k2 / 2.0,
-                integral_limit=100.0, integral_band=d.integral_band, output_limit=d.ks)
+                integral_limit=100.0, integral_band=d.integral_band, integral_gate_time=d.integral_gate_time,
+                output_limit=d.ks)

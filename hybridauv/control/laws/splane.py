@@ -37,6 +37,9 @@ class Dof(DofBase):
     offset_rate: NonNeg = 0.0  # 1/s
     offset_band: NonNeg = 1.0  # normalised |e_n| below which dOmega adapts
     offset_max: NonNeg = 0.5  # normalised bound on |dOmega|
+    #: s: dOmega adapts only while the error extrapolated this far ahead, e + T_g e_dot, keeps
+    #: the error's sign (0: no gate; D3, docs/control.md "integral gate")
+    offset_gate_time: NonNeg = 0.0
 
 
 class Config(ControllerBase):
@@ -58,17 +61,19 @@ class Gains(NamedTuple):
     offset_rate: np.ndarray  # 1/s
     offset_band: np.ndarray  # normalised
     offset_max: np.ndarray  # normalised
+    offset_gate: np.ndarray  # gate time in normalised units, T_g rate_scale / error_scale (s)
     accumulation_time: float  # s, surge (the MSC's accumulated law)
 
 
 def gains(cfg: Config) -> Gains:
     """The kernel arrays of a validated S-plane configuration."""
-    g = Gains(*(np.zeros(6) for _ in range(6)), accumulation_time=float(cfg.surge.accumulation_time))
+    g = Gains(*(np.zeros(6) for _ in range(7)), accumulation_time=float(cfg.surge.accumulation_time))
     for name, i in CONTROLLED_DOFS.items():
         d = cfg.dof(name)
         g.ks[i], g.k1[i], g.k2[i] = d.ks, d.k1, d.k2
         if name != "surge":
             g.offset_rate[i], g.offset_band[i], g.offset_max[i] = d.offset_rate, d.offset_band, d.offset_max
+            g.offset_gate[i] = d.offset_gate_time * d.rate_scale / d.error_scale
     return g
 
 
@@ -102,22 +107,35 @@ def splane_output(e_n: float, e_dot_n: float, k1: float, k2: float, offset: floa
 
 
 @njit(cache=True)
-def _offset_update_kernel(offset, e_n, omega, rate, dt, band, offset_max):
+def _integral_gate_open(e_n, ed_n, gate):
+    """True while the error extrapolated ``gate`` ahead, e + T_g e_dot, keeps the error's
+    sign (conditional integration, D3): the integral stays out while the feedback alone
+    is closing the error faster than |e| / T_g (a transient the loop removes by itself:
+    integrating it winds the integral up and the response overshoots), and learns while
+    the error is steady, growing or closing slower (a static force only the integral
+    removes). ``gate`` = T_g in normalised units (T_g rate_scale / error_scale); 0: open."""
+    return e_n * (e_n + gate * ed_n) >= 0.0
+
+
+@njit(cache=True)
+def _offset_update_kernel(offset, e_n, ed_n, omega, rate, dt, band, offset_max, gate):
     """Bounded adaptive-offset law for dOmega of eq. 3 (the paper gives none; D3).
 
     dOmega <- clip(dOmega + rate * e_n * dt, -offset_max, offset_max), applied only while
     the error is inside the band where the surface is near-linear (|e_n| <= band:
-    conditional integration, the PID's rule) and frozen when the output is saturated
-    (|Omega| >= 1) in the direction the update would push (anti-windup). The error rate is
-    not gated: a disturbance that appears while the reference moves (a weight change
-    during a depth sinusoid) must be learnt too, and a moving reference is never steady.
+    conditional integration, the PID's rule) and not closing by the feedback alone faster
+    than |e| / T_g (:func:`_integral_gate_open`: the integral does not wind up on a
+    step's approach), and frozen when the output is saturated (|Omega| >= 1) in the
+    direction the update would push (anti-windup). The error rate only closes the gate
+    while the error shrinks fast: a disturbance that appears while the reference moves (a
+    weight change during a depth sinusoid) is learnt too.
 
     Parameters
     ----------
     offset : float
         Current dOmega, normalised.
-    e_n : float
-        Normalised error.
+    e_n, ed_n : float
+        Normalised error and error rate.
     omega : float
         Current S-plane output Omega (before the update), normalised.
     rate : float
@@ -128,8 +146,10 @@ def _offset_update_kernel(offset, e_n, omega, rate, dt, band, offset_max):
         Band on |e_n| inside which dOmega adapts (normalised).
     offset_max : float
         Bound |dOmega| <= offset_max (normalised).
+    gate : float
+        Gate time T_g in normalised units (s; 0: no gate).
     """
-    if abs(e_n) > band:
+    if abs(e_n) > band or not _integral_gate_open(e_n, ed_n, gate):
         return offset
     step = rate * e_n * dt
     if (omega >= 1.0 and step > 0.0) or (omega <= -1.0 and step < 0.0):
@@ -143,12 +163,13 @@ def _offset_update_kernel(offset, e_n, omega, rate, dt, band, offset_max):
 
 
 def splane_offset_update(offset: float, e_n: float, omega: float, rate: float, dt: float, band: float,
-                         offset_max: float) -> float:
-    """One step of the bounded adaptive-offset law of eq. 3 (see the kernel for the rule)."""
-    if rate < 0.0 or dt <= 0.0 or band < 0.0 or offset_max < 0.0:
-        raise ValueError("rate, band, offset_max must be >= 0 and dt > 0")
-    return _offset_update_kernel(float(offset), float(e_n), float(omega), float(rate), float(dt),
-                                 float(band), float(offset_max))
+                         offset_max: float, e_dot_n: float = 0.0, gate_time: float = 0.0) -> float:
+    """One step of the bounded adaptive-offset law of eq. 3 (see the kernel for the rule;
+    ``e_dot_n`` the normalised error rate, ``gate_time`` T_g in normalised units, s)."""
+    if rate < 0.0 or dt <= 0.0 or band < 0.0 or offset_max < 0.0 or gate_time < 0.0:
+        raise ValueError("rate, band, offset_max, gate_time must be >= 0 and dt > 0")
+    return _offset_update_kernel(float(offset), float(e_n), float(e_dot_n), float(omega), float(rate), float(dt),
+                                 float(band), float(offset_max), float(gate_time))
 
 
 @njit(cache=True)
@@ -164,8 +185,8 @@ def _step(g, e_n, ed_n, u_n, dt, limit, mem, fb, static, mem_out, internals):
         else:
             fb[i] = g.ks[i] * h
             static[i] = g.ks[i] * mem[i]
-            mem_out[i] = _offset_update_kernel(mem[i], e_n[i], h + mem[i], g.offset_rate[i], dt,
-                                               g.offset_band[i], g.offset_max[i])
+            mem_out[i] = _offset_update_kernel(mem[i], e_n[i], ed_n[i], h + mem[i], g.offset_rate[i], dt,
+                                               g.offset_band[i], g.offset_max[i], g.offset_gate[i])
         internals[i] = s
         internals[6 + i] = h
 
@@ -195,4 +216,5 @@ def design_description(vehicle_name: str, design_speed: float) -> str:
 
 def design_section(d: DesignInputs) -> dict:
     """The MSC's surfaces without alpha and G_hat; the offset integrates as the PID does."""
-    return surface_section(d, offset_rate=d.integral_rate, offset_band=d.integral_band, offset_max=1.0)
+    return surface_section(d, offset_rate=d.integral_rate, offset_band=d.integral_band, offset_max=1.0,
+                           offset_gate_time=d.integral_gate_time)
