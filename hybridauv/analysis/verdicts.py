@@ -150,7 +150,7 @@ def _same(cfg_a, cfg_b, sections) -> bool:
         a, b = getattr(cfg_a, name, None), getattr(cfg_b, name, None)
         if a is None or b is None or type(a) is not type(b) or a.model_dump() != b.model_dump():
             return False
-    timing = ("control_period", "reference_speed")
+    timing = ("control_period", "reference_speed", "feedback_units", "force_units_speed")
     return all(getattr(cfg_a.controller, k) == getattr(cfg_b.controller, k) for k in timing)
 
 

@@ -374,7 +374,10 @@ def _run_and_write(scenario, folder: Path, formats, strict: bool = False, progre
               help="design speed u*, m/s (default: the vehicle's cruise speed)")
 @click.option("--accept-failures", is_flag=True,
               help="exit 0 even when a design fails one of its checks (a warning line names it)")
-def design_cmd(vehicle, out, speed, accept_failures):
+@click.option("--feedback-units", type=click.Choice(["authority", "force"]), default="authority", show_default=True,
+              help="100 % of the feedback: the DOF's authority at the current speed, or a fixed force "
+                   "(its authority at u*; the reading 'feedback units: force', docs/control.md D19)")
+def design_cmd(vehicle, out, speed, accept_failures, feedback_units):
     """Apply the gain procedure (docs/control.md, "Gains") to VEHICLE (a built-in name or a
     TOML file): writes MSC, S-plane and PID controllers that `run --controller FILE` takes,
     checks each across the speed envelope (small-signal loop and simulated steps from trim),
@@ -388,15 +391,16 @@ def design_cmd(vehicle, out, speed, accept_failures):
     veh = load_vehicle(vehicle)
     folder = check_output_folder(out or default_out("design", veh.name))  # before the design: exit 2 at once
     notes: list[str] = []
-    configs = design(veh, speed, notes=notes)
-    paths = write_design(veh, folder, speed, notes, configs)
+    configs = design(veh, speed, notes=notes, feedback_units=feedback_units)
+    paths = write_design(veh, folder, speed, notes, configs, feedback_units)
     for path in paths:
         click.echo(f"wrote {path}")
     for note in notes:
         click.echo(f"chose {note}")
     check = check_design(veh, configs, vehicle_facts(veh, speed).check_speeds)
     click.echo(design_table(check), nl=False)
-    write_design_report(folder, check, design_command(veh.name, speed), notes, [p.name for p in paths])
+    write_design_report(folder, check, design_command(veh.name, speed, feedback_units), notes,
+                        [p.name for p in paths])
     click.echo(f"wrote {folder / REPORT_NAME}")
     if not check.passed:
         line = check.first_failure_line()

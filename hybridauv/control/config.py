@@ -40,6 +40,14 @@ class ControllerInfo(FrozenModel):
     description: str = ""
     control_period: Pos = 0.5  # s
     reference_speed: Pos = 3.6  # m/s, u_ref of the normalised speed u_n = u / u_ref (D4)
+    #: What 100 % of a law's feedback part is (D19, docs/control.md "Units and authority"):
+    #: "authority" = the DOF's authority at the current speed A_i(u) (ours); "force" = a
+    #: fixed force, A_i(force_units_speed) straight ahead (eq. 4 as printed: G_hat, a force,
+    #: plus Ks exp(alpha u^2) h(s) in the same fixed units). Both agree at that speed.
+    feedback_units: Literal["authority", "force"] = "authority"
+    #: m/s, the speed whose authority is the fixed force scale of ``feedback_units =
+    #: "force"``; None: the vehicle's cruise speed (the gain procedure's design speed u*).
+    force_units_speed: Pos | None = None
 
 
 class Switching(FrozenModel):

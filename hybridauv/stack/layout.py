@@ -43,7 +43,7 @@ I_DEMAND = I_F + N_DOF  # (6,) demand, N / N m
 I_RESIDUAL = I_DEMAND + N_DOF  # (6,) unmet demand, N / N m
 I_ACHIEVED = I_RESIDUAL + N_DOF  # (6,) linearised force of the efforts, N / N m
 I_MEMORY = I_ACHIEVED + N_DOF  # (6,) the law's memories after the step
-I_AUTHORITY = I_MEMORY + N_DOF  # (6,) N / N m: 100 % of a law's feedback part at this step
+I_AUTHORITY = I_MEMORY + N_DOF  # (6,) N / N m: the DOF's authority at this step (100 % of feedback in authority units)
 N_INFO_FIXED = I_AUTHORITY + N_DOF
 
 _FIXED_NAMES = ["flags", "eps", "theta_d", "u_n", "dt"] + [

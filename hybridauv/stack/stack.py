@@ -11,8 +11,11 @@ One control step (:func:`_stack_step_kernel`, behind the checked door :meth:`Con
    (-pi, pi]); rates from the measured velocities through the kinematics (derivative on
    the measurement; the surge acceleration by a backward difference);
 5. the law of the configuration (any registered law, :mod:`hybridauv.control.laws`: S-plane
-   eq. 3, MSC eq. 4-6/17, PID) -> a feedback part (% of the DOF's authority at this speed)
-   and a static part (% of force_scale) -> demand tau_i, N or N m;
+   eq. 3, MSC eq. 4-6/17, PID) -> a feedback part and a static part (% of force_scale) ->
+   demand tau_i, N or N m. The feedback's 100 % is the DOF's authority at this speed
+   (``[controller] feedback_units = "authority"``, ours) or a fixed force, the DOF's
+   authority straight ahead at ``force_units_speed`` (``"force"``: eq. 4 as printed adds
+   G_hat, a force, to Ks exp(alpha u^2) h(s); D19): :func:`fixed_feedback_scale`;
 6. thrust distribution (:mod:`hybridauv.allocation.distribution`) -> efforts -> commands.
 
 A *fault-aware* stack (``ControlStack(..., fault_tolerant=True)``, the ``<law>_aware``
@@ -95,9 +98,16 @@ from .layout import (
 )
 
 __all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_layout_for", "DOF_LABELS",
+           "FEEDBACK_AUTHORITY", "FEEDBACK_FORCE", "FEEDBACK_UNITS", "force_units_speed", "fixed_feedback_scale",
            "FLAG_MEASUREMENT_INVALID", "FLAG_REFERENCE_INVALID", "FLAG_RESIDUAL", "FLAG_OUTPUT_LIMITED",
            "FLAG_COMMAND_INVALID", "FLAG_TIME_INVALID", "FLAG_DT_TOO_SHORT", "FLAG_DT_FALLBACK",
            "MIN_DT_FRACTION", "MAX_DT_PERIODS", "S_CMD", "S_MEMORY"]
+
+#: ``[controller] feedback_units``: 100 % of a law's feedback part is the DOF's authority at
+#: the current speed (authority) or a fixed force (force, eq. 4 as printed; D19).
+FEEDBACK_AUTHORITY = 0
+FEEDBACK_FORCE = 1
+FEEDBACK_UNITS = {"authority": FEEDBACK_AUTHORITY, "force": FEEDBACK_FORCE}
 
 FLAG_MEASUREMENT_INVALID = 1
 FLAG_REFERENCE_INVALID = 2
@@ -134,6 +144,8 @@ class ControlArrays(NamedTuple):
     max_pitch: float  # rad
     min_speed: float  # m/s
     pitch_by_eps: int
+    feedback_units: int  # FEEDBACK_AUTHORITY or FEEDBACK_FORCE: what 100 % of a feedback part is
+    feedback_force: np.ndarray  # (6,) N / N m per 100 % of feedback in force units (D19)
     force_scale: np.ndarray  # (6,) N / N m per 100 %
     error_scale: np.ndarray  # (6,)
     rate_scale: np.ndarray  # (6,)
@@ -153,6 +165,34 @@ class ControlArrays(NamedTuple):
 def stack_layout_for(cfg: ControllerBase, n_act: int, fault_tolerant: bool = False) -> StackLayout:
     """The state and info layout of a stack of ``cfg``'s law over ``n_act`` actuators."""
     return stack_layout(n_act, len(law_module(cfg).INTERNALS) * N_DOF, fault_tolerant, detector_state_size(n_act))
+
+
+def force_units_speed(vehicle, cfg: ControllerBase) -> float:
+    """m/s: the speed whose authority is the fixed force scale of ``feedback_units = "force"``
+    (``[controller] force_units_speed``; default the vehicle's cruise speed, the gain
+    procedure's design speed u*, so the designed gains mean the same loop there in both units)."""
+    speed = cfg.controller.force_units_speed
+    return float(vehicle.vehicle.cruise_speed if speed is None else speed)
+
+
+def fixed_feedback_scale(vehicle, cfg: ControllerBase) -> np.ndarray:
+    """(6,) N / N m: 100 % of a law's feedback part in force units (D19; eq. 4 as printed adds
+    G_hat, a force, to Ks exp(alpha u^2) h(s), so its feedback is a fixed force too): the
+    DOF's authority A_i(u_f) straight ahead at u_f = :func:`force_units_speed`, the share of
+    each actuator group by eps(u_f) (eq. 2). Where u = u_f (straight and level) the force
+    and authority units give the same demand; elsewhere the force units' feedback is
+    A_i(u_f) / A_i(u) times the authority units'."""
+    act = build_actuators(vehicle)
+    thr, srf = allocation_masks(vehicle, cfg.allocation)
+    sw = cfg.switching
+    u = force_units_speed(vehicle, cfg)
+    eps = _switching_weight_kernel(u, float(sw.u1), float(sw.u2), SWITCH_SMOOTH if sw.mode == "smooth" else SWITCH_HARD,
+                                   float(sw.switch_speed))
+    nu_r = np.zeros(6)
+    nu_r[0] = u
+    out = np.zeros(N_DOF)
+    _dof_authority_kernel(act, thr, srf, nu_r, eps, out)
+    return out
 
 
 def build_control_arrays(vehicle, cfg: ControllerBase, fault_tolerant: bool = False) -> ControlArrays:
@@ -177,6 +217,8 @@ def build_control_arrays(vehicle, cfg: ControllerBase, fault_tolerant: bool = Fa
         u1=float(sw.u1), u2=float(sw.u2), u_switch=float(sw.switch_speed),
         mu=float(g.mu), max_pitch=float(g.max_pitch), min_speed=float(g.min_speed),
         pitch_by_eps=int(g.scale_by_switching),
+        feedback_units=FEEDBACK_UNITS[cfg.controller.feedback_units],
+        feedback_force=fixed_feedback_scale(vehicle, cfg),
         force_scale=force_scale, error_scale=error_scale, rate_scale=rate_scale,
         output_limit=output_limit, thr_mask=thr, srf_mask=srf,
         regularisation=float(cfg.allocation.regularisation),
@@ -345,7 +387,9 @@ def _stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
         if fb[i] > lim or fb[i] < -lim:
             flags |= FLAG_OUTPUT_LIMITED
             fb[i] = _clip(fb[i], -lim, lim)
-        demand[i] = fb[i] / 100.0 * authority[i] + static[i] / 100.0 * ctrl.force_scale[i]
+        # eq. 4: f = static + feedback; the feedback's 100 % by the configured units (D19)
+        fb_scale = authority[i] if ctrl.feedback_units == FEEDBACK_AUTHORITY else ctrl.feedback_force[i]
+        demand[i] = fb[i] / 100.0 * fb_scale + static[i] / 100.0 * ctrl.force_scale[i]
         f_pct[i] = 100.0 * demand[i] / ctrl.force_scale[i]
     _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags)
     if info[I_FLAGS] == float(FLAG_COMMAND_INVALID):
@@ -641,6 +685,15 @@ class ControlStack:
         _dof_authority_kernel(self.arrays.act, self.arrays.thr_mask, self.arrays.srf_mask,
                              np.ascontiguousarray(meas[NU_START:N_MEAS]), eps, out)
         return out
+
+    def feedback_scale(self, measurement) -> np.ndarray:
+        """(6,) what 100 % of a law's feedback part is at the measurement, N / N m: the
+        authority there (``feedback_units = "authority"``) or the fixed force scale
+        (``"force"``, :func:`fixed_feedback_scale`; D19)."""
+        if self.arrays.feedback_units == FEEDBACK_FORCE:
+            self._measurement(measurement)
+            return self.arrays.feedback_force.copy()
+        return self.authority(measurement)
 
     def allocate(self, measurement, demand) -> np.ndarray:
         """Actuator commands (rpm, N, rad) for a generalised-force ``demand`` (6,) N / N m

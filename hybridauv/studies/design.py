@@ -136,6 +136,9 @@ class VehicleFacts:
     authority_design: dict  # DOF -> N / N m at u*
     authority_low: dict  # DOF -> N / N m, the least over the checked speeds
     allocation: dict  # DOF -> {"thrusters": [...], "surfaces": [...]}
+    #: the designed controllers' ``[controller] feedback_units`` (D19): "force" designs the
+    #: feedback on the fixed A_i(u*) at every speed (``force_units_speed`` = u*)
+    feedback_units: str = "authority"
 
 
 def _actuator_groups(vehicle) -> dict:
@@ -201,9 +204,9 @@ def _authority(act, thr, srf, speed: float, u1: float, u2: float) -> np.ndarray:
     return out
 
 
-def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
+def vehicle_facts(vehicle, design_speed: float | None = None, feedback_units: str = "authority") -> VehicleFacts:
     """Read the procedure's inputs from the nominal ``vehicle`` at ``design_speed``
-    (default: its cruise speed)."""
+    (default: its cruise speed), for controllers with ``feedback_units`` (D19)."""
     u = float(design_speed if design_speed is not None else vehicle.vehicle.cruise_speed)
     if not 0.0 < u <= vehicle.vehicle.max_speed:
         raise ConfigError(f"{vehicle.name}: design speed {u} m/s must be in (0, max_speed = "
@@ -278,7 +281,8 @@ def vehicle_facts(vehicle, design_speed: float | None = None) -> VehicleFacts:
                         surge_time_constant_low=float(M[0, 0] / -slope_low) if slope_low < 0.0 else math.inf,
                         pitch_slope=float(u * slope_w),
                         righting_stiffness=righting_stiffness,
-                        static_force=static, force_scale=scale, authority_design=auth, allocation=groups)
+                        static_force=static, force_scale=scale, authority_design=auth, allocation=groups,
+                        feedback_units=feedback_units)
 
 
 def guidance_gain(facts: VehicleFacts) -> float:
@@ -294,7 +298,11 @@ def _common(vehicle, facts: VehicleFacts, kind: str, description: str) -> dict:
     return {
         "kind": kind,
         "controller": {"description": description, "control_period": PAPER["control_period"],
-                       "reference_speed": facts.max_speed},
+                       "reference_speed": facts.max_speed,
+                       # force units (D19): the fixed scale is the authority at u*, where the
+                       # rules below design the loop, so both units' designs agree there
+                       **({"feedback_units": "force", "force_units_speed": facts.design_speed}
+                          if facts.feedback_units == "force" else {})},
         "switching": {"mode": "smooth", "u1": PAPER["u1"], "u2": PAPER["u2"]},
         # theta_d x eps(u) (D5) only where heave thrusters hold the depth at low speed: without
         # them the planes are the only way down at every speed (REMUS 100 at u1 = 0.5 m/s)
@@ -382,6 +390,8 @@ def _integral(dof: str, surface: dict, facts: VehicleFacts, factors: DerivedFact
         return 0.0, band, 0.0
     low = facts.authority_low[dof]
     authority = min(facts.authority_design[dof], low) if low > 0.0 else facts.authority_design[dof]
+    if facts.feedback_units == "force":  # the feedback's 100 % is A(u*) at every speed (D19)
+        authority = facts.authority_design[dof]
     hull = max(facts.righting_stiffness, 0.0) if dof == "pitch" else 0.0
     stiffness = hull + surface["ks"] * k1 / 200.0 * authority
     omega_n = math.sqrt(stiffness / facts.inertia[dof])
@@ -413,11 +423,14 @@ def design_inputs(facts: VehicleFacts, factors: DerivedFactors = DerivedFactors(
 
 
 def design_mappings(vehicle, design_speed: float | None = None,
-                    factors: DerivedFactors = DerivedFactors(), notes: list | None = None) -> dict[str, dict]:
+                    factors: DerivedFactors = DerivedFactors(), notes: list | None = None,
+                    feedback_units: str = "authority") -> dict[str, dict]:
     """Every registered law's controller as a TOML-ready mapping: {"splane": ..., "msc": ..., ...}.
     ``notes`` (a list) receives one sentence per constant the procedure changed from its
-    first choice, and why."""
-    facts = vehicle_facts(vehicle, design_speed)
+    first choice, and why. ``feedback_units`` (D19): "force" designs controllers whose
+    feedback is in fixed force units (the rules' constants are the same at u*; the checks
+    across speed, and the integral's rate, see the fixed scale)."""
+    facts = vehicle_facts(vehicle, design_speed, feedback_units)
     inputs = design_inputs(facts, factors)
     notes = [] if notes is None else notes
     if facts.low_speed > PAPER["u1"]:
@@ -824,35 +837,41 @@ def _fit_speed_exponents(vehicle, data: dict, facts: VehicleFacts, notes: list) 
 
 
 def design(vehicle, design_speed: float | None = None,
-           factors: DerivedFactors = DerivedFactors(), notes: list | None = None) -> dict[str, ControllerBase]:
+           factors: DerivedFactors = DerivedFactors(), notes: list | None = None,
+           feedback_units: str = "authority") -> dict[str, ControllerBase]:
     """The procedure's controllers for ``vehicle``, validated: one per registered law, by kind
-    (``notes``: see :func:`design_mappings`)."""
-    maps = design_mappings(vehicle, design_speed, factors, notes)
+    (``notes``, ``feedback_units``: see :func:`design_mappings`)."""
+    maps = design_mappings(vehicle, design_speed, factors, notes, feedback_units)
     return {k: controller_from_mapping(m, f"design of {vehicle.name} ({k})") for k, m in maps.items()}
 
 
-def design_command(vehicle_name: str, design_speed: float | None = None) -> str:
+def design_command(vehicle_name: str, design_speed: float | None = None, feedback_units: str = "authority") -> str:
     """The command line that makes a design (for headers and reports)."""
     speed = "" if design_speed is None else f" --speed {design_speed:g}"
-    return f"hybridauv design {vehicle_name}{speed}"
+    units = "" if feedback_units == "authority" else f" --feedback-units {feedback_units}"
+    return f"hybridauv design {vehicle_name}{speed}{units}"
 
 
 def design_texts(vehicle, design_speed: float | None = None, factors: DerivedFactors = DerivedFactors(),
-                 notes: list | None = None, configs: dict | None = None) -> dict[str, str]:
+                 notes: list | None = None, configs: dict | None = None,
+                 feedback_units: str = "authority") -> dict[str, str]:
     """File name -> TOML text of the designed controllers (one per registered law); the
     header says how they were made, the constants the procedure chose and why (``notes``
-    receives them; ``configs``: the designed controllers, if already made with ``notes``)."""
-    facts = vehicle_facts(vehicle, design_speed)
+    receives them; ``configs``: the designed controllers, if already made with ``notes``;
+    ``feedback_units``: see :func:`design_mappings`)."""
+    facts = vehicle_facts(vehicle, design_speed, feedback_units)
     notes = [] if notes is None else notes
-    cfgs = configs if configs is not None else design(vehicle, design_speed, factors, notes)
-    header = [f"GENERATED by `{design_command(vehicle.name, design_speed)}` (hybridauv.studies.design):",
+    cfgs = configs if configs is not None else design(vehicle, design_speed, factors, notes, feedback_units)
+    units = ("feedback in % of the DOF's authority at the current speed" if feedback_units == "authority" else
+             f"feedback in % of a fixed force, the DOF's authority at u* = {facts.design_speed:g} m/s (D19)")
+    header = [f"GENERATED by `{design_command(vehicle.name, design_speed, feedback_units)}` (hybridauv.studies.design):",
               "the gain procedure of docs/control.md (\"Gains\"), checked across the speed envelope",
               "(the same command writes design_report.md beside these files: how each law did).",
               "Regenerate rather than edit: the checks hold for these gains only.",
               f"Design speed u* = {facts.design_speed:g} m/s; checked at "
               f"{', '.join(f'{u:.3g}' for u in facts.check_speeds)} m/s; hull surge time constant "
               f"{facts.surge_time_constant:.4g} s; pitch-moment slope {facts.pitch_slope:.4g} N m/rad.",
-              "Units: feedback in % of the DOF's authority at the current speed, static terms in % of",
+              f"Units: {units}, static terms in % of",
               "force_scale (N, N m); errors SI (m/s, m, rad; rates per s)."]
     if notes:
         header.append("Constants the procedure chose (the rule's value missed its checks):")
@@ -863,10 +882,10 @@ def design_texts(vehicle, design_speed: float | None = None, factors: DerivedFac
 
 
 def write_design(vehicle, out: Path, design_speed: float | None = None, notes: list | None = None,
-                 configs: dict | None = None) -> list[Path]:
+                 configs: dict | None = None, feedback_units: str = "authority") -> list[Path]:
     """Write ``<kind>_<vehicle>.toml`` for every registered law into ``out`` (atomically);
-    returns the paths (``notes``, ``configs``: see :func:`design_texts`)."""
+    returns the paths (``notes``, ``configs``, ``feedback_units``: see :func:`design_texts`)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    texts = design_texts(vehicle, design_speed, notes=notes, configs=configs)
+    texts = design_texts(vehicle, design_speed, notes=notes, configs=configs, feedback_units=feedback_units)
     return [atomic_write_text(out / name, text) for name, text in texts.items()]

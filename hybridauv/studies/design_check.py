@@ -41,7 +41,7 @@ from ..scenarios.runner import dof_actuators
 from ..simulation.closed_loop import run_closed_loop
 from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
 from ..simulation.trim import trimmed_start
-from ..stack.stack import ControlStack
+from ..stack.stack import ControlStack, fixed_feedback_scale
 
 __all__ = ["DesignSpecs", "SPECS", "DESIGN_TARGET", "CheckGrid", "FULL_GRID", "REDUCED_GRID", "LoopRow", "CheckRow",
            "DesignCheck", "speed_grid", "top_speed", "SPEED_BISECTIONS", "surge_acceleration", "full_thrust_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_step_response", "loop_verdict", "loop_gains", "loop_check", "settling_limit",
@@ -289,7 +289,8 @@ LINEARISED_LAWS = ("msc", "splane", "pid")
 
 def loop_gains(cfg, dof: str, speed: float, authority: float) -> tuple[float, float, float] | None:
     """(Kp N per unit, Kd N per unit/s, Ki N per unit s) of the law linearised at zero error
-    (h(s) ~ s / 2), on ``authority`` (N, N m) of the DOF at ``speed``; None for a law not in
+    (h(s) ~ s / 2), on ``authority`` (N, N m: 100 % of its feedback part, the DOF's authority at
+    ``speed`` or the fixed force of D19); None for a law not in
     :data:`LINEARISED_LAWS`."""
     if cfg.kind not in LINEARISED_LAWS:
         return None
@@ -479,6 +480,8 @@ def loop_check(vehicle, cfg, speed: float, hull: _Hull | None = None, stack: Con
     lin = lin or hull_linearisation(hull, speed)
     if authority is None:
         authority = authority_at(stack or ControlStack(vehicle, cfg), speed)
+    # the law's gains act on its feedback's 100 %: the authority here, or the fixed force (D19)
+    feedback = fixed_feedback_scale(vehicle, cfg) if cfg.controller.feedback_units == "force" else authority
     period = float(cfg.controller.control_period)
     rows = []
     for dof in dofs:
@@ -488,7 +491,7 @@ def loop_check(vehicle, cfg, speed: float, hull: _Hull | None = None, stack: Con
             continue
         mass, damping, stiffness = lin[dof]
         m, d_ii = float(mass[-1, -1]), float(damping[-1, -1])
-        gains = loop_gains(cfg, dof, speed, float(authority[i]))
+        gains = loop_gains(cfg, dof, speed, float(feedback[i]))
         if gains is None:
             continue
         stable, radius, upper, lower, pm = loop_margins(mass, damping, stiffness, _lag(vehicle, cfg, dof, speed),

@@ -24,10 +24,13 @@ from ..analysis.report import MetricRow, evaluate_claims, run_metrics
 from ..core.config import FrozenModel
 from ..core.errors import ConfigError
 
-__all__ = ["READINGS_FILE", "ReadingAxis", "Reading", "reading_axes", "readings_of", "APPLY", "matched_splane",
-           "scenario_speed", "judge_reading", "reading_judges"]
+__all__ = ["READINGS_FILE", "FORCE_UNITS_DIR", "ReadingAxis", "Reading", "reading_axes", "readings_of", "APPLY",
+           "matched_splane", "force_units_controller", "scenario_speed", "judge_reading", "reading_judges"]
 
 READINGS_FILE = Path(__file__).resolve().parent / "data" / "readings.toml"
+#: The gain procedure's controllers with feedback in force units (``hybridauv design VEHICLE
+#: --feedback-units force``; tests/test_readings.py checks they are its current output).
+FORCE_UNITS_DIR = Path(__file__).resolve().parent / "data" / "force_units"
 
 
 class ReadingAxis(FrozenModel):
@@ -77,9 +80,13 @@ def reading_axes(path: Path = READINGS_FILE) -> tuple[ReadingAxis, ...]:
         first = err.errors()[0]
         key = ".".join(str(k) for k in first["loc"])
         raise ConfigError(f"{path}: {key} = {first.get('input')!r}: {first['msg']}") from None
-    for a in axes:
+    for k, a in enumerate(axes):
         if a.name not in APPLY:
             raise ConfigError(f"{path}: axis '{a.name}' has no implementation (known: {sorted(APPLY)})")
+        for value in a.values:
+            if value not in IMPLEMENTED_VALUES[a.name]:
+                raise ConfigError(f"{path}: axis.{k}.values = {value!r}: axis '{a.name}' implements "
+                                  f"{list(IMPLEMENTED_VALUES[a.name])}")
     return axes
 
 
@@ -145,9 +152,50 @@ def _splane_gain(scenario, value: str, configs: dict):
     return (scenario, rerun) if rerun else None
 
 
+def force_units_controller(cfg, vehicle_name: str):
+    """``cfg`` with its feedback in fixed force units (D19; eq. 4 as printed adds G_hat, a
+    force, to Ks exp(alpha u^2) h(s)) and, for a law the gain procedure designs, its
+    force-units constants: each key where the procedure's force-units design
+    (:data:`FORCE_UNITS_DIR`) differs from its shipped authority-units design takes the
+    force-units value wherever ``cfg`` has the authority design's value (a variant that sets
+    a key of its own, e.g. the printed alpha6 = 5, keeps it). Without a force-units design for
+    the law and vehicle, only the units change. ``cfg`` already in force units: itself."""
+    from ..control.laws import controller_from_mapping, load_controller
+
+    if cfg.controller.feedback_units == "force":
+        return cfg
+    data = cfg.model_dump()
+    name = f"{cfg.kind}_{vehicle_name}"
+    forced = FORCE_UNITS_DIR / f"{name}.toml"
+    if forced.is_file():
+        ours, theirs = load_controller(name).model_dump(), load_controller(forced).model_dump()
+        for section, values in theirs.items():
+            if not isinstance(values, dict):
+                continue
+            for key, value in values.items():
+                if value != ours[section][key] and data[section][key] == ours[section][key]:
+                    data[section][key] = value
+    data["controller"]["feedback_units"] = "force"
+    return controller_from_mapping(data, f"{cfg.source} (feedback in force units, D19)")
+
+
+def _feedback_units(scenario, value: str, configs: dict):
+    """Every variant with a controller flown with its feedback in ``value`` units
+    (:func:`force_units_controller`); not applicable where no variant has a controller."""
+    if value != "force":
+        return None
+    vehicle_name = Path(str(scenario.scenario.vehicle)).stem  # a built-in name, or a file named after it
+    rerun = {label: force_units_controller(cfg, vehicle_name)
+             for label, cfg in configs.items() if cfg is not None and cfg.controller.feedback_units != "force"}
+    return (scenario, rerun) if rerun else None
+
+
 #: axis name -> (scenario, value, {label: config that ran}) -> (scenario, {label: config
 #: of each variant to run again}) or None where the reading does not apply.
-APPLY = {"start": _start, "splane_gain": _splane_gain}
+APPLY = {"start": _start, "splane_gain": _splane_gain, "feedback_units": _feedback_units}
+#: axis name -> the values its APPLY function knows (a value in readings.toml outside them is refused).
+IMPLEMENTED_VALUES = {"start": ("trim", "reset"), "splane_gain": ("as designed", "equal small-signal gain"),
+                      "feedback_units": ("authority", "force")}
 
 
 def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], timings=None):

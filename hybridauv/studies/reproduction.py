@@ -88,12 +88,13 @@ class SweepJob:
         from ..control.laws import law_kinds
         from .sweep import DURATION, SPEEDS
 
-        runs = len(SPEEDS) * (len(law_kinds()) + 1)  # + the S-plane under the matched-gain reading
+        # + the S-plane under the matched-gain reading, + every law under the force units
+        runs = len(SPEEDS) * (2 * len(law_kinds()) + 1)
         steps = runs * sum(DURATION.values()) / DEFAULT_PLANT_STEP
         return steps * SECONDS_PER_PLANT_STEP + SECONDS_PER_FIGURE_PANEL
 
     def run(self, formats, relative_to) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
-        from .sweep import matched_records, run_sweep, write_sweep
+        from .sweep import force_records, matched_records, run_sweep, write_sweep
 
         timings = Timings()
         t0 = time.perf_counter()
@@ -102,9 +103,10 @@ class SweepJob:
         timings.simulation += time.perf_counter() - t0
         t0 = time.perf_counter()
         matched = matched_records(records)
+        forced = force_records()
         timings.second_reading += time.perf_counter() - t0
         t0 = time.perf_counter()
-        output = write_sweep(self.out, records, formats, relative_to, health, matched)
+        output = write_sweep(self.out, records, formats, relative_to, health, matched, forced)
         timings.figures += time.perf_counter() - t0
         return output, timings, []
 

@@ -374,12 +374,34 @@ def _section(records, claims, figure: str, health=(), readings=()) -> str:
     if readings:
         lines += ["", f"Under \"{MATCHED_READING[0]}\" the S-plane has, at each speed, the MSC's small-signal gain "
                       f"there (Ks x exp(alpha u_n^2), hybridauv.studies.readings): data `{NAME}/sweep_matched_gain.csv`."]
+    if any(name == FORCE_READING[0] for name, _, _ in readings):
+        lines += ["", f"Under \"{FORCE_READING[0]}\" every law flies with its feedback in fixed force units (its "
+                      f"authority at u*, D19) and the gain procedure's force-units constants: data "
+                      f"`{NAME}/sweep_force_units.csv`."]
     return "\n".join(lines) + "\n"
 
 
 #: The reading of the paper the sweep is also judged under (hybridauv.studies.readings);
 #: the start axis does not apply: the sweep measures steps from steady trim by design.
 MATCHED_READING = ("S-plane gain: equal small-signal gain", "S-plane gain")
+
+
+#: The feedback-units reading (hybridauv.studies.readings, D19): every law flown with its
+#: feedback in fixed force units (:func:`~hybridauv.studies.readings.force_units_controller`).
+FORCE_READING = ("feedback units: force", "feedback units")
+
+
+def force_records(vehicle_name: str = VEHICLE, speeds=SPEEDS, health: list | None = None,
+                  configs: dict | None = None) -> list[SweepRecord]:
+    """The sweep under :data:`FORCE_READING`: every law run again with its feedback in force
+    units (``configs``: law -> the authority-units controller to convert; default the shipped)."""
+    from .readings import force_units_controller
+
+    vehicle = load_vehicle(vehicle_name)
+    configs = configs or {}
+    forced = {law: force_units_controller(configs.get(law) or resolve_controller(law, vehicle), vehicle.name)
+              for law in law_kinds()}
+    return run_sweep(vehicle_name, speeds, health=health, configs=forced)
 
 
 def matched_records(records, vehicle_name: str = VEHICLE, health: list | None = None) -> list[SweepRecord]:
@@ -390,11 +412,12 @@ def matched_records(records, vehicle_name: str = VEHICLE, health: list | None = 
 
 
 def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | None = None,
-                health: list | None = None, matched=None) -> ExperimentOutput:
+                health: list | None = None, matched=None, forced=None) -> ExperimentOutput:
     """Run (unless ``records`` are given) and write the sweep into ``out / speed_sweep``;
     ``health``: the runs' health checks (computed with the runs when they are run here);
     ``matched``: the records under :data:`MATCHED_READING` (:func:`matched_records`; None:
-    the sweep is judged on the nominal reading only)."""
+    the sweep is judged on the nominal reading only); ``forced``: the records under
+    :data:`FORCE_READING` (:func:`force_records`; None: not judged under it)."""
     if records is None:
         health = []
         records = run_sweep(health=health)
@@ -408,6 +431,9 @@ def write_sweep(out: Path, records=None, formats=("png",), relative_to: Path | N
     if matched is not None:
         files.append(atomic_write_text(folder / "sweep_matched_gain.csv", sweep_csv(matched)))
         readings.append((*MATCHED_READING, sweep_claims(matched)))
+    if forced is not None:
+        files.append(atomic_write_text(folder / "sweep_force_units.csv", sweep_csv(forced)))
+        readings.append((*FORCE_READING, sweep_claims(forced)))
     figure = str((folder / "sweep.png").relative_to(relative_to)) if relative_to else "sweep.png"
     rows = _rows(records)
     return ExperimentOutput(NAME, rows, claims, files, _section(records, claims, figure, health, readings),
