@@ -12,9 +12,8 @@ from hybridauv.core.errors import ConfigError
 from hybridauv.scenarios.runner import variant_controller
 from hybridauv.scenarios.schema import load_scenario
 from hybridauv.stack.stack import ControlStack, fixed_feedback_scale, force_units_speed
-from hybridauv.studies.design import design_texts
-from hybridauv.studies.readings import (APPLY, FORCE_UNITS_DIR, READINGS_FILE, force_units_controller,
-                                        reading_axes, reading_judges)
+from hybridauv.studies.design import design
+from hybridauv.studies.readings import APPLY, READINGS_FILE, force_units_controller, reading_axes, reading_judges
 from hybridauv.vehicle.forms import load_vehicle
 
 CONTROLLED = (2, 4, 5)  # heave, pitch, yaw: the DOFs with a feedback part a speed changes
@@ -71,25 +70,31 @@ def test_force_units_speed_sets_the_fixed_scale():
     assert np.array_equal(ControlStack(v, cfg).feedback_scale(meas), stack.authority(meas))
 
 
-def test_shipped_force_units_controllers_are_the_procedures_output():
-    texts = design_texts(load_vehicle("oid1"), feedback_units="force")
-    assert sorted(texts) == sorted(p.name for p in FORCE_UNITS_DIR.glob("*.toml"))
-    for name, text in texts.items():
-        assert (FORCE_UNITS_DIR / name).read_text() == text, name
+def test_the_force_units_design_sees_the_fixed_scale():
+    """The gain procedure for force units: the rules at u* give the same surfaces; the
+    controllers say their units; the checks across speed see the fixed scale (they re-fit
+    the MSC's alpha6) and the integral's rule takes A(u*) (D19)."""
+    v = load_vehicle("oid1")
+    ours, theirs = design(v), design(v, feedback_units="force")
+    for kind in ours:
+        assert theirs[kind].controller.feedback_units == "force"
+        assert theirs[kind].controller.force_units_speed == v.vehicle.cruise_speed
+        assert ours[kind].controller.feedback_units == "authority"
+        if kind in ("msc", "splane"):  # the printed surfaces
+            assert theirs[kind].heave.k1 == ours[kind].heave.k1 and theirs[kind].yaw.k1 == ours[kind].yaw.k1
+    assert theirs["msc"].yaw.alpha != ours["msc"].yaw.alpha
+    assert theirs["splane"].heave.offset_rate > ours["splane"].heave.offset_rate  # A(u*) > the least authority
 
 
-def test_the_force_reading_takes_the_procedures_force_constants_unless_a_variant_sets_its_own():
+def test_the_force_reading_changes_the_units_only():
     v = load_vehicle("oid1")
     ours = load_controller("msc_oid1", v)
-    theirs = load_controller(FORCE_UNITS_DIR / "msc_oid1.toml", v)
-    assert theirs.controller.feedback_units == "force"
-    forced = force_units_controller(ours, "oid1")
-    assert forced.model_dump() == theirs.model_dump()
-    printed = ours.model_copy(update={"yaw": ours.yaw.model_copy(update={"alpha": 5.0})})
-    forced = force_units_controller(printed, "oid1")
-    assert forced.yaw.alpha == 5.0 and forced.controller.feedback_units == "force"
-    assert forced.pitch == theirs.pitch  # the keys it did not set: the procedure's force-units values
-    assert force_units_controller(forced, "oid1") is forced
+    forced = force_units_controller(ours)
+    assert forced.controller.feedback_units == "force" and forced.controller.force_units_speed is None
+    a, b = ours.model_dump(), forced.model_dump()
+    a["controller"].pop("feedback_units"), b["controller"].pop("feedback_units")
+    assert a == b
+    assert force_units_controller(forced) is forced
 
 
 def test_the_axis_is_declared_and_reruns_every_controlled_variant():
@@ -117,3 +122,31 @@ def test_a_bad_units_value_is_a_one_line_error(tmp_path, edit, needle):
         reading_axes(f)
     msg = str(info.value)
     assert needle in msg and str(f) in msg and "\n" not in msg
+
+
+def test_claims_are_judged_under_force_units_and_claims_csv_has_its_column(tmp_path):
+    import csv
+
+    from hybridauv.analysis.outputs import Timings, write_experiment, write_reproduction
+    from hybridauv.analysis.verdicts import VERDICTS
+    from hybridauv.scenarios.runner import run_scenario
+
+    sc = load_scenario("fig5_heading_sine").with_duration(60.0)
+    results = run_scenario(sc)
+    judges = [j for j in reading_judges() if j[0] == "feedback units: force"]
+    out = write_experiment(sc, results, tmp_path / sc.name, Timings(), (), None, judges)
+    (name, axis, claims), = out.readings
+    assert (name, axis) == ("feedback units: force", "feedback units") and len(claims) == len(sc.claims)
+    # the reading ran every variant again: each variant's heading metrics differ from the nominal ones
+    files = [p for p in (tmp_path / sc.name).iterdir() if p.name.startswith("metrics_feedback")]
+    assert len(files) == 1
+    nominal = {(r["variant"], r["dof"], r["metric"]): r["value"]
+               for r in csv.DictReader((tmp_path / sc.name / "metrics.csv").open())}
+    theirs = {(r["variant"], r["dof"], r["metric"]): r["value"] for r in csv.DictReader(files[0].open())}
+    for label in {r.label for r in results}:
+        assert any(theirs[k] != v for k, v in nominal.items() if k[0] == label and k[1] == "heading"), label
+    write_reproduction([out], tmp_path, Timings(), "# test", formats=())
+    rows = list(csv.DictReader((tmp_path / "claims.csv").open()))
+    assert len(rows) == len(sc.claims)
+    assert all(r["verdict: feedback units: force"] in VERDICTS for r in rows)
+    assert [r["verdict: feedback units: force"] for r in rows] == [c.verdict for c in claims]

@@ -24,13 +24,10 @@ from ..analysis.report import MetricRow, evaluate_claims, run_metrics
 from ..core.config import FrozenModel
 from ..core.errors import ConfigError
 
-__all__ = ["READINGS_FILE", "FORCE_UNITS_DIR", "ReadingAxis", "Reading", "reading_axes", "readings_of", "APPLY",
+__all__ = ["READINGS_FILE", "ReadingAxis", "Reading", "reading_axes", "readings_of", "APPLY",
            "matched_splane", "force_units_controller", "scenario_speed", "judge_reading", "reading_judges"]
 
 READINGS_FILE = Path(__file__).resolve().parent / "data" / "readings.toml"
-#: The gain procedure's controllers with feedback in force units (``hybridauv design VEHICLE
-#: --feedback-units force``; tests/test_readings.py checks they are its current output).
-FORCE_UNITS_DIR = Path(__file__).resolve().parent / "data" / "force_units"
 
 
 class ReadingAxis(FrozenModel):
@@ -152,31 +149,19 @@ def _splane_gain(scenario, value: str, configs: dict):
     return (scenario, rerun) if rerun else None
 
 
-def force_units_controller(cfg, vehicle_name: str):
+def force_units_controller(cfg):
     """``cfg`` with its feedback in fixed force units (D19; eq. 4 as printed adds G_hat, a
-    force, to Ks exp(alpha u^2) h(s)) and, for a law the gain procedure designs, its
-    force-units constants: each key where the procedure's force-units design
-    (:data:`FORCE_UNITS_DIR`) differs from its shipped authority-units design takes the
-    force-units value wherever ``cfg`` has the authority design's value (a variant that sets
-    a key of its own, e.g. the printed alpha6 = 5, keeps it). Without a force-units design for
-    the law and vehicle, only the units change. ``cfg`` already in force units: itself."""
-    from ..control.laws import controller_from_mapping, load_controller
-
+    force, to Ks exp(alpha u^2) h(s)): 100 % = the DOF's authority at the design speed u*
+    (``force_units_speed``, default the cruise speed), every constant kept. The gain
+    procedure's constants mean the same loop at u* in both units; away from it the force
+    units' feedback is A(u*) / A(u) times ours. (``hybridauv design --feedback-units force``
+    re-derives the constants for these units; on oid1 its design fails its own checks,
+    docs/control.md D19, so the reading does not fly it.) Already in force units: ``cfg``."""
     if cfg.controller.feedback_units == "force":
         return cfg
-    data = cfg.model_dump()
-    name = f"{cfg.kind}_{vehicle_name}"
-    forced = FORCE_UNITS_DIR / f"{name}.toml"
-    if forced.is_file():
-        ours, theirs = load_controller(name).model_dump(), load_controller(forced).model_dump()
-        for section, values in theirs.items():
-            if not isinstance(values, dict):
-                continue
-            for key, value in values.items():
-                if value != ours[section][key] and data[section][key] == ours[section][key]:
-                    data[section][key] = value
-    data["controller"]["feedback_units"] = "force"
-    return controller_from_mapping(data, f"{cfg.source} (feedback in force units, D19)")
+    out = cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"feedback_units": "force"})})
+    out._source = f"{cfg.source} (feedback in force units, D19)"
+    return out
 
 
 def _feedback_units(scenario, value: str, configs: dict):
@@ -184,8 +169,7 @@ def _feedback_units(scenario, value: str, configs: dict):
     (:func:`force_units_controller`); not applicable where no variant has a controller."""
     if value != "force":
         return None
-    vehicle_name = Path(str(scenario.scenario.vehicle)).stem  # a built-in name, or a file named after it
-    rerun = {label: force_units_controller(cfg, vehicle_name)
+    rerun = {label: force_units_controller(cfg)
              for label, cfg in configs.items() if cfg is not None and cfg.controller.feedback_units != "force"}
     return (scenario, rerun) if rerun else None
 

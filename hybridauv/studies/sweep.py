@@ -376,7 +376,7 @@ def _section(records, claims, figure: str, health=(), readings=()) -> str:
                       f"there (Ks x exp(alpha u_n^2), hybridauv.studies.readings): data `{NAME}/sweep_matched_gain.csv`."]
     if any(name == FORCE_READING[0] for name, _, _ in readings):
         lines += ["", f"Under \"{FORCE_READING[0]}\" every law flies with its feedback in fixed force units (its "
-                      f"authority at u*, D19) and the gain procedure's force-units constants: data "
+                      f"authority at u*, D19), every constant as designed: data "
                       f"`{NAME}/sweep_force_units.csv`."]
     return "\n".join(lines) + "\n"
 
@@ -399,8 +399,7 @@ def force_records(vehicle_name: str = VEHICLE, speeds=SPEEDS, health: list | Non
 
     vehicle = load_vehicle(vehicle_name)
     configs = configs or {}
-    forced = {law: force_units_controller(configs.get(law) or resolve_controller(law, vehicle), vehicle.name)
-              for law in law_kinds()}
+    forced = {law: force_units_controller(configs.get(law) or resolve_controller(law, vehicle)) for law in law_kinds()}
     return run_sweep(vehicle_name, speeds, health=health, configs=forced)
 
 
