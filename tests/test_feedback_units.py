@@ -150,3 +150,23 @@ def test_claims_are_judged_under_force_units_and_claims_csv_has_its_column(tmp_p
     assert len(rows) == len(sc.claims)
     assert all(r["verdict: feedback units: force"] in VERDICTS for r in rows)
     assert [r["verdict: feedback units: force"] for r in rows] == [c.verdict for c in claims]
+
+
+def test_the_sweep_is_judged_under_force_units(tmp_path):
+    """write_sweep's ``forced`` records: the sweep's claims judged under the reading, their
+    data written beside the nominal (records of a law better under force units flip a claim)."""
+    from hybridauv.studies.sweep import FORCE_READING, SPEEDS, SweepRecord, write_sweep
+
+    def records(msc, splane):
+        return [SweepRecord(s, law, dof, m, 100.0 * float(vals[k]), "1")  # IAE clear of the floors
+                for law, vals in (("msc", msc), ("splane", splane)) for k, s in enumerate(SPEEDS)
+                for dof in ("depth", "heading") for m in ("iae", "overshoot", "iae_distance")]
+
+    nominal = records([2.0] * 6, [1.0] * 6)
+    forced = records([1.0] * 6, [2.0] * 6)
+    out = write_sweep(tmp_path, nominal, formats=(), forced=forced)
+    (name, axis, claims), = out.readings
+    assert (name, axis) == FORCE_READING == ("feedback units: force", "feedback units")
+    assert (tmp_path / "speed_sweep" / "sweep_force_units.csv").is_file()
+    better = [i for i, c in enumerate(out.claims) if "is better" in c.claim.text and "(IAE)" in c.claim.text]
+    assert better and [(out.claims[i].verdict, claims[i].verdict) for i in better] == [("contradicted", "confirmed")] * 2
