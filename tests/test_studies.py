@@ -379,6 +379,22 @@ def test_a_run_that_loses_tracking_is_lost_not_ok():
         make_study(SCENARIO, 1, [], ["msc"], SHORT, lost_bounds={"roll": 1.0})
 
 
+def test_the_lost_bound_is_relative_to_the_task():
+    """fig7's depth sine spans 5-10 m: lost at half of it (2.5 m), not at the whole range;
+    its held speed and heading at the floors; a bound given replaces only its DOF."""
+    from hybridauv.studies.montecarlo import LOST_FLOORS, task_lost_bounds
+
+    floors = dict(LOST_FLOORS)
+    bounds = task_lost_bounds(load_scenario("fig7_depth_sine"))
+    assert bounds["depth"] == pytest.approx(2.5, rel=1e-4)
+    assert bounds["speed"] == floors["speed"] and bounds["heading"] == floors["heading"]
+    fig4 = load_scenario("fig4_speed_sine_heading")
+    span = np.ptp(fig4.reference_table(np.linspace(fig4.scenario.metrics_start, fig4.scenario.duration, 2001))[:, 0])
+    assert task_lost_bounds(fig4)["speed"] == pytest.approx(max(floors["speed"], 0.5 * span))
+    study = make_study("fig7_depth_sine", 1, [], ["msc"], None, lost_bounds={"heading": 0.5})
+    assert dict(study.lost_bounds) == pytest.approx({"depth": 2.5, "heading": 0.5, "speed": floors["speed"]}, rel=1e-4)
+
+
 def test_mass_and_buoyancy_perturbations_are_stated_in_newtons():
     """A 1 % mass change of OID-I is 4x its net buoyancy: the summary says so in newtons."""
     study = make_study(SCENARIO, 5, ["mass=normal(0, 1%)", "buoyancy=uniform(-50, 50)"], ["msc"], SHORT)

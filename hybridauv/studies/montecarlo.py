@@ -61,7 +61,7 @@ from ..vehicle.forms import load_vehicle
 from .perturbation import PerturbationSet, check_perturbations, parse_vary_options
 
 __all__ = ["RUN_OK", "RUN_SATURATED", "RUN_DIVERGED", "RUN_ERROR", "RUN_LOST", "COMPLETED",
-           "DEFAULT_LOST_BOUNDS", "DEFAULT_SATURATION_THRESHOLD", "health_counts", "unhealthy_runs",
+           "LOST_SHARE", "LOST_FLOORS", "task_lost_bounds", "DEFAULT_SATURATION_THRESHOLD", "health_counts", "unhealthy_runs",
            "MAX_TRAJECTORY_SAMPLES", "DOF_TRAJECTORY", "KEY_COLUMNS", "StudyController", "MonteCarloStudy",
            "run_seeds", "make_study", "BatchObjects", "make_batch_objects", "actuator_usage",
            "run_metrics_row", "lost_tracking", "sample_trajectory", "simulate_run", "simulate_runs", "BatchResult",
@@ -76,8 +76,13 @@ RUN_ERROR = "error"
 RUN_LOST = "lost"
 #: Statuses of runs that flew the whole duration (their metrics are summarised).
 COMPLETED = (RUN_OK, RUN_SATURATED, RUN_LOST)  # ran to the end: their metrics count
-#: Tracking lost: |error| beyond these (SI: m, rad, m/s) after metrics_start.
-DEFAULT_LOST_BOUNDS = (("depth", 5.0), ("heading", math.radians(45.0)), ("speed", 1.0))
+#: Tracking lost, relative to the task (issue 19): |error| after metrics_start beyond this
+#: share of the task's excursion in the DOF (the range its reference spans over the metrics
+#: window: fig7's depth sine 5-10 m gives 2.5 m, where a fixed 5 m was the whole range) ...
+LOST_SHARE = 0.5
+#: ... and at least these (SI: m, rad, m/s), the bound of a held DOF (a constant reference):
+#: 1 m of depth, 10 deg of heading, 0.25 m/s of speed (10 % of the 2.57 m/s cruise).
+LOST_FLOORS = (("depth", 1.0), ("heading", math.radians(10.0)), ("speed", 0.25))
 #: Default fraction of the run with a command at its limit that marks it "saturated".
 DEFAULT_SATURATION_THRESHOLD = 0.2
 def health_counts(table, labels) -> dict[str, dict[str, int]]:
@@ -139,7 +144,7 @@ class MonteCarloStudy:
     trajectory_signals: tuple[str, ...] = ("z", "u")
     trajectory_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     command_limits: dict = field(default_factory=dict)  # actuator -> (min, max)
-    lost_bounds: tuple = DEFAULT_LOST_BOUNDS  # ((dof, SI bound), ...)
+    lost_bounds: tuple = LOST_FLOORS  # ((dof, SI bound), ...): task_lost_bounds unless given
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -190,7 +195,7 @@ def _label(name: str) -> str:
 
 def make_study(scenario, seed: int, vary=(), controllers=None, duration: float | None = None,
                saturation_threshold: float = DEFAULT_SATURATION_THRESHOLD,
-               trajectory_signals=None, lost_bounds=DEFAULT_LOST_BOUNDS) -> MonteCarloStudy:
+               trajectory_signals=None, lost_bounds=None) -> MonteCarloStudy:
     """Validate everything a study needs, before any run.
 
     Parameters
@@ -210,6 +215,9 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
         Fraction (0, 1] of the run with a command at its limit that marks it saturated.
     trajectory_signals : list of str, optional
         Log signals kept for the envelopes (default: those of the scenario's panels).
+    lost_bounds : dict, optional
+        DOF -> |error| (SI) beyond which a completed run is lost; the DOFs not given get
+        :func:`task_lost_bounds` of the scenario.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if controllers:
@@ -258,8 +266,8 @@ def make_study(scenario, seed: int, vary=(), controllers=None, duration: float |
 
     act = build_actuators(vehicle)
     limits = {a.name: (float(act.cmd_min[j]), float(act.cmd_max[j])) for j, a in enumerate(vehicle.actuators)}
-    bounds = dict(DEFAULT_LOST_BOUNDS)
-    for dof, bound in dict(lost_bounds).items():
+    bounds = task_lost_bounds(sc)
+    for dof, bound in dict(lost_bounds or {}).items():
         if dof not in bounds or not bound > 0.0:
             raise ConfigError(f"lost bound {dof}={bound}: give speed, heading or depth with a bound > 0 "
                               f"(SI: m/s, rad, m)")
@@ -318,6 +326,17 @@ def run_metrics_row(study: MonteCarloStudy, entry: StudyController, log) -> dict
         for name, value in dof_metrics(study.scenario, result, dof).items():
             out[f"{dof}_{name}"] = float(value)
     return out
+
+
+def task_lost_bounds(scenario: Scenario) -> dict[str, float]:
+    """DOF -> the |error| (SI) beyond which a run lost the task: :data:`LOST_SHARE` of the
+    range the DOF's reference spans over the metrics window (the whole run if the window
+    starts after its end), at least the DOF's :data:`LOST_FLOORS`."""
+    info = scenario.scenario
+    start = info.metrics_start if info.metrics_start < info.duration else 0.0
+    refs = scenario.reference_table(np.linspace(start, info.duration, 2001))
+    spans = {"speed": np.ptp(refs[:, 0]), "heading": np.ptp(np.unwrap(refs[:, 1])), "depth": np.ptp(refs[:, 2])}
+    return {dof: max(floor, LOST_SHARE * float(spans[dof])) for dof, floor in LOST_FLOORS}
 
 
 def lost_tracking(study: MonteCarloStudy, log) -> str | None:
