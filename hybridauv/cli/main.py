@@ -669,7 +669,7 @@ def reproduce_cmd(out, duration, formats, progress, strict):
 @click.option("--lost-bound", "lost_bound", multiple=True, metavar="DOF=VALUE",
               help="a completed run whose |error| exceeds this after metrics_start is 'lost' "
                    "(depth m, speed m/s, heading rad or with a 'deg' suffix; default: half the range the "
-                   "DOF's reference spans over the metrics window, at least depth=1, heading=10deg, "
+                   "DOF's reference spans over the metrics window, at least depth=2, heading=10deg, "
                    "speed=0.25; repeatable)")
 @click.option("--saturation-threshold", type=float, default=0.2, show_default=True,
               help="fraction of the run with a command at its limit that marks a run 'saturated'")

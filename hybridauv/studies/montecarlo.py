@@ -81,8 +81,9 @@ COMPLETED = (RUN_OK, RUN_SATURATED, RUN_LOST)  # ran to the end: their metrics c
 #: window: fig7's depth sine 5-10 m gives 2.5 m, where a fixed 5 m was the whole range) ...
 LOST_SHARE = 0.5
 #: ... and at least these (SI: m, rad, m/s), the bound of a held DOF (a constant reference):
-#: 1 m of depth, 10 deg of heading, 0.25 m/s of speed (10 % of the 2.57 m/s cruise).
-LOST_FLOORS = (("depth", 1.0), ("heading", math.radians(10.0)), ("speed", 0.25))
+#: 2 m of depth (about two hull diameters), 10 deg of heading, 0.25 m/s of speed (10 % of the
+#: 2.57 m/s cruise).
+LOST_FLOORS = (("depth", 2.0), ("heading", math.radians(10.0)), ("speed", 0.25))
 #: Default fraction of the run with a command at its limit that marks it "saturated".
 DEFAULT_SATURATION_THRESHOLD = 0.2
 def health_counts(table, labels) -> dict[str, dict[str, int]]:
