@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import typing
@@ -154,8 +155,14 @@ def _plugin_env(tmp_path: Path) -> dict:
     (dist / "entry_points.txt").write_text(f"[{laws.ENTRY_POINT_GROUP}]\nsatp = satp_law\n")
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(site)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    # The plug-in's kernels and the stack compiled for its gains stay out of the suite's cache.
-    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba_cache")
+    # The plug-in's kernels and the stack compiled for its gains stay out of the suite's cache:
+    # the commands get a copy of it (the built-in kernels load instead of compiling again,
+    # about 2 of this test's 3.5 min), and write only to the copy.
+    cache = tmp_path / "numba_cache"
+    suite_cache = os.environ.get("NUMBA_CACHE_DIR")
+    if suite_cache and Path(suite_cache).is_dir():
+        shutil.copytree(suite_cache, cache)
+    env["NUMBA_CACHE_DIR"] = str(cache)
     env["MPLBACKEND"] = "Agg"
     return env
 

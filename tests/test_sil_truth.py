@@ -90,27 +90,28 @@ def test_the_recorder_streams_its_memory_stays_bounded(tmp_path):
             rec.receive("measurement", encode("measurement", {"seq": k, "stamp": 0.1 * k, "eta": [0.1 * k] * 6,
                                                              "nu": [1.0] * 6, "actuator_feedback": feedback}))
 
-    feed(0, 2000)  # the writer's buffers and the first chunks
+    warm, traced = 2000, 6000  # tracemalloc makes every message ~10x slower: enough to tell 40 B from 3.5 kB
+    feed(0, warm)  # the writer's buffers and the first chunks
     tracemalloc.start()
     try:
         before = tracemalloc.get_traced_memory()[0]
-        feed(2000, 20000)
+        feed(warm, traced)
         grown = tracemalloc.get_traced_memory()[0] - before
     finally:
         tracemalloc.stop()
     path = rec.close()
-    assert rec.written == 3 * 22000  # each measurement with its tf and pose
+    assert rec.written == 3 * (warm + traced)  # each measurement with its tf and pose
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
         chunks = len(make_reader(f).get_summary().chunk_indexes)
     # what grows is MCAP's chunk index (kept for the file's summary): < 1 kB per 32 KiB chunk,
     # and < 40 bytes per measurement received, against ~3.5 kB before
-    assert grown < 1024 * chunks and grown < 40 * 20000, (grown, chunks)
+    assert grown < 1024 * chunks and grown < 40 * traced, (grown, chunks)
     from hybridauv.sil.readback import read_recorded_run
 
     run = read_recorded_run(path, "sil", [f"a{j}" for j in range(7)])
-    assert run.measurements.stamp.size == 22000 and run.measurements.feedback[5, 6] == 7.0
+    assert run.measurements.stamp.size == warm + traced and run.measurements.feedback[5, 6] == 7.0
     assert run.measurements.state[100, 2] == pytest.approx(10.0)
 
 
