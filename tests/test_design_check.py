@@ -216,23 +216,36 @@ def _stretched(folder: Path) -> Path:
 
 
 #: The failed checks docs/control.md ("What the shipped designs do") states, by vehicle:
-#: (law, DOF, step (3 significant digits), speed m/s). The stretched REMUS: its printed yaw
-#: gains on a longer hull at 1.2 m/s settle a 10 deg step 2.5 % past the limit (the hull's yaw
-#: damping dominates: the loop is overdamped there, damping 1.45). REMUS 100 in matrix form:
-#: with its surge placed on the propeller's 1 s lag (modulus optimum) every loop is stable
-#: with its margins, but the speed steps at 1.19-2.42 m/s settle in 13-24 s against their
-#: 10.5-11 s limits (the PI's zero sits on the hull's slowest pole, at 0.887 m/s: at speed it
-#: leaves a slow tail), the 10 deg heading step at 0.887 m/s is overdamped as the stretched
-#: REMUS's (23.5-26.1 s against 23.2 s), and the MSC's 1 m depth step at 0.887 m/s takes
-#: 134 s against 120 s (no integral, k15 x0.761 for the top speed's gain margin).
+#: (law, DOF, step (3 significant digits), speed m/s). REMUS 100 in matrix form: with its
+#: surge placed on the propeller's 1 s lag (modulus optimum) every loop is stable with its
+#: margins, but the speed steps at 1.19-2.42 m/s settle in 13-24 s against their 10.5-11 s
+#: limits (the PI's zero sits on the hull's slowest pole, at 0.887 m/s: at speed it leaves a
+#: slow tail), and the MSC's 1 m depth step at 0.887 m/s takes 134 s against 120 s (no
+#: integral, k15 x0.761 for the top speed's gain margin).
 STATED_FAILURES = {
-    "stretched": {("splane", "heading", 10.0, 1.2), ("pid", "heading", 10.0, 1.2)},
-    "remus100_matrix": {("splane", "heading", 10.0, 0.887), ("msc", "heading", 10.0, 0.887),
-                        ("pid", "heading", 10.0, 0.887), ("msc", "depth", 1.0, 0.887)}
+    "remus100_matrix": {("msc", "depth", 1.0, 0.887)}
     | {(law, "speed", step, u) for law in ("splane", "msc")
        for step, u in ((0.239, 1.19), (0.3, 1.5), (0.392, 1.96), (-0.483, 2.42))}
     | {("pid", "speed", step, u) for step, u in ((0.3, 1.5), (0.392, 1.96), (-0.483, 2.42))},
 }
+
+
+def test_yaw_error_weight_is_raised_only_where_the_hull_damping_dominates(tmp_path):
+    """The stretched REMUS at 1.2 m/s: the S-plane's heading loop is overdamped (damping 1.45,
+    the hull's N_r against the printed k26) and a 10 deg step crept in for 26.5 s against its
+    25.9 s limit; the procedure raises the yaw's error weight (error_scale < 1) as far as the
+    margins allow, and the step passes. OID-I, REMUS 100 and NPS AUV II keep the rule's 1."""
+    v = load_vehicle(_stretched(tmp_path))
+    notes = []
+    maps = design_mappings(v, notes=notes)
+    assert 0.4 < maps["splane"]["yaw"]["error_scale"] < 0.7
+    assert maps["pid"]["yaw"]["error_scale"] == maps["splane"]["yaw"]["error_scale"]
+    assert [n for n in notes if n.startswith("yaw error_scale")]
+    cfg = controller_from_mapping(maps["splane"])
+    row = step_check(v, cfg, ControlStack(v, cfg), _Hull(v), "heading", 10.0, 1.2, vehicle_facts(v).top_speed)
+    assert row.passed, row.reason
+    for name in ("oid1", "remus100", "nps_auv2"):
+        assert design_mappings(load_vehicle(name))["splane"]["yaw"]["error_scale"] == 1.0
 
 
 def _rounded(value):

@@ -448,6 +448,7 @@ def design_mappings(vehicle, design_speed: float | None = None,
     inputs = _fit_pitch_stiffness(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_accumulation_time(vehicle, facts, inputs, factors, hull, notes)
     inputs = _fit_rate_scales(vehicle, facts, inputs, hull, notes)
+    inputs = _fit_yaw_error_scale(vehicle, facts, inputs, hull, notes)
     _weigh_integral_rate(vehicle, facts, inputs, hull, notes)
     out = {}
     for kind in law_kinds():
@@ -713,6 +714,57 @@ def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: li
                      f"{first.speed:.3g} m/s ({first.reason}); {chosen:.3g} is the largest that passes at every "
                      f"checked speed")
     return inputs
+
+
+def _fit_yaw_error_scale(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
+    """WORK IN PROGRESS (not landed): the yaw's error normalisation (error_scale, D17) where
+    the hull's yaw damping dominates. At a checked speed where the S-plane's sampled
+    small-signal heading loop is overdamped (damping > 1: the heading creeps in on the slow
+    real pole) and its smallest checked heading step settles later than the design target's
+    share of its settling limit, the error weight is raised to make that loop critically
+    damped (error_scale = 1 / damping^2), then lowered (bisection) to the largest weight that
+    keeps the design target's margins at every checked speed."""
+    law = law_module("splane") if "splane" in law_kinds() else None
+    d = inputs["yaw"]
+    if law is None or not (facts.allocation["yaw"]["thrusters"] or facts.allocation["yaw"]["surfaces"]):
+        return inputs
+
+    def config(scale):
+        return _splane_config(vehicle, facts, dict(inputs, yaw=d._replace(base=dict(d.base, error_scale=scale))))
+
+    base = config(1.0)
+    points = _loop_points(vehicle, base, facts, hull)
+    period = float(base.controller.control_period)
+    step = math.radians(min(FULL_GRID.heading_steps_deg))
+    i = DOF_INDEX["yaw"]
+    worst = 1.0
+    for u, auth, lin in points:
+        rows = loop_check(vehicle, base, u, hull, dofs=("yaw",), authority=auth, lin=lin)
+        if not rows or not rows[0].damping > 1.0:
+            continue
+        limit = settling_limit("heading", step, u, hull, auth, base)
+        mass, damping, stiffness = lin["yaw"]
+        y = loop_step_response(mass, damping, stiffness, _lag(vehicle, base, "yaw", u),
+                               loop_gains(base, "yaw", u, float(auth[i])), period,
+                               period * math.ceil(3.0 * limit / period))
+        outside = np.flatnonzero(np.abs(y - 1.0) > SPECS.settling_band)
+        settled = period * (outside[-1] + 1) if outside.size else 0.0
+        if settled > DESIGN_TARGET.settling_share * limit:
+            worst = max(worst, rows[0].damping)
+    if worst <= 1.0:
+        return inputs
+    target = 1.0 / worst ** 2
+
+    def passes(scale):
+        return _first_loop_failure(vehicle, config(scale), points, "yaw", hull) is None
+
+    chosen = target if passes(target) else _rounded(_boundary(passes, 1.0, target), passes)
+    if chosen >= 1.0:
+        return inputs
+    notes.append(f"yaw error_scale = {chosen:.3g} (rule: 1): the heading loop is overdamped (damping {worst:.3g}: the "
+                 f"hull's yaw damping dominates) and its small-signal step settles late; {chosen:.3g} "
+                 f"{'makes it critically damped' if chosen == target else 'is the largest weight that keeps the margins'}")
+    return dict(inputs, yaw=d._replace(base=dict(d.base, error_scale=chosen)))
 
 
 def _weigh_integral_rate(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> None:
