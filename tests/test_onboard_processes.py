@@ -355,8 +355,11 @@ def test_the_readme_bench_shows_the_vehicle_state_on_both_terminals():
     onboard = _hybridauv("onboard", "--controller", "msc", "--scenario", "fig7_depth_sine", "--listen", _ep(port))
     obs = Observer("oid1", port)  # --id defaults to the vehicle
     try:
-        # ~4 s of real time after the start-up (imports, the kernels from the numba cache)
-        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 4.0, timeout=2 * WAIT)
+        # after the start-up (imports, the kernels from the numba cache; on a loaded machine the
+        # node may start in its safe mode and resume), 3.5 s of real time under control: each
+        # terminal has said its state in control at least twice (a status line a wall second)
+        first = obs.wait_for("command", lambda m: m["mode"] == "control", timeout=2 * WAIT)
+        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= first["stamp"] + 3.5)
         sim.send_signal(signal.SIGINT)
         said_sim, _ = sim.communicate(timeout=WAIT)
         onboard.send_signal(signal.SIGINT)
