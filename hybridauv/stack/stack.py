@@ -108,6 +108,8 @@ __all__ = ["ControlStack", "ControlArrays", "build_control_arrays", "stack_layou
 FEEDBACK_AUTHORITY = 0
 FEEDBACK_FORCE = 1
 FEEDBACK_UNITS = {"authority": FEEDBACK_AUTHORITY, "force": FEEDBACK_FORCE}
+# The `[switching] mode` names of the config, mapped once to the kernel's flags.
+SWITCH_MODES = {"smooth": SWITCH_SMOOTH, "hard": SWITCH_HARD}
 
 FLAG_MEASUREMENT_INVALID = 1
 FLAG_REFERENCE_INVALID = 2
@@ -186,7 +188,7 @@ def fixed_feedback_scale(vehicle, cfg: ControllerBase) -> np.ndarray:
     thr, srf = allocation_masks(vehicle, cfg.allocation)
     sw = cfg.switching
     u = force_units_speed(vehicle, cfg)
-    eps = _switching_weight_kernel(u, float(sw.u1), float(sw.u2), SWITCH_SMOOTH if sw.mode == "smooth" else SWITCH_HARD,
+    eps = _switching_weight_kernel(u, float(sw.u1), float(sw.u2), SWITCH_MODES[sw.mode],
                                    float(sw.switch_speed))
     nu_r = np.zeros(6)
     nu_r[0] = u
@@ -213,7 +215,7 @@ def build_control_arrays(vehicle, cfg: ControllerBase, fault_tolerant: bool = Fa
     return ControlArrays(
         gains=law.gains(cfg), period=float(cfg.controller.control_period),
         u_ref=float(cfg.controller.reference_speed),
-        switch_mode=SWITCH_SMOOTH if sw.mode == "smooth" else SWITCH_HARD,
+        switch_mode=SWITCH_MODES[sw.mode],
         u1=float(sw.u1), u2=float(sw.u2), u_switch=float(sw.switch_speed),
         mu=float(g.mu), max_pitch=float(g.max_pitch), min_speed=float(g.min_speed),
         pitch_by_eps=int(g.scale_by_switching),
