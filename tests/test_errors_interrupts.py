@@ -236,3 +236,64 @@ def test_a_first_run_says_it_compiles_and_ctrl_c_during_the_compile_exits_130(tm
     assert proc.returncode == ExitCode.INTERRUPTED, rest
     assert lines == ["interrupted while compiling kernels (nothing written; the next run compiles again)"], rest
     assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
+
+
+class _SignalsInItsFinaliser:
+    """An object whose ``__del__`` receives a Ctrl-C, as a Dask Future's does when the signal
+    lands while a study's loop drops one."""
+
+    def __del__(self):
+        signal.raise_signal(signal.SIGINT)
+
+
+def _ignored_in_finalisers(monkeypatch) -> list:
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda hook_args: seen.append(hook_args.exc_type))
+    return seen
+
+
+def test_python_drops_a_ctrl_c_that_lands_in_a_finaliser(monkeypatch):
+    """The failure NotInFinalisers exists for, on Python's own handler: the KeyboardInterrupt
+    raised inside ``__del__`` is printed and dropped, and the program goes on."""
+    seen = _ignored_in_finalisers(monkeypatch)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        obj = _SignalsInItsFinaliser()
+        del obj  # no exception reaches this frame
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert seen == [KeyboardInterrupt]
+
+
+def test_a_ctrl_c_deferred_by_a_finaliser_stops_the_next_step_of_a_study(monkeypatch):
+    """Wrapped (the CLI's handlers), the signal is kept, not dropped, and the executor's next
+    step raises it: a study stops instead of running on (a ``tune`` once did for 20 min)."""
+    from hybridauv.core.interrupts import NotInFinalisers, deliver_deferred
+    from hybridauv.studies.execution import SerialExecutor
+
+    seen = _ignored_in_finalisers(monkeypatch)
+    calls = []
+
+    def job(shared, n):
+        calls.append(n)
+        if n == 1:
+            obj = _SignalsInItsFinaliser()
+            del obj
+        return n
+
+    previous = signal.signal(signal.SIGINT, NotInFinalisers(signal.default_int_handler))
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            for _ in SerialExecutor().map_unordered(job, None, [(n,) for n in range(5)]):
+                pass
+        deliver_deferred()  # delivered once: nothing left
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert seen == [] and calls == [0, 1]
+    # outside a finaliser the wrapped handler acts at once, as Python's does
+    previous = signal.signal(signal.SIGINT, NotInFinalisers(signal.default_int_handler))
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, previous)

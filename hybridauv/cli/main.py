@@ -25,7 +25,7 @@ from ..core.checks import (
     positive_number,
 )
 from ..core.errors import ClusterUnreachable, ConfigError, ExitCode, RunInterrupted, SimulationDiverged
-from ..core.interrupts import stop_on_sigterm
+from ..core.interrupts import NotInFinalisers, stop_on_sigterm
 from ..control.laws import law_kinds
 from .common import echo_health, exit_if_unhealthy
 from .common import fail as _fail
@@ -114,8 +114,11 @@ class _Group(click.Group):
         sys.exit(code if isinstance(code, int) else 0)
 
     def invoke(self, ctx):
-        # SIGTERM stops a command as Ctrl-C does (exit 130, what was computed so far kept).
-        signal.signal(signal.SIGTERM, stop_on_sigterm)
+        # SIGTERM stops a command as Ctrl-C does (exit 130, what was computed so far kept);
+        # neither is lost when it lands in a finaliser (core/interrupts.py, NotInFinalisers).
+        previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, NotInFinalisers(stop_on_sigterm))}
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, NotInFinalisers(signal.default_int_handler))
         from ..simulation.warmup import compile_notices
 
         try:
@@ -141,6 +144,9 @@ class _Group(click.Group):
                 raise
             _fail(f"internal error ({type(err).__name__}: {err}); please report it with the command line",
                   ExitCode.INTERNAL)
+        finally:  # a command run in-process (a test, a notebook) leaves the handlers as it found them
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
 
 @click.group(cls=_Group)
@@ -490,7 +496,7 @@ def robustness_cmd(vehicles, seed, experiments, duration, constants, workers, sc
         what = "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted"
         _fail(f"{what}; nothing written", ExitCode.INTERRUPTED)
 
-    previous = {sig: signal.signal(sig, stop_now) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, NotInFinalisers(stop_now)) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         with open_executor(workers, scheduler) as executor:
             click.echo(f"robustness: {n_tasks} settings ({vehicles} vehicles) x {len(scenarios)} experiments"

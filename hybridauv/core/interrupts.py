@@ -16,7 +16,7 @@ import threading
 from contextlib import contextmanager
 
 __all__ = ["CHUNK_PLANT_STEPS", "InterruptFlag", "stop_on_sigterm", "sigint_flag", "die_with_parent",
-           "DIE_WITH_ENV", "die_with_parent_if_asked"]
+           "DIE_WITH_ENV", "die_with_parent_if_asked", "NotInFinalisers", "deliver_deferred", "handler_below"]
 
 #: Plant steps per chunk of a jitted loop: ~0.1 s of wall time at ~500k steps/s, so a
 #: Ctrl-C is acted on within a fraction of a second.
@@ -47,6 +47,58 @@ def stop_on_sigterm(signum, frame):
     raise KeyboardInterrupt("terminated (SIGTERM)")
 
 
+class NotInFinalisers:
+    """A signal handler that is never lost in a finaliser.
+
+    Python ignores an exception raised in a ``__del__`` (it prints "Exception ignored in"
+    and goes on), and a signal's handler runs in whatever Python code the main thread is
+    executing when the signal arrives. A handler that stops the process by raising
+    (KeyboardInterrupt, SystemExit) therefore loses the signal when it lands in a
+    finaliser: a Dask ``Future``'s ``__del__`` runs after every result of a study's loop,
+    and a Ctrl-C to ``tune`` once went unheeded for 20 min that way. Wrapped in this, the
+    handler is called at once anywhere else; inside a ``__del__`` the signal is only
+    recorded, and :func:`deliver_deferred`, which the studies' loops call between steps,
+    calls the handler then, in ordinary code.
+    """
+
+    def __init__(self, handler):
+        self.handler = handler
+
+    def __call__(self, signum, frame):
+        if _in_finaliser(frame):
+            _DEFERRED.append((self.handler, signum))
+            return
+        self.handler(signum, frame)
+
+
+# Signals and their handlers belong to the process, so does the record of the signals a
+# finaliser deferred (main thread only: only it runs Python's signal handlers).
+_DEFERRED: list = []
+
+
+def _in_finaliser(frame) -> bool:
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def deliver_deferred() -> None:
+    """Call the handler of every signal :class:`NotInFinalisers` deferred (it raises as the
+    handler does: KeyboardInterrupt for Ctrl-C); nothing if none was, or off the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    while _DEFERRED:
+        handler, signum = _DEFERRED.pop(0)
+        handler(signum, None)
+
+
+def handler_below(handler):
+    """The handler a :class:`NotInFinalisers` wraps (``handler`` itself if it wraps none)."""
+    return handler.handler if isinstance(handler, NotInFinalisers) else handler
+
+
 @contextmanager
 def sigint_flag():
     """Record SIGINT in the yielded :class:`InterruptFlag` instead of raising.
@@ -68,7 +120,7 @@ def sigint_flag():
     record.records_only = True  # acted on between chunks: a compile's guard stops at once instead (warmup.py)
 
     signals = [signal.SIGINT]
-    if signal.getsignal(signal.SIGTERM) is stop_on_sigterm:
+    if handler_below(signal.getsignal(signal.SIGTERM)) is stop_on_sigterm:
         signals.append(signal.SIGTERM)
     previous = {sig: signal.signal(sig, record) for sig in signals}
     try:

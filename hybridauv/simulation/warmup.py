@@ -26,6 +26,7 @@ from typing import Callable
 import numpy as np
 
 from ..core.errors import ExitCode
+from ..core.interrupts import handler_below
 
 __all__ = ["warmup", "FIRST_RUN_COMPILE_SECONDS", "compile_notices"]
 
@@ -115,7 +116,7 @@ class _CompileNotice:
             return
         self.pushed = False
         under = self.unders.pop()
-        if self.below is signal.default_int_handler:
+        if handler_below(self.below) is signal.default_int_handler:
             return  # stays over Python's handler (class doc)
         if signal.getsignal(signal.SIGINT) == self._on_signal:
             signal.signal(signal.SIGINT, self.below)
@@ -130,7 +131,7 @@ class _CompileNotice:
     def _on_signal(self, signum, frame) -> None:
         below = self.below
         compiling = self.depth > 0 or time.perf_counter() - self.last_end < COMPILE_GAP_SECONDS
-        raises_or_records = (below is signal.default_int_handler or not callable(below)
+        raises_or_records = (handler_below(below) is signal.default_int_handler or not callable(below)
                              or getattr(below, "records_only", False))
         if compiling and raises_or_records:
             self.write("interrupted while compiling kernels (nothing written; the next run compiles again)")

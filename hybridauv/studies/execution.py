@@ -26,6 +26,7 @@ import warnings
 from contextlib import contextmanager
 
 from ..core.errors import ClusterUnreachable, ConfigError
+from ..core.interrupts import deliver_deferred
 
 __all__ = ["DEFAULT_CONNECT_TIMEOUT", "SerialExecutor", "WarmupPlugin", "DaskExecutor", "connect",
            "local_cluster", "open_executor"]
@@ -42,6 +43,7 @@ class SerialExecutor:
 
     def map_unordered(self, fn, shared, jobs):
         for job in jobs:
+            deliver_deferred()  # a Ctrl-C that landed in a finaliser stops here
             try:
                 out = fn(shared, *job)
             except Exception as err:  # recorded by the caller, does not stop the study
@@ -104,6 +106,9 @@ class DaskExecutor:
                 except Exception as err:  # a lost worker after retries, a pickling failure...
                     out = err
                 fut.release()
+                # A Future's __del__ runs here and at every step: a Ctrl-C that landed in one
+                # was deferred (core/interrupts.py, NotInFinalisers) and stops the study now.
+                deliver_deferred()
                 yield job, out
         finally:
             for fut in futures:

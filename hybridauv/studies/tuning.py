@@ -45,6 +45,7 @@ from ..core.state import CONTROLLED_DOFS
 from ..core.config import FrozenModel, toml_document
 from ..core.errors import ConfigError
 from ..core.files import atomic_write
+from ..core.interrupts import deliver_deferred
 from .montecarlo import COMPLETED, MonteCarloStudy, make_study, run_seeds, simulate_runs
 
 __all__ = ["DOF_SECTIONS", "TuneCost", "run_cost", "GainRange", "parse_gains", "with_gains",
@@ -311,6 +312,7 @@ def run_tuning(setup: TuneSetup, executor, progress: bool = True) -> TuneResult:
     interrupted, got, trials = "", {}, []
     try:
         while len(results) < setup.budget:
+            deliver_deferred()  # a Ctrl-C that landed in a finaliser (core/interrupts.py) stops here
             n = min(setup.batch, setup.budget - len(results))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
