@@ -16,7 +16,7 @@ from click.testing import CliRunner
 
 from hybridauv.analysis.health import run_health
 from hybridauv.cli.main import main
-from hybridauv.control.laws import controller_from_mapping, law_module
+from hybridauv.control.laws import controller_from_mapping, law_module, load_controller
 from hybridauv.core.errors import ExitCode
 from hybridauv.scenarios.runner import dof_actuators
 from hybridauv.actuators.models import command_limits
@@ -25,8 +25,9 @@ from hybridauv.simulation.trim import trimmed_start
 from hybridauv.stack.stack import ControlStack
 from hybridauv.studies.design import design, design_inputs, design_mappings, vehicle_facts
 from hybridauv.studies.design_check import (FULL_GRID, REDUCED_GRID, START_DEPTH, _Hull, authority_at,
-                                            check_design, hull_linearisation, loop_check, loop_step_response,
-                                            speed_grid, step_check)
+                                            check_design, hull_linearisation, loop_check, loop_gains,
+                                            loop_lag_sum, loop_step_response, settling_limit, speed_grid, step_check,
+                                            surge_step_response)
 from hybridauv.vehicle.forms import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -216,17 +217,14 @@ def _stretched(folder: Path) -> Path:
 
 
 #: The failed checks docs/control.md ("What the shipped designs do") states, by vehicle:
-#: (law, DOF, step (3 significant digits), speed m/s). REMUS 100 in matrix form: with its
-#: surge placed on the propeller's 1 s lag (modulus optimum) every loop is stable with its
-#: margins, but the speed steps at 1.19-2.42 m/s settle in 13-24 s against their 10.5-11 s
-#: limits (the PI's zero sits on the hull's slowest pole, at 0.887 m/s: at speed it leaves a
-#: slow tail), and the MSC's 1 m depth step at 0.887 m/s takes 134 s against 120 s (no
-#: integral, k15 x0.761 for the top speed's gain margin).
+#: (law, DOF, step (3 significant digits), speed m/s). REMUS 100 in matrix form: the MSC's 1 m
+#: depth step at 0.887 m/s, the lowest speed where its fins hold the 15 deg pitch limit at
+#: all: the MSC has no integral in pitch (eq. 7's G_hat is a constant), its proportional
+#: pitch stiffness there is below the righting moment's slope, the pitch follows well under
+#: half of theta_d and the depth creeps in (k15 is capped by the top speed's gain margin,
+#: and exp(alpha u_n^2) >= 1 can only raise the gain with speed).
 STATED_FAILURES = {
-    "remus100_matrix": {("msc", "depth", 1.0, 0.887)}
-    | {(law, "speed", step, u) for law in ("splane", "msc")
-       for step, u in ((0.239, 1.19), (0.3, 1.5), (0.392, 1.96), (-0.483, 2.42))}
-    | {("pid", "speed", step, u) for step, u in ((0.3, 1.5), (0.392, 1.96), (-0.483, 2.42))},
+    "remus100_matrix": {("msc", "depth", 1.0, 0.887)},
 }
 
 
@@ -290,3 +288,60 @@ def test_cli_design_shows_its_work_and_fails_with_one_line(tmp_path):
     assert "a test checks" not in header and "design_report.md" in header
     res = CliRunner().invoke(main, ["design", str(vehicle), "--out", str(out), "--accept-failures"])
     assert res.exit_code == 0 and "warning:" in res.stderr and "fails its" in res.stderr
+
+
+def _matrix_with_propeller_lag(folder: Path, lag: float):
+    text = (ROOT / "hybridauv/vehicle/data/remus100_matrix.toml").read_text()
+    old = "time_constant = 1.0  # s (PythonVehicleSimulator T_n)"
+    assert text.count(old) == 1
+    path = folder / f"remus_lag_{lag:g}.toml"
+    path.write_text(text.replace(old, f"time_constant = {lag}"))
+    return load_vehicle(path)
+
+
+def test_settling_limit_counts_the_actuator_lag_and_the_control_period(tmp_path):
+    """The settling limit of a speed step is 5 (t_min + T_sigma + max(m / D, 4 T, 2 T_sigma)),
+    T_sigma = the propeller's lag + T / 2 (docs/control.md "Checks"): REMUS 100 in matrix
+    form at 2.42 m/s (hull 1.07 s) with its 1 s rpm lag against the same hull without it
+    differs by 5 x ((1.25 - 0.25) + (2.5 - 2.0)) = 7.5 s; the heading's limit by the rudder's
+    lag alone."""
+    cfg = load_controller("splane_remus100")
+    lagged, instant = _matrix_with_propeller_lag(tmp_path, 1.0), _matrix_with_propeller_lag(tmp_path, 0.0)
+    u, du = 2.42, -0.2 * 2.42
+    limits = {}
+    for name, v in (("lagged", lagged), ("instant", instant)):
+        hull = _Hull(v)
+        auth = authority_at(ControlStack(v, cfg), u)
+        limits[name] = (settling_limit("speed", du, u, hull, auth, cfg),
+                        settling_limit("heading", math.radians(10.0), u, hull, auth, cfg))
+        mass, damping, _ = hull_linearisation(hull, u)["surge"]
+        t_sigma = loop_lag_sum(v, cfg, "surge", u)
+        own = float(mass[0, 0] / damping[0, 0])
+        expected = 5.0 * (float(hull.M[0, 0]) * abs(du) / auth[0] + t_sigma + max(own, 2.0, 2.0 * t_sigma))
+        assert limits[name][0] == pytest.approx(expected, rel=1e-9)
+        assert t_sigma == pytest.approx({"lagged": 1.25, "instant": 0.25}[name])
+    assert own < 2.0
+    assert limits["lagged"][0] - limits["instant"][0] == pytest.approx(7.5, rel=1e-6)
+    assert limits["lagged"][1] == pytest.approx(limits["instant"][1], rel=1e-9)
+
+
+def test_the_lagged_surge_pi_settles_speed_steps_at_the_top_of_the_envelope():
+    """REMUS 100 in matrix form: a PI of constant gains placed by the modulus optimum at the
+    slowest hull pole (0.887 m/s) left a slow real pole at speed (the 1.96 and 2.42 m/s steps
+    settled in 24.1 s, overdamped); the PI searched over the checked speeds settles them
+    within their limits, and its sampled small-signal step predicts the simulated one."""
+    v = load_vehicle("remus100_matrix")
+    cfg = design(v)["splane"]
+    facts = vehicle_facts(v)
+    hull = _Hull(v)
+    stack = ControlStack(v, cfg)
+    for u in facts.check_speeds[-2:]:
+        row = step_check(v, cfg, stack, hull, "speed", 0.2, u, facts.top_speed)
+        assert row.passed, f"{u:.3g} m/s: {row.reason}"
+        assert row.settling_time < 0.9 * row.settling_limit
+        mass, damping, _ = hull_linearisation(hull, u)["surge"]
+        gains = loop_gains(cfg, "surge", u, float(authority_at(stack, u)[0]))
+        y = surge_step_response(mass, damping, 1.0, gains, 0.5, 3.0 * row.settling_limit)
+        outside = np.flatnonzero(np.abs(y - 1.0) > 0.05)
+        predicted = 0.5 * (outside[-1] + 1)
+        assert predicted == pytest.approx(row.settling_time, rel=0.35), (predicted, row.settling_time)

@@ -47,13 +47,13 @@ from ..core.state import ACTUATORS_START, CONTROLLED_DOFS, NU_START
 from ..stack.stack import ControlStack
 from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
 from .design_check import (DESIGN_TARGET, FULL_GRID, SPECS, authority_at, hull_linearisation, loop_check,
-                           loop_gains, loop_step_response, settling_limit, speed_grid, top_speed, _guidance_weight,
-                           _Hull, _lag)
+                           loop_gains, loop_margins, loop_step_response, loop_verdict, settling_limit, speed_grid,
+                           surge_step_response, top_speed, _guidance_weight, _Hull, _lag)
 from .tuning import controller_to_toml
 
 __all__ = ["PAPER", "MAX_PITCH_DEG", "MIN_GUIDANCE_SPEED", "INTEGRAL_DECADE", "INTEGRAL_DOFS", "INTEGRAL_GATE_SHARE",
            "STIFFNESS_RATIO", "LINEAR_H", "MIN_SHARE", "DOF_INDEX", "DerivedFactors", "VehicleFacts",
-           "vehicle_facts", "surfaces", "surge_rate_scale", "surge_lag", "lagged_surge_gains", "design_inputs", "design_mappings", "design",
+           "vehicle_facts", "surfaces", "surge_rate_scale", "surge_lag", "lagged_surge_gains", "SURGE_GRID_STEPS", "SURGE_TARGET_OVERSHOOT", "design_inputs", "design_mappings", "design",
            "design_texts", "write_design", "design_command", "guidance_gain",
            "PITCH_LIMIT_ERROR"]
 
@@ -625,22 +625,72 @@ def surge_lag(vehicle, facts: VehicleFacts) -> float:
     return max(lags) if lags else 0.0
 
 
-def lagged_surge_gains(facts: VehicleFacts, lag: float, period: float) -> tuple[float, float]:
-    """(T_acc s, R m/s^2) of the accumulated surge law placed by the modulus optimum on the
-    loop that includes the actuator's lag: the small lags lumped into T_sigma = lag + period / 2
-    (the zero-order hold's half period), the PI's zero on the hull's slowest surge pole
-    (T_i = m_x / D_x at the lowest checked speed, the largest over the envelope) and
-    Kp = m_x / (2 T_sigma), so that the open loop is about 1 / (2 T_sigma s (1 + T_sigma s)):
-    phase margin ~63 deg, crossover 1 / (2 T_sigma). The accumulated law linearised
-    (:func:`surge_rate_scale`) is the PI Kp = c k21 / R, Ki = c k11, c = Ks1 F / (200 T_acc):
-    T_acc = Ks1 F k11 / (200 Ki), R = (k21 / k11) / T_i."""
+#: The lagged surge PI's search grid (:func:`lagged_surge_gains`): Kp from 1/4 to 4 x the
+#: modulus optimum's m_x / (2 T_sigma), T_i from 1/4 to 2 x the hull's slowest surge time
+#: constant, each in this many geometric steps.
+SURGE_GRID_STEPS = 25
+#: Largest small-signal overshoot of a speed step the lagged surge PI may have at any checked
+#: speed: a second-order loop with the design target's 55 deg phase margin overshoots by
+#: about 15 % (the target's margin stands in for that overshoot where the step is not computed).
+SURGE_TARGET_OVERSHOOT = 0.15
+
+
+def _surge_pi(facts: VehicleFacts, kp: float, ki: float) -> tuple[float, float]:
+    """(T_acc s, R m/s^2) of the accumulated surge law whose linearisation
+    (:func:`surge_rate_scale`) is the PI (Kp N per m/s, Ki N per m): Kp = c k21 / R,
+    Ki = c k11, c = Ks1 F / (200 T_acc), so T_acc = Ks1 F k11 / (200 Ki), R = (k21 / k11) Ki / Kp."""
     p = PAPER["surge"]
+    return p["ks"] * facts.force_scale["surge"] * p["k1"] / (200.0 * ki), (p["k2"] / p["k1"]) * ki / kp
+
+
+def lagged_surge_gains(vehicle, facts: VehicleFacts, cfg, hull, points, lag: float) -> tuple | None:
+    """The accumulated surge law placed on the loop that includes the actuator's ``lag`` s:
+    (T_acc s, R m/s^2, worst settling ratio, least phase margin deg), or None where no PI of
+    the grid keeps the margins. A PI of constant gains on a hull whose surge damping grows
+    with speed (quadratic drag: REMUS 100 x2.7 over its envelope) cannot be the modulus
+    optimum at every speed (its zero on the hull's pole, Kp = m_x / (2 T_sigma)): placed at
+    the slowest pole it leaves a slow real pole Ki / (D_x + Kp) where the hull is faster. So
+    the PI (Kp, T_i = Kp / Ki) is searched on a grid (:data:`SURGE_GRID_STEPS` around the
+    modulus optimum, T_sigma = lag + T / 2) for the least worst ratio, over the checked
+    speeds, of the sampled small-signal speed step's settling time (the checked step, from
+    trim: :func:`surge_step_response`) to its settling limit, among the PIs whose sampled
+    loop keeps the spec's margins (:data:`SPECS`) and overshoots by at most
+    :data:`SURGE_TARGET_OVERSHOOT` at every checked speed."""
+    period = float(cfg.controller.control_period)
     m = facts.inertia["surge"]
     t_sigma = lag + 0.5 * period
-    t_i = facts.surge_time_constant_low
-    kp = m / (2.0 * t_sigma)
-    ki = kp / t_i
-    return p["ks"] * facts.force_scale["surge"] * p["k1"] / (200.0 * ki), (p["k2"] / p["k1"]) / t_i
+    top = facts.check_speeds[-1]
+    cases = []
+    for u, auth, lin in points:
+        target = u * (1.0 + FULL_GRID.speed_steps[0])
+        size = (target if target <= top else u * (1.0 - FULL_GRID.speed_steps[0])) - u
+        limit = settling_limit("speed", size, u, hull, auth, cfg)
+        mass, damping, _ = lin["surge"]
+        cases.append((u, mass, damping, limit, period * math.ceil(2.0 * limit / period)))
+    best = None
+    for kp in m / (2.0 * t_sigma) * np.geomspace(0.25, 4.0, SURGE_GRID_STEPS):
+        for t_i in facts.surge_time_constant_low * np.geomspace(0.25, 2.0, SURGE_GRID_STEPS):
+            gains = (float(kp), 0.0, float(kp / t_i))
+            worst, least_pm = 0.0, math.inf
+            for u, mass, damping, limit, duration in cases:
+                stable, _, upper, lower, pm = loop_margins(mass, damping, 0.0, lag, gains, period, True)
+                if loop_verdict(stable, 0.0, upper, lower, pm, SPECS):
+                    worst = math.inf
+                    break
+                y = surge_step_response(mass, damping, lag, gains, period, duration)
+                if y.max() - 1.0 > SURGE_TARGET_OVERSHOOT:
+                    worst = math.inf
+                    break
+                outside = np.flatnonzero(np.abs(y - 1.0) > SPECS.settling_band)
+                settled = period * (outside[-1] + 1) if outside.size else 0.0
+                worst = max(worst, settled / limit if outside.size < y.size else math.inf)
+                least_pm = min(least_pm, pm)
+            if math.isfinite(worst) and (best is None or worst < best[0]):
+                best = (worst, least_pm, gains)
+    if best is None:
+        return None
+    worst, least_pm, (kp, _, ki) = best
+    return _surge_pi(facts, kp, ki) + (worst, least_pm)
 
 
 def _place_lagged_surge(vehicle, facts: VehicleFacts, inputs: dict, factors: DerivedFactors, hull, points,
@@ -648,25 +698,31 @@ def _place_lagged_surge(vehicle, facts: VehicleFacts, inputs: dict, factors: Der
     """Where no multiple of the hull's time constant gives the sampled surge loop its target
     (the actuator's lag, not the hull, sets its phase: REMUS 100 in matrix form, a 1 s rpm lag
     on a 1.7 s hull: unstable with the rule's, 47 deg at 64 x), the PI placed on the loop
-    with the lag (:func:`lagged_surge_gains`); kept if it meets the target at every checked
+    with the lag (:func:`lagged_surge_gains`); kept if it meets the spec at every checked
     speed (else the rule's stays and the check says if the spec fails)."""
     lag = surge_lag(vehicle, facts)
     if not lag > 0.0 or not math.isfinite(facts.surge_time_constant_low):
         return inputs
-    t_acc, rate = lagged_surge_gains(facts, lag, PAPER["control_period"])
+    placed = lagged_surge_gains(vehicle, facts, _splane_config(vehicle, facts, inputs), hull, points, lag)
+    if placed is None:
+        return inputs
+    t_acc, rate, worst, least_pm = placed
     d = inputs["surge"]
     placed = d._replace(accumulation_time=factors.accumulation_time * t_acc,
                         base=dict(d.base, rate_scale=factors.surge_rate_scale * rate))
     trial = dict(inputs, surge=placed)
-    if _first_loop_failure(vehicle, _splane_config(vehicle, facts, trial), points, "surge", hull) is not None:
+    if _first_loop_failure(vehicle, _splane_config(vehicle, facts, trial), points, "surge", hull, SPECS) is not None:
         return inputs
     notes.append(f"surge accumulation_time = {placed.accumulation_time:.4g} s, rate_scale = "
                  f"{placed.base['rate_scale']:.4g} m/s^2 (rule: {d.accumulation_time:.4g} s, "
                  f"{d.base['rate_scale']:.4g} m/s^2): with the rule's the surge loop fails at {first.speed:.3g} m/s "
                  f"({first.reason}) and no multiple of the hull's time constant up to x{MAX_ACCUMULATION_FACTOR:g} "
-                 f"meets the target: the propellers' {lag:g} s lag sets the loop's phase; the PI is placed on the "
-                 f"loop with the lag (modulus optimum: T_sigma = lag + T/2 = {lag + 0.5 * PAPER['control_period']:g} s, "
-                 f"its zero on the hull's {facts.surge_time_constant_low:.4g} s pole at {facts.check_speeds[0]:.3g} m/s)")
+                 f"meets the target: the propellers' {lag:g} s lag sets the loop's phase. The PI is placed on the "
+                 f"loop with the lag (T_sigma = lag + T/2 = {lag + 0.5 * PAPER['control_period']:g} s): a PI of "
+                 f"constant gains on a hull whose surge damping grows with speed is the modulus optimum at one speed "
+                 f"only, so it is the one, of a grid around it, whose sampled speed step settles soonest against its "
+                 f"limit at the worst checked speed ({100 * worst:.0f} % of the limit) with the spec's margins "
+                 f"(least phase margin {least_pm:.3g} deg) and at most {100 * SURGE_TARGET_OVERSHOOT:.0f} % overshoot")
     return trial
 
 
@@ -717,7 +773,7 @@ def _fit_rate_scales(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: li
 
 
 def _fit_yaw_error_scale(vehicle, facts: VehicleFacts, inputs: dict, hull, notes: list) -> dict:
-    """WORK IN PROGRESS (not landed): the yaw's error normalisation (error_scale, D17) where
+    """The yaw's error normalisation (error_scale, D17) where
     the hull's yaw damping dominates. At a checked speed where the S-plane's sampled
     small-signal heading loop is overdamped (damping > 1: the heading creeps in on the slow
     real pole) and its smallest checked heading step settles later than the design target's

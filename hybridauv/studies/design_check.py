@@ -44,7 +44,7 @@ from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack, fixed_feedback_scale
 
 __all__ = ["DesignSpecs", "SPECS", "DESIGN_TARGET", "CheckGrid", "FULL_GRID", "REDUCED_GRID", "LoopRow", "CheckRow",
-           "DesignCheck", "speed_grid", "top_speed", "SPEED_BISECTIONS", "surge_acceleration", "full_thrust_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_step_response", "loop_verdict", "loop_gains", "loop_check", "settling_limit",
+           "DesignCheck", "speed_grid", "top_speed", "SPEED_BISECTIONS", "surge_acceleration", "full_thrust_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_step_response", "surge_step_response", "loop_verdict", "loop_gains", "loop_check", "loop_lag_sum", "settling_limit",
            "step_check", "check_design", "START_DEPTH"]
 
 #: m, the depth every check starts from (deep enough that a 10 m step up or down stays far
@@ -239,6 +239,7 @@ class _Hull:
     """The nominal hull's generalised force (N, N m) with the actuators at rest."""
 
     def __init__(self, vehicle, plant=None):
+        self.vehicle = vehicle
         self.plant = plant or build_plant(vehicle)
         self.M = np.linalg.inv(self.plant.body.M_inv)
         n = ACTUATORS_START + self.plant.n_act
@@ -439,6 +440,24 @@ def loop_step_response(mass, damping, stiffness, lag, gains, period, duration, g
     return out
 
 
+def surge_step_response(mass, damping, lag, gains, period, duration) -> np.ndarray:
+    """The speed (share of the step) at every control period over ``duration`` s after a
+    unit step of the speed reference from trim, on the sampled small-signal surge loop
+    (``mass``, ``damping``: 1 x 1; ``gains`` = (Kp, 0, Ki) of the PI, SI). In the error's
+    coordinates at the new speed the start is trimmed: the actuator force is the old trim's,
+    -D x the step, and the integral holds it (Kp + D) / Ki."""
+    kp, _, ki = gains
+    ad, bd, k_row = _sampled_loop(mass, damping, 0.0, lag, kp, 0.0, ki, period, True)
+    closed = ad - np.outer(bd, k_row)
+    d = float(damping[0, 0])
+    x = np.array([-1.0, -d] + ([(kp + d) / ki] if ki > 0.0 else []))
+    out = np.empty(int(round(duration / period)))
+    for j in range(out.size):
+        x = closed @ x
+        out[j] = 1.0 + x[0]
+    return out
+
+
 def loop_verdict(stable, radius, upper, lower, pm, specs: DesignSpecs = SPECS, inner: bool = False) -> str:
     """Why a sampled loop fails the specs ("" if it passes); ``inner``: the pitch loop."""
     if not stable:
@@ -574,40 +593,59 @@ def minimum_time(hull: _Hull, speed: float, i: int, authority: float, distance: 
     return move(hi)[1]
 
 
+def loop_lag_sum(vehicle, cfg, dof: str, speed: float) -> float:
+    """s: T_sigma, the small lags of a DOF's loop at ``speed`` lumped into one: the slowest
+    first-order lag of its actuators acting there plus half the control period (the zero-order
+    hold's mean delay), as the modulus optimum lumps them."""
+    return _lag(vehicle, cfg, dof, speed) + 0.5 * float(cfg.controller.control_period)
+
+
 def settling_limit(dof: str, step: float, speed: float, hull: _Hull, authority: np.ndarray, cfg,
                    specs: DesignSpecs = SPECS) -> float:
     """s: the settling limit of a ``step`` (m, rad, m/s) in ``dof`` (depth, heading, speed)
-    from ``speed``: ``settling_factor`` x (t_min + tau), both the vehicle's own at that speed:
-    t_min its shortest move on its full authority (:func:`minimum_time`), tau the time
-    constant of its final approach (at least 4 control periods). Heading: the bang-bang turn, and the hull's yaw time
-    constant I_z / N_r. Speed: m |step| / the surge authority, and the hull's m / D_u.
-    Depth: the faster of the heave actuators' bang-bang move (with the hull's heave time
-    constant) and the dive at the pitch limit, |step| / (u sin(max_pitch) eps(u)) plus
-    twice the pitch-over to the limit (with the guidance's 1 / (|mu| sqrt(u) eps(u)))."""
+    from ``speed``: ``settling_factor`` x (t_min + n T_sigma + tau), all the vehicle's own at
+    that speed. t_min: its shortest move on its full authority (:func:`minimum_time`);
+    T_sigma: its loop's small lags (:func:`loop_lag_sum`: the actuators' lag plus half the
+    control period), which delay each of the n full-authority moves (n = 1, and 2 for the
+    pitch-over and back of a depth step by pitch); tau: the time constant of its final
+    approach, the slowest of the hull's (or the guidance's) own, 4 control periods (a sampled
+    loop with omega_n T <= 0.25 closes no faster) and 2 T_sigma (the fastest well-damped loop
+    around those lags: the modulus optimum's closed loop is about 1 / (1 + 2 T_sigma s)).
+    Heading: the bang-bang turn, and the hull's yaw time constant I_z / N_r. Speed: m |step|
+    / the surge authority, and the hull's m / D_u. Depth: the faster of the heave actuators'
+    bang-bang move (with the hull's heave time constant) and the dive at the pitch limit,
+    |step| / (u sin(max_pitch) eps(u)) plus twice the pitch-over to the limit (with the
+    guidance's 1 / (|mu| sqrt(u) eps(u)))."""
     g = cfg.guidance
     eps = _guidance_weight(cfg, speed)
     lin = hull_linearisation(hull, speed)
-
     period = float(cfg.controller.control_period)
 
-    def tau(dof_name):
-        # the hull's time constant, but not below 4 control periods: a sampled loop with
-        # omega_n T <= 0.25 closes no faster than that (REMUS 100's surge: 1.76 s at 0.5 s)
+    def lags(dof_name):
+        return loop_lag_sum(hull.vehicle, cfg, dof_name, speed)
+
+    def approach(own, dof_name):
+        return max(own, 4.0 * period, 2.0 * lags(dof_name))
+
+    def hull_tau(dof_name):
         mass, damping, _ = lin[dof_name]
-        return max(float(mass[-1, -1]) / max(float(damping[-1, -1]), 1e-9), 4.0 * period)
+        return float(mass[-1, -1]) / max(float(damping[-1, -1]), 1e-9)
 
     if dof == "speed":
-        t = float(hull.M[0, 0]) * abs(step) / max(float(authority[0]), 1e-9) + tau("surge")
+        t = float(hull.M[0, 0]) * abs(step) / max(float(authority[0]), 1e-9) + lags("surge") \
+            + approach(hull_tau("surge"), "surge")
     elif dof == "heading":
-        t = minimum_time(hull, speed, 5, float(authority[5]), abs(step)) + tau("yaw")
+        t = minimum_time(hull, speed, 5, float(authority[5]), abs(step)) + lags("yaw") \
+            + approach(hull_tau("yaw"), "yaw")
     else:
         options = []
         if eps > 0.0 and authority[4] > 0.0:
             options.append(abs(step) / (speed * math.sin(g.max_pitch) * eps)
-                           + 2.0 * minimum_time(hull, speed, 4, float(authority[4]), g.max_pitch)
-                           + 1.0 / (abs(g.mu) * math.sqrt(max(speed, g.min_speed)) * eps))
+                           + 2.0 * (minimum_time(hull, speed, 4, float(authority[4]), g.max_pitch) + lags("pitch"))
+                           + approach(1.0 / (abs(g.mu) * math.sqrt(max(speed, g.min_speed)) * eps), "pitch"))
         if (cfg.allocation.heave.thrusters or cfg.allocation.heave.surfaces) and authority[2] > 0.0:
-            options.append(minimum_time(hull, speed, 2, float(authority[2]), abs(step)) + tau("heave"))
+            options.append(minimum_time(hull, speed, 2, float(authority[2]), abs(step)) + lags("heave")
+                           + approach(hull_tau("heave"), "heave"))
         if not options:
             return math.nan  # no depth authority at this speed (step_check says so)
         t = min(options)

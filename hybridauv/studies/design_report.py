@@ -164,7 +164,9 @@ def design_report_text(check: DesignCheck, command: str, notes: list[str], files
              f"the run or chattering, settled, no steady bias, below the surface)",
              f"- overshoot <= {100 * specs.max_overshoot:.0f} % of the step; settling into "
              f"{100 * specs.settling_band:.0f} % of the step within {specs.settling_factor:g} x the vehicle's own "
-             f"time for it (its bang-bang minimum time on full authority plus its approach time constant)",
+             f"time for it (its bang-bang minimum time on full authority, delayed by its loop's small lags T_sigma = "
+             f"actuator lag + half the control period, plus its approach time constant: the hull's own, at least "
+             f"4 control periods and 2 T_sigma)",
              f"- steady error <= {100 * specs.health.speed_band:.0f} % of the speed reference, "
              f"{specs.health.depth_band:g} m in depth, {math.degrees(specs.health.heading_band):g} deg in heading",
              f"- a 10 m depth step commands >= {100 * specs.pitch_share:.0f} % of the guidance's pitch limit where "
