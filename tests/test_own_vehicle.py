@@ -50,9 +50,9 @@ def test_own_vehicle_from_a_shipped_copy_to_a_run(tmp_path):
     assert yaw == sorted(yaw) and yaw[-1] > yaw[1] > 0.0  # fin authority grows with speed
 
     designed = tmp_path / "controllers"
-    r = run(["design", vehicle, "--out", designed, "--accept-failures"])
+    r = run(["design", vehicle, "--out", designed])  # no --accept-failures: the design passes its own checks
     assert r.exit_code == 0, r.output
-    assert (designed / "design_report.md").exists()
+    assert (designed / "design_report.md").read_text().splitlines()[0] == "# Gain design of myauv: every check passed"
     assert {p.name for p in designed.iterdir()} >= {"msc_myauv.toml", "splane_myauv.toml", "pid_myauv.toml"}
 
     # the shipped scenario's controllers are the built-ins of another vehicle: said, with what to do
@@ -67,7 +67,8 @@ def test_own_vehicle_from_a_shipped_copy_to_a_run(tmp_path):
     log = pd.read_csv(out / "msc_myauv.csv")
     assert log["t"].iloc[-1] == 60.0 and abs(log["u"].iloc[0] - 2.0) < 1e-9  # the scenario's initial state
     assert "myauv.toml" in (out / "report.md").read_text()  # the run names the vehicle it flew
-    assert "msc_myauv" in json.loads((out / "manifest.json").read_text())["health"]
+    # the stretched REMUS's designed MSC flies fig7 healthy (the shipped MSC on REMUS 100 banged its rudder)
+    assert json.loads((out / "manifest.json").read_text())["health"]["msc_myauv"]["healthy"]
 
 
 def test_a_typo_in_a_vehicle_file_gets_did_you_mean(tmp_path):
