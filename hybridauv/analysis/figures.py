@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,8 @@ from ..core.files import atomic_write
 from ..core.state import CHANNELS
 from ..simulation.log import SimulationLog
 
-__all__ = ["FIGURE_DPI", "MIN_SPAN", "VERDICT_COLOURS", "plot_robustness", "save_figure", "plot_maneuver", "plot_comparison",
-           "plot_experiment",
+__all__ = ["FIGURE_DPI", "MIN_SPAN", "ClaimBand", "claim_bands", "VERDICT_COLOURS", "plot_robustness", "save_figure", "plot_maneuver", "plot_comparison",
+           "plot_experiment", "experiment_figure",
            "plot_stability_margin"]
 
 #: PNG resolution (the SVG is resolution-free). 100 dpi keeps a CLI manoeuvre's plot cheap.
@@ -110,6 +111,89 @@ def _at_least_span(ax, span: float) -> None:
     ax.set_ylim((mid + half, mid - half) if lo > hi else (mid - half, mid + half))
 
 
+#: Metrics bounding the error between response and reference, in the DOF's unit: a threshold
+#: on one is drawn as a band about the reference (a pointwise bound for max_abs_error, an RMS
+#: level for the others: the label names the metric).
+_ERROR_BOUNDS = ("max_abs_error", "rms_error", "rms_error_rising", "rms_error_falling", "oscillation_rms",
+                 "steady_state_error")
+#: Metrics that are a level of the response itself (drawn as a horizontal line).
+_RESPONSE_LEVELS = ("response_min", "response_max")
+#: Comparison metrics whose floor is the DOF's sensor floor per instant (the IAE's floor is
+#: that floor held over the window, verdicts.absolute_floor): drawn as +-floor about the reference.
+_FLOORED_COMPARISONS = _ERROR_BOUNDS + ("iae", "iae_distance")
+
+
+@dataclass(frozen=True)
+class ClaimBand:
+    """A claim's threshold or tolerance on the panel of the quantity it judges (issue 19,
+    figures that show what the claims measure). ``around_reference``: the band reference
+    +- ``limit`` (an error bound or the indistinguishable floor); else a ``limit`` level of
+    the response. ``limit`` in the DOF's SI unit (m, m/s, rad); ``label`` names the claims."""
+
+    dof: str
+    around_reference: bool
+    limit: float
+    label: str
+    floor: bool = False  # the comparisons' indistinguishable floor (not a claim's threshold)
+
+
+def claim_bands(scenario) -> list[ClaimBand]:
+    """The bands of ``scenario``'s claims on its response panels: each threshold claim on an
+    error bound or a response level (:data:`_ERROR_BOUNDS`, :data:`_RESPONSE_LEVELS`) at its
+    own ``value`` (claims with the same metric, relation and value share one band, naming
+    every variant), and per DOF with comparisons of an error measure the floor below which
+    two runs are indistinguishable (:data:`~hybridauv.analysis.verdicts.UNIT_FLOORS`).
+    Thresholds on a time, a count or an energy have no band on a response panel."""
+    from .report import DOF_SIGNALS
+    from .verdicts import RELATION_SYMBOLS, UNIT_FLOORS
+
+    panels = scenario.scenario.panels
+    grouped: dict[tuple, list[str]] = {}
+    compared: dict[str, int] = {}
+    for c in scenario.claims:
+        if c.dof not in panels:
+            continue
+        if c.value is None:
+            if c.metric in _FLOORED_COMPARISONS:
+                compared[c.dof] = compared.get(c.dof, 0) + 1 + len(c.also)
+            continue
+        if c.metric in _ERROR_BOUNDS or c.metric in _RESPONSE_LEVELS:
+            key = (c.dof, c.metric in _ERROR_BOUNDS, c.metric, c.relation, c.value)
+            grouped.setdefault(key, []).append(c.variant)
+    bands = []
+    for (dof, around, metric, relation, value), variants in grouped.items():
+        scale, unit = _PANELS[dof][3], _DISPLAY_UNIT[dof]
+        where = "reference +- " if around else ""
+        bands.append(ClaimBand(dof, around, value, f"claim: {metric} {RELATION_SYMBOLS[relation]} {where}"
+                                                     f"{value * scale:g} {unit} ({', '.join(variants)})"))
+    for dof, n in compared.items():
+        scale, unit = _PANELS[dof][3], _DISPLAY_UNIT[dof]
+        floor = UNIT_FLOORS[DOF_SIGNALS[dof][3]]
+        bands.append(ClaimBand(dof, True, floor, f"indistinguishable within +-{floor * scale:.3g} {unit} "
+                                                 f"({n} comparison{'s' * (n > 1)})", floor=True))
+    return bands
+
+
+#: DOF -> the unit its panel shows (the factor from SI is _PANELS' scale).
+_DISPLAY_UNIT = {"speed": "m/s", "heading": "deg", "depth": "m"}
+#: Band colours: a claim's threshold, the comparisons' floor.
+_BAND_COLOUR, _FLOOR_COLOUR = "tab:olive", "tab:cyan"
+
+
+def _draw_bands(ax, bands: list[ClaimBand], t, reference, scale: float) -> None:
+    """Each band on ``ax`` behind the lines (``reference`` in the panel's unit, ``scale``:
+    SI to it); the axis spans the bands too: a threshold is seen whole."""
+    for k, band in enumerate(bands):
+        colour = _FLOOR_COLOUR if band.floor else _BAND_COLOUR
+        width = band.limit * scale
+        if band.around_reference:
+            ax.fill_between(t, reference - width, reference + width, color=colour, alpha=0.3 if band.floor else 0.18,
+                            lw=0, zorder=0, label=band.label)
+        else:
+            ax.plot(t[[0, -1]], [width, width], color=colour, lw=1.0, ls=(0, (6, 2, 1, 2)), zorder=1,
+                    label=band.label)
+
+
 def plot_comparison(run: dict, recording: dict, title: str, path: str | Path, formats=("png",)) -> list[Path]:
     """A run over a recorded trajectory (:mod:`hybridauv.analysis.comparison`): both tracks on
     the same axes (east vs north), depth (or heading) of both against time, and the position
@@ -151,11 +235,20 @@ def plot_comparison(run: dict, recording: dict, title: str, path: str | Path, fo
 
 
 def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"), unhealthy: int = 0) -> list[Path]:
+    """:func:`experiment_figure` saved under ``path`` in each of ``formats``."""
+    return save_figure(experiment_figure(scenario, results, unhealthy), path, formats)
+
+
+def experiment_figure(scenario, results, unhealthy: int = 0) -> Figure:
     """``unhealthy``: the number of runs that failed a health check (said in the title). The
     paper's layout: panels (a) and (b) with the reference and every variant, then one
     actuator-activity panel per variant (propellers, tunnel thrusters, planes, rudder, eps),
-    each actuator as a fraction of its command limit (surfaces solid, thrusters dotted)."""
+    each actuator as a fraction of its command limit (surfaces solid, thrusters dotted). On
+    the response panels: each claim's threshold and the comparisons' floor
+    (:func:`claim_bands`), and the time before ``metrics_start`` shaded (drawn, not judged)."""
     panels = scenario.scenario.panels
+    bands = claim_bands(scenario)
+    metrics_start = scenario.scenario.metrics_start or 0.0
     n_var = len(results)
     fig = Figure(figsize=(13, 4.2 + 2.4 * n_var))
     grid = fig.add_gridspec(1 + n_var, 2, height_ratios=[2.0] + [1.0] * n_var)
@@ -169,9 +262,13 @@ def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"),
             y = np.unwrap(r.log[resp]) if dof == "heading" else r.log[resp]
             ax.plot(r.log.t, y * scale, color=_COLORS[i % len(_COLORS)], lw=1.1, ls=_STYLES[i % len(_STYLES)],
                     label=r.label + (" (diverged)" if r.diverged else ""))
+        _draw_bands(ax, [b for b in bands if b.dof == dof], first.t, ref_values * scale, scale)
         if dof == "depth":
             ax.invert_yaxis()
         _at_least_span(ax, MIN_SPAN[dof])
+        if metrics_start > 0.0:  # what the metrics skip (e.g. Fig. 4(a)'s heading step at t = 0) stays visible
+            ax.axvspan(first.t[0], metrics_start, color="0.93", zorder=0,
+                       label=f"t < {metrics_start:g} s: not in the metrics")
         ax.set_xlabel("t [s]")
         ax.set_ylabel(label)
         ax.set_title(f"({'ab'[k]}) {dof}", y=1.0)
@@ -220,7 +317,7 @@ def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"),
     height = 4.2 + 2.4 * n_var
     fig.subplots_adjust(left=0.06, right=0.94, bottom=0.45 / height, top=1.0 - 0.85 / height,
                         hspace=0.55, wspace=0.18)
-    return save_figure(fig, path, formats)
+    return fig
 
 
 def plot_stability_margin(margins: dict[str, dict], title: str, path: str | Path, formats=("png",)) -> list[Path]:
