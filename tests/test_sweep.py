@@ -112,3 +112,36 @@ def test_the_ballast_hold_runs_on_the_heavier_vehicle():
     v = load_vehicle("oid1")
     m = run_one(v, build_plant(v), "splane", 2.0, "ballast")
     assert set(m) == {"steady_state_error"} and math.isfinite(m["steady_state_error"])
+
+
+def test_the_sweep_figure_draws_the_band_each_one_sided_claim_judges(tmp_path):
+    from hybridauv.analysis.verdicts import RELATIVE_TOLERANCE
+    from hybridauv.studies.sweep import plot_sweep, sweep_bands
+
+    flat_msc = [1.0, 1.1, 1.0, 1.05, 1.0, 1.02]
+    degrading_above = [1.2, 1.2, 1.2, 1.2, 2.0, 3.0]
+    records = _records(flat_msc, degrading_above)
+    bands = sweep_bands(records, 2.0)
+    assert {(d, m, law) for d, m, law, *_ in bands} == {(d, m, law) for d in ("depth", "heading")
+                                                        for m in ("overshoot", "iae_distance")
+                                                        for law in ("msc", "splane")}
+    verdicts = _verdicts(records)
+    seen = set()
+    for dof, metric, law, ref, lo, hi in bands:
+        assert ref == 2.0  # the sweep's speed nearest the design speed
+        value = {r.speed: r.value for r in records if (r.dof, r.metric, r.controller) == (dof, metric, law)}
+        mid = value[ref]
+        assert math.isclose(0.5 * (lo + hi), mid) and hi - mid >= RELATIVE_TOLERANCE * mid - 1e-12
+        above = [value[v] for v in SPEEDS if v > 2.0]
+        what = "overshoot" if metric == "overshoot" else "IAE per distance"
+        if law == "splane":  # "degrades": confirmed exactly when every point above the design speed is above the band
+            verdict = _one(verdicts, f"S-plane's {dof} step degrades", what)
+            assert (verdict == "confirmed") == all(v > hi for v in above), (dof, metric, above, hi)
+        else:  # "holds": confirmed exactly when none is above the band
+            verdict = _one(verdicts, f"MSC holds its {dof} step", what)
+            assert (verdict == "confirmed") == all(v <= hi for v in above), (dof, metric, above, hi)
+        seen.add(verdict)
+    assert seen >= {"confirmed", "contradicted"}  # the data put points on both sides of a band
+    assert sweep_bands(records, 5.0) == []  # no speed above the design speed: no one-sided claim, no band
+    (png,) = plot_sweep(records, tmp_path / "sweep", ("png",), u_design=2.0)
+    assert png.is_file()

@@ -27,7 +27,7 @@ from ..analysis.health import health_section, run_health, unhealthy_count, unhea
 from ..analysis.metrics import angle_error, iae, step_metrics
 from ..analysis.outputs import ExperimentOutput
 from ..analysis.report import ClaimResult, MetricRow, claims_table, judge_claim
-from ..analysis.verdicts import UNIT_FLOORS
+from ..analysis.verdicts import RELATIVE_TOLERANCE, UNIT_FLOORS
 from ..control.laws import law_kinds
 from ..scenarios.runner import dof_actuators, resolve_controller
 from ..scenarios.schema import Claim
@@ -42,7 +42,7 @@ from ..vehicle.forms import load_vehicle
 
 __all__ = ["NAME", "SPEEDS", "DEPTH", "DEPTH_STEP", "HEADING_STEP", "STEP_TIME", "DURATION",
            "SETTLED_FROM", "RUNS", "RECORD_DOF", "BALLAST_ERROR", "RUN_METRICS", "ballasted", "VEHICLE", "UNITS", "CLAIM_METRICS", "MATCHED_READING", "SweepRecord", "design_speed",
-           "matched_records", "run_one", "run_sweep", "sweep_claims", "sweep_csv",
+           "matched_records", "run_one", "run_sweep", "sweep_bands", "sweep_claims", "sweep_csv",
            "plot_sweep", "write_sweep"]
 
 NAME = "speed_sweep"
@@ -245,6 +245,42 @@ def design_speed(vehicle_name: str = VEHICLE) -> float:
     return float(load_vehicle(vehicle_name).vehicle.cruise_speed)
 
 
+def _reference_and_above(speeds, u_design: float) -> tuple[float, list[float]]:
+    """The sweep's speed nearest the design speed (the reference of the one-sided claims)
+    and the speeds above the design speed."""
+    ref = min(speeds, key=lambda v: abs(v - u_design))
+    return ref, [v for v in speeds if v > u_design and v != ref]
+
+
+#: The law each one-sided claim judges, and the side of its band it must end on.
+_ONE_SIDED = (("splane", "greater"), ("msc", "at_most"))
+
+
+def sweep_bands(records, u_design: float) -> list[tuple[str, str, str, float, float, float]]:
+    """The bands the one-sided claims (:func:`sweep_claims` 1-2) judge against: per DOF,
+    measure and law, (dof, metric, law, reference speed, low, high), the law's value at the
+    reference speed +- the tolerance (max of the floor and RELATIVE_TOLERANCE of the value).
+    Above the design speed the S-plane's claim needs its value above ``high``, the MSC's at
+    most ``high``."""
+    speeds = sorted({r.speed for r in records if r.controller in ("msc", "splane")})
+    if not speeds:
+        return []
+    ref, above = _reference_and_above(speeds, u_design)
+    if not above:
+        return []
+    out = []
+    for dof in ("depth", "heading"):
+        for metric in ("overshoot", "iae_distance"):
+            tab = _table(records, dof, metric)
+            for law, _ in _ONE_SIDED:
+                value = tab.get(law, {}).get(ref)
+                if value is None or not math.isfinite(value):
+                    continue
+                tol = max(_floor(dof, metric, ref), RELATIVE_TOLERANCE * abs(value))
+                out.append((dof, metric, law, ref, value - tol, value + tol))
+    return out
+
+
 def sweep_claims(records, u_design: float | None = None) -> list[ClaimResult]:
     """The paper's argument as claims on the sweep (hybridauv.analysis.verdicts; a run that
     diverged: not evaluated). The paper's is one-sided: a fixed-gain law tuned at one speed
@@ -267,13 +303,12 @@ def sweep_claims(records, u_design: float | None = None) -> list[ClaimResult]:
     out = []
     if not speeds:
         return out
-    ref = min(speeds, key=lambda v: abs(v - u_design))
-    above = [v for v in speeds if v > u_design and v != ref]
+    ref, above = _reference_and_above(speeds, u_design)
     for dof in ("depth", "heading"):
         for metric in ("overshoot", "iae_distance"):
             what = "overshoot" if metric == "overshoot" else "IAE per distance travelled"
-            for law, relation, says in (("splane", "greater", "the fixed-gain S-plane's {dof} step degrades"),
-                                        ("msc", "at_most", "the MSC holds its {dof} step")):
+            for (law, relation), says in zip(_ONE_SIDED, ("the fixed-gain S-plane's {dof} step degrades",
+                                                         "the MSC holds its {dof} step")):
                 pairs = [(f"{law}@{v:g}", f"{law}@{ref:g}") for v in above]
                 if not pairs:
                     continue
@@ -316,17 +351,28 @@ _STYLES = {"msc": ("-", "o"), "splane": ("--", "s"), "pid": (":", "^")}
 
 def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = None) -> list[Path]:
     """The measures the sweep's claims judge vs speed per law, depth and heading; the design
-    speed marked."""
+    speed marked; on the overshoot and IAE-per-distance panels each law's tolerance band about
+    its value at the reference speed (:func:`sweep_bands`): above the design speed the
+    S-plane's "degrades" needs its points above its band, the MSC's "holds" its points not
+    above its band."""
     u_design = design_speed() if u_design is None else u_design
     fig = Figure(figsize=(15, 8))
     axes = fig.subplots(2, len(PLOTTED))
+    bands = sweep_bands(records, u_design)
     for row, dof in enumerate(("depth", "heading")):
         for col, metric in enumerate(PLOTTED):
             ax = axes[row, col]
+            colours = {}
             for law, values in sorted(_table(records, dof, metric).items()):
                 sp = sorted(values)
                 style, marker = _STYLES.get(law, ("-.", "x"))
-                ax.plot(sp, [values[v] for v in sp], linestyle=style, marker=marker, label=law)
+                (line,) = ax.plot(sp, [values[v] for v in sp], linestyle=style, marker=marker, label=law)
+                colours[law] = line.get_color()
+            top = max((r.speed for r in records), default=u_design)
+            for b_dof, b_metric, law, ref, lo, hi in bands:
+                if (b_dof, b_metric) == (dof, metric):  # the one-sided claims' band, from the reference on
+                    ax.fill_between([ref, top], [lo, lo], [hi, hi], color=colours.get(law, "0.5"), alpha=0.15,
+                                    lw=0, zorder=0, label=f"{law} at {ref:g} m/s +- tolerance")
             ax.set_xlabel("speed [m/s]")
             ax.set_ylabel(f"{metric} [{UNITS[metric].get(dof, '')}]")
             ax.set_title(f"{dof} step: {metric}")
@@ -337,7 +383,8 @@ def plot_sweep(records, path: Path, formats=("png",), u_design: float | None = N
             if metric == "steady_state_error":
                 ax.set_title(f"depth hold, {BALLAST_ERROR:.0%} of the net buoyancy lost", fontsize=9)
                 ax.set_visible(bool(ax.lines))
-    axes[0, 0].legend(fontsize=8)  # one legend: every panel draws the laws in the same order
+    axes[0, 0].legend(fontsize=8)  # one legend per kind: every panel draws the laws in the same order
+    axes[0, PLOTTED.index("overshoot")].legend(fontsize=7)
     fig.suptitle(f"speed_sweep: gains designed at u* = {u_design:.3g} m/s (dotted; switching band shaded)")
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.92, wspace=0.35, hspace=0.35)
     return save_figure(fig, path, formats)
