@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -210,3 +211,61 @@ def test_robustness_with_8_vehicles_through_the_cli(tmp_path):
         assert sum(int(row[k]) for k in row if k.startswith("vehicles_")) == 8
     meta = json.loads((out / "robustness.json").read_text())
     assert meta["vehicles"] == 8 and not meta["failed"]
+
+
+# ----------------------------------------------------------------------------- the reading axes
+def test_the_readings_marked_in_readings_toml_are_settings_of_the_study(tmp_path):
+    from hybridauv.studies.readings import reading_axes, robustness_readings
+    from hybridauv.studies.robustness import robustness_tasks
+
+    marked = [a for a in reading_axes() if a.robustness]
+    assert "feedback_units" in {a.name for a in marked}
+    tasks = robustness_tasks(2, 0, load_family())
+    read = [t for t in tasks if t.reading is not None]
+    assert [t.label for t in read] == [r.name for r in robustness_readings()]
+    assert "feedback units: force" in {t.label for t in read}
+    assert all(t.axis == t.reading.title and t.setting is None and t.values is None for t in read)
+    assert not any(t.reading for t in robustness_tasks(2, 0, load_family(), readings=False))
+    # The declaration is data: an axis unmarked in the file is not a setting.
+    text = (Path(__file__).resolve().parents[1] / "hybridauv/studies/data/readings.toml").read_text()
+    unmarked = tmp_path / "readings.toml"
+    unmarked.write_text(text.replace("\nrobustness = true", "\nrobustness = false"))
+    assert robustness_readings(reading_axes(unmarked)) == []
+    unmarked.write_text(text.replace("\nrobustness = true", "\nrobustness = \"often\"", 1))
+    with pytest.raises(ConfigError, match="robustness"):
+        reading_axes(unmarked)
+
+
+def test_a_reading_setting_gives_the_verdicts_reproduce_gives_under_it():
+    """The robustness study's 'feedback units: force' judges each claim as reproduce's
+    reading does (the same controllers, converted once), and differs from the nominal."""
+    from hybridauv.analysis.report import evaluate_claims, run_metrics
+    from hybridauv.scenarios.runner import run_scenario
+    from hybridauv.scenarios.schema import load_scenario
+    from hybridauv.studies.readings import judge_reading, robustness_readings
+    from hybridauv.studies.sensitivity import claim_verdicts
+
+    (force,) = [r for r in robustness_readings() if r.name == "feedback units: force"]
+    sc = load_scenario("fig5_heading_sine").with_duration(60.0)
+    results = run_scenario(sc)
+    rows = run_metrics(sc, results)
+    _, claims = judge_reading(sc, force, results, rows)
+    expected = {(sc.name, c.claim.text): c.verdict for c in claims}
+    assert claim_verdicts([sc], None, reading=force) == expected
+    nominal = {(sc.name, c.claim.text): c.verdict
+               for c in evaluate_claims(sc, rows, {}, {r.label: r.config for r in results})}
+    assert claim_verdicts([sc], None) == nominal
+
+
+def test_a_reading_that_flips_a_claim_is_named_in_its_label():
+    from hybridauv.studies.readings import Reading
+
+    force = Reading("feedback_units", "feedback units", "force")
+    tasks = [RobustnessTask(NOMINAL, None), RobustnessTask(force.name, force.title, reading=force),
+             RobustnessTask("vehicle 0", "vehicle", None, {})]
+    a, b = ("fig", "a"), ("fig", "b")
+    verdicts = {NOMINAL: {a: CONFIRMED, b: CONFIRMED}, force.name: {a: CONTRADICTED, b: CONFIRMED},
+                "vehicle 0": {a: CONFIRMED, b: CONFIRMED}}
+    rows = {r.claim: r for r in robustness_rows(verdicts, tasks)}
+    assert rows["a"].label == "depends on feedback units" and rows["b"].label == "holds under every reading"
+    assert rows["a"].share == 1.0  # the share is over the vehicles only

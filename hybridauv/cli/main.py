@@ -452,16 +452,20 @@ def sensitivity_cmd(out, duration, progress):
 @click.option("--duration", type=float, default=None, help="override every experiment's duration, s (no sweep)")
 @click.option("--constants/--no-constants", default=True, show_default=True,
               help="also judge every claim under each constant of the gain procedure x0.5 and x2")
+@click.option("--readings/--no-readings", default=True, show_default=True,
+              help="also judge every claim under each reading of the paper that "
+                   "hybridauv/studies/data/readings.toml marks robustness = true")
 @click.option("--workers", type=int, default=None,
               help="worker processes of the embedded Dask cluster (default: one per core; 0: no Dask)")
 @click.option("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
 @out_option("robustness")
 @progress_option
-def robustness_cmd(vehicles, seed, experiments, duration, constants, workers, scheduler, out, progress):
+def robustness_cmd(vehicles, seed, experiments, duration, constants, readings, workers, scheduler, out, progress):
     """Every claim of the figure experiments (and the speed sweep) judged on VEHICLES vehicles
     drawn from OID-I's family, each with its controllers re-designed by the gain procedure,
-    and under each constant of the procedure x0.5 and x2: each claim's share of vehicles where
-    it holds and its label. Writes robustness.md, robustness.csv, robustness_claims.csv,
+    under each constant of the procedure x0.5 and x2, and under each reading of the paper
+    readings.toml marks for it (feedback units, start, S-plane gain): each claim's share of
+    vehicles where it holds and its label. Writes robustness.md, robustness.csv, robustness_claims.csv,
     vehicles.csv and robustness.json (the version of the code and data it ran on)."""
     from tqdm import tqdm
 
@@ -487,7 +491,7 @@ def robustness_cmd(vehicles, seed, experiments, duration, constants, workers, sc
     for sc in scenarios:  # every file checked before the cluster starts
         prepare(sc)
     sweep = experiments is None and duration is None
-    n_tasks = len(robustness_tasks(vehicles, seed, load_family(), constants))
+    n_tasks = len(robustness_tasks(vehicles, seed, load_family(), constants, readings))
     folder = check_output_folder(out or default_out("robustness"))
     def stop_now(signum, frame):
         # Nothing is written before the study ends, so there is nothing to keep: exit at once
@@ -508,7 +512,7 @@ def robustness_cmd(vehicles, seed, experiments, duration, constants, workers, sc
                     bar.update(1)
 
                 result = run_robustness(executor, scenarios, vehicles, seed, sweep=sweep, constants=constants,
-                                        duration=duration, progress=judged)
+                                        duration=duration, progress=judged, readings=readings)
     finally:  # the files below are written atomically under the usual handlers
         for sig, handler in previous.items():
             signal.signal(sig, handler)

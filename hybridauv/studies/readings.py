@@ -24,7 +24,8 @@ from ..analysis.report import MetricRow, evaluate_claims, run_metrics
 from ..core.config import FrozenModel
 from ..core.errors import ConfigError
 
-__all__ = ["READINGS_FILE", "ReadingAxis", "Reading", "reading_axes", "readings_of", "APPLY",
+__all__ = ["READINGS_FILE", "ReadingAxis", "Reading", "reading_axes", "readings_of", "robustness_readings", "APPLY",
+           "SWEEP_APPLY", "apply_reading", "sweep_arguments",
            "matched_splane", "force_units_controller", "scenario_speed", "judge_reading", "reading_judges"]
 
 READINGS_FILE = Path(__file__).resolve().parent / "data" / "readings.toml"
@@ -39,6 +40,9 @@ class ReadingAxis(FrozenModel):
     nominal: str
     values: tuple[str, ...]
     paper: str
+    #: ``hybridauv robustness`` also judges every claim under each non-nominal value (on the
+    #: nominal vehicle, as the constants), so its label names this axis where it flips a claim.
+    robustness: bool = False
 
     @model_validator(mode="after")
     def _nominal_is_a_value(self) -> "ReadingAxis":
@@ -91,6 +95,13 @@ def readings_of(axes: tuple[ReadingAxis, ...] | None = None) -> list[Reading]:
     """Every non-nominal value of every axis, one reading each (one axis at a time)."""
     axes = reading_axes() if axes is None else axes
     return [Reading(a.name, a.title, v) for a in axes for v in a.values if v != a.nominal]
+
+
+def robustness_readings(axes: tuple[ReadingAxis, ...] | None = None) -> list[Reading]:
+    """The readings ``hybridauv robustness`` judges every claim under: those of the axes
+    readings.toml marks ``robustness = true``."""
+    axes = reading_axes() if axes is None else axes
+    return readings_of(tuple(a for a in axes if a.robustness))
 
 
 # ----------------------------------------------------------------------------- the axes
@@ -180,6 +191,41 @@ APPLY = {"start": _start, "splane_gain": _splane_gain, "feedback_units": _feedba
 #: axis name -> the values its APPLY function knows (a value in readings.toml outside them is refused).
 IMPLEMENTED_VALUES = {"start": ("trim", "reset"), "splane_gain": ("as designed", "equal small-signal gain"),
                       "feedback_units": ("authority", "force")}
+
+
+def apply_reading(reading: Reading, scenario, configs: dict):
+    """(scenario, {label: controller}) of ``scenario`` under ``reading``: every variant's
+    controller, the ones it changes replaced; both unchanged where it does not apply."""
+    applied = APPLY[reading.axis](scenario, reading.value, configs)
+    if applied is None:
+        return scenario, configs
+    other, rerun = applied
+    return other, {**configs, **rerun}
+
+
+def _sweep_start(value: str, configs: dict) -> dict:
+    return {"configs": configs}  # the sweep's steps start from steady trim by design: does not apply
+
+
+def _sweep_splane_gain(value: str, configs: dict) -> dict:
+    return {"configs": configs, "matched_gain": value == "equal small-signal gain"}
+
+
+def _sweep_feedback_units(value: str, configs: dict) -> dict:
+    if value != "force":
+        return {"configs": configs}
+    return {"configs": {law: force_units_controller(cfg) for law, cfg in configs.items()}}
+
+
+#: axis name -> (value, {law: controller of the sweep}) -> run_sweep's arguments under it
+#: (hybridauv.studies.sweep.run_sweep: ``configs``, ``matched_gain``).
+SWEEP_APPLY = {"start": _sweep_start, "splane_gain": _sweep_splane_gain, "feedback_units": _sweep_feedback_units}
+
+
+def sweep_arguments(reading: Reading, configs: dict) -> dict:
+    """``run_sweep``'s keyword arguments for the sweep under ``reading`` (``configs``: every
+    law's controller, law -> config, as the sweep flies it on the nominal reading)."""
+    return SWEEP_APPLY[reading.axis](reading.value, dict(configs))
 
 
 def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], timings=None):

@@ -1,8 +1,12 @@
-"""``hybridauv robustness``: every claim judged on sampled vehicles and under the gain
-procedure's constants (issue 19, the vehicle axis and the constants axis).
+"""``hybridauv robustness``: every claim judged on sampled vehicles, under the gain
+procedure's constants and under the readings of the paper (issue 19: the vehicle axis, the
+constants axis, and the reading axes readings.toml marks ``robustness = true``: feedback
+units, start, S-plane gain).
 
 One *setting* is one way of making the experiments: the nominal (the scenarios' vehicle,
-the shipped controllers), each constant of the sensitivity study x0.5 / x2
+the shipped controllers), each such reading's other value on the nominal vehicle
+(:func:`hybridauv.studies.readings.apply_reading`; its axis is the axis' title, so a label
+says "depends on feedback units"), each constant of the sensitivity study x0.5 / x2
 (:func:`hybridauv.studies.sensitivity.sensitivity_settings`: the derived constants, the
 integral band among them, and the fitted alpha and rate normalisation), and each vehicle
 drawn from OID-I's family (:mod:`hybridauv.studies.vehicle_family`) with its controllers
@@ -36,6 +40,7 @@ from ..analysis.verdicts import CONFIRMED, NOT_TESTABLE, VERDICTS, NOT_EVALUATED
 from ..core.files import atomic_write_text
 from ..core.provenance import source_fingerprint
 from .sensitivity import DesignSetting, claim_verdicts, provenance_note, sensitivity_settings
+from .readings import Reading, robustness_readings
 from .vehicle_family import FAMILY_FILE, VehicleFamily, calibrated_inputs, draw_family, load_family, sampled_vehicle
 
 __all__ = ["NOMINAL", "VEHICLE_AXIS", "PROVENANCE", "SHIPPED", "COMMAND", "RobustnessTask", "RobustnessRow",
@@ -54,19 +59,26 @@ COMMAND = "hybridauv robustness --vehicles 64 --out hybridauv/studies/data/robus
 @dataclass(frozen=True)
 class RobustnessTask:
     """One setting: ``label``, its ``axis`` (None for the nominal), the design ``setting``
-    (None: the shipped controllers) and the drawn ``values`` of a sampled vehicle (None:
-    the scenarios' own vehicle)."""
+    (None: the shipped controllers), the drawn ``values`` of a sampled vehicle (None: the
+    scenarios' own vehicle) and the ``reading`` of the paper (None: the nominal one)."""
 
     label: str
     axis: str | None
     setting: DesignSetting | None = None
     values: dict | None = None
+    reading: Reading | None = None
 
 
-def robustness_tasks(vehicles: int, seed: int, family: VehicleFamily, constants: bool = True) -> list[RobustnessTask]:
-    """The nominal, each sensitivity constant's settings (``constants``), then the
-    ``vehicles`` drawn vehicles of ``seed``."""
+def robustness_tasks(vehicles: int, seed: int, family: VehicleFamily, constants: bool = True,
+                     readings: bool = True) -> list[RobustnessTask]:
+    """The nominal, each reading of the paper readings.toml marks for the study
+    (``readings``, :func:`~hybridauv.studies.readings.robustness_readings`; its axis is the
+    axis' title, e.g. "feedback units"), each sensitivity constant's settings
+    (``constants``), then the ``vehicles`` drawn vehicles of ``seed``. The readings and the
+    constants are judged on the nominal vehicle."""
     tasks = [RobustnessTask(NOMINAL, None)]
+    if readings:
+        tasks += [RobustnessTask(r.name, r.title, reading=r) for r in robustness_readings()]
     if constants:
         tasks += [RobustnessTask(label, label.rsplit(" x", 1)[0], setting)
                   for label, setting in sensitivity_settings()[1:]]
@@ -97,7 +109,7 @@ def _judge_task(shared: _Shared, task: RobustnessTask) -> dict | TaskFailed:
     """One task on a worker: (scenario, claim) -> verdict, or why it could not be judged."""
     try:
         vehicle = None if task.values is None else sampled_vehicle(task.values, shared.calibrate, task.label)
-        return claim_verdicts(list(shared.scenarios), task.setting, shared.sweep, vehicle)
+        return claim_verdicts(list(shared.scenarios), task.setting, shared.sweep, vehicle, task.reading)
     except Exception as err:  # a design or a vehicle the checks refuse: recorded, the study goes on
         return TaskFailed(f"{type(err).__name__}: {err}".splitlines()[0])
 
@@ -144,13 +156,13 @@ def robustness_rows(verdicts: dict[str, dict], tasks: list[RobustnessTask]) -> l
 
 def run_robustness(executor, scenarios, vehicles: int, seed: int, family_file: Path = FAMILY_FILE,
                    sweep: bool = True, constants: bool = True, duration: float | None = None,
-                   progress=None) -> RobustnessResult:
+                   progress=None, readings: bool = True) -> RobustnessResult:
     """Every task (:func:`robustness_tasks`) on ``executor``; ``progress(label)`` as each ends.
     A task that fails (a design that raises, a lost worker) is recorded in ``failed`` and its
     verdicts are "not evaluated"; a failed nominal is an error."""
     t0 = time.perf_counter()
     family = load_family(family_file)
-    tasks = robustness_tasks(vehicles, seed, family, constants)
+    tasks = robustness_tasks(vehicles, seed, family, constants, readings)
     verdicts, failed = {}, {}
     shared = _Shared(tuple(scenarios), sweep, family.calibrate_surge_drag)
     for (task,), out in executor.map_unordered(_judge_task, shared, [(t,) for t in tasks]):
@@ -178,23 +190,26 @@ def robustness_section(result: RobustnessResult) -> str:
     vehicles where it holds and the constants that change it."""
     rows = result.rows
     n_veh = sum(t.axis == VEHICLE_AXIS for t in result.tasks)
-    n_const = sum(t.axis not in (None, VEHICLE_AXIS) for t in result.tasks)
+    n_const = sum(t.axis not in (None, VEHICLE_AXIS) and t.reading is None for t in result.tasks)
     labels: dict[str, int] = {}
     for r in rows:
         labels[r.label] = labels.get(r.label, 0) + 1
     counts = ", ".join(f"{n} {lab}" for lab, n in sorted(labels.items(), key=lambda kv: -kv[1]))
     cds = sorted(result.cd_surge.values())
+    n_read = sum(t.reading is not None for t in result.tasks)
     lines = ["## Robustness of the verdicts: sampled vehicles and the gain procedure's constants", "",
              f"{n_veh} vehicles drawn from OID-I's family (`{Path(result.family_file).name}`, seed {result.seed}; "
              f"every decided quantity of docs/vehicles.md within its range, controllers re-designed for each) and "
-             f"{n_const} constant settings (x0.5, x2), `hybridauv robustness`. Labels: {counts}."]
+             f"{n_const} constant settings (x0.5, x2)"
+             + (f", {n_read} readings of the paper ({', '.join(t.label for t in result.tasks if t.reading)}; "
+                f"nominal vehicle)" if n_read else "") + f", `hybridauv robustness`. Labels: {counts}."]
     if cds:
         lines.append(f"Calibrated surge drag coefficients of the vehicles: {cds[0]:.3g} to {cds[-1]:.3g} "
                      f"(nominal 0.13).")
     if result.failed:
         lines.append(f"Failed settings (their verdicts \"not evaluated\"): "
                      + "; ".join(f"{k}: {v}" for k, v in sorted(result.failed.items())))
-    lines += ["", "| experiment | claim | label | nominal | holds on vehicles | changed by constants |",
+    lines += ["", "| experiment | claim | label | nominal | holds on vehicles | changed by constants or readings |",
               "|---|---|---|---|---|---|"]
     for r in rows:
         changed = [f"{k}: {v}" for k, v in r.verdicts.items()

@@ -21,7 +21,7 @@ from pathlib import Path
 from ..analysis.report import claims_for_variants, evaluate_claims, run_metrics
 from ..control.laws import controller_from_mapping, law_kinds
 from ..core.provenance import source_fingerprint
-from ..scenarios.runner import prepare, run_variant
+from ..scenarios.runner import prepare, resolve_controller, run_variant
 from ..scenarios.schema import builtin_scenarios, load_scenario
 from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
@@ -80,11 +80,14 @@ class DesignSetting:
 
 
 def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = False,
-              vehicle=None) -> dict[tuple[str, str], str]:
+                   vehicle=None, reading=None) -> dict[tuple[str, str], str]:
     """(scenario, claim text) -> verdict, with the controllers designed under ``setting``
     (None: the shipped controllers); ``with_sweep``: the speed sweep's claims too;
     ``vehicle``: fly this vehicle instead of each scenario's (its controllers designed for
-    it: ``setting`` None means the nominal procedure then)."""
+    it: ``setting`` None means the nominal procedure then); ``reading``: judge under this
+    reading of the paper (:func:`hybridauv.studies.readings.apply_reading`; None: nominal)."""
+    from .readings import apply_reading, sweep_arguments
+
     out = {}
     designed = {}
     if vehicle is not None and setting is None:
@@ -95,14 +98,17 @@ def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = 
         plant = build_plant(flown)
         if setting is not None and named.name not in designed:
             designed[named.name] = setting.mappings(flown)
-        results = []
+        chosen = {}
         for variant, cfg in configs:
             if setting is not None and variant.controller in law_kinds():
                 data = dict(designed[named.name][cfg.kind])
                 data["switching"] = cfg.switching.model_dump()
                 data["controller"] = cfg.controller.model_dump()
                 cfg = controller_from_mapping(data, f"{cfg.kind} with {setting}")
-            results.append(run_variant(sc, flown, variant, cfg, duration, plant))
+            chosen[variant.label] = cfg
+        if reading is not None:
+            sc, chosen = apply_reading(reading, sc, chosen)
+        results = [run_variant(sc, flown, variant, chosen[variant.label], duration, plant) for variant, _ in configs]
         rows = run_metrics(sc, results)
         diverged = {r.label: r.diverged for r in results if r.diverged}
         scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in results})})
@@ -114,7 +120,12 @@ def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = 
             maps = designed.get(SWEEP_VEHICLE) or setting.mappings(vehicle or load_vehicle(SWEEP_VEHICLE))
             configs = {kind: controller_from_mapping(dict(data), f"{kind} with {setting}")
                        for kind, data in maps.items() if kind in law_kinds()}
-        for c in sweep_claims(run_sweep(configs=configs, vehicle=vehicle)):
+        arguments = {"configs": configs}
+        if reading is not None:
+            shipped = configs or {law: resolve_controller(law, vehicle or load_vehicle(SWEEP_VEHICLE))
+                                  for law in law_kinds()}
+            arguments = sweep_arguments(reading, shipped)
+        for c in sweep_claims(run_sweep(vehicle=vehicle, **arguments)):
             out[(SWEEP_NAME, c.claim.text)] = c.verdict
     return out
 
