@@ -90,10 +90,14 @@ def test_a_claims_share_and_label_are_computed_from_the_vehicles():
                 "vehicle 0": {a: CONFIRMED, b: CONFIRMED, c: NOT_TESTABLE},
                 "vehicle 1": {a: CONFIRMED, b: INDISTINGUISHABLE, c: NOT_TESTABLE},
                 "vehicle 2": {a: CONFIRMED, b: CONFIRMED, c: NOT_TESTABLE}}  # vehicle 3 failed: not evaluated
-    rows = {r.claim: r for r in robustness_rows(verdicts, tasks)}
-    assert rows["claim a"].share == pytest.approx(3 / 4) and rows["claim a"].verdicts["vehicle 3"] == "not evaluated"
-    assert rows["claim a"].label == "depends on vehicle"
-    assert rows["claim b"].share == pytest.approx(2 / 4) and rows["claim b"].label == "depends on pitch_rate, vehicle"
+    rows = {r.claim: r for r in robustness_rows(verdicts, tasks, failed={"vehicle 3": "ValueError: no trim"})}
+    # vehicle 3 could not evaluate any claim: it flips none and is not in the shares
+    assert rows["claim a"].share == pytest.approx(3 / 3) and rows["claim a"].verdicts["vehicle 3"] == "not evaluated"
+    assert rows["claim a"].label == ("holds under every reading; not evaluated under 1 of 5 settings: "
+                                     "vehicle 3 (the setting failed: ValueError: no trim)")
+    assert rows["claim a"].why == {"vehicle 3": "the setting failed: ValueError: no trim"}
+    assert rows["claim b"].share == pytest.approx(2 / 3)
+    assert rows["claim b"].label.startswith("depends on pitch_rate, vehicle; not evaluated under 1 of 5 settings")
     assert rows["claim c"].share is None and rows["claim c"].label == NOT_TESTABLE
 
 
@@ -268,4 +272,34 @@ def test_a_reading_that_flips_a_claim_is_named_in_its_label():
                 "vehicle 0": {a: CONFIRMED, b: CONFIRMED}}
     rows = {r.claim: r for r in robustness_rows(verdicts, tasks)}
     assert rows["a"].label == "depends on feedback units" and rows["b"].label == "holds under every reading"
+    assert rows["a"].why == {} and rows["b"].why == {}
     assert rows["a"].share == 1.0  # the share is over the vehicles only
+
+
+def test_a_setting_that_cannot_evaluate_a_claim_flips_nothing_and_says_why():
+    from hybridauv.analysis.verdicts import NOT_EVALUATED, label_kind, robustness_label
+
+    # pitch_rate x0.5: the runs leave the depth envelope, no verdict; the others hold
+    others = [("pitch_rate", NOT_EVALUATED, "splane stopped: left the depth envelope at t = 149 s", "pitch_rate x0.5"),
+              ("pitch_rate", CONFIRMED, "", "pitch_rate x2"), ("vehicle", CONFIRMED, "", "vehicle 0")]
+    label = robustness_label(CONFIRMED, others, "settings")
+    assert label_kind(label) == "holds under every reading"
+    assert "not evaluated under 1 of 3 settings" in label and "pitch_rate x0.5 (splane stopped: left the depth" in label
+    # without the unevaluated one the label is the same kind: the unevaluated setting changed nothing
+    assert robustness_label(CONFIRMED, others[1:]) == label_kind(label)
+    # a real flip is still a flip, beside an unevaluated setting
+    flipped = others + [("vehicle", CONTRADICTED, "", "vehicle 1")]
+    assert label_kind(robustness_label(CONFIRMED, flipped)) == "depends on vehicle"
+    # a nominally failing claim whose only other "verdict" is not evaluated fails under every reading judged
+    assert label_kind(robustness_label(CONTRADICTED, others[:1])) == "fails under every reading"
+    # many unevaluated: the count is exact, the first few are named, the rest counted
+    many = [("vehicle", NOT_EVALUATED, "task failed", f"vehicle {k}") for k in range(7)]
+    text = robustness_label(CONFIRMED, many, "settings")
+    assert "not evaluated under 7 of 7 settings" in text and "and 4 more" in text and "vehicle 0 (task failed)" in text
+
+
+def test_the_label_counts_and_the_report_table_use_the_label_kind():
+    from hybridauv.analysis.report import label_counts
+
+    labels = ["holds under every reading", "holds under every reading; not evaluated under 1 of 3 readings: x (y)"]
+    assert label_counts(labels) == "2 holds under every reading"

@@ -27,6 +27,7 @@ from .report import (
     claims_for_variants,
     evaluate_claims,
     markdown_metrics_table,
+    reading_outcome,
     report_markdown,
     run_metrics,
     scenario_section,
@@ -72,7 +73,7 @@ class ExperimentOutput:
     @property
     def labels(self) -> list[str]:
         """The robustness label of each claim over the readings (verdicts.robustness_label)."""
-        return [robustness_label(c.verdict, [(axis, claims[i].verdict) for _, axis, claims in self.readings])
+        return [robustness_label(c.verdict, [reading_outcome(axis, claims[i], name) for name, axis, claims in self.readings])
                 for i, c in enumerate(self.claims)]
 
 

@@ -19,14 +19,14 @@ import numpy as np
 from ..scenarios.schema import Claim, Constant, Scenario, Sinusoid, Step
 from . import metrics as m
 from .energy import ENERGY_METRICS, run_energy
-from .verdicts import (CONFIRMED, CONTRADICTED, FAILS, HOLDS, INDISTINGUISHABLE, NOT_EVALUATED, NOT_TESTABLE, RELATION_SYMBOLS,
+from .verdicts import (label_kind, CONFIRMED, CONTRADICTED, FAILS, HOLDS, INDISTINGUISHABLE, NOT_EVALUATED, NOT_TESTABLE, RELATION_SYMBOLS,
                        RELATIVE_TOLERANCE, absolute_floor, combine, compare, compare_threshold, identical_law_reason,
                        no_margin, robustness_label, tally,
                        verdict_counts)
 
 __all__ = ["DOF_SIGNALS", "COMPARISON_TOLERANCE", "REVERSAL_DEADBAND", "MetricRow", "dof_metrics",
            "metric_unit", "RUN_DOF", "run_metrics", "CLAIM_KINDS", "ClaimResult", "claim_floor", "judge_claim", "evaluate_claims",
-           "unit_of", "headline_counts", "verdict_cell", "claims_table", "label_counts",
+           "unit_of", "headline_counts", "verdict_cell", "claims_table", "label_counts", "reading_outcome",
            "claims_for_variants", "markdown_metrics_table", "EQ16_NOTE", "SUMMARY_METRICS",
            "second_reading_cell", "scenario_section", "report_markdown"]
 
@@ -415,8 +415,8 @@ def claims_table(claims: list[ClaimResult], readings=(), experiment: bool = Fals
     head += [name for name, _, _ in readings]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, c in enumerate(claims):
-        others = [(axis, theirs[i]) for _, axis, theirs in readings if i in theirs]
-        label = robustness_label(c.verdict, [(axis, o.verdict) for axis, o in others])
+        others = [(axis, theirs[i], name) for name, axis, theirs in readings if i in theirs]
+        label = robustness_label(c.verdict, [reading_outcome(axis, o, name) for axis, o, name in others])
         cells = ([c.scenario] if experiment else []) + [c.claim.panel, c.claim.text, f"**{label}**", verdict_cell(c),
                                                         c.evidence]
         cells += [second_reading_cell(c, theirs.get(i)) for _, _, theirs in readings]
@@ -424,10 +424,17 @@ def claims_table(claims: list[ClaimResult], readings=(), experiment: bool = Fals
     return "\n".join(lines)
 
 
+def reading_outcome(axis: str, judged: ClaimResult, name: str = "") -> tuple[str, str, str, str]:
+    """(axis, verdict, why, reading name) of a claim under one reading, as
+    :func:`~hybridauv.analysis.verdicts.robustness_label` takes it (why: the evidence of a
+    claim the reading could not evaluate)."""
+    return axis, judged.verdict, judged.evidence if judged.verdict == NOT_EVALUATED else "", name
+
+
 def label_counts(labels: list[str]) -> str:
     """"12 holds under every reading, 3 depends on start": the labels of a list."""
     counts: dict[str, int] = {}
-    for label in labels:
+    for label in map(label_kind, labels):  # without the note on the readings that could not judge it
         counts[label] = counts.get(label, 0) + 1
     order = [HOLDS, FAILS]
     keys = [k for k in order if k in counts] + sorted(k for k in counts if k not in order)
@@ -445,7 +452,7 @@ def report_markdown(sections: list[str], claim_results: list[ClaimResult], heade
     """
     readings = readings or [{} for _ in claim_results]
     names = list(dict.fromkeys(n for r in readings for n in r))
-    labels = [robustness_label(c.verdict, [(axis, o.verdict) for axis, o in r.values()])
+    labels = [robustness_label(c.verdict, [reading_outcome(axis, o, name) for name, (axis, o) in r.items()])
               for c, r in zip(claim_results, readings)]
     lines = [header, "", headline_counts(claim_results, labels)]
     for name in names:

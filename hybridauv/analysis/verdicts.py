@@ -34,7 +34,7 @@ import math
 
 __all__ = ["CONFIRMED", "CONTRADICTED", "INDISTINGUISHABLE", "NOT_TESTABLE", "NOT_EVALUATED", "VERDICTS",
            "PAPER_VERDICTS", "RELATIVE_TOLERANCE", "RELATION_SYMBOLS", "UNIT_FLOORS", "LAW_SECTIONS", "absolute_floor", "compare",
-           "compare_threshold", "NO_MARGIN_RATIO", "no_margin", "combine", "tally", "HOLDS", "FAILS", "DEPENDS", "robustness_label", "identical_law_reason", "verdict_counts"]
+           "compare_threshold", "NO_MARGIN_RATIO", "no_margin", "combine", "tally", "HOLDS", "FAILS", "DEPENDS", "robustness_label", "label_kind", "identical_law_reason", "verdict_counts"]
 
 CONFIRMED = "confirmed"
 CONTRADICTED = "contradicted"
@@ -192,17 +192,47 @@ FAILS = "fails under every reading"
 DEPENDS = "depends on"
 
 
-def robustness_label(nominal: str, others: list[tuple[str, str]]) -> str:
+#: How many unevaluated readings a label names one by one (the rest are counted).
+_NAMED_UNEVALUATED = 3
+
+
+def robustness_label(nominal: str, others: list[tuple], noun: str = "readings") -> str:
     """One label for a claim over the readings of the paper (hybridauv.studies.readings):
-    ``nominal`` its verdict on the nominal reading, ``others`` (axis, verdict) per other
-    reading. ``holds under every reading``: confirmed under each; ``fails under every
-    reading``: confirmed under none (contradicted or indistinguishable, the verdict per
-    reading says which); ``depends on AXIS, ...``: confirmed under some, naming the axes
-    whose value flips it; ``not testable here`` / ``not evaluated``: the nominal verdict."""
+    ``nominal`` its verdict on the nominal reading, ``others`` (axis, verdict) or (axis,
+    verdict, why, reading name) per other reading. ``holds under every reading``: confirmed under
+    each reading that judged it; ``fails under every reading``: confirmed under none of
+    them (contradicted or indistinguishable, the verdict per reading says which);
+    ``depends on AXIS, ...``: confirmed under some, naming the axes whose value flips it;
+    ``not testable here`` / ``not evaluated``: the nominal verdict.
+
+    A reading under which the claim got no verdict on the paper (``not evaluated``: a run
+    diverged, a metric is not measurable, a setting's task failed; or ``not testable here``)
+    flips nothing: the label counts it apart, "...; not evaluated under 2 of 25 readings:
+    pitch_rate x0.5 (splane stopped: ...), ...", with each one's reason (:func:`label_kind`
+    gives the label without it; ``noun``: what the others are, "readings" or "settings")."""
     if nominal in (NOT_TESTABLE, NOT_EVALUATED):
         return nominal
     held = nominal == CONFIRMED
-    flips = sorted({axis for axis, v in others if (v == CONFIRMED) != held})
-    if not flips:
-        return HOLDS if held else FAILS
-    return f"{DEPENDS} " + ", ".join(flips)
+    judged = [o for o in others if o[1] in PAPER_VERDICTS]
+    flips = sorted({o[0] for o in judged if (o[1] == CONFIRMED) != held})
+    label = (HOLDS if held else FAILS) if not flips else f"{DEPENDS} " + ", ".join(flips)
+    unjudged = [o for o in others if o[1] not in PAPER_VERDICTS]
+    if not unjudged:
+        return label
+    named = []
+    for o in unjudged[:_NAMED_UNEVALUATED]:
+        name = o[3] if len(o) > 3 and o[3] else o[0]
+        why = o[2] if len(o) > 2 and o[2] else o[1]
+        named.append(f"{name} ({why})")
+    more = len(unjudged) - len(named)
+    return (f"{label}{_UNEVALUATED_SEPARATOR}not evaluated under {len(unjudged)} of {len(others)} {noun}: "
+            f"{', '.join(named)}{f', and {more} more' if more else ''}")
+
+
+_UNEVALUATED_SEPARATOR = "; "
+
+
+def label_kind(label: str) -> str:
+    """A robustness label without its note on the readings that could not evaluate the
+    claim (what the report counts)."""
+    return label.split(_UNEVALUATED_SEPARATOR, 1)[0]

@@ -18,9 +18,11 @@ experiments (and the speed sweep) and judges every claim
 (:func:`~hybridauv.studies.sensitivity.claim_verdicts`).
 
 Per claim: the nominal verdict, the verdict on each setting, the *share of sampled vehicles
-where it holds* (confirmed, over the vehicles whose verdict is not "not testable here"; a
-vehicle whose task failed counts as not holding; none for a claim not testable nominally), and
-one label over every setting (:func:`~hybridauv.analysis.verdicts.robustness_label`, with
+where it holds* (confirmed, over the vehicles that gave it a verdict on the paper: confirmed,
+contradicted or indistinguishable; a vehicle where it is "not evaluated" (a run stopped, the
+task failed) or "not testable here" is counted apart, in ``robustness_claims.csv``; none for a
+claim not testable nominally), and one label over every setting (a setting that could not
+evaluate the claim flips nothing; the label says how many and why) (:func:`~hybridauv.analysis.verdicts.robustness_label`, with
 the axes ``vehicle`` and each constant's name). :func:`write_robustness` writes
 ``robustness.csv`` (scenario, claim, setting, verdict), ``robustness_claims.csv`` (one row
 per claim), ``vehicles.csv`` (each drawn vehicle's values), ``robustness.json`` (the source
@@ -36,7 +38,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..analysis.verdicts import CONFIRMED, NOT_TESTABLE, VERDICTS, NOT_EVALUATED, robustness_label
+from ..analysis.verdicts import (CONFIRMED, NOT_TESTABLE, PAPER_VERDICTS, VERDICTS, NOT_EVALUATED, label_kind,
+                                 robustness_label)
 from ..core.files import atomic_write_text
 from ..core.provenance import source_fingerprint
 from .sensitivity import DesignSetting, claim_verdicts, provenance_note, sensitivity_settings
@@ -105,11 +108,14 @@ class TaskFailed:
     message: str
 
 
-def _judge_task(shared: _Shared, task: RobustnessTask) -> dict | TaskFailed:
-    """One task on a worker: (scenario, claim) -> verdict, or why it could not be judged."""
+def _judge_task(shared: _Shared, task: RobustnessTask) -> tuple[dict, dict] | TaskFailed:
+    """One task on a worker: ((scenario, claim) -> verdict, (scenario, claim) -> why a claim
+    was not evaluated), or why the task could not be judged."""
     try:
         vehicle = None if task.values is None else sampled_vehicle(task.values, shared.calibrate, task.label)
-        return claim_verdicts(list(shared.scenarios), task.setting, shared.sweep, vehicle, task.reading)
+        why: dict = {}
+        verdicts = claim_verdicts(list(shared.scenarios), task.setting, shared.sweep, vehicle, task.reading, why)
+        return verdicts, why
     except Exception as err:  # a design or a vehicle the checks refuse: recorded, the study goes on
         return TaskFailed(f"{type(err).__name__}: {err}".splitlines()[0])
 
@@ -122,6 +128,7 @@ class RobustnessRow:
     label: str
     share: float | None  # of the sampled vehicles where the claim holds; None: none testable
     verdicts: dict  # setting label -> verdict
+    why: dict = field(default_factory=dict)  # setting label -> why it is "not evaluated" there
 
 
 @dataclass
@@ -137,20 +144,29 @@ class RobustnessResult:
     cd_surge: dict = field(default_factory=dict)  # vehicle label -> calibrated C_d
 
 
-def robustness_rows(verdicts: dict[str, dict], tasks: list[RobustnessTask]) -> list[RobustnessRow]:
+def robustness_rows(verdicts: dict[str, dict], tasks: list[RobustnessTask], why: dict[str, dict] | None = None,
+                    failed: dict[str, str] | None = None) -> list[RobustnessRow]:
     """Per claim of the nominal setting: its verdict on each setting (a failed or missing
-    setting: "not evaluated"), the share of vehicles where it holds and its label."""
+    setting: "not evaluated"), the share of vehicles where it holds and its label (a setting
+    that could not evaluate it flips nothing: the label says how many and why,
+    :func:`~hybridauv.analysis.verdicts.robustness_label`). ``why``: setting -> (scenario,
+    claim) -> why a claim was not evaluated there; ``failed``: setting -> why its task failed."""
     nominal = verdicts[NOMINAL]
+    why, failed = why or {}, failed or {}
     rows = []
     vehicles = [t for t in tasks if t.axis == VEHICLE_AXIS]
     others = [t for t in tasks if t.axis is not None]
     for key, verdict in nominal.items():
         per = {t.label: verdicts.get(t.label, {}).get(key, NOT_EVALUATED) for t in others}
-        on_vehicles = [per[t.label] for t in vehicles if per[t.label] != NOT_TESTABLE]
+        reasons = {t.label: (why.get(t.label, {}).get(key) or
+                             (f"the setting failed: {failed[t.label]}" if t.label in failed else "no result"))
+                   for t in others if per[t.label] == NOT_EVALUATED}
+        on_vehicles = [per[t.label] for t in vehicles if per[t.label] in PAPER_VERDICTS]
         testable = on_vehicles and verdict != NOT_TESTABLE
         share = sum(v == CONFIRMED for v in on_vehicles) / len(on_vehicles) if testable else None
-        label = robustness_label(verdict, [(t.axis, per[t.label]) for t in others])
-        rows.append(RobustnessRow(key[0], key[1], verdict, label, share, per))
+        label = robustness_label(verdict, [(t.axis, per[t.label], reasons.get(t.label, ""), t.label) for t in others],
+                                 "settings")
+        rows.append(RobustnessRow(key[0], key[1], verdict, label, share, per, reasons))
     return rows
 
 
@@ -163,21 +179,21 @@ def run_robustness(executor, scenarios, vehicles: int, seed: int, family_file: P
     t0 = time.perf_counter()
     family = load_family(family_file)
     tasks = robustness_tasks(vehicles, seed, family, constants, readings)
-    verdicts, failed = {}, {}
+    verdicts, failed, why = {}, {}, {}
     shared = _Shared(tuple(scenarios), sweep, family.calibrate_surge_drag)
     for (task,), out in executor.map_unordered(_judge_task, shared, [(t,) for t in tasks]):
         if isinstance(out, (BaseException, TaskFailed)):
             failed[task.label] = out.message if isinstance(out, TaskFailed) else \
                 f"{type(out).__name__}: {out}".splitlines()[0]
         else:
-            verdicts[task.label] = out
+            verdicts[task.label], why[task.label] = out
         if progress is not None:
             progress(task.label)
     if NOMINAL not in verdicts:
         raise RuntimeError(f"the nominal setting failed: {failed.get(NOMINAL)}")
     cd = {t.label: calibrated_inputs(t.values, family.calibrate_surge_drag).cd_surge
           for t in tasks if t.values is not None}
-    return RobustnessResult(robustness_rows(verdicts, tasks), tasks, seed, str(family_file), duration,
+    return RobustnessResult(robustness_rows(verdicts, tasks, why, failed), tasks, seed, str(family_file), duration,
                             time.perf_counter() - t0, getattr(executor, "description", ""), failed, cd)
 
 
@@ -192,8 +208,8 @@ def robustness_section(result: RobustnessResult) -> str:
     n_veh = sum(t.axis == VEHICLE_AXIS for t in result.tasks)
     n_const = sum(t.axis not in (None, VEHICLE_AXIS) and t.reading is None for t in result.tasks)
     labels: dict[str, int] = {}
-    for r in rows:
-        labels[r.label] = labels.get(r.label, 0) + 1
+    for r in rows:  # counted without the note on the settings that could not evaluate a claim
+        labels[label_kind(r.label)] = labels.get(label_kind(r.label), 0) + 1
     counts = ", ".join(f"{n} {lab}" for lab, n in sorted(labels.items(), key=lambda kv: -kv[1]))
     cds = sorted(result.cd_surge.values())
     n_read = sum(t.reading is not None for t in result.tasks)
@@ -231,8 +247,8 @@ def write_robustness(out: Path, result: RobustnessResult) -> list[Path]:
     """The study's files in ``out`` (module doc), each written atomically."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    long = [(r.scenario, r.claim, NOMINAL, r.nominal) for r in result.rows]
-    long += [(r.scenario, r.claim, k, v) for r in result.rows for k, v in r.verdicts.items()]
+    long = [(r.scenario, r.claim, NOMINAL, r.nominal, "") for r in result.rows]
+    long += [(r.scenario, r.claim, k, v, r.why.get(k, "")) for r in result.rows for k, v in r.verdicts.items()]
     vehicles = [t for t in result.tasks if t.axis == VEHICLE_AXIS]
 
     def count(r, verdict):
@@ -250,7 +266,7 @@ def write_robustness(out: Path, result: RobustnessResult) -> list[Path]:
                   "failed": result.failed,
                   "shares": {f"{r.scenario}: {r.claim}": r.share for r in result.rows}}
     return [atomic_write_text(out / "robustness.md", robustness_section(result)),
-            atomic_write_text(out / "robustness.csv", _csv(("scenario", "claim", "setting", "verdict"), long)),
+            atomic_write_text(out / "robustness.csv", _csv(("scenario", "claim", "setting", "verdict", "why_not_evaluated"), long)),
             atomic_write_text(out / "robustness_claims.csv",
                               _csv(("scenario", "claim", "label", "nominal", "vehicle_share",
                                     *(f"vehicles_{v.replace(' ', '_')}" for v in VERDICTS)), claims)),

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..analysis.report import claims_for_variants, evaluate_claims, run_metrics
+from ..analysis.verdicts import NOT_EVALUATED
 from ..control.laws import controller_from_mapping, law_kinds
 from ..core.provenance import source_fingerprint
 from ..scenarios.runner import prepare, resolve_controller, run_variant
@@ -80,12 +81,14 @@ class DesignSetting:
 
 
 def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = False,
-                   vehicle=None, reading=None) -> dict[tuple[str, str], str]:
+                   vehicle=None, reading=None, why: dict | None = None) -> dict[tuple[str, str], str]:
     """(scenario, claim text) -> verdict, with the controllers designed under ``setting``
     (None: the shipped controllers); ``with_sweep``: the speed sweep's claims too;
     ``vehicle``: fly this vehicle instead of each scenario's (its controllers designed for
     it: ``setting`` None means the nominal procedure then); ``reading``: judge under this
-    reading of the paper (:func:`hybridauv.studies.readings.apply_reading`; None: nominal)."""
+    reading of the paper (:func:`hybridauv.studies.readings.apply_reading`; None: nominal);
+    ``why``: filled with (scenario, claim text) -> why a claim is "not evaluated" (the runs
+    that stopped and their message, or the claim's evidence)."""
     from .readings import apply_reading, sweep_arguments
 
     out = {}
@@ -114,6 +117,8 @@ def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = 
         scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in results})})
         for c in evaluate_claims(scoped, rows, diverged, {r.label: r.config for r in results}):
             out[(sc.name, c.claim.text)] = c.verdict
+            if why is not None and c.verdict == NOT_EVALUATED:
+                why[(sc.name, c.claim.text)] = _not_evaluated_reason(c, diverged)
     if with_sweep:
         configs = None
         if setting is not None:  # the same design as the figures' when they fly the same vehicle
@@ -127,7 +132,18 @@ def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = 
             arguments = sweep_arguments(reading, shipped)
         for c in sweep_claims(run_sweep(vehicle=vehicle, **arguments)):
             out[(SWEEP_NAME, c.claim.text)] = c.verdict
+            if why is not None and c.verdict == NOT_EVALUATED:
+                why[(SWEEP_NAME, c.claim.text)] = _not_evaluated_reason(c, {})
     return out
+
+
+def _not_evaluated_reason(judged, diverged: dict[str, str]) -> str:
+    """Why a claim got no verdict: each compared run that stopped, with the first line of
+    its message; else the claim's evidence (a metric not measurable)."""
+    c = judged.claim
+    labels = dict.fromkeys([c.variant, c.other] + [x for pair in c.also for x in pair])
+    stopped = [f"{label} stopped: {str(diverged[label]).splitlines()[0]}" for label in labels if label in diverged]
+    return "; ".join(stopped) or judged.evidence
 
 
 def sensitivity_settings() -> list[tuple[str, DesignSetting | None]]:
