@@ -523,6 +523,66 @@ def robustness_cmd(vehicles, seed, experiments, duration, constants, readings, w
     click.echo(f"{len(result.rows)} claims, {n_tasks} settings in {result.wall_seconds:.1f} s")
 
 
+@main.command("sweep")
+@click.option("--reading", default=None, metavar="READING",
+              help='judge under this reading of the paper, e.g. "feedback units: force" '
+                   "(hybridauv/studies/data/readings.toml; default: the nominal reading)")
+@click.option("--set", "overrides", multiple=True, metavar="LAW.SECTION.KEY=VALUE",
+              help="change one constant of a shipped controller first, e.g. msc.yaw.alpha=5 (repeatable)")
+@click.option("--speeds", default=None, metavar="LIST",
+              help="comma-separated speeds, m/s (default 0.65,1,1.5,2,2.5,3)")
+@out_option("sweep")
+@formats_option
+@strict_option
+def sweep_cmd(reading, overrides, speeds, out, formats, strict):
+    """The speed sweep alone (depth and heading steps at 0.65-3 m/s, every law, oid1): under
+    one reading of the paper and with constants of the shipped controllers changed. Prints
+    the overshoot and IAE of each step per speed and the sweep's claims; writes
+    speed_sweep/sweep.csv, the figure and sweep.md into OUT."""
+    from ..analysis.verdicts import NOT_EVALUATED
+    from ..core.files import atomic_write_text
+    from ..studies.readings import readings_of, sweep_arguments
+    from ..studies.sweep import SPEEDS, controllers_with, run_sweep, write_sweep
+
+    fmt = check_formats(formats)
+    chosen = SPEEDS
+    if speeds is not None:
+        try:
+            chosen = tuple(sorted({float(v) for v in speeds.split(",") if v.strip()}))
+        except ValueError:
+            chosen = ()
+        if not chosen or not all(math.isfinite(v) and 0.0 < v for v in chosen):
+            raise ConfigError(f"--speeds {speeds}: give positive speeds in m/s, comma-separated (e.g. 2,2.5,3)")
+    configs = controllers_with(overrides)
+    arguments = {"configs": configs}
+    if reading is not None:
+        known = {r.name: r for r in readings_of()}
+        if reading not in known:
+            raise ConfigError(f"--reading {reading!r}: not a reading of readings.toml (readings: "
+                              f"{'; '.join(known)})")
+        arguments = sweep_arguments(known[reading], configs)
+    folder = check_output_folder(out or default_out("sweep"))
+    health: list = []
+    records = run_sweep(speeds=chosen, health=health, **arguments)
+    output = write_sweep(folder, records, fmt, health=health)
+    path = atomic_write_text(folder / "speed_sweep" / "sweep.md", output.section)
+    what = f"under \"{reading}\"" if reading else "on the nominal reading"
+    click.echo(f"speed sweep {what}" + (f", with {', '.join(overrides)}" if overrides else "") + ":")
+    for dof in ("depth", "heading"):
+        for metric, shown, unit in (("overshoot", 100.0, "%"), ("iae", 1.0, "m s" if dof == "depth" else "rad s")):
+            click.echo(f"{dof} {metric} [{unit}] at " + ", ".join(f"{v:g}" for v in chosen) + " m/s:")
+            for law in sorted({r.controller for r in records}):
+                values = {r.speed: r.value for r in records
+                          if (r.controller, r.dof, r.metric) == (law, dof, metric)}
+                click.echo(f"  {law}: " + " / ".join(f"{shown * values[v]:.3g}" if v in values else "-"
+                                                     for v in chosen))
+    for c in output.claims:
+        click.echo(f"[{c.verdict}] {c.claim.text}" + (f": {c.evidence}" if c.verdict == NOT_EVALUATED else ""))
+    for p in output.files + [path]:
+        click.echo(f"wrote {p}")
+    exit_if_unhealthy(echo_health("speed_sweep", health), strict, "the speed sweep")
+
+
 @main.command("scenarios")
 def scenarios_cmd():
     """List the built-in scenarios."""

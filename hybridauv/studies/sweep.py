@@ -42,7 +42,7 @@ from ..vehicle.forms import load_vehicle
 
 __all__ = ["NAME", "SPEEDS", "DEPTH", "DEPTH_STEP", "HEADING_STEP", "STEP_TIME", "DURATION",
            "SETTLED_FROM", "RUNS", "RECORD_DOF", "BALLAST_ERROR", "RUN_METRICS", "ballasted", "VEHICLE", "UNITS", "CLAIM_METRICS", "MATCHED_READING", "SweepRecord", "design_speed",
-           "matched_records", "run_one", "run_sweep", "sweep_bands", "sweep_claims", "sweep_csv",
+           "matched_records", "controllers_with", "run_one", "run_sweep", "sweep_bands", "sweep_claims", "sweep_csv",
            "plot_sweep", "write_sweep"]
 
 NAME = "speed_sweep"
@@ -448,6 +448,54 @@ def force_records(vehicle_name: str = VEHICLE, speeds=SPEEDS, health: list | Non
     configs = configs or {}
     forced = {law: force_units_controller(configs.get(law) or resolve_controller(law, vehicle)) for law in law_kinds()}
     return run_sweep(vehicle_name, speeds, health=health, configs=forced)
+
+
+def controllers_with(overrides=(), vehicle_name: str = VEHICLE) -> dict:
+    """law -> the sweep's shipped controller with each ``LAW.SECTION.KEY=VALUE`` of
+    ``overrides`` applied (e.g. ``msc.yaw.alpha=5``: the printed alpha6; the value is read
+    as TOML), each validated as a controller file is and checked against the vehicle. A law,
+    section or key that does not exist, or a value the file's rules refuse, is a one-line
+    :class:`~hybridauv.core.errors.ConfigError` naming it."""
+    import tomllib
+
+    from ..control.laws import check_against_vehicle, controller_from_mapping
+    from ..core.errors import ConfigError
+
+    vehicle = load_vehicle(vehicle_name)
+    configs = {law: resolve_controller(law, vehicle) for law in law_kinds()}
+    changed: dict[str, list[str]] = {}
+    data = {law: cfg.model_dump() for law, cfg in configs.items()}
+    for item in overrides:
+        target, sep, text = item.partition("=")
+        path = target.strip().split(".")
+        if not sep or len(path) < 3 or not text.strip():
+            raise ConfigError(f"--set {item!r}: give LAW.SECTION.KEY=VALUE (e.g. msc.yaw.alpha=5)")
+        law, *keys = path
+        if law not in data:
+            raise ConfigError(f"--set {item}: no law '{law}' (laws: {', '.join(sorted(data))})")
+        node = data[law]
+        for depth, key in enumerate(keys):
+            if not isinstance(node, dict) or key not in node:
+                where = f"[{'.'.join(keys[:depth])}]" if depth else "the file"
+                known = sorted(node) if isinstance(node, dict) else []
+                raise ConfigError(f"--set {item}: {law} has no key '{key}' in {where} (keys: {', '.join(known)})")
+            if depth < len(keys) - 1:
+                node = node[key]
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        node[keys[-1]] = value
+        changed.setdefault(law, []).append(f"{'.'.join(keys)} = {text.strip()}")
+    out = {}
+    for law, cfg in configs.items():
+        if law not in changed:
+            out[law] = cfg
+            continue
+        new = controller_from_mapping(data[law], f"{cfg.source} with --set {', '.join(changed[law])}")
+        check_against_vehicle(new, vehicle)
+        out[law] = new
+    return out
 
 
 def matched_records(records, vehicle_name: str = VEHICLE, health: list | None = None) -> list[SweepRecord]:
