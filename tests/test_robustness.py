@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from hybridauv.analysis.verdicts import CONFIRMED, CONTRADICTED, INDISTINGUISHABLE, NOT_TESTABLE
+from hybridauv.analysis.verdicts import CONFIRMED, CONTRADICTED, INDISTINGUISHABLE, NOT_TESTABLE, PAPER_VERDICTS
 from hybridauv.cli.main import main
 from hybridauv.core.errors import ConfigError, ExitCode
 from hybridauv.core.provenance import source_fingerprint
@@ -155,7 +155,7 @@ def test_robustness_on_two_vehicles_through_the_cli_on_a_dask_cluster(tmp_path):
     for row in claims:
         per = [r["verdict"] for r in long if r["claim"] == row["claim"] and r["setting"].startswith("vehicle ")]
         assert len(per) == 2
-        testable = [v for v in per if v != NOT_TESTABLE]
+        testable = [v for v in per if v in PAPER_VERDICTS]  # a vehicle that could not evaluate it is not in the share
         if testable:
             share = float(row["vehicle_share"])
             assert 0.0 <= share <= 1.0 and share == pytest.approx(testable.count(CONFIRMED) / len(testable))
