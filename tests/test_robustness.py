@@ -303,3 +303,25 @@ def test_the_label_counts_and_the_report_table_use_the_label_kind():
 
     labels = ["holds under every reading", "holds under every reading; not evaluated under 1 of 3 readings: x (y)"]
     assert label_counts(labels) == "2 holds under every reading"
+
+
+def test_the_study_draws_claims_x_settings_without_a_column_per_vehicle(tmp_path):
+    from hybridauv.studies.readings import Reading
+    from hybridauv.studies.robustness import figure_rows
+
+    force = Reading("feedback_units", "feedback units", "force")
+    tasks = [RobustnessTask(NOMINAL, None), RobustnessTask(force.name, force.title, reading=force),
+             RobustnessTask("alpha x2", "alpha"), RobustnessTask("vehicle 0", "vehicle", None, {}),
+             RobustnessTask("vehicle 1", "vehicle", None, {})]
+    a = ("fig7", "the MSC tracks better")
+    verdicts = {NOMINAL: {a: CONFIRMED}, force.name: {a: CONTRADICTED}, "alpha x2": {a: INDISTINGUISHABLE},
+                "vehicle 0": {a: CONFIRMED}, "vehicle 1": {a: CONTRADICTED}}
+    result = RobustnessResult(robustness_rows(verdicts, tasks), tasks, 0, str(FAMILY_FILE), None, 1.0, "test",
+                              cd_surge={"vehicle 0": 0.12, "vehicle 1": 0.1})
+    rows, columns = figure_rows(result)
+    assert columns == [NOMINAL, "feedback units: force", "alpha x2"]
+    (label, cells), = rows
+    assert cells == [CONFIRMED, CONTRADICTED, INDISTINGUISHABLE] and "holds on 50 % of vehicles" in label
+    written = write_robustness(tmp_path, result)
+    assert tmp_path / "robustness.png" in written and (tmp_path / "robustness.png").stat().st_size > 5_000
+    assert tmp_path / "robustness.png" not in write_robustness(tmp_path / "none", result, formats=())

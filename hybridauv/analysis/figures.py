@@ -345,7 +345,7 @@ VERDICT_COLOURS = {"confirmed": "#4daf4a", "contradicted": "#e41a1c", "indisting
 
 
 def plot_robustness(rows: list[tuple[str, list[str]]], readings: list[str], path: str | Path,
-                    formats=("png",)) -> list[Path]:
+                    formats=("png",), title: str = "Each claim under each reading of the paper") -> list[Path]:
     """Claims x readings, each cell coloured by the claim's verdict under that reading
     (:data:`VERDICT_COLOURS`; hatched where the reading does not apply). ``rows``: (claim
     label, verdict per reading, "" where it does not apply); ``readings``: the column names."""
@@ -365,7 +365,7 @@ def plot_robustness(rows: list[tuple[str, list[str]]], readings: list[str], path
     handles = [Patch(facecolor=c, edgecolor="0.5", label=v) for v, c in VERDICT_COLOURS.items()]
     handles.append(Patch(facecolor="#ffffff", edgecolor="0.5", hatch="//", label="reading does not apply"))
     ax.legend(handles=handles, fontsize=7, loc="lower left", bbox_to_anchor=(1.01, 0.0))
-    ax.set_title("Each claim under each reading of the paper", fontsize=9)
+    ax.set_title(title, fontsize=9)
     fig.subplots_adjust(left=min(0.6, 3.6 / fig.get_figwidth()), right=1.0 - 2.0 / fig.get_figwidth(),
                         bottom=0.9 / fig.get_figheight(), top=1.0 - 0.35 / fig.get_figheight())
     return save_figure(fig, path, formats)

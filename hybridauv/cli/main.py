@@ -465,7 +465,8 @@ def robustness_cmd(vehicles, seed, experiments, duration, constants, readings, w
     drawn from OID-I's family, each with its controllers re-designed by the gain procedure,
     under each constant of the procedure x0.5 and x2, and under each reading of the paper
     readings.toml marks for it (feedback units, start, S-plane gain): each claim's share of
-    vehicles where it holds and its label. Writes robustness.md, robustness.csv, robustness_claims.csv,
+    vehicles where it holds and its label. Writes robustness.md, robustness.png (claims x settings),
+    robustness.csv, robustness_claims.csv,
     vehicles.csv and robustness.json (the version of the code and data it ran on)."""
     from tqdm import tqdm
 

@@ -26,7 +26,8 @@ evaluate the claim flips nothing; the label says how many and why) (:func:`~hybr
 the axes ``vehicle`` and each constant's name). :func:`write_robustness` writes
 ``robustness.csv`` (scenario, claim, setting, verdict), ``robustness_claims.csv`` (one row
 per claim), ``vehicles.csv`` (each drawn vehicle's values), ``robustness.json`` (the source
-fingerprint, seed, count, wall time, shares) and ``robustness.md``, each atomically.
+fingerprint, seed, count, wall time, shares), ``robustness.md`` and ``robustness.png``
+(claims x settings coloured by verdict), each atomically.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ from .vehicle_family import FAMILY_FILE, VehicleFamily, calibrated_inputs, draw_
 
 __all__ = ["NOMINAL", "VEHICLE_AXIS", "PROVENANCE", "SHIPPED", "COMMAND", "RobustnessTask", "RobustnessRow",
            "RobustnessResult", "TaskFailed", "robustness_tasks", "run_robustness", "robustness_rows", "robustness_section",
-           "write_robustness", "stored_robustness_section"]
+           "write_robustness", "figure_rows", "stored_robustness_section"]
 
 NOMINAL = "nominal"
 VEHICLE_AXIS = "vehicle"
@@ -243,8 +244,24 @@ def _csv(header, rows) -> str:
     return buf.getvalue()
 
 
-def write_robustness(out: Path, result: RobustnessResult) -> list[Path]:
-    """The study's files in ``out`` (module doc), each written atomically."""
+def figure_rows(result: RobustnessResult) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """The study's claims x settings figure (:func:`~hybridauv.analysis.figures.plot_robustness`):
+    per claim (its experiment, its text and the share of vehicles where it holds) the verdict
+    nominally, under each reading and under each constant; the vehicles are in the share
+    (one column each would not fit)."""
+    columns = [t for t in result.tasks if t.axis is not None and t.axis != VEHICLE_AXIS]
+    rows = []
+    for r in result.rows:
+        share = "" if r.share is None else f" [holds on {_share_text(r.share)} of vehicles]"
+        rows.append((f"{r.scenario}: {r.claim[:70]}{share}", [r.nominal] + [r.verdicts[t.label] for t in columns]))
+    return rows, [NOMINAL] + [t.label for t in columns]
+
+
+def write_robustness(out: Path, result: RobustnessResult, formats=("png",)) -> list[Path]:
+    """The study's files in ``out`` (module doc), each written atomically; ``robustness.png``
+    (claims x settings, :func:`figure_rows`) in each of ``formats`` (none: no figure)."""
+    from ..analysis.figures import plot_robustness
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     long = [(r.scenario, r.claim, NOMINAL, r.nominal, "") for r in result.rows]
@@ -271,7 +288,10 @@ def write_robustness(out: Path, result: RobustnessResult) -> list[Path]:
                               _csv(("scenario", "claim", "label", "nominal", "vehicle_share",
                                     *(f"vehicles_{v.replace(' ', '_')}" for v in VERDICTS)), claims)),
             atomic_write_text(out / "vehicles.csv", _csv(("vehicle", *names, "cd_surge"), vehicle_rows)),
-            atomic_write_text(out / PROVENANCE, json.dumps(provenance, indent=1) + "\n")]
+            atomic_write_text(out / PROVENANCE, json.dumps(provenance, indent=1) + "\n"),
+            *(plot_robustness(*figure_rows(result), out / "robustness", formats,
+                              title="Each claim under each setting of the robustness study")
+              if formats and result.rows else [])]
 
 
 def stored_robustness_section(*folders: Path) -> str:
