@@ -22,7 +22,7 @@ from ..vehicle.params import Vehicle
 from .schema import Scenario, Variant
 
 __all__ = ["RunResult", "resolve_controller", "variant_controller", "control_timing", "sensor_noise",
-           "check_references_in_envelope", "prepare", "run_log_bytes", "run_variant", "start_state", "node_start",
+           "check_references_in_envelope", "prepare", "run_log_bytes", "run_variant", "run_variants", "start_state", "node_start",
            "dof_actuators", "run_scenario"]
 
 
@@ -158,31 +158,72 @@ def run_log_bytes(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: C
     return closed_loop_log_bytes(*_log_arrays(scenario, vehicle, variant, cfg))
 
 
-def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase,
-                duration: float, plant=None, advanced=None) -> RunResult:
-    """One closed-loop run; a divergence is returned as a result (with its partial log).
-    ``advanced``: called with the simulated seconds each chunk of the run advanced."""
+def _run_arguments(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase,
+                   duration: float, plant=None) -> tuple[tuple, dict]:
+    """The (positional, keyword) arguments of :func:`run_closed_loop` (and of
+    :func:`~hybridauv.simulation.closed_loop.prepare_run`) for one variant's run."""
     period, _ = control_timing(scenario, cfg)
     n_control = int(round(duration / period))
     t_control = np.arange(n_control) * period
     refs = scenario.reference_table(t_control)
     stack = ControlStack(vehicle, cfg, variant.fault_tolerant)
     stack_state, actuators0 = start_state(scenario, variant, stack, refs[0], plant)
+    return (vehicle, cfg, refs, n_control * period), dict(
+        h=scenario.scenario.plant_step, noise=sensor_noise(scenario, n_control),
+        current_ned=scenario.current.values(t_control), eta0=scenario.initial.eta, nu0=scenario.initial.nu,
+        actuators0=actuators0, log_every=_log_every(scenario, cfg), plant=plant, stack=stack,
+        stack_state=stack_state, faults=scenario.faults, fault_seed=scenario.scenario.seed)
+
+
+def _result(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase, log: SimulationLog,
+            diverged: str | None = None, interrupted: str | None = None) -> RunResult:
+    log.meta.update({"scenario": scenario.name, "variant": variant.label})
+    return RunResult(scenario.name, variant.label, cfg.kind, log, diverged,
+                     dof_actuators(cfg), command_limits(vehicle), cfg, interrupted)
+
+
+def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: ControllerBase,
+                duration: float, plant=None, advanced=None) -> RunResult:
+    """One closed-loop run; a divergence is returned as a result (with its partial log).
+    ``advanced``: called with the simulated seconds each chunk of the run advanced."""
+    args, kwargs = _run_arguments(scenario, vehicle, variant, cfg, duration, plant)
     try:
-        log = run_closed_loop(
-            vehicle, cfg, refs, n_control * period, h=scenario.scenario.plant_step,
-            noise=sensor_noise(scenario, n_control), current_ned=scenario.current.values(t_control),
-            eta0=scenario.initial.eta, nu0=scenario.initial.nu, actuators0=actuators0,
-            log_every=_log_every(scenario, cfg), plant=plant, stack=stack, stack_state=stack_state,
-            faults=scenario.faults, fault_seed=scenario.scenario.seed, advanced=advanced)
+        log = run_closed_loop(*args, **kwargs, advanced=advanced)
         diverged = interrupted = None
     except SimulationDiverged as err:
         log, diverged, interrupted = err.log, str(err), None
     except RunInterrupted as err:
         log, diverged, interrupted = err.log, None, str(err)
-    log.meta.update({"scenario": scenario.name, "variant": variant.label})
-    return RunResult(scenario.name, variant.label, cfg.kind, log, diverged,
-                     dof_actuators(cfg), command_limits(vehicle), cfg, interrupted)
+    return _result(scenario, vehicle, variant, cfg, log, diverged, interrupted)
+
+
+def run_variants(runs) -> list[RunResult]:
+    """Many variants' runs as the lanes of the batched kernel
+    (:func:`~hybridauv.simulation.batched.run_lanes`): ``runs`` is a sequence of
+    (scenario, vehicle, variant, config, duration, nominal plant or None), the arguments of
+    :func:`run_variant`; the results are in the same order and equal to its, run by run
+    (a lane is the scalar run). Lanes of one kind (law, form, timing, sizes:
+    :func:`~hybridauv.simulation.batched.lane_kind`) share one kernel call whatever their
+    scenario. Ctrl-C raises :class:`RunInterrupted` (no partial results)."""
+    from ..simulation.batched import lane_kind, run_lanes
+    from ..simulation.closed_loop import prepare_run
+
+    runs = list(runs)
+    lanes = []
+    for scenario, vehicle, variant, cfg, duration, plant in runs:
+        args, kwargs = _run_arguments(scenario, vehicle, variant, cfg, duration, plant)
+        lanes.append(prepare_run(*args, **kwargs))
+    kinds: dict[tuple, int] = {}
+    order = sorted(range(len(lanes)), key=lambda i: kinds.setdefault(lane_kind(lanes[i]), len(kinds)))
+    results: list[RunResult | None] = [None] * len(runs)
+
+    def finish(j: int, log: SimulationLog, diverged: SimulationDiverged | None) -> None:
+        i = order[j]
+        scenario, vehicle, variant, cfg, _, _ = runs[i]
+        results[i] = _result(scenario, vehicle, variant, cfg, log, None if diverged is None else str(diverged))
+
+    run_lanes([lanes[i] for i in order], finish)
+    return results
 
 
 def start_state(scenario: Scenario, variant: Variant, stack: ControlStack, reference0, plant=None,

@@ -232,7 +232,7 @@ def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], ti
     """The claims of ``scenario`` under ``reading``: (rows, claims) with the variants it
     changes run again and the others' ``rows`` kept, or None where it does not apply.
     ``timings.second_reading`` adds the time taken."""
-    from ..scenarios.runner import prepare, run_variant
+    from ..scenarios.runner import prepare, run_variants
     from ..simulation.plant import build_plant
 
     t0 = time.perf_counter()
@@ -243,8 +243,8 @@ def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], ti
     other, rerun = applied
     vehicle, _, duration = prepare(other)
     plant = build_plant(vehicle)
-    fresh = [run_variant(other, vehicle, v, rerun[v.label], duration, plant)
-             for v in other.variants if v.label in rerun]
+    fresh = run_variants([(other, vehicle, v, rerun[v.label], duration, plant)
+                          for v in other.variants if v.label in rerun])  # as lanes of the batched kernel
     kept = [r for r in rows if r.variant not in rerun]
     new_rows = kept + run_metrics(other, fresh)
     diverged = {r.label: r.stopped for r in results if r.stopped and r.label not in rerun}

@@ -22,7 +22,7 @@ from ..analysis.report import claims_for_variants, evaluate_claims, run_metrics
 from ..analysis.verdicts import NOT_EVALUATED
 from ..control.laws import controller_from_mapping, law_kinds
 from ..core.provenance import source_fingerprint
-from ..scenarios.runner import prepare, resolve_controller, run_variant
+from ..scenarios.runner import prepare, resolve_controller, run_variants
 from ..scenarios.schema import builtin_scenarios, load_scenario
 from ..core.files import atomic_write_text
 from ..simulation.plant import build_plant
@@ -95,10 +95,12 @@ def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = 
     designed = {}
     if vehicle is not None and setting is None:
         setting = DesignSetting()
-    for sc in scenarios:
+    runs, of_scenario, flown_by, judged = [], [], {}, []  # judged: each scenario as the reading flies it
+    for n, sc in enumerate(scenarios):
         named, configs, duration = prepare(sc)
         flown = named if vehicle is None else vehicle
-        plant = build_plant(flown)
+        if flown.name not in flown_by:
+            flown_by[flown.name] = build_plant(flown)
         if setting is not None and named.name not in designed:
             designed[named.name] = setting.mappings(flown)
         chosen = {}
@@ -111,11 +113,19 @@ def claim_verdicts(scenarios, setting: DesignSetting | None, with_sweep: bool = 
             chosen[variant.label] = cfg
         if reading is not None:
             sc, chosen = apply_reading(reading, sc, chosen)
-        results = [run_variant(sc, flown, variant, chosen[variant.label], duration, plant) for variant, _ in configs]
-        rows = run_metrics(sc, results)
-        diverged = {r.label: r.diverged for r in results if r.diverged}
-        scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in results})})
-        for c in evaluate_claims(scoped, rows, diverged, {r.label: r.config for r in results}):
+        judged.append(sc)
+        for variant, _ in configs:
+            runs.append((sc, flown, variant, chosen[variant.label], duration, flown_by[flown.name]))
+            of_scenario.append(n)
+    # Every experiment's runs as lanes of the batched kernel: one kernel call per law (and
+    # form), across the experiments (they share vehicle, timing and length).
+    results = run_variants(runs)
+    for n, sc in enumerate(judged):
+        mine = [r for k, r in zip(of_scenario, results) if k == n]
+        rows = run_metrics(sc, mine)
+        diverged = {r.label: r.diverged for r in mine if r.diverged}
+        scoped = sc.model_copy(update={"claims": claims_for_variants(sc, {r.label for r in mine})})
+        for c in evaluate_claims(scoped, rows, diverged, {r.label: r.config for r in mine}):
             out[(sc.name, c.claim.text)] = c.verdict
             if why is not None and c.verdict == NOT_EVALUATED:
                 why[(sc.name, c.claim.text)] = _not_evaluated_reason(c, diverged)
