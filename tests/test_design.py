@@ -16,7 +16,7 @@ from hybridauv.studies.design import PAPER, design, design_mappings, design_text
 from hybridauv.vehicle.forms import load_vehicle
 
 
-@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100"])
+@pytest.mark.parametrize("vehicle", ["oid1", "nps_auv2", "remus100", "remus100_matrix", "nps_auv2_mss"])
 def test_shipped_controllers_are_the_procedures_output(vehicle):
     for name, text in design_texts(load_vehicle(vehicle)).items():
         assert controller_path(name[:-5]).read_text() == text, name
