@@ -277,8 +277,7 @@ def test_a_ctrl_c_deferred_by_a_finaliser_stops_the_next_step_of_a_study(monkeyp
     def job(shared, n):
         calls.append(n)
         if n == 1:
-            obj = _SignalsInItsFinaliser()
-            del obj
+            _SignalsInItsFinaliser()  # dropped at once: its __del__ gets the signal
         return n
 
     previous = signal.signal(signal.SIGINT, NotInFinalisers(signal.default_int_handler))

@@ -11,7 +11,6 @@ distribution that exists only in a temporary folder, and runs ``design``, ``run`
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
