@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -15,7 +14,7 @@ from hybridauv.core.config import toml_document, validate_mapping
 from hybridauv.core.errors import ConfigError, SimulationDiverged
 from hybridauv.core.frames import attitude_transform, _eta_dot, rotation
 from hybridauv.simulation.open_loop import run_open_loop, _simulate_constant_input
-from hybridauv.simulation.plant import TERM_ALL, TERM_DAMPING, TERM_RESTORING, build_plant, initial_state
+from hybridauv.simulation.plant import TERM_DAMPING, TERM_RESTORING, build_plant, initial_state
 from hybridauv.vehicle.dynamics import coriolis_matrix
 from hybridauv.vehicle.params import Vehicle
 
@@ -168,8 +167,6 @@ def test_divergence_stops_with_time_and_keeps_the_log():
     ("actuators__0__rpm_limit", -1.0, "rpm_limit"),
 ])
 def test_bad_vehicle_files_name_the_key(tmp_path, path, value, needle):
-    import tomllib  # noqa: F401  (TOML is read by load_vehicle)
-
     d = make_test_vehicle_dict()
     node = d
     keys = path.split("__")

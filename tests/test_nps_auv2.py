@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import tomllib
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,10 +31,8 @@ from hybridauv.core.config import toml_document, validate_mapping
 from hybridauv.core.errors import ConfigError
 from hybridauv.simulation.open_loop import run_open_loop
 from hybridauv.simulation.plant import (
-    TERM_ALL,
     build_plant,
     plant_derivative,
-    _rk4_step,
 )
 from hybridauv.vehicle.coefficients import (
     CoefficientArrays,

@@ -45,7 +45,7 @@ def test_second_node_is_refused_then_takes_over_and_the_watchdog_ends_the_run_in
         time.sleep(1.5)  # 0.5 s of silence, then B's commands are followed
         node_b.send_signal(signal.SIGHUP)  # a closed terminal: handled as SIGTERM
         assert node_b.wait(WAIT) == 0
-        shutdown = obs.wait_for("command", lambda m: m["mode"] == "shutdown" and m["instance"] == second["instance"])
+        obs.wait_for("command", lambda m: m["mode"] == "shutdown" and m["instance"] == second["instance"])
         time.sleep(2.0 / RATE + 1.0)  # the simulator's clock passes its 2 s watchdog (it publishes to nobody here)
         sim.send_signal(signal.SIGTERM)
         output, _ = sim.communicate(timeout=WAIT)

@@ -24,7 +24,7 @@ from ..core.checks import (
     finite_number,
     positive_number,
 )
-from ..core.errors import ClusterUnreachable, ConfigError, ExitCode, RunInterrupted, SimulationDiverged
+from ..core.errors import ClusterUnreachable, ConfigError, ExitCode, SimulationDiverged
 from ..core.interrupts import NotInFinalisers, stop_on_sigterm
 from ..control.laws import law_kinds
 from .common import echo_health, exit_if_unhealthy

@@ -35,7 +35,6 @@ from ..actuators.models import PROPELLER, build_actuators, command_limits
 from ..allocation.switching import SWITCH_SMOOTH, _switching_weight_kernel
 from ..analysis.health import LIMITS, HealthLimits, run_health
 from ..analysis.metrics import step_metrics
-from ..control.laws import law_module
 from ..core.state import ACTUATORS_START, N_MEAS, NU_START
 from ..scenarios.runner import dof_actuators
 from ..simulation.closed_loop import run_closed_loop

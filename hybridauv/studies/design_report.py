@@ -160,8 +160,8 @@ def design_report_text(check: DesignCheck, command: str, notes: list[str], files
              f"Checked speeds: {', '.join(f'{u:.3g}' for u in check.speeds)} m/s (the lower edge of the switching "
              f"band, the design speed, {100 * specs.top_share:.0f} % of the speed at full thrust, and between).", "",
              "## Specs", "",
-             f"- no failed health check (docs/health.md: no sustained oscillation, no actuator at a limit most of "
-             f"the run or chattering, settled, no steady bias, below the surface)",
+             "- no failed health check (docs/health.md: no sustained oscillation, no actuator at a limit most of "
+             "the run or chattering, settled, no steady bias, below the surface)",
              f"- overshoot <= {100 * specs.max_overshoot:.0f} % of the step; settling into "
              f"{100 * specs.settling_band:.0f} % of the step within {specs.settling_factor:g} x the vehicle's own "
              f"time for it (its bang-bang minimum time on full authority, delayed by its loop's small lags T_sigma = "

@@ -224,7 +224,7 @@ def robustness_section(result: RobustnessResult) -> str:
         lines.append(f"Calibrated surge drag coefficients of the vehicles: {cds[0]:.3g} to {cds[-1]:.3g} "
                      f"(nominal 0.13).")
     if result.failed:
-        lines.append(f"Failed settings (their verdicts \"not evaluated\"): "
+        lines.append("Failed settings (their verdicts \"not evaluated\"): "
                      + "; ".join(f"{k}: {v}" for k, v in sorted(result.failed.items())))
     lines += ["", "| experiment | claim | label | nominal | holds on vehicles | changed by constants or readings |",
               "|---|---|---|---|---|---|"]
@@ -305,7 +305,7 @@ def stored_robustness_section(*folders: Path) -> str:
                                    f"`{COMMAND}` (about {_minutes(provenance)} on 2 cores)")
             return table.read_text() + "\n" + note + "\n"
     return ("## Robustness of the verdicts: sampled vehicles and the gain procedure's constants\n\n"
-            f"No stored study found. `hybridauv robustness --vehicles 64 --out OUT/robustness` judges every claim "
+            "No stored study found. `hybridauv robustness --vehicles 64 --out OUT/robustness` judges every claim "
             "on 64 vehicles drawn from OID-I's family and under each constant of the gain procedure x0.5 and x2; "
             "a later `reproduce` into the same folder includes its table here.\n")
 
