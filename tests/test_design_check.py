@@ -23,8 +23,8 @@ from hybridauv.actuators.models import command_limits
 from hybridauv.simulation.closed_loop import run_closed_loop
 from hybridauv.simulation.trim import trimmed_start
 from hybridauv.stack.stack import ControlStack
-from hybridauv.studies.design import design, design_inputs, design_mappings, vehicle_facts
-from hybridauv.studies.design_check import (FULL_GRID, REDUCED_GRID, START_DEPTH, _Hull, authority_at,
+from hybridauv.studies.design import PITCH_RATE_LIGHTENING, design, design_inputs, design_mappings, vehicle_facts
+from hybridauv.studies.design_check import (DESIGN_TARGET, FULL_GRID, REDUCED_GRID, START_DEPTH, _Hull, authority_at,
                                             check_design, hull_linearisation, loop_check, loop_gains,
                                             loop_lag_sum, loop_step_response, settling_limit, speed_grid, step_check,
                                             surge_step_response)
@@ -217,15 +217,55 @@ def _stretched(folder: Path) -> Path:
 
 
 #: The failed checks docs/control.md ("What the shipped designs do") states, by vehicle:
-#: (law, DOF, step (3 significant digits), speed m/s). REMUS 100 in matrix form: the MSC's 1 m
-#: depth step at 0.887 m/s, the lowest speed where its fins hold the 15 deg pitch limit at
-#: all: the MSC has no integral in pitch (eq. 7's G_hat is a constant), its proportional
-#: pitch stiffness there is below the righting moment's slope, the pitch follows well under
-#: half of theta_d and the depth creeps in (k15 is capped by the top speed's gain margin,
-#: and exp(alpha u_n^2) >= 1 can only raise the gain with speed).
-STATED_FAILURES = {
-    "remus100_matrix": {("msc", "depth", 1.0, 0.887)},
-}
+#: (law, DOF, step (3 significant digits), speed m/s). None since the pitch rate weight
+#: (docs/control.md, "pitch rate weight"): REMUS 100 in matrix form failed the MSC's 1 m depth
+#: step at 0.887 m/s (134.3 s against 123 s) until then.
+STATED_FAILURES: dict = {}
+
+
+def test_the_pitch_rate_weight_is_lightened_where_k15_stops_short():
+    """REMUS 100 in matrix form: with the rule's pitch rate weight the top speed's gain margin
+    caps k15 at x0.761 of the rule, and the MSC (no pitch integral) follows 43 % of theta_d at
+    0.887 m/s. The gain margin is the rate term's: with the chosen k15 and the rule's rate
+    weight the sampled pitch loop misses the design target at the top speed, with the lighter
+    chosen one it meets it at every checked speed (S-plane with and without its integral), and
+    every law gets the same normalisation. OID-I and NPS AUV II keep the rule's."""
+    v = load_vehicle("remus100_matrix")
+    facts = vehicle_facts(v)
+    maps = design_mappings(v)
+    pitch = maps["splane"]["pitch"]
+    rule = design_inputs(facts)["pitch"]
+    assert pitch["rate_scale"] in PITCH_RATE_LIGHTENING and pitch["rate_scale"] > 1.0
+    assert pitch["k1"] > rule.k1 > 0.761 * rule.k1  # the rule's rate weight allowed x0.761 only
+    assert maps["msc"]["pitch"]["rate_scale"] == maps["pid"]["pitch"]["rate_scale"] == pitch["rate_scale"]
+    hull = _Hull(v)
+    top = facts.check_speeds[-1]
+    for integral in (pitch["offset_rate"], 0.0):
+        chosen = controller_from_mapping(dict(maps["splane"], pitch=dict(pitch, offset_rate=integral)))
+        heavy = controller_from_mapping(dict(maps["splane"], pitch=dict(pitch, offset_rate=integral, rate_scale=1.0)))
+        for u in facts.check_speeds:
+            assert loop_check(v, chosen, u, hull, specs=DESIGN_TARGET, dofs=("pitch",))[0].passed, u
+        row = loop_check(v, heavy, top, hull, specs=DESIGN_TARGET, dofs=("pitch",))[0]
+        assert not row.passed and row.gain_margin_db < DESIGN_TARGET.gain_margin_db
+    for name in ("oid1", "nps_auv2"):
+        assert design_mappings(load_vehicle(name))["splane"]["pitch"]["rate_scale"] == 1.0
+
+
+def test_remus100_matrix_msc_follows_a_small_depth_step_at_the_low_edge():
+    """The cell the pitch rate weight met: REMUS 100 in matrix form, the MSC's 1 m depth step at
+    0.887 m/s (the lowest speed where its fins hold the 15 deg pitch limit). With the constants
+    the rule's rate weight allowed (k15 x0.761 of the rule, rate_scale 1) it settles after its
+    limit (measured 134.3 s against 123 s); with the chosen ones within it (105.2 s)."""
+    v = load_vehicle("remus100_matrix")
+    facts = vehicle_facts(v)
+    msc = design_mappings(v)["msc"]
+    low = facts.check_speeds[0]
+    row = _one_m_step(v, controller_from_mapping(msc), low)
+    assert row.passed, row.reason
+    before = dict(msc["pitch"], k1=0.761 * design_inputs(facts)["pitch"].k1, rate_scale=1.0)
+    before["k2"] = before["k1"] * msc["pitch"]["k2"] / msc["pitch"]["k1"]
+    late = _one_m_step(v, controller_from_mapping(dict(msc, pitch=before)), low)
+    assert late.settling_time > late.settling_limit > row.settling_time
 
 
 def test_yaw_error_weight_is_raised_only_where_the_hull_damping_dominates(tmp_path):

@@ -55,7 +55,7 @@ __all__ = ["PAPER", "MAX_PITCH_DEG", "MIN_GUIDANCE_SPEED", "INTEGRAL_DECADE", "I
            "STIFFNESS_RATIO", "LINEAR_H", "MIN_SHARE", "DOF_INDEX", "DerivedFactors", "VehicleFacts",
            "vehicle_facts", "surfaces", "surge_rate_scale", "surge_lag", "lagged_surge_gains", "SURGE_GRID_STEPS", "SURGE_TARGET_OVERSHOOT", "design_inputs", "design_mappings", "design",
            "design_texts", "write_design", "design_command", "guidance_gain",
-           "PITCH_LIMIT_ERROR"]
+           "PITCH_LIMIT_ERROR", "PITCH_RATE_LIGHTENING"]
 
 #: The paper's printed constants (section 3): guidance, switching, surge, heave, yaw.
 PAPER = {
@@ -523,6 +523,13 @@ def _fit_pitch_stiffness(vehicle, facts: VehicleFacts, inputs: dict, factors: De
       (the MSC) approaches a new depth that much slower (136 s for 1 m against its 106 s);
     * otherwise the rule's.
 
+    Where the c so found (with the rule's rate weight) still leaves the law's stiffness at the
+    least pitch authority below :data:`STIFFNESS_RATIO` x the righting moment's slope, the
+    pitch's rate normalisation is lightened with it (:func:`_lighter_pitch_rate`: the top
+    speed's gain margin is the rate term's; REMUS 100 in matrix form: c 0.761 -> 1.16 with
+    rate_scale 2, and the MSC's 1 m depth step at 0.887 m/s settles in 105 s instead of 134 s
+    against its 123 s limit). The spec's fallback (no c meets the target) is not lightened.
+
     c is found with the derived factors at 1 and applied under them (the sensitivity
     study's pitch_stiffness factor scales the result)."""
     if "splane" not in law_kinds() or not (facts.allocation["pitch"]["thrusters"] or
@@ -533,8 +540,10 @@ def _fit_pitch_stiffness(vehicle, facts: VehicleFacts, inputs: dict, factors: De
     authority = facts.authority_low["pitch"]
     points = _loop_points(vehicle, _splane_config(vehicle, facts, inputs), facts, hull)
 
-    def failing(c, specs=DESIGN_TARGET):
+    def failing(c, specs=DESIGN_TARGET, rate_scale=None):
         pitch = design_inputs(facts, unit, pitch_multiple=c)["pitch"]
+        if rate_scale is not None:
+            pitch = pitch._replace(base=dict(pitch.base, rate_scale=rate_scale))
         for trial in (pitch, pitch._replace(integral_rate=0.0)):
             cfg = _splane_config(vehicle, facts, dict(inputs, pitch=trial))
             row = _first_loop_failure(vehicle, cfg, points, "pitch", hull, specs)
@@ -549,9 +558,11 @@ def _fit_pitch_stiffness(vehicle, facts: VehicleFacts, inputs: dict, factors: De
         return _rounded(_boundary(passes, lo, hi), passes)
 
     stiff = rule.ks / 200.0 * authority * rule.k1 if authority > 0.0 else 0.0
+    # the multiple that makes the law's stiffness at the least pitch authority STIFFNESS_RATIO x
+    # the righting moment's slope (the aim; 0: the hull has no righting moment to answer)
+    top = STIFFNESS_RATIO * max(facts.righting_stiffness, 0.0) / stiff if stiff > 0.0 else 0.0
     first = failing(1.0)
     if first is None:
-        top = STIFFNESS_RATIO * max(facts.righting_stiffness, 0.0) / stiff if stiff > 0.0 else 0.0
         if not top > 1.0:
             return inputs
         chosen = top if failing(top) is None else largest(1.0, top)
@@ -573,8 +584,65 @@ def _fit_pitch_stiffness(vehicle, facts: VehicleFacts, inputs: dict, factors: De
         chosen = largest(c, min(2.0 * c, 1.0), specs)
         why = (f"with the rule's the pitch loop fails at {first.speed:.3g} m/s ({first.reason}); x{chosen:.3g} is the "
                f"largest that meets the {'design target' if specs is DESIGN_TARGET else 'spec'} at every checked speed")
+        if specs is not DESIGN_TARGET:
+            top = 0.0  # the spec's fallback: no lighter rate weight is looked for
+    rate = float(rule.base["rate_scale"])
+    lighter = _lighter_pitch_rate(failing, chosen, top, rate) if top > chosen else None
+    if lighter is not None:
+        multiple, light = lighter
+        k_hull = facts.righting_stiffness
+
+        def held(c):  # the law's stiffness at the least pitch authority / the righting moment's, share of theta_d
+            return f"{c * stiff / k_hull:.3g} x the righting moment's slope, theta_d followed by " \
+                   f"{c * stiff / (c * stiff + k_hull):.0%} without an integral"
+
+        why += (f"; that leaves the law's stiffness at the least pitch authority at {held(chosen)} (the MSC). The "
+                f"margin that caps k15 at the top speed is the rate term's (the sampled loop's gain margin is set by "
+                f"its Kd): with the pitch rate_scale = {light:.3g} (rule: {rate:g}, a lighter weight on the pitch "
+                f"rate) k15 rises to x{multiple:.3g} of the rule ({held(multiple)}), the largest for which a rate_scale "
+                f"up to x{PITCH_RATE_LIGHTENING[-1]:g} the rule's meets the design target at every checked speed")
+        chosen = multiple
     notes.append(f"pitch k15 = {chosen * rule.k1:.4g} /rad (rule: {rule.k1:.4g}, x{chosen:.3g}): {why}")
-    return dict(inputs, pitch=design_inputs(facts, factors, pitch_multiple=chosen)["pitch"])
+    pitch = design_inputs(facts, factors, pitch_multiple=chosen)["pitch"]
+    if lighter is not None:
+        pitch = pitch._replace(base=dict(pitch.base, rate_scale=lighter[1]))
+    return dict(inputs, pitch=pitch)
+
+
+#: The pitch rate normalisations tried where the rule's rate weight stops k15 short of its
+#: aim (:func:`_fit_pitch_stiffness`): multiples of the rule's rate_scale in steps of 2^(1/4)
+#: (each a 16 % lighter weight on the pitch rate) up to x8, 3 significant digits.
+PITCH_RATE_LIGHTENING = tuple(float(f"{2.0 ** (k / 4.0):.3g}") for k in range(1, 13))
+
+
+def _lighter_pitch_rate(failing, chosen: float, aim: float, rate: float) -> tuple[float, float] | None:
+    """(k15 multiple, pitch rate_scale) above ``chosen`` (the largest multiple that meets the
+    design target with the rule's rate weight ``rate``), up to ``aim``: the largest multiple
+    for which some lighter rate weight (rate_scale ``rate`` x :data:`PITCH_RATE_LIGHTENING`)
+    meets the design target at every checked speed, with the least such lightening; None
+    where no lightening lets k15 rise. Why: the sampled pitch loop's gain margin at the top
+    speed is set by its derivative gain (the phase crossing lies where the rate term
+    dominates), its phase margin by the proportional one; with the rate weight of the rule
+    the margin that caps k15 is the derivative's (REMUS 100 in matrix form at 2.42 m/s:
+    k15 x1.5 of that x0.761 with the rule's rate weight: a 2.5 dB gain margin; with rate_scale 2: 8.9 dB
+    and 46 deg). ``failing(c, rate_scale=...)`` -> the first failed loop row or None."""
+    def lightest(c):
+        for share in PITCH_RATE_LIGHTENING:
+            if failing(c, rate_scale=rate * share) is None:
+                return rate * share
+        return None
+
+    if lightest(aim) is not None:
+        multiple = aim
+    else:
+        def passes(c):
+            return lightest(c) is not None
+
+        multiple = _rounded(_boundary(passes, chosen, aim), passes)
+    if not multiple > chosen * (1.0 + 1e-3):
+        return None
+    light = lightest(multiple)
+    return (multiple, light) if light is not None else None
 
 
 #: The largest accumulation time tried, as a multiple of the rule's (the hull's m_x / D_x).
