@@ -107,3 +107,108 @@ def test_reproduce_command_writes_the_whole_report(tmp_path):
     timings = json.loads((out / "timings.json").read_text())
     assert timings["simulation"] > 0 and timings["extra"]["experiments"] > 0
     assert not list(out.rglob("*.svg"))  # PNG unless asked for
+
+
+# ----------------------------------------------------------------------------- runs reused
+def _same_log(a, b) -> bool:
+    return (np.array_equal(a.log.t, b.log.t) and a.log.signals.keys() == b.log.signals.keys()
+            and all(np.array_equal(a.log.signals[k], b.log.signals[k], equal_nan=True) for k in a.log.signals))
+
+
+def _verdicts(scenario, results):
+    from hybridauv.analysis.outputs import run_configs
+    from hybridauv.analysis.report import evaluate_claims, run_metrics
+
+    rows = run_metrics(scenario, results)
+    return rows, [(c.claim.text, c.verdict, c.evidence) for c in
+                  evaluate_claims(scenario, rows, {r.label: r.stopped for r in results if r.stopped}, run_configs(results))]
+
+
+def test_a_reused_run_is_the_run_it_replaces_and_gives_its_verdicts():
+    """fig7's variants are fig1's switched ones: with a memo they are not run again, and
+    logs, metadata, metrics and every reading's verdicts equal those of running them."""
+    from hybridauv.scenarios.runner import RunMemo, run_scenario
+    from hybridauv.studies.readings import judge_reading, readings_of
+
+    fig1 = load_scenario("fig1_switching_energy").with_duration(30.0)
+    fig7 = load_scenario("fig7_depth_sine").with_duration(30.0)
+    memo = RunMemo()
+    fig1_results = run_scenario(fig1, memo=memo)
+    fresh, reused = run_scenario(fig7), run_scenario(fig7, memo=memo)
+    assert memo.reused == len(fig7.variants) == 3
+    for a, b in zip(fresh, reused):
+        assert (a.scenario, a.label, a.config) == (b.scenario, b.label, b.config) == ("fig7_depth_sine", a.label, a.config)
+        assert _same_log(a, b)
+        assert {k: v for k, v in a.log.meta.items() if not isinstance(v, np.ndarray)} == \
+            {k: v for k, v in b.log.meta.items() if not isinstance(v, np.ndarray)}
+    assert all(r.log.meta["scenario"] == "fig1_switching_energy" for r in fig1_results)  # its own copy
+    rows, verdicts = _verdicts(fig7, fresh)
+    assert (rows, verdicts) == _verdicts(fig7, reused)
+    # Each reading: fig1's re-runs under it (memo) serve fig7's, with the same verdicts.
+    for reading in readings_of():
+        judge_reading(fig1, reading, fig1_results, _verdicts(fig1, fig1_results)[0], memo=memo)
+        before = memo.reused
+        plain = judge_reading(fig7, reading, fresh, rows)
+        memoised = judge_reading(fig7, reading, reused, rows, memo=memo)
+        assert (plain is None) == (memoised is None), reading
+        if plain is not None:
+            assert [(c.claim.text, c.verdict, c.evidence) for c in plain[1]] == \
+                [(c.claim.text, c.verdict, c.evidence) for c in memoised[1]], reading
+            assert plain[0] == memoised[0], reading
+            if reading.axis != "splane_gain":  # fig1 has no matched-gain S-plane run to give
+                assert memo.reused > before, reading
+
+
+def test_a_reading_that_changes_a_run_is_not_reused(monkeypatch):
+    """With the nominal runs in the memo, every reading's re-runs are new runs (their key
+    differs), and their logs differ from the nominal ones."""
+    import hybridauv.scenarios.runner as runner
+    from hybridauv.studies.readings import APPLY, judge_reading, readings_of
+
+    fig5 = load_scenario("fig5_heading_sine").with_duration(30.0)
+    memo = runner.RunMemo()
+    nominal = runner.run_scenario(fig5, memo=memo)
+    rows = _verdicts(fig5, nominal)[0]
+    by_label = {r.label: r for r in nominal}
+    ran, plain_run_variants = [], runner.run_variants
+
+    def recorded(batch, m=None):  # what the reading runs, recorded
+        out = plain_run_variants(batch, m)
+        ran.extend(out)
+        return out
+
+    monkeypatch.setattr(runner, "run_variants", recorded)
+    for reading in readings_of():
+        applied = APPLY[reading.axis](fig5, reading.value, {r.label: r.config for r in nominal})
+        assert applied is not None, reading
+        ran.clear()
+        judge_reading(fig5, reading, nominal, rows, memo=memo)
+        assert memo.reused == 0, reading  # no nominal run given for a changed one
+        assert {r.label for r in ran} == set(applied[1]), reading
+        for r in ran:
+            assert not _same_log(r, by_label[r.label]), (reading, r.label)
+
+
+def test_jobs_that_share_runs_are_grouped_exactly_where_their_runs_coincide():
+    """shared_run_groups (the schedule) puts two reproduced experiments in one group exactly
+    when some of their runs have the same run_key (the memo's exact test)."""
+    from pathlib import Path
+
+    from hybridauv.scenarios.runner import _run_arguments, prepare, run_key
+    from hybridauv.simulation.plant import build_plant
+    from hybridauv.studies.reproduction import reproduced_scenarios, shared_run_groups
+
+    scenarios = [load_scenario(n) for n in reproduced_scenarios()]
+    keys = []
+    for sc in scenarios:
+        vehicle, configs, duration = prepare(sc)
+        plant = build_plant(vehicle)
+        keys.append({run_key(*_run_arguments(sc, vehicle, v, cfg, duration, plant), v.fault_tolerant)
+                     for v, cfg in configs})
+    groups = shared_run_groups([ExperimentJob(sc, Path("unused")) for sc in scenarios])
+    assert sorted(i for g in groups for i in g) == list(range(len(scenarios)))
+    group_of = {i: k for k, g in enumerate(groups) for i in g}
+    for i in range(len(scenarios)):
+        for j in range(i + 1, len(scenarios)):
+            assert (group_of[i] == group_of[j]) == bool(keys[i] & keys[j]), (scenarios[i].name, scenarios[j].name)
+    assert any(len(g) > 1 for g in groups)  # fig7's variants are fig1's switched ones

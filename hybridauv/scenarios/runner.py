@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ from .schema import Scenario, Variant
 
 __all__ = ["RunResult", "resolve_controller", "variant_controller", "control_timing", "sensor_noise",
            "check_references_in_envelope", "prepare", "run_log_bytes", "run_variant", "run_variants", "start_state", "node_start",
-           "dof_actuators", "run_scenario"]
+           "dof_actuators", "run_scenario", "run_key", "RunMemo"]
 
 
 @dataclass(frozen=True)
@@ -187,6 +188,10 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
     """One closed-loop run; a divergence is returned as a result (with its partial log).
     ``advanced``: called with the simulated seconds each chunk of the run advanced."""
     args, kwargs = _run_arguments(scenario, vehicle, variant, cfg, duration, plant)
+    return _run_prepared(scenario, vehicle, variant, cfg, args, kwargs, advanced)
+
+
+def _run_prepared(scenario, vehicle, variant, cfg, args, kwargs, advanced=None) -> RunResult:
     try:
         log = run_closed_loop(*args, **kwargs, advanced=advanced)
         diverged = interrupted = None
@@ -197,7 +202,72 @@ def run_variant(scenario: Scenario, vehicle: Vehicle, variant: Variant, cfg: Con
     return _result(scenario, vehicle, variant, cfg, log, diverged, interrupted)
 
 
-def run_variants(runs) -> list[RunResult]:
+def run_key(args: tuple, kwargs: dict, fault_tolerant: bool) -> str:
+    """A digest of everything that defines a run (:func:`_run_arguments`' output): the
+    vehicle and the controller as they are (every field), the fault-tolerant stack or not,
+    the reference table, duration, plant step, noise, current, initial state, start
+    (stack and actuator states), log interval, faults and their seed. Two runs with the
+    same key give the same log to the bit; the scenario's name, the variant's label and
+    what only the claims or figures read are not in it. The plant is the vehicle's nominal
+    one (the runner's contract), so it is covered by the vehicle."""
+    vehicle, cfg, refs, duration = args
+    digest = hashlib.sha256()
+
+    def add(tag: str, value) -> None:
+        digest.update(tag.encode() + b"=")
+        if value is None:
+            digest.update(b"none")
+        elif hasattr(value, "model_dump_json"):
+            digest.update(type(value).__name__.encode() + value.model_dump_json().encode())
+        elif isinstance(value, (tuple, list)) and value and hasattr(value[0], "model_dump_json"):
+            for item in value:
+                add("item", item)
+        else:
+            arr = np.asarray(value)
+            digest.update(str(arr.dtype).encode() + str(arr.shape).encode() + np.ascontiguousarray(arr).tobytes())
+        digest.update(b";")
+
+    add("vehicle", vehicle)
+    add("controller", cfg)
+    add("fault_tolerant", bool(fault_tolerant))
+    add("references", refs)
+    add("duration", float(duration))
+    for name in ("h", "noise", "current_ned", "eta0", "nu0", "actuators0", "stack_state", "fault_seed"):
+        add(name, kwargs[name])
+    add("log_every", str(kwargs["log_every"]))
+    add("faults", tuple(kwargs["faults"]))
+    return digest.hexdigest()
+
+
+class RunMemo:
+    """The runs of one process, kept by :func:`run_key`: a run asked for again (another
+    scenario with the same vehicle, controller, references and start, e.g. fig7's variants
+    are fig1's switched ones; or a reading that leaves a run as it was) is not simulated
+    again but given the kept log (its own copy, with its own scenario and label in the
+    metadata). Its verdicts are therefore those of re-running it. Interrupted runs are
+    not kept. ``reused`` counts the runs given from the memo."""
+
+    def __init__(self) -> None:
+        self._kept: dict[str, RunResult] = {}
+        self.reused = 0
+
+    def get(self, key: str, scenario, vehicle, variant, cfg) -> RunResult | None:
+        kept = self._kept.get(key)
+        if kept is None:
+            return None
+        self.reused += 1
+        log = kept.log
+        meta = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in log.meta.items()}
+        meta["controller_source"] = cfg.source  # what this run's own log would say (not in the key)
+        copy = SimulationLog(log.t.copy(), {k: v.copy() for k, v in log.signals.items()}, dict(log.units), meta)
+        return _result(scenario, vehicle, variant, cfg, copy, kept.diverged)
+
+    def keep(self, key: str, result: RunResult) -> None:
+        if not result.interrupted:
+            self._kept.setdefault(key, result)
+
+
+def run_variants(runs, memo: RunMemo | None = None) -> list[RunResult]:
     """Many variants' runs as the lanes of the batched kernel
     (:func:`~hybridauv.simulation.batched.run_lanes`): ``runs`` is a sequence of
     (scenario, vehicle, variant, config, duration, nominal plant or None), the arguments of
@@ -209,20 +279,33 @@ def run_variants(runs) -> list[RunResult]:
     from ..simulation.closed_loop import prepare_run
 
     runs = list(runs)
-    lanes = []
-    for scenario, vehicle, variant, cfg, duration, plant in runs:
-        args, kwargs = _run_arguments(scenario, vehicle, variant, cfg, duration, plant)
-        lanes.append(prepare_run(*args, **kwargs))
-    kinds: dict[tuple, int] = {}
-    order = sorted(range(len(lanes)), key=lambda i: kinds.setdefault(lane_kind(lanes[i]), len(kinds)))
     results: list[RunResult | None] = [None] * len(runs)
+    lanes, lane_runs, keys, first = [], [], [None] * len(runs), {}
+    for i, (scenario, vehicle, variant, cfg, duration, plant) in enumerate(runs):
+        args, kwargs = _run_arguments(scenario, vehicle, variant, cfg, duration, plant)
+        if memo is not None:
+            keys[i] = run_key(args, kwargs, variant.fault_tolerant)
+            results[i] = memo.get(keys[i], scenario, vehicle, variant, cfg)
+            if results[i] is not None or keys[i] in first:  # kept, or the same run earlier in this call
+                continue
+            first[keys[i]] = i
+        lanes.append(prepare_run(*args, **kwargs))
+        lane_runs.append(i)
+    kinds: dict[tuple, int] = {}
+    order = sorted(range(len(lanes)), key=lambda j: kinds.setdefault(lane_kind(lanes[j]), len(kinds)))
 
     def finish(j: int, log: SimulationLog, diverged: SimulationDiverged | None) -> None:
-        i = order[j]
+        i = lane_runs[order[j]]
         scenario, vehicle, variant, cfg, _, _ = runs[i]
         results[i] = _result(scenario, vehicle, variant, cfg, log, None if diverged is None else str(diverged))
+        if memo is not None:
+            memo.keep(keys[i], results[i])
 
-    run_lanes([lanes[i] for i in order], finish)
+    run_lanes([lanes[j] for j in order], finish)
+    for i, result in enumerate(results):
+        if result is None:  # the same run as an earlier one of this call
+            scenario, vehicle, variant, cfg, _, _ = runs[i]
+            results[i] = memo.get(keys[i], scenario, vehicle, variant, cfg)
     return results
 
 
@@ -285,11 +368,13 @@ def _log_every(scenario: Scenario, cfg: ControllerBase) -> int | str:
 
 
 def run_scenario(scenario: Scenario, duration: float | None = None,
-                 labels: list[str] | None = None, progress=None, advanced=None) -> list[RunResult]:
+                 labels: list[str] | None = None, progress=None, advanced=None,
+                 memo: RunMemo | None = None) -> list[RunResult]:
     """Every variant of ``scenario`` (or those in ``labels``); validated before any run.
 
     ``progress(scenario name, variant label)`` is called after each variant, ``advanced(s)``
-    with the simulated seconds each chunk of a run advanced.
+    with the simulated seconds each chunk of a run advanced. ``memo``: runs already run in
+    this process are taken from it, and the new ones kept in it (:class:`RunMemo`).
 
     Ctrl-C during a run ends the scenario there: the interrupted run is the last result
     (``interrupted`` set, its log up to the interruption); later variants are not run.
@@ -304,7 +389,12 @@ def run_scenario(scenario: Scenario, duration: float | None = None,
     plant = build_plant(vehicle)
     results = []
     for v, cfg in configs:
-        results.append(run_variant(scenario, vehicle, v, cfg, duration, plant, advanced))
+        args, kwargs = _run_arguments(scenario, vehicle, v, cfg, duration, plant)
+        key = run_key(args, kwargs, v.fault_tolerant) if memo is not None else None
+        kept = memo.get(key, scenario, vehicle, v, cfg) if memo is not None else None
+        results.append(kept or _run_prepared(scenario, vehicle, v, cfg, args, kwargs, advanced))
+        if memo is not None and kept is None:
+            memo.keep(key, results[-1])
         if results[-1].interrupted:
             break
         if progress is not None:

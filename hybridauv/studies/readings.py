@@ -228,10 +228,12 @@ def sweep_arguments(reading: Reading, configs: dict) -> dict:
     return SWEEP_APPLY[reading.axis](reading.value, dict(configs))
 
 
-def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], timings=None):
+def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], timings=None, memo=None):
     """The claims of ``scenario`` under ``reading``: (rows, claims) with the variants it
     changes run again and the others' ``rows`` kept, or None where it does not apply.
-    ``timings.second_reading`` adds the time taken."""
+    ``timings.second_reading`` adds the time taken. ``memo``
+    (:class:`~hybridauv.scenarios.runner.RunMemo`): a changed variant whose run is already
+    in it (the same run in another experiment of this process) is taken from it."""
     from ..scenarios.runner import prepare, run_variants
     from ..simulation.plant import build_plant
 
@@ -244,7 +246,7 @@ def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], ti
     vehicle, _, duration = prepare(other)
     plant = build_plant(vehicle)
     fresh = run_variants([(other, vehicle, v, rerun[v.label], duration, plant)
-                          for v in other.variants if v.label in rerun])  # as lanes of the batched kernel
+                          for v in other.variants if v.label in rerun], memo)  # as lanes of the batched kernel
     kept = [r for r in rows if r.variant not in rerun]
     new_rows = kept + run_metrics(other, fresh)
     diverged = {r.label: r.stopped for r in results if r.stopped and r.label not in rerun}
@@ -265,9 +267,15 @@ def reading_judges(readings: list[Reading] | None = None) -> tuple:
 
 @dataclass(frozen=True)
 class _Judge:
-    """A picklable judge of one reading (the reproduction's jobs run on forked workers)."""
+    """A picklable judge of one reading (the reproduction's jobs run on forked workers);
+    ``memo``: the worker's :class:`~hybridauv.scenarios.runner.RunMemo` (:meth:`using`)."""
 
     reading: Reading
+    memo: object = None
+
+    def using(self, memo) -> "_Judge":
+        """This judge taking runs already run from ``memo``."""
+        return _Judge(self.reading, memo)
 
     def __call__(self, scenario, results, rows, timings=None):
-        return judge_reading(scenario, self.reading, results, rows, timings)
+        return judge_reading(scenario, self.reading, results, rows, timings, self.memo)

@@ -6,7 +6,10 @@ scenario's variants (and the variants each other reading of the paper changes,
 experiment is therefore one job, and the jobs run on a pool of forked processes (the
 compiled kernels are loaded once in the parent, before the fork). Jobs are handed out
 longest first, so the last one to finish is a short one (a longest-processing-time
-schedule); the outputs come back in the order the experiments were listed.
+schedule); the outputs come back in the order the experiments were listed. Experiments
+that can share runs (the same vehicle, references, start, noise, current and faults, and a
+variant flown alike: fig7's three variants are fig1's switched ones) are one job on one
+worker with one :class:`~hybridauv.scenarios.runner.RunMemo`, so such a run is simulated once.
 
 Ctrl-C: the parent stops the workers at once (:mod:`hybridauv.studies.forked`: they ignore
 SIGINT and end on SIGTERM, removing the temporary file of a write in progress), so nothing
@@ -15,6 +18,7 @@ is half-written and no worker prints a traceback.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +28,7 @@ from ..scenarios.schema import builtin_scenarios
 from .forked import ForkedWorkers
 
 __all__ = ["reproduced_scenarios", "SECONDS_PER_PLANT_STEP", "SECONDS_PER_FIGURE_PANEL", "JobInterrupted",
-           "ExperimentJob", "SweepJob", "run_jobs"]
+           "ExperimentJob", "SweepJob", "JobGroup", "shared_run_groups", "run_jobs"]
 
 def reproduced_scenarios() -> list[str]:
     """The built-in scenarios ``reproduce`` runs, in order: the paper's figures (``fig*``),
@@ -62,17 +66,21 @@ class ExperimentJob:
         return (steps * readings * SECONDS_PER_PLANT_STEP
                 + len(self.scenario.variants) * SECONDS_PER_FIGURE_PANEL)
 
-    def run(self, formats, relative_to) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
-        from ..scenarios.runner import run_scenario
+    def run(self, formats, relative_to, memo=None) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
+        """``memo``: the worker's :class:`~hybridauv.scenarios.runner.RunMemo` (runs of the
+        experiments before this one in its :class:`JobGroup`), None: a fresh one."""
+        from ..scenarios.runner import RunMemo, run_scenario
 
+        memo = RunMemo() if memo is None else memo
         timings = Timings()
         t0 = time.perf_counter()
-        results = run_scenario(self.scenario)
+        results = run_scenario(self.scenario, memo=memo)
         timings.simulation += time.perf_counter() - t0
         stopped = [r.interrupted for r in results if r.interrupted]
         if stopped:
             raise JobInterrupted(f"{stopped[0]}; nothing written")
-        output = write_experiment(self.scenario, results, self.folder, timings, formats, relative_to, self.readings)
+        readings = tuple((name, axis, judge.using(memo)) for name, axis, judge in self.readings)
+        output = write_experiment(self.scenario, results, self.folder, timings, formats, relative_to, readings)
         diverged = [(r.label, r.diverged) for r in results if r.diverged]
         return output, timings, diverged
 
@@ -93,7 +101,8 @@ class SweepJob:
         steps = runs * sum(DURATION.values()) / DEFAULT_PLANT_STEP
         return steps * SECONDS_PER_PLANT_STEP + SECONDS_PER_FIGURE_PANEL
 
-    def run(self, formats, relative_to) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
+    def run(self, formats, relative_to, memo=None) -> tuple[ExperimentOutput, Timings, list[tuple[str, str]]]:
+        """``memo``: unused (the sweep's runs are its own: steps from trim at each speed)."""
         from .sweep import force_records, matched_records, run_sweep, write_sweep
 
         timings = Timings()
@@ -111,6 +120,59 @@ class SweepJob:
         return output, timings, []
 
 
+#: What the runs of a scenario depend on besides its variants (runner.run_key has the exact
+#: key): the scenario table without what only names, describes, draws or judges it.
+_NOT_IN_RUNS = {"name", "description", "figure", "notes", "panels", "metrics_start", "oscillation_cutoff_hz"}
+
+
+def _runs_signature(scenario) -> str:
+    data = scenario.model_dump(mode="json", exclude={"variants", "claims"})
+    data["scenario"] = {k: v for k, v in data["scenario"].items() if k not in _NOT_IN_RUNS}
+    return json.dumps(data, sort_keys=True)
+
+
+def _flown(variant) -> tuple:
+    return variant.controller, variant.switching_mode, variant.switching_speed, variant.start, variant.fault_tolerant
+
+
+def shared_run_groups(jobs) -> list[list[int]]:
+    """Indices of ``jobs`` in groups that may share runs: experiments with the same
+    :func:`_runs_signature` and at least one variant flown alike (controller, switching,
+    start, fault tolerance) are one group, in listed order; every other job is its own.
+    A scheduling choice only: which runs are really the same is decided run by run by
+    :func:`~hybridauv.scenarios.runner.run_key`."""
+    groups: list[tuple[str | None, set, list[int]]] = []
+    for i, job in enumerate(jobs):
+        scenario = getattr(job, "scenario", None)
+        signature = _runs_signature(scenario) if scenario is not None else None
+        flown = {_flown(v) for v in scenario.variants} if scenario is not None else set()
+        for sig, seen, members in groups:
+            if signature is not None and sig == signature and seen & flown:
+                members.append(i)
+                seen |= flown
+                break
+        else:
+            groups.append((signature, flown, [i]))
+    return [members for _, _, members in groups]
+
+
+@dataclass(frozen=True)
+class JobGroup:
+    """Jobs run one after another on one worker with one
+    :class:`~hybridauv.scenarios.runner.RunMemo` (:func:`shared_run_groups`)."""
+
+    jobs: tuple
+
+    def estimated_seconds(self) -> float:
+        return sum(job.estimated_seconds() for job in self.jobs)  # shared runs counted twice: an order only
+
+    def run(self, formats, relative_to) -> list[tuple[ExperimentOutput, Timings, list[tuple[str, str]]]]:
+        from ..scenarios.runner import RunMemo
+
+        memo = RunMemo()
+        return [job.run(formats, relative_to, memo) for job in self.jobs]
+
+
 def _run_job(args):
     job, formats, relative_to = args
     try:
@@ -121,23 +183,27 @@ def _run_job(args):
 
 def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path | None = None,
              workers: int = 2, progress=None):
-    """Run ``jobs`` (longest first) on ``workers`` forked processes.
+    """Run ``jobs`` (longest first; those that may share runs as one group,
+    :func:`shared_run_groups`) on ``workers`` forked processes.
 
     Returns ``(outputs, diverged)``: the outputs in the order of ``jobs``, and
     ``(experiment, variant, message)`` for every run that diverged. ``timings`` adds up
     the jobs' own timings (process time, summed over the workers). ``progress(name)`` is
     called in the parent as each job finishes.
     """
-    order = sorted(range(len(jobs)), key=lambda i: -jobs[i].estimated_seconds())
-    tasks = [(jobs[i], formats, relative_to) for i in order]
+    members = shared_run_groups(jobs)
+    groups = [JobGroup(tuple(jobs[i] for i in group)) for group in members]
+    order = sorted(range(len(groups)), key=lambda g: -groups[g].estimated_seconds())
+    tasks = [(groups[g], formats, relative_to) for g in order]
     done: dict[int, tuple] = {}
 
-    def finished(k, result):
-        done[order[k]] = result
-        if progress is not None:
-            progress(result[0].scenario)
+    def finished(k, results):
+        for i, result in zip(members[order[k]], results):
+            done[i] = result
+            if progress is not None:
+                progress(result[0].scenario)
 
-    if workers <= 1 or len(jobs) <= 1:
+    if workers <= 1 or len(groups) <= 1:
         for k, task in enumerate(tasks):
             finished(k, _run_job(task))
     else:
