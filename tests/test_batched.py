@@ -1,18 +1,23 @@
 """The batched lane kernel (hybridauv/simulation/batched.py) against the scalar closed loop.
 
 Every lane of a batch must give what ``run_closed_loop`` gives for the same inputs, to
-<= 1e-9 relative on every logged signal (it runs the same step functions, so in practice to
-the bit): lanes differ in the vehicle's parameters, the controller's gains, the reference,
-the initial state, noise, current and faults (every fault kind, and a fault-aware stack),
-and one lane diverges mid-run without stopping the others. Each law is run on oid1 (matrix
+<= 1e-9 relative on every logged signal (it runs the same step functions, so in fact to the
+bit, which the tests check): lanes differ in the vehicle's parameters, the controller's
+gains, the reference, the initial state, noise, current, faults (every fault kind, and a
+fault-aware stack) and their number of control steps (a lane that reaches its end is masked
+out while the longer ones go on), and one lane diverges mid-run without stopping the others. Each law is run on oid1 (matrix
 form) and the MSC on remus100 (torpedo form) and nps_auv2 (coefficients form): every law and
 every form, five kernel kinds (each kind is one more compilation of the batched kernel).
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from hybridauv.control.laws import law_module, load_controller
 from hybridauv.core.errors import SimulationDiverged
@@ -27,6 +32,10 @@ KINDS = [("msc", "oid1"), ("splane", "oid1"), ("pid", "oid1"), ("msc", "remus100
 RUDDER = "rudder"
 PROPELLER = {"oid1": "propeller_port", "remus100": "propeller", "nps_auv2": "propeller_rpm"}
 N_CONTROL = 80
+#: Each lane's control steps beyond (or short of) N_CONTROL, in the order of :func:`_lanes`:
+#: lanes of one kernel call end at different steps (every fault lane still reaches its
+#: fault's end, step 48).
+EXTRA_STEPS = [0, 0, -24, 24, -8, 0, 16, -16, 8, -30, 20]
 RTOL = 1e-9
 
 
@@ -68,11 +77,20 @@ def _lanes(law: str, vehicle_name: str) -> list[dict]:
     lanes.append({**base, "faults": [_fault("stuck", vehicle_name)], "fault_tolerant": True})
     # an envelope whose depth limit the dive toward 8 m crosses half-way: a divergence mid-run
     deep = {**base, "references": (u, 0.0, 8.0)}
-    deepest = float(np.max(_scalar(deep)[0]["z"]))
+    lanes.append(deep)
+    assert len(lanes) == len(EXTRA_STEPS)
+    lanes = [{**kw, "duration": (N_CONTROL + extra) * period} for kw, extra in zip(lanes, EXTRA_STEPS)]
+    deepest = float(np.max(_scalar(lanes[-1])[0]["z"]))
     limit = {"max_depth": 0.5 * (1.0 + deepest)}
     shallow = vehicle.model_copy(update={"envelope": vehicle.envelope.model_copy(update=limit)})
-    lanes.append({**deep, "vehicle": shallow, "nominal_vehicle": vehicle})
+    lanes[-1] = {**lanes[-1], "vehicle": shallow, "nominal_vehicle": vehicle}
     return lanes
+
+
+@functools.lru_cache(maxsize=1)
+def _msc_oid1_lane() -> dict:
+    """The first lane of :func:`_lanes` of the MSC on oid1 (built once)."""
+    return _lanes("msc", "oid1")[0]
 
 
 def _scalar(kw):
@@ -91,13 +109,17 @@ def _prepared(kw):
 
 
 def _assert_same_log(batched, scalar, what):
+    """The spec (<= RTOL relative on every signal), and what the lanes give: the same bits."""
     assert list(batched.signals) == list(scalar.signals), what
     np.testing.assert_allclose(batched.t, scalar.t, rtol=RTOL, atol=0.0, err_msg=what)
     for name in scalar.signals:
         np.testing.assert_allclose(batched[name], scalar[name], rtol=RTOL, atol=0.0, equal_nan=True,
                                    err_msg=f"{what}: {name}")
+        np.testing.assert_array_equal(batched[name], scalar[name], err_msg=f"{what}: {name}")
     np.testing.assert_allclose(batched.meta["final_stack_state"], scalar.meta["final_stack_state"],
                                rtol=RTOL, atol=0.0, equal_nan=True, err_msg=what)
+    np.testing.assert_array_equal(batched.meta["final_stack_state"], scalar.meta["final_stack_state"], what)
+    np.testing.assert_array_equal(batched.meta["stack_states"], scalar.meta["stack_states"], what)
 
 
 @pytest.mark.parametrize("law,vehicle_name", KINDS)
@@ -114,10 +136,39 @@ def test_every_lane_is_the_scalar_run(law, vehicle_name):
             assert str(err) == str(ref_err) and err.time == ref_err.time, what
             diverged.append(i)
         _assert_same_log(log, ref_log, what)
-    # the shallow lane (last) diverges mid-run; every other lane runs to its end
+    # the shallow lane (last) diverges mid-run; every other lane runs to its own end
     assert diverged == [len(lanes) - 1]
     assert 1 < len(outcomes[-1][0]) < N_CONTROL
-    assert all(len(log) == N_CONTROL + 1 for log, _ in outcomes[2:-1])
+    assert [len(log) for log, _ in outcomes[2:-1]] == [N_CONTROL + extra + 1 for extra in EXTRA_STEPS[2:-1]]
+
+
+def test_lanes_of_different_lengths_share_one_kernel_call():
+    """The number of control steps is not part of a lane's kind: runs of one law and form
+    that differ only in their duration are lanes of the same call."""
+    from hybridauv.simulation.batched import lane_kind
+
+    base = _msc_oid1_lane()
+    kinds = {lane_kind(_prepared({**base, "duration": n * 0.5})) for n in (1, 7, 80, 1201)}
+    assert len(kinds) == 1
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(lengths=st.lists(st.integers(1, 1000), min_size=2, max_size=5),
+       depths=st.lists(st.floats(-3.0, 3.0), min_size=5, max_size=5))
+def test_lanes_of_any_lengths_end_each_at_its_own_step(lengths, depths):
+    """Lanes of 1 to 1,000 control steps in one call (several chunks of the longest: a lane that
+    ends is masked out of the chunks after it), each with its own depth step: each lane's log
+    is its scalar run's, bit for bit, and has its own length."""
+    base = _msc_oid1_lane()
+    period = base["controller_config"].controller.control_period
+    u = float(base["nu0"][0])
+    lanes = [{**base, "duration": n * period, "references": (u, 0.0, 1.0 + dz)} for n, dz in zip(lengths, depths)]
+    outcomes = run_lane_list(_prepared(kw) for kw in lanes)
+    for i, (kw, (log, err), n) in enumerate(zip(lanes, outcomes, lengths)):
+        ref_log, ref_err = _scalar(kw)
+        assert err is None and ref_err is None
+        assert len(log) == n + 1
+        _assert_same_log(log, ref_log, f"lane {i} of {lengths}")
 
 
 def test_lanes_are_prepared_only_as_they_are_run():
@@ -125,6 +176,7 @@ def test_lanes_are_prepared_only_as_they_are_run():
     before lane k's preparation are those of the calls before it (bounded memory)."""
     every = _lanes("msc", "oid1")
     lanes = every[:1] + every[2:6]  # control-rate logs
+    lengths = [N_CONTROL + extra + 1 for extra in EXTRA_STEPS[:1] + EXTRA_STEPS[2:6]]
     prepared, seen = [], []
 
     def lane_source():
@@ -135,7 +187,7 @@ def test_lanes_are_prepared_only_as_they_are_run():
     def on_lane(i, log, err):
         seen.append(i)
         assert len(prepared) <= 2 * (i // 2 + 1)  # only this call's lanes are prepared
-        assert err is None and len(log) == N_CONTROL + 1
+        assert err is None and len(log) == lengths[i]
 
     run_lanes(lane_source(), on_lane, lanes_per_call=2)
     assert seen == [0, 1, 2, 3, 4] and prepared == [0, 1, 2, 3, 4]
@@ -149,7 +201,8 @@ def test_a_lane_taken_out_of_the_stack_has_the_scalar_kernel_types(vehicle_name)
 
     from hybridauv.simulation.batched import lane_of, stack_lanes
 
-    runs = [_prepared(kw) for kw in _lanes("msc", vehicle_name)[:3]]
+    same_length = [kw for kw, extra in zip(_lanes("msc", vehicle_name), EXTRA_STEPS) if extra == 0]
+    runs = [_prepared(kw) for kw in same_length[:3]]
     for part in ("plant", "faults"):
         items = [getattr(r, part) for r in runs]
         stacked = stack_lanes(items)

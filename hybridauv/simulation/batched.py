@@ -14,14 +14,17 @@ the scalar run's, to the bit.
 What one kernel call holds in common (its *kind*): the control law (the type of the gains
 picks the law's step, :mod:`hybridauv.control.laws`), the vehicle form (the type of the
 hydrodynamic arrays picks its forces, :mod:`hybridauv.vehicle.forms`), the state and stack
-sizes, the plant step, the control period and log rate, and the number of control steps.
-Lanes of different kinds in one :func:`run_lanes` call are run as separate kernel calls
-(a batch is per law and per form); every lane of a kind runs in the same compiled kernel.
+sizes, the plant step, the control period and log rate. Not the number of control steps:
+each lane runs its own, and a lane that reaches its end is masked out of the later chunks
+exactly as a diverged lane is (its per-step tables are padded to the longest lane's, and the
+padding is never read). Lanes of different kinds in one :func:`run_lanes` call are run as
+separate kernel calls (a batch is per law and per form); every lane of a kind runs in the
+same compiled kernel.
 
 Memory stays bounded: :func:`run_lanes` takes the lanes as an iterable and hands each lane's
 log to a callback as soon as its call ends (a study turns it into its metrics and sampled
 trajectories and drops it), so at most :data:`LANES_PER_CALL` lanes' inputs and logs exist
-at once, however many lanes there are.
+at once, however many lanes there are, each the size of the longest lane of its call.
 """
 
 from __future__ import annotations
@@ -95,21 +98,25 @@ def _lane_of_overload(stacked, i):
 @njit(cache=True)
 def _batched_chunk(plants, ctrls, faults, x, stack_state, references, noise, current, h, steps_per_control,
                    log_every, states_log, commands_log, info_log, stack_log, meas_log, meas, held,
-                   status, bad_step, n_done, rows, k_end):
-    """Advance every live lane (status OK and not yet at ``k_end``) to control step ``k_end``.
+                   status, bad_step, n_done, rows, n_end, k_end):
+    """Advance every live lane (status OK and not yet at its end) to control step ``k_end``,
+    or to its own last step ``n_end[i]`` if that comes first.
 
     Lane ``i`` is ``lane_of(plants, i)``, ``lane_of(ctrls, i)``, ``lane_of(faults, i)`` (the
     lanes' structures stacked, :func:`stack_lanes`) and row ``i`` of every array; its step is :func:`~hybridauv.simulation.closed_loop._closed_loop_chunk`
-    (its parameters, with a leading lane axis: ``x`` (N, n_x), ``references`` (N, n_control, 3),
-    ``states_log`` (N, n_rows, n_x), ...). ``status``, ``bad_step``, ``n_done``, ``rows`` (N,)
-    int64 carry each lane's outcome: a lane whose status is not OK is not stepped again.
+    (its parameters, with a leading lane axis: ``x`` (N, n_x), ``references`` (N, n_max, 3),
+    ``states_log`` (N, n_rows_max, n_x), ..., the per-step tables padded to the longest lane's
+    n_max control steps). ``status``, ``bad_step``, ``n_done``, ``rows`` (N,) int64 carry each
+    lane's outcome: a lane whose status is not OK, or that has done its ``n_end[i]`` control
+    steps, is not stepped again (it is masked out; the padding past its end is never read).
     """
     for i in range(x.shape[0]):
-        if status[i] != STATUS_OK or n_done[i] >= k_end:
+        end = min(k_end, n_end[i])
+        if status[i] != STATUS_OK or n_done[i] >= end:
             continue
         s, b, d, r = _closed_loop_chunk(lane_of(plants, i), lane_of(ctrls, i), x[i], stack_state[i], references[i], noise[i],
                                         current[i], h, steps_per_control, log_every, states_log[i],
-                                        commands_log[i], info_log[i], stack_log[i], n_done[i], k_end, rows[i],
+                                        commands_log[i], info_log[i], stack_log[i], n_done[i], end, rows[i],
                                         lane_of(faults, i), meas_log[i], meas[i], held[i])
         status[i], bad_step[i], n_done[i], rows[i] = s, b, d, r
 
@@ -122,27 +129,39 @@ def _shapes(value) -> tuple:
 
 def lane_kind(run: PreparedRun) -> tuple:
     """What lanes sharing one kernel call must have in common (module doc): the kernel types
-    of their plant and stack (law and form), every array's shape, and the timing."""
+    of their plant and stack (law and form), every array's shape but the per-control-step
+    tables' length (each lane runs its own number of control steps), and the timing."""
     return (numba.typeof(run.plant), numba.typeof(run.stack.arrays), _shapes(run.plant), _shapes(run.stack.arrays),
-            _shapes(run.faults), run.x0.shape[0], run.stack.state_size, run.h, run.steps_per_control,
-            run.log_every, run.n_control)
+            tuple(a.shape[1:] for a in run.faults), run.x0.shape[0], run.stack.state_size, run.h,
+            run.steps_per_control, run.log_every)
+
+
+def _padded(table: np.ndarray, n: int) -> np.ndarray:
+    """A per-control-step table with ``n`` rows: its own, then zeros (past the lane's end:
+    never read, :func:`_batched_chunk`)."""
+    if table.shape[0] == n:
+        return table
+    out = np.zeros((n,) + table.shape[1:], dtype=table.dtype)
+    out[:table.shape[0]] = table
+    return out
 
 
 def _run_same_kind(lanes: list[PreparedRun]) -> Iterator[tuple[SimulationLog, SimulationDiverged | None]]:
     """One kernel kind's lanes, advanced together (at the first ``next``): then each lane's
     (log, divergence or None) in turn."""
     first = lanes[0]
-    n, n_c, n_x = len(lanes), first.n_control, first.x0.shape[0]
+    n_end = np.array([r.n_control for r in lanes], dtype=np.int64)
+    n, n_c, n_x = len(lanes), int(n_end.max()), first.x0.shape[0]
     n_act, spc = first.plant.n_act, first.steps_per_control
     plants = stack_lanes([r.plant for r in lanes])
     ctrls = stack_lanes([r.stack.arrays for r in lanes])
-    faults = stack_lanes([r.faults for r in lanes])
+    faults = stack_lanes([type(r.faults)(*(_padded(a, n_c) for a in r.faults)) for r in lanes])
     x = np.stack([r.x0 for r in lanes])
     stack_state = np.stack([r.stack_state for r in lanes])
-    references = np.stack([r.references for r in lanes])
-    noise = np.stack([r.noise for r in lanes])
-    current = np.stack([r.current for r in lanes])
-    states_log = np.zeros((n, first.n_rows, n_x))
+    references = np.stack([_padded(r.references, n_c) for r in lanes])
+    noise = np.stack([_padded(r.noise, n_c) for r in lanes])
+    current = np.stack([_padded(r.current, n_c) for r in lanes])
+    states_log = np.zeros((n, max(r.n_rows for r in lanes), n_x))
     states_log[:, 0, :] = x
     commands_log = np.zeros((n, n_c, n_act))
     info_log = np.zeros((n, n_c, first.stack.info_size))
@@ -155,13 +174,17 @@ def _run_same_kind(lanes: list[PreparedRun]) -> Iterator[tuple[SimulationLog, Si
     rows = np.ones(n, dtype=np.int64)
     chunk = max(1, CHUNK_PLANT_STEPS // (spc * n))  # ~0.1 s per call: Ctrl-C acts between calls
     k = 0
+
+    def running() -> bool:  # a lane neither diverged nor at its own end
+        return bool(np.any((status == STATUS_OK) & (n_done < n_end)))
+
     with sigint_flag() as interrupted:
-        while k < n_c and not interrupted and np.any(status == STATUS_OK):
+        while not interrupted and running():
             k = min(n_c, k + chunk)
             _batched_chunk(plants, ctrls, faults, x, stack_state, references, noise, current, first.h, spc,
                            first.log_every, states_log, commands_log, info_log, stack_log, meas_log, meas, held,
-                           status, bad_step, n_done, rows, k)
-    if interrupted and k < n_c:
+                           status, bad_step, n_done, rows, n_end, k)
+    if interrupted and running():
         t_stop = k * first.period
         raise RunInterrupted(f"{n} runs of {first.stack.config.kind} on {first.vehicle.name}: interrupted at "
                              f"t = {t_stop:.2f} s of {n_c * first.period:g} s", t_stop, None)

@@ -37,14 +37,15 @@ from ..analysis.health import LIMITS, HealthLimits, run_health
 from ..analysis.metrics import step_metrics
 from ..core.state import ACTUATORS_START, N_MEAS, NU_START
 from ..scenarios.runner import dof_actuators
-from ..simulation.closed_loop import run_closed_loop
+from ..simulation.batched import run_lanes
+from ..simulation.closed_loop import prepare_run, run_closed_loop
 from ..simulation.plant import build_plant, initial_state, _make_workspace, _plant_rhs
 from ..simulation.trim import trimmed_start
 from ..stack.stack import ControlStack, fixed_feedback_scale
 
 __all__ = ["DesignSpecs", "SPECS", "DESIGN_TARGET", "CheckGrid", "FULL_GRID", "REDUCED_GRID", "LoopRow", "CheckRow",
            "DesignCheck", "speed_grid", "top_speed", "SPEED_BISECTIONS", "surge_acceleration", "full_thrust_speed", "check_speeds", "hull_linearisation", "authority_at", "loop_margins", "loop_step_response", "surge_step_response", "loop_verdict", "loop_gains", "loop_check", "loop_lag_sum", "settling_limit",
-           "step_check", "check_design", "START_DEPTH"]
+           "step_check", "step_checks", "grid_steps", "check_design", "START_DEPTH"]
 
 #: m, the depth every check starts from (deep enough that a 10 m step up or down stays far
 #: from the surface of every shipped vehicle; the surface is its own health check).
@@ -652,11 +653,31 @@ def settling_limit(dof: str, step: float, speed: float, hull: _Hull, authority: 
 
 
 # --------------------------------------------------------------------------- steps
-def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: float, speed: float,
-               top: float, specs: DesignSpecs = SPECS, limits_cache: dict | None = None) -> CheckRow:
-    """One simulated step (``dof`` depth m, heading deg or speed share) from the trim at
-    ``speed``; its verdict against the specs (module doc). ``limits_cache``: settling limits
-    by (dof, step, speed), shared by the laws (the limit is the vehicle's, not the law's)."""
+@dataclass(frozen=True)
+class _StepRun:
+    """A simulated step check, ready to run: what :func:`_step_verdict` judges its log by and
+    the closed loop's inputs (:func:`_step_setup`)."""
+
+    dof: str
+    step: float  # as given: m, deg, share of the speed
+    speed: float  # m/s
+    size: float  # the step in SI: m, rad, m/s
+    signal: str  # the logged signal that steps: z, psi, u
+    ref0: np.ndarray  # (3,) the references at t = 0 (the trim's)
+    ref: np.ndarray  # (3,) the references after it
+    limit: float  # s, the settling limit
+    duration: float  # s
+    refs: np.ndarray  # (n_control, 3)
+    eta0: list
+    nu0: list
+    stack_state: np.ndarray  # the trim's stack state
+    actuators0: np.ndarray  # the trim's actuator states
+
+
+def _step_setup(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: float, speed: float,
+                top: float, specs: DesignSpecs = SPECS, limits_cache: dict | None = None) -> _StepRun | CheckRow:
+    """A step check's settling limit, references, length and trimmed start (:func:`step_check`);
+    the row itself if the step cannot run (no authority for it at ``speed``)."""
     period = float(cfg.controller.control_period)
     meas = np.zeros(N_MEAS)
     meas[2], meas[6] = START_DEPTH, speed
@@ -665,14 +686,14 @@ def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: f
     ref = ref0.copy()
     if dof == "depth":
         ref[2] += step
-        size, signal, shown = step, "z", float
+        size, signal = step, "z"
     elif dof == "heading":
         ref[1] = math.radians(step)
-        size, signal, shown = math.radians(step), "psi", math.degrees
+        size, signal = math.radians(step), "psi"
     else:
         target = speed * (1.0 + step) if speed * (1.0 + step) <= top else speed * (1.0 - step)
         ref[0] = target
-        size, signal, shown = target - speed, "u", float
+        size, signal = target - speed, "u"
     key = (dof, float(size), float(speed))
     cache = {} if limits_cache is None else limits_cache
     if key not in cache:
@@ -689,11 +710,24 @@ def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: f
     eta0 = [0, 0, START_DEPTH, 0, 0, 0]
     nu0 = [speed, 0, 0, 0, 0, 0]
     state, act0 = trimmed_start(stack, eta0, nu0, ref0, plant=hull.plant)
-    log = run_closed_loop(vehicle, cfg, refs, duration, eta0=eta0, nu0=nu0, actuators0=act0, stack=stack,
-                          stack_state=state, plant=hull.plant)
-    t, y = log.t, log[signal]
-    metrics = step_metrics(t, y, float(ref0[{"z": 2, "psi": 1, "u": 0}[signal]]),
-                           float(ref[{"z": 2, "psi": 1, "u": 0}[signal]]), band=specs.settling_band)
+    return _StepRun(dof, float(step), float(speed), float(size), signal, ref0, ref, float(limit), duration, refs,
+                    eta0, nu0, state, act0)
+
+
+def _step_run_arguments(vehicle, cfg, stack: ControlStack, hull: _Hull, run: _StepRun) -> tuple[tuple, dict]:
+    """The closed loop of a step check: (args, kwargs) of ``run_closed_loop`` / ``prepare_run``."""
+    return ((vehicle, cfg, run.refs, run.duration),
+            dict(eta0=run.eta0, nu0=run.nu0, actuators0=run.actuators0, stack=stack, stack_state=run.stack_state,
+                 plant=hull.plant))
+
+
+def _step_verdict(vehicle, cfg, run: _StepRun, log, specs: DesignSpecs = SPECS) -> CheckRow:
+    """The row of a step check from its run's log: its metrics and health against the specs."""
+    dof, step, speed, limit, ref0, ref = run.dof, run.step, run.speed, run.limit, run.ref0, run.ref
+    shown = math.degrees if dof == "heading" else float
+    t, y = log.t, log[run.signal]
+    index = {"z": 2, "psi": 1, "u": 0}[run.signal]
+    metrics = step_metrics(t, y, float(ref0[index]), float(ref[index]), band=specs.settling_band)
     limits = specs.health
     steady_limit = {"depth": limits.depth_band, "heading": limits.heading_band,
                     "speed": limits.speed_band * abs(ref[0])}[dof]
@@ -707,7 +741,7 @@ def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: f
     if not metrics.settling_time <= limit:
         reasons.append(f"settling time {metrics.settling_time:.4g} s > {limit:.4g} s" if math.isfinite(
             metrics.settling_time) else f"not within {100 * specs.settling_band:.0f} % of the step by the end "
-                                        f"({duration:g} s)")
+                                        f"({run.duration:g} s)")
     if abs(metrics.steady_state_error) > steady_limit:
         reasons.append(f"steady error {shown(metrics.steady_state_error):.3g} > {shown(steady_limit):.3g}")
     eps = _guidance_weight(cfg, speed)
@@ -715,10 +749,51 @@ def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: f
             max_pitch < specs.pitch_share * math.degrees(cfg.guidance.max_pitch):
         reasons.append(f"the guidance commands only {max_pitch:.3g} deg of pitch for a {step:g} m step "
                        f"(pitch limit {math.degrees(cfg.guidance.max_pitch):g} deg)")
-    return CheckRow(cfg.kind, dof, float(speed), float(step if dof != "speed" else size), float(metrics.overshoot),
+    return CheckRow(cfg.kind, dof, float(speed), float(step if dof != "speed" else run.size), float(metrics.overshoot),
                     float(metrics.settling_time), float(limit), float(shown(metrics.steady_state_error)),
                     float(shown(steady_limit)), max_pitch, health.summary if health_failures else "ok",
                     not reasons, "; ".join(reasons), t, y)
+
+
+def step_check(vehicle, cfg, stack: ControlStack, hull: _Hull, dof: str, step: float, speed: float,
+               top: float, specs: DesignSpecs = SPECS, limits_cache: dict | None = None) -> CheckRow:
+    """One simulated step (``dof`` depth m, heading deg or speed share) from the trim at
+    ``speed``, run alone; its verdict against the specs (module doc). ``limits_cache``:
+    settling limits by (dof, step, speed), shared by the laws (the limit is the vehicle's, not
+    the law's). :func:`step_checks` runs many as lanes, with the same rows."""
+    run = _step_setup(vehicle, cfg, stack, hull, dof, step, speed, top, specs, limits_cache)
+    if isinstance(run, CheckRow):
+        return run
+    args, kwargs = _step_run_arguments(vehicle, cfg, stack, hull, run)
+    return _step_verdict(vehicle, cfg, run, run_closed_loop(*args, **kwargs), specs)
+
+
+def step_checks(vehicle, cfg, stack: ControlStack, hull: _Hull, steps, top: float, specs: DesignSpecs = SPECS,
+                limits_cache: dict | None = None) -> list[CheckRow]:
+    """The rows of :func:`step_check` for every (dof, step, speed) of ``steps``, in order, the
+    closed loops run as the lanes of one batched kernel call (one law, one form:
+    :func:`~hybridauv.simulation.batched.run_lanes`; each lane its own length, 3x its settling
+    limit) instead of one by one: the same rows, to the bit (a lane's log is the scalar run's).
+    A step that diverges raises the :class:`~hybridauv.core.errors.SimulationDiverged` the
+    run-by-run path raises (the first in ``steps``' order)."""
+    setups = [_step_setup(vehicle, cfg, stack, hull, dof, step, speed, top, specs, limits_cache)
+              for dof, step, speed in steps]
+    rows: list[CheckRow | None] = [r if isinstance(r, CheckRow) else None for r in setups]
+    runnable = [i for i, r in enumerate(setups) if not isinstance(r, CheckRow)]
+
+    def lanes():
+        for i in runnable:
+            args, kwargs = _step_run_arguments(vehicle, cfg, stack, hull, setups[i])
+            yield prepare_run(*args, **kwargs)
+
+    def finish(j: int, log, diverged) -> None:
+        if diverged is not None:
+            raise diverged
+        i = runnable[j]
+        rows[i] = _step_verdict(vehicle, cfg, setups[i], log, specs)
+
+    run_lanes(lanes(), finish)
+    return rows
 
 
 def check_design(vehicle, cfgs: dict, speeds: tuple, grid: CheckGrid = FULL_GRID,
@@ -735,12 +810,17 @@ def check_design(vehicle, cfgs: dict, speeds: tuple, grid: CheckGrid = FULL_GRID
         stack = ControlStack(vehicle, cfg)
         for u in speeds:
             loops += loop_check(vehicle, cfg, u, hull, stack, specs)
-            if loops_only:
-                continue
-            for dz in grid.depth_steps:
-                steps.append(step_check(vehicle, cfg, stack, hull, "depth", dz, u, top, specs, cache))
-            for dpsi in grid.heading_steps_deg:
-                steps.append(step_check(vehicle, cfg, stack, hull, "heading", dpsi, u, top, specs, cache))
-            for du in grid.speed_steps:
-                steps.append(step_check(vehicle, cfg, stack, hull, "speed", du, u, top, specs, cache))
+        if not loops_only:  # the law's steps at every speed: lanes of one kernel call
+            steps += step_checks(vehicle, cfg, stack, hull, grid_steps(grid, speeds), top, specs, cache)
     return DesignCheck(vehicle.name, speeds, loops, steps)
+
+
+def grid_steps(grid: CheckGrid, speeds) -> list[tuple[str, float, float]]:
+    """(dof, step, speed) of every simulated step of ``grid`` at ``speeds``: speed by speed,
+    the depth steps (m), the heading steps (deg), the speed steps (share)."""
+    out = []
+    for u in speeds:
+        out += [("depth", dz, u) for dz in grid.depth_steps]
+        out += [("heading", dpsi, u) for dpsi in grid.heading_steps_deg]
+        out += [("speed", du, u) for du in grid.speed_steps]
+    return out
