@@ -1,7 +1,7 @@
 """Wall time of a warm ``hybridauv reproduce`` (the main job), against its 15 s budget.
 
 Usage:
-    python benchmarks/bench_reproduce.py [--rounds N] [--formats png,svg] [--baseline OTHER_PYTHON]
+    python benchmarks/bench_reproduce.py [--rounds N] [--formats png,svg] [--baseline OTHER_PYTHON ...]
 
 Each round runs the whole command in a fresh process into a fresh folder, after one
 untimed run that fills the compile cache (so every timed round is "warm"). Printed per
@@ -12,7 +12,8 @@ compared with the 15 s budget of issue 13.
 ``--baseline OTHER_PYTHON``: the same command of another installation of hybridauv (e.g.
 the commit before a change, in its own venv) is run in the same rounds, interleaved, and
 the ratio of the best rounds printed: this machine is noisy, so only a ratio measured in
-one run means anything.
+one run means anything. Repeatable: each baseline (e.g. the previous main and the tree
+before a change) runs in the same rounds, in the order given, after this tree's run.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ def timed_run(python: str, formats: str | None, folder: Path) -> tuple[float, di
     return wall, timings
 
 
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name)
+
+
 def breakdown(t: dict) -> str:
     parts = [f"{k} {t[k]:.1f}" for k in ("simulation", "second_reading", "figures", "metrics", "files") if k in t]
     return ", ".join(parts)
@@ -53,26 +58,28 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--formats", default=None, help="passed to reproduce (default: its own default)")
-    ap.add_argument("--baseline", default=None, metavar="OTHER_PYTHON")
+    ap.add_argument("--baseline", action="append", default=[], metavar="OTHER_PYTHON",
+                    help="another installation's python (repeatable)")
     args = ap.parse_args()
     installs = {"this tree": sys.executable}
-    if args.baseline:
-        installs["baseline"] = args.baseline
+    for k, python in enumerate(args.baseline):
+        installs["baseline" if len(args.baseline) == 1 else f"baseline {k + 1} ({python})"] = python
     best = {name: float("inf") for name in installs}
     with tempfile.TemporaryDirectory() as tmp:
         for name, python in installs.items():
-            timed_run(python, args.formats, Path(tmp) / f"warm-{len(name)}")  # fill the compile cache
+            timed_run(python, args.formats, Path(tmp) / f"warm-{_slug(name)}")  # fill the compile cache
         for k in range(args.rounds):
             for name, python in installs.items():
-                folder = Path(tmp) / f"{name.replace(' ', '_')}-{k}"
+                folder = Path(tmp) / f"{_slug(name)}-{k}"
                 wall, t = timed_run(python, args.formats, folder)
                 best[name] = min(best[name], wall)
                 print(f"round {k + 1} {name}: {wall:.1f} s wall ({breakdown(t)}; load {os.getloadavg()[0]:.2f})",
                       flush=True)
     print(f"\nbest of {args.rounds}: " + ", ".join(f"{n} {b:.1f} s" for n, b in best.items()))
     print(f"this tree / budget ({BUDGET_S:g} s): {best['this tree'] / BUDGET_S:.2f}")
-    if args.baseline:
-        print(f"this tree / baseline: {best['this tree'] / best['baseline']:.2f}")
+    for name in installs:
+        if name != "this tree":
+            print(f"this tree / {name}: {best['this tree'] / best[name]:.2f}")
 
 
 if __name__ == "__main__":
