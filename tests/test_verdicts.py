@@ -177,3 +177,18 @@ def test_claims_csv_has_the_label_and_a_column_per_reading(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "1 fails under every reading, 1 depends on start" in report
     assert (tmp_path / "robustness.png").is_file() and "![robustness](robustness.png)" in report
+
+
+def test_the_report_table_says_where_a_reading_does_not_apply():
+    """A reading that changes none of a claim's runs leaves no verdict: its cell says so
+    instead of staying blank (a blank reads as a missing result)."""
+    from hybridauv.analysis.report import ClaimResult, claims_table
+
+    sc = load_scenario("fig7_depth_sine")
+    a, b = sc.claims[:2]
+    nominal = [ClaimResult(sc.name, a, CONFIRMED, "x"), ClaimResult(sc.name, b, CONTRADICTED, "y")]
+    gain = {1: ClaimResult(sc.name, b, CONFIRMED, "y''")}  # the reading judges the second claim only
+    rows = claims_table(nominal, [("S-plane gain: matched", "S-plane gain", gain)]).splitlines()[2:]
+    assert rows[0].rstrip(" |").endswith("does not apply")
+    assert rows[1].rstrip(" |").endswith("**confirmed**: y''")
+    assert "depends on S-plane gain" in rows[1] and "holds under every reading" in rows[0]

@@ -311,9 +311,10 @@ SUMMARY_METRICS = ("iae", "rms_error", "max_abs_error", "lag", "amplitude_ratio"
 
 
 def second_reading_cell(first: ClaimResult, second: ClaimResult | None) -> str:
-    """A claim's verdict under a second reading: "same" when it agrees, else verdict and numbers."""
+    """A claim's verdict under a second reading: "same" when it agrees, else verdict and numbers;
+    "does not apply" where the reading changes none of the claim's runs (readings.toml)."""
     if second is None:
-        return ""
+        return "does not apply"
     if second.verdict == first.verdict:
         return "same"
     return f"**{second.verdict}**: {second.evidence}"
