@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,29 +17,48 @@ from ..core.state import CHANNELS
 from ..simulation.log import SimulationLog
 
 __all__ = ["FIGURE_DPI", "MIN_SPAN", "ClaimBand", "claim_bands", "VERDICT_COLOURS", "plot_robustness", "save_figure", "plot_maneuver", "plot_comparison",
-           "plot_experiment", "experiment_figure",
-           "plot_stability_margin"]
+           "plot_experiment", "experiment_figure", "FigureLayouts", "thread_layouts",
+           "plot_stability_margin", "margin_figure"]
 
 #: PNG resolution (the SVG is resolution-free). 100 dpi keeps a CLI manoeuvre's plot cheap.
 FIGURE_DPI = 100
 
 
 #: PNG compression level 1 of 9: the files are a fifth larger, the encoding several times faster.
-_SAVE_OPTIONS = {"png": {"pil_kwargs": {"compress_level": 1}}}
-#: SVG text as text, not as glyph outlines: editable in a drawing program, and half the drawing time.
-_SVG_STYLE = {"svg.fonttype": "none"}
+_PNG_COMPRESSION = 1
+#: SVG text as text, not as glyph outlines: editable in a drawing program, and half the drawing
+#: time. Text unhinted: Agg renders glyph by glyph, and FreeType's hinting of each glyph was most
+#: of a figure's text cost (text is most of a figure's drawing; profiled, docs/architecture.md).
+_SAVE_STYLE = {"svg.fonttype": "none", "text.hinting": "no_hinting"}
 
 
 def save_figure(fig, path: str | Path, formats=("png",)) -> list[Path]:
     """Save ``fig`` under ``path`` (suffix replaced per format), atomically; closes it."""
     path = Path(path)
     written = []
-    with rc_context(_SVG_STYLE):
+    with rc_context(_SAVE_STYLE):
         for fmt in formats:
             target = path.with_suffix("." + fmt)
-            written.append(atomic_write(target, lambda tmp, f=fmt: fig.savefig(tmp, format=f, dpi=FIGURE_DPI,
-                                                                               **_SAVE_OPTIONS.get(f, {}))))
+            write = ((lambda tmp: _write_png(fig, tmp)) if fmt == "png"
+                     else (lambda tmp, f=fmt: fig.savefig(tmp, format=f, dpi=FIGURE_DPI)))
+            written.append(atomic_write(target, write))
     return written
+
+
+def _write_png(fig, target) -> None:
+    """``fig`` as a PNG at :data:`FIGURE_DPI`: RGB where the picture is opaque (every figure
+    here has a white face), else RGBA. The same pixels as ``savefig``'s RGBA PNG with a
+    quarter less to filter and compress; a figure drawn again keeps its canvas and buffer."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    fig.set_dpi(FIGURE_DPI)
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
+    pixels = np.ascontiguousarray(rgba[..., :3]) if rgba[..., 3].min() == 255 else rgba
+    Image.fromarray(pixels).save(target, format="png", compress_level=_PNG_COMPRESSION,
+                                 dpi=(FIGURE_DPI, FIGURE_DPI))
 
 
 def plot_maneuver(log: SimulationLog, title: str, path: str | Path, formats=("png",)) -> list[Path]:
@@ -234,9 +254,14 @@ def plot_comparison(run: dict, recording: dict, title: str, path: str | Path, fo
     return save_figure(fig, path, formats)
 
 
-def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"), unhealthy: int = 0) -> list[Path]:
-    """:func:`experiment_figure` saved under ``path`` in each of ``formats``."""
-    return save_figure(experiment_figure(scenario, results, unhealthy), path, formats)
+def plot_experiment(scenario, results, path: str | Path, formats=("png", "svg"), unhealthy: int = 0,
+                    layouts: FigureLayouts | None = None) -> list[Path]:
+    """:func:`experiment_figure` saved under ``path`` in each of ``formats``, drawn on a blank
+    layout reused from ``layouts`` (default: this thread's, :func:`thread_layouts`): the
+    files are the same as a fresh figure's, pixel for pixel."""
+    layout = (layouts or thread_layouts()).experiment(len(scenario.scenario.panels), len(results))
+    _draw_experiment(layout, scenario, results, unhealthy)
+    return save_figure(layout.fig, path, formats)
 
 
 def experiment_figure(scenario, results, unhealthy: int = 0) -> Figure:
@@ -245,15 +270,110 @@ def experiment_figure(scenario, results, unhealthy: int = 0) -> Figure:
     actuator-activity panel per variant (propellers, tunnel thrusters, planes, rudder, eps),
     each actuator as a fraction of its command limit (surfaces solid, thrusters dotted). On
     the response panels: each claim's threshold and the comparisons' floor
-    (:func:`claim_bands`), and the time before ``metrics_start`` shaded (drawn, not judged)."""
+    (:func:`claim_bands`), and the time before ``metrics_start`` shaded (drawn, not judged).
+    A new figure (the caller's to keep); :func:`plot_experiment` draws on a reused one."""
+    layout = _ExperimentLayout(len(scenario.scenario.panels), len(results))
+    _draw_experiment(layout, scenario, results, unhealthy)
+    return layout.fig
+
+
+class _ExperimentLayout:
+    """The blank figure of an experiment with ``n_panels`` response panels and ``n_var``
+    variants: the axes, their fixed limits, labels, grids and margins. Creating the axes and
+    their ticks is a third of a figure's cost (profiled); a reused layout pays it once."""
+
+    def __init__(self, n_panels: int, n_var: int):
+        height = 4.2 + 2.4 * n_var
+        self.fig = fig = Figure(figsize=(13, height))
+        grid = fig.add_gridspec(1 + n_var, 2, height_ratios=[2.0] + [1.0] * n_var)
+        self.response = [fig.add_subplot(grid[0, k]) for k in range(n_panels)]
+        for ax in self.response:
+            ax.set_xlabel("t [s]")
+            ax.grid(alpha=0.3)
+        # One time axis for the actuator panels, labelled once at the bottom.
+        self.actuators = []
+        for i in range(n_var):
+            ax = fig.add_subplot(grid[1 + i, :], sharex=self.actuators[0] if self.actuators else None)
+            ax.set_ylabel("fraction of limit")
+            ax.set_ylim(-1.1, 1.1)
+            ax.grid(alpha=0.3)
+            if i == n_var - 1:
+                ax.set_xlabel("t [s]")
+            else:
+                ax.tick_params(labelbottom=False)
+            self.actuators.append(ax)
+        # Fixed margins in inches (tight_layout measures every label: a third of the figure's cost
+        # in a reproduction with many variants).
+        fig.subplots_adjust(left=0.06, right=0.94, bottom=0.45 / height, top=1.0 - 0.85 / height,
+                            hspace=0.55, wspace=0.18)
+
+    def clear(self) -> None:
+        """Back to blank: what a drawing added is removed, autoscaling and the colour cycle reset."""
+        for ax in self.response:
+            _clear_data(ax)
+            ax.yaxis.set_inverted(False)
+            ax.set_autoscale_on(True)
+        for ax in self.actuators:
+            _clear_data(ax)
+            ax.set_autoscalex_on(True)
+
+
+def _clear_data(ax) -> None:
+    """Remove what was drawn on ``ax`` (lines, bands, spans, legend), reset its data limits
+    and its colour cycle; its axes, ticks, labels and fixed limits stay."""
+    for artist in (*ax.lines, *ax.collections, *ax.patches, *ax.texts):
+        artist.remove()
+    if ax.legend_ is not None:
+        ax.legend_.remove()
+    ax.relim()
+    ax.set_prop_cycle(None)
+
+
+class FigureLayouts:
+    """Blank figures by layout, reused from one drawing to the next (:func:`plot_experiment`,
+    :func:`plot_stability_margin`): each is cleared before it is drawn on, and a figure from
+    here is saved at once, never handed to a caller. Not for sharing between threads."""
+
+    def __init__(self):
+        self._experiments: dict[tuple[int, int], _ExperimentLayout] = {}
+        self._margin: _MarginLayout | None = None
+
+    def experiment(self, n_panels: int, n_var: int) -> _ExperimentLayout:
+        layout = self._experiments.get((n_panels, n_var))
+        if layout is None:
+            layout = self._experiments[(n_panels, n_var)] = _ExperimentLayout(n_panels, n_var)
+        else:
+            layout.clear()
+        return layout
+
+    def margin(self) -> _MarginLayout:
+        if self._margin is None:
+            self._margin = _MarginLayout()
+        else:
+            self._margin.clear()
+        return self._margin
+
+
+_THREAD = threading.local()
+
+
+def thread_layouts() -> FigureLayouts:
+    """This thread's :class:`FigureLayouts` (a reproduction's worker draws every experiment
+    of its jobs on it)."""
+    layouts = getattr(_THREAD, "layouts", None)
+    if layouts is None:
+        layouts = _THREAD.layouts = FigureLayouts()
+    return layouts
+
+
+def _draw_experiment(layout: _ExperimentLayout, scenario, results, unhealthy: int) -> None:
+    """:func:`experiment_figure`'s drawing on a blank ``layout``."""
     panels = scenario.scenario.panels
     bands = claim_bands(scenario)
     metrics_start = scenario.scenario.metrics_start or 0.0
-    n_var = len(results)
-    fig = Figure(figsize=(13, 4.2 + 2.4 * n_var))
-    grid = fig.add_gridspec(1 + n_var, 2, height_ratios=[2.0] + [1.0] * n_var)
+    fig = layout.fig
     for k, dof in enumerate(panels):
-        ax = fig.add_subplot(grid[0, k])
+        ax = layout.response[k]
         resp, ref, label, scale = _PANELS[dof]
         first = results[0].log
         ref_values = np.unwrap(first[ref]) if dof == "heading" else first[ref]
@@ -269,19 +389,14 @@ def experiment_figure(scenario, results, unhealthy: int = 0) -> Figure:
         if metrics_start > 0.0:  # what the metrics skip (e.g. Fig. 4(a)'s heading step at t = 0) stays visible
             ax.axvspan(first.t[0], metrics_start, color="0.93", zorder=0,
                        label=f"t < {metrics_start:g} s: not in the metrics")
-        ax.set_xlabel("t [s]")
         ax.set_ylabel(label)
         ax.set_title(f"({'ab'[k]}) {dof}", y=1.0)
-        ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    first_actuator_axes = None
     for i, r in enumerate(results):
         # Every actuator as a fraction of its limit on one axis (saturation reads as +-1, and one
-        # axis per panel instead of two halves the drawing). One time axis for the actuator
-        # panels, labelled once at the bottom; one legend, on the first panel (every variant
-        # drives the same actuators, drawn in the same order and style).
-        ax = fig.add_subplot(grid[1 + i, :], sharex=first_actuator_axes)
-        first_actuator_axes = first_actuator_axes or ax
+        # axis per panel instead of two halves the drawing). One legend, on the first panel
+        # (every variant drives the same actuators, drawn in the same order and style).
+        ax = layout.actuators[i]
         log = r.log
         for name, unit in log.units.items():
             if not name.startswith("cmd_"):
@@ -294,16 +409,9 @@ def experiment_figure(scenario, results, unhealthy: int = 0) -> Figure:
                     label=f"{actuator} [/{shown}]")
         if "eps" in log.signals:
             ax.plot(log.t, log["eps"], "k", lw=1.4, label="eps(u)")
-        ax.set_ylabel("fraction of limit")
-        ax.set_ylim(-1.1, 1.1)
         ax.set_title(f"actuators: {r.label}", fontsize=9, y=1.0)
-        ax.grid(alpha=0.3)
         if i == 0:
             ax.legend(fontsize=7, ncol=5, loc="upper right")
-        if i == n_var - 1:
-            ax.set_xlabel("t [s]")
-        else:
-            ax.tick_params(labelbottom=False)
     info = scenario.scenario
     if unhealthy:  # never "reproduced" over a run that failed its health checks
         from .health import unhealthy_title
@@ -312,31 +420,51 @@ def experiment_figure(scenario, results, unhealthy: int = 0) -> Figure:
                      else f"{info.description}{unhealthy_title(unhealthy)}")
     else:
         fig.suptitle(f"Fig. {info.figure} reproduced: {info.description}" if info.figure else info.description)
-    # Fixed margins in inches (tight_layout measures every label: a third of the figure's cost
-    # in a reproduction with many variants).
-    height = 4.2 + 2.4 * n_var
-    fig.subplots_adjust(left=0.06, right=0.94, bottom=0.45 / height, top=1.0 - 0.85 / height,
-                        hspace=0.55, wspace=0.18)
-    return fig
 
 
-def plot_stability_margin(margins: dict[str, dict], title: str, path: str | Path, formats=("png",)) -> list[Path]:
-    """Eq. 16 margin over time per MSC run: the scalar margin and the per-DOF margins."""
-    fig = Figure(figsize=(11, 3.6))
-    ax = fig.subplots()
+def plot_stability_margin(margins: dict[str, dict], title: str, path: str | Path, formats=("png",),
+                          layouts: FigureLayouts | None = None) -> list[Path]:
+    """:func:`margin_figure` saved under ``path``, drawn on a blank layout reused from
+    ``layouts`` (default: this thread's): the same pixels as a fresh figure's."""
+    layout = (layouts or thread_layouts()).margin()
+    _draw_margin(layout, margins, title)
+    return save_figure(layout.fig, path, formats)
+
+
+def margin_figure(margins: dict[str, dict], title: str) -> Figure:
+    """Eq. 16 margin over time per MSC run: the scalar margin and the per-DOF margins (a new
+    figure, the caller's to keep)."""
+    layout = _MarginLayout()
+    _draw_margin(layout, margins, title)
+    return layout.fig
+
+
+def _draw_margin(layout: _MarginLayout, margins: dict[str, dict], title: str) -> None:
+    ax = layout.ax
     for i, (label, m) in enumerate(margins.items()):
         color = _COLORS[i % len(_COLORS)]
         ax.plot(m["t"], m["margin"], color=color, lw=1.2, label=f"{label}: min Ks - ||r||")
         for dof, ls in (("heave", ":"), ("pitch", "--"), ("yaw", "-.")):
             ax.plot(m["t"], m[f"margin_{dof}"], color=color, lw=0.8, ls=ls, label=f"{label}: {dof}")
     ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("eq. 16 margin [fraction of force scale]")
     ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=4)
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.14, top=0.9)
-    return save_figure(fig, path, formats)
+
+
+class _MarginLayout:
+    """The blank figure of :func:`plot_stability_margin`."""
+
+    def __init__(self):
+        self.fig = Figure(figsize=(11, 3.6))
+        self.ax = ax = self.fig.subplots()
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("eq. 16 margin [fraction of force scale]")
+        ax.grid(alpha=0.3)
+        self.fig.subplots_adjust(left=0.07, right=0.98, bottom=0.14, top=0.9)
+
+    def clear(self) -> None:
+        _clear_data(self.ax)
+        self.ax.set_autoscale_on(True)
 
 
 #: Verdict -> colour of the robustness figure (green / red / grey; white: not applicable).
