@@ -11,6 +11,8 @@ deterministic across processes, and agree with the plain-numpy reference to 1e-9
 
 from __future__ import annotations
 
+import os
+
 from numba import njit
 
 __all__ = ["FAST_MATH", "hot_kernel"]
@@ -26,3 +28,38 @@ FAST_MATH = frozenset({"contract", "arcp", "nsz"})
 def hot_kernel(fn):
     """Compile ``fn`` as a cached, allocation-free nopython kernel (see module doc)."""
     return njit(cache=True, _nrt=False, fastmath=set(FAST_MATH))(fn)
+
+
+def _serialise_cache_saves() -> None:
+    """Make Numba's on-disk cache safe for several processes compiling into it at once.
+
+    Numba's save of a new specialisation (``IndexDataCacheFile.save``) reads the function's
+    index, picks the first free data file number, then writes the index and the data file,
+    each atomically but not together: two processes saving two signatures of one function at
+    once both pick number 1, and the index can end up naming one signature's machine code
+    for the other's (numba issues 4807 and 10128, open: segfaults or wrong code on the next
+    load). Our processes do that: `make test`'s pytest-xdist workers, reproduce's forked
+    workers, a Dask study's workers and the parallel warm-up (:mod:`hybridauv.simulation.warmup`)
+    all share ``NUMBA_CACHE_DIR``. An exclusive ``flock`` on a lock file beside the index,
+    around the whole save, makes the read-pick-write one step per process. Loads need no
+    lock: a data file is only ever rewritten by a save of its own key.
+    """
+    import fcntl
+
+    from numba.core import caching
+
+    save = caching.IndexDataCacheFile.save
+    if getattr(save, "serialised", False):
+        return
+
+    def locked_save(self, key, data):
+        os.makedirs(self._cache_path, exist_ok=True)
+        with open(self._index_path + ".lock", "ab") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            save(self, key, data)
+
+    locked_save.serialised = True
+    caching.IndexDataCacheFile.save = locked_save
+
+
+_serialise_cache_saves()
