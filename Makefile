@@ -30,8 +30,17 @@ reproduce: $(STAMP) cache-check
 # The law and form contract tests once more with the JIT off: the kernels' Python is checked too.
 JIT_OFF_TESTS := tests/test_laws.py tests/test_forms.py tests/test_control_laws.py
 
+# The kernels warmed up first (on a cold cache, their parts compiled in TEST_WORKERS processes
+# at once), then the suite on TEST_WORKERS pytest-xdist workers (the Numba cache is shared:
+# core/kernels.py serialises its saves), then alone the tests marked realtime
+# (tests/conftest.py: real nodes on the wall clock, free ports, 2 s stops), which a second
+# busy worker would make miss their deadlines. Every test runs; docs/architecture.md,
+# "Measured (issue 20)", the times.
+TEST_WORKERS ?= 2
 test: $(STAMP) cache-check
-	$(PY) -m pytest -q --durations=20
+	$(PY) -c "from hybridauv.simulation.warmup import warmup; warmup(processes=$(TEST_WORKERS), write=print)"
+	$(PY) -m pytest -q --durations=20 -n $(TEST_WORKERS) --dist worksteal -m "not slow and not realtime"
+	$(PY) -m pytest -q --durations=10 -m "realtime and not slow"
 	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q -p no:cacheprovider $(JIT_OFF_TESTS) -k "not fourth_law"
 
 bench: $(STAMP) cache-check

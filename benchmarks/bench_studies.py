@@ -176,6 +176,26 @@ def kernel_only(study, repeats: int = 5) -> float:
     return best
 
 
+def dask_study(study, runs: int, client, out: str):
+    """The study on ``client``: (StudyRun, the tasks' compute seconds summed over the workers,
+    each task's compute seconds, the parent's CPU seconds during the study)."""
+    import resource
+
+    from distributed import get_task_stream
+
+    from hybridauv.studies.execution import DaskExecutor
+    from hybridauv.studies.montecarlo import run_study
+
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
+    with get_task_stream(client) as stream:
+        res = run_study(study, runs, DaskExecutor(client), out, progress=False)
+    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    tasks = [sum(s["stop"] - s["start"] for s in t["startstops"] if s["action"] == "compute")
+             for t in stream.data if str(t.get("key", "")).startswith("run_batch")]
+    parent = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
+    return res, sum(tasks), tasks or [0.0], parent
+
+
 def start_cluster(workers: int):
     """(cluster, client, start-up s, warm-up s) of an embedded LocalCluster."""
     from distributed import Client
@@ -197,7 +217,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from hybridauv.simulation.warmup import warmup
-    from hybridauv.studies.execution import DaskExecutor, SerialExecutor
+    from hybridauv.studies.execution import SerialExecutor
     from hybridauv.studies.montecarlo import cpu_count, default_batch_size, make_study, run_study
 
     warmup()
@@ -213,7 +233,7 @@ def main() -> None:
     plain_loop(study, conditions[:2])
     batched_loop(study, conditions[:2])
     clusters = {w: start_cluster(w) for w in (1, 2)}
-    best = {}
+    best, where = {}, {}
 
     def keep(key, rate):
         best[key] = max(best.get(key, 0.0), rate)
@@ -228,9 +248,11 @@ def main() -> None:
                 res = run_study(study, args.runs, SerialExecutor(), os.path.join(tmp, f"s{k}"), progress=False)
                 keep("serial", res.plant_steps / res.wall_time)
                 for w, (_, client, _, _) in clusters.items():
-                    res = run_study(study, args.runs, DaskExecutor(client), os.path.join(tmp, f"d{w}{k}"),
-                                    progress=False)
-                    keep(f"dask{w}", res.plant_steps / res.wall_time)
+                    res, busy, tasks, parent_cpu = dask_study(study, args.runs, client, os.path.join(tmp, f"d{w}{k}"))
+                    rate = res.plant_steps / res.wall_time
+                    if rate > best.get(f"dask{w}", 0.0):
+                        where[w] = (res.wall_time, busy, tasks, parent_cpu)
+                    keep(f"dask{w}", rate)
                     rates = client.run(plain_loop_on_worker, max(4, args.runs // w))
                     keep(f"raw{w}", sum(rates.values()))
     finally:
@@ -260,6 +282,11 @@ def main() -> None:
               f"{best[f'dask{w}'] / w:,.0f} per core ({default_batch_size(study, args.runs, w)} runs/task; start-up "
               f"{t_start:.1f} s + warm-up {t_warm:.1f} s not counted); plain loops on its workers: "
               f"{best[f'raw{w}']:,.0f}")
+        wall, busy, tasks, parent_cpu = where[w]
+        print(f"    where its wall time goes (best round): {wall:.2f} s wall; the tasks' "
+              f"compute {busy:.2f} s in all on the workers ({len(tasks)} tasks, {min(tasks):.2f}-{max(tasks):.2f} s "
+              f"each), the workers busy {100 * busy / (w * wall):.0f} % of the wall time; outside the tasks (store, "
+              f"scatter, results, table) ~{wall - busy / w:.2f} s; the parent's CPU {parent_cpu:.2f} s")
     r1, r2 = best["dask1"], best["dask2"]
     per_core = min(r1, r2 / 2)
     print(f"  machine: plain loops on 2 workers at once / on 1: x{best['raw2'] / best['raw1']:.2f} "

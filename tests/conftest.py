@@ -1,4 +1,5 @@
-"""Shared fixtures: a small, fully specified test vehicle (independent of shipped data)."""
+"""Shared fixtures: a small, fully specified test vehicle (independent of shipped data); and
+which tests must run alone (the ``realtime`` mark, see :func:`pytest_collection_modifyitems`)."""
 
 from __future__ import annotations
 
@@ -48,6 +49,36 @@ def make_test_vehicle_dict(zg: float = 0.02, with_current_terms: bool = True) ->
              "angle_limit_deg": 30.0, "stall_angle_deg": 20.0, "time_constant": 0.1},
         ],
     }
+
+
+#: Test modules whose tests start real nodes on the wall clock (onboard, vehicle-sim, sil,
+#: their recorders), bind free TCP ports on 127.0.0.1 (picked by ``free_tcp_port``, which a
+#: second worker could pick too before the first binds it) or time a reaction against a
+#: deadline. `make test` runs them in a serial step of their own, after the parallel one:
+#: under a second busy worker the nodes miss control periods
+#: (``test_sil_matches_the_in_process_run``) and the 2 s stops run out.
+REALTIME_MODULES = frozenset({
+    "test_onboard_processes.py", "test_onboard_faults.py", "test_sil_truth.py", "test_errors_interrupts.py",
+    "test_errors_cluster.py", "test_forked_workers.py",
+})
+#: Single tests of that kind in modules that are otherwise ordinary (a sil run; a 2 s stop).
+REALTIME_TESTS = frozenset({
+    "test_own_vehicle.py::test_sil_runs_the_scenario_on_another_vehicle_with_its_health",
+    "test_robustness.py::test_ctrl_c_stops_robustness_within_2_s",
+})
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by mark
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests of :data:`REALTIME_MODULES` / :data:`REALTIME_TESTS` ``realtime``.
+
+    `make test` runs ``-m "not realtime"`` on two pytest-xdist workers, then ``-m realtime``
+    alone; a plain ``pytest`` runs both kinds one after another, as before.
+    """
+    for item in items:
+        module = item.path.name
+        if module in REALTIME_MODULES or f"{module}::{item.originalname}" in REALTIME_TESTS:
+            item.add_marker(pytest.mark.realtime)
 
 
 @pytest.fixture
