@@ -49,8 +49,15 @@ def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name)
 
 
-def breakdown(t: dict) -> str:
+def breakdown(t: dict, wall: float) -> str:
+    """The workers' summed process time by kind, then the wall time of the experiments (the
+    forked workers) and of the parent outside them (interpreter start, imports, checks,
+    kernel load, the top-level report)."""
     parts = [f"{k} {t[k]:.1f}" for k in ("simulation", "second_reading", "figures", "metrics", "files") if k in t]
+    extra = t.get("extra", {})
+    if "experiments" in extra:
+        parts.append(f"| wall: experiments {extra['experiments']:.1f}, parent outside them "
+                     f"{wall - extra['experiments']:.1f}")
     return ", ".join(parts)
 
 
@@ -73,7 +80,7 @@ def main() -> None:
                 folder = Path(tmp) / f"{_slug(name)}-{k}"
                 wall, t = timed_run(python, args.formats, folder)
                 best[name] = min(best[name], wall)
-                print(f"round {k + 1} {name}: {wall:.1f} s wall ({breakdown(t)}; load {os.getloadavg()[0]:.2f})",
+                print(f"round {k + 1} {name}: {wall:.1f} s wall ({breakdown(t, wall)}; load {os.getloadavg()[0]:.2f})",
                       flush=True)
     print(f"\nbest of {args.rounds}: " + ", ".join(f"{n} {b:.1f} s" for n, b in best.items()))
     print(f"this tree / budget ({BUDGET_S:g} s): {best['this tree'] / BUDGET_S:.2f}")

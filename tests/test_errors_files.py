@@ -15,7 +15,8 @@ from hybridauv.analysis import outputs
 from hybridauv.analysis.outputs import Timings, write_experiment
 from hybridauv.scenarios.runner import run_scenario
 from hybridauv.scenarios.schema import load_scenario
-from hybridauv.core.files import atomic_write, atomic_write_text
+from hybridauv.core import files
+from hybridauv.core.files import atomic_write, atomic_write_text, write_batch
 from hybridauv.studies.execution import SerialExecutor
 from hybridauv.studies.montecarlo import make_study, run_study
 
@@ -55,6 +56,43 @@ def test_a_failing_writer_leaves_the_old_file_and_no_temporary(tmp_path):
         atomic_write(target, fail)
     assert target.read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+
+
+def test_a_batch_puts_its_files_in_place_at_its_end_each_fsynced_and_each_folder_once(tmp_path, monkeypatch):
+    old = atomic_write_text(tmp_path / "a" / "x.txt", "old\n")
+    synced = []
+    real = files._fsync_path
+    monkeypatch.setattr(files, "_fsync_path", lambda path, directory=False: (synced.append((str(path), directory)),
+                                                                             real(path, directory))[1])
+    with write_batch():
+        for folder in ("a", "b"):
+            for k in range(3):
+                atomic_write_text(tmp_path / folder / f"{k}.txt", f"{folder}{k}\n")
+        atomic_write_text(old, "new\n")
+        with write_batch():  # nested: the outer batch puts it in place
+            atomic_write_text(tmp_path / "a" / "inner.txt", "inner\n")
+        assert old.read_text() == "old\n" and not (tmp_path / "b" / "0.txt").exists()
+        assert synced == []
+    assert old.read_text() == "new\n" and (tmp_path / "a" / "inner.txt").read_text() == "inner\n"
+    assert [(tmp_path / f / f"{k}.txt").read_text() for f in "ab" for k in range(3)] == \
+        [f"{f}{k}\n" for f in "ab" for k in range(3)]
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["0.txt", "1.txt", "2.txt", "inner.txt", "x.txt"]
+    files_synced = [p for p, d in synced if not d]
+    assert len(files_synced) == 8 and all(os.path.basename(p).startswith(".") for p in files_synced)
+    assert sorted(p for p, d in synced if d) == [str(tmp_path / "a"), str(tmp_path / "b")]
+
+
+def test_an_exception_in_a_batch_puts_none_of_its_files_in_place_and_leaves_no_temporary(tmp_path):
+    old = atomic_write_text(tmp_path / "x.txt", "old\n")
+    with pytest.raises(KeyboardInterrupt):
+        with write_batch():
+            atomic_write_text(tmp_path / "new.txt", "new\n")
+            atomic_write_text(old, "half of a run\n")
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.txt"]
+    assert old.read_text() == "old\n"
+    atomic_write_text(tmp_path / "after.txt", "y\n")  # outside a batch again: in place at once
+    assert (tmp_path / "after.txt").read_text() == "y\n"
 
 
 @pytest.fixture(scope="module")

@@ -123,3 +123,22 @@ def test_forms_flags_gate_the_margin_and_the_perturbations():
     for name in ("nps_auv2", "remus100"):
         assert not forms.has_matrices(load_vehicle(name)) and not forms.is_perturbable(load_vehicle(name))
         assert forms.matrices(load_vehicle(name)) is None
+
+
+def test_a_vehicle_file_is_validated_once_per_content_and_read_afresh_when_it_changes(tmp_path):
+    text = forms.vehicle_path("oid1").read_text()
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    first = load_vehicle(path)
+    assert load_vehicle(str(path)) is first  # the same bytes: the kept, frozen vehicle
+    assert f"mass = {first.rigid_body.mass!r}" in text
+    path.write_text(text.replace(f"mass = {first.rigid_body.mass!r}", f"mass = {first.rigid_body.mass * 1.25!r}", 1))
+    second = load_vehicle(path)
+    assert second.rigid_body.mass == first.rigid_body.mass * 1.25 and load_vehicle("oid1").rigid_body.mass == first.rigid_body.mass
+    assert second == forms._validated_vehicle(path, None)  # what an uncached load gives
+    path.write_text("mass = [")
+    with pytest.raises(Exception, match="not valid TOML"):
+        load_vehicle(path)
+    path.unlink()
+    with pytest.raises(Exception, match="no such file"):
+        load_vehicle(path)

@@ -41,6 +41,7 @@ from ..actuators.models import (
     T_MAX_THRUST,
     _propeller_torque,
 )
+from ..core.kernels import hot_kernel
 from ..scenarios.schema import ENERGY_METRIC_NAMES
 
 #: Static thrust per unit tunnel area at full thrust, N/m^2 (sizes every tunnel thruster).
@@ -68,11 +69,19 @@ def propeller_power(act: ActuatorArrays, j: int, rpm, advance_speed) -> np.ndarr
     """
     if act.kind[j] != PROPELLER or act.force_model[j] != FORCE_PHYSICAL:
         raise ValueError(f"actuator {j} is not a physical-model propeller")
-    rpm = np.asarray(rpm, dtype=np.float64)
-    va = np.asarray(advance_speed, dtype=np.float64)
-    par = act.par[j]
-    torque = np.array([_propeller_torque(par, act.rho, float(n), float(v)) for n, v in zip(rpm, va)])
+    rpm = np.ascontiguousarray(rpm, dtype=np.float64)
+    va = np.ascontiguousarray(np.broadcast_to(np.asarray(advance_speed, dtype=np.float64), rpm.shape))
+    torque = np.empty(rpm.shape[0])
+    _propeller_torques(np.ascontiguousarray(act.par[j]), float(act.rho), rpm, va, torque)
     return np.maximum(torque * (2.0 * math.pi / 60.0) * rpm, 0.0)
+
+
+@hot_kernel
+def _propeller_torques(par, rho, rpm, advance_speed, out):
+    """``out[i]``: the plant's own propeller torque (N m) at sample i, one kernel call for
+    the whole log (a Python call per sample cost ~2 us each, ~0.4 s per reproduce)."""
+    for i in range(rpm.shape[0]):
+        out[i] = _propeller_torque(par, rho, rpm[i], advance_speed[i])
 
 
 def tunnel_power(act: ActuatorArrays, j: int, thrust) -> np.ndarray:

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..actuators.models import build_actuators, _command_to_effort
 from ..allocation.distribution import CONTROLLED, _effectiveness_matrix
+from ..core.kernels import hot_kernel
 from ..simulation.faults import ACTUATOR_FAULTS, first_fault_time
 from .report import DOF_SIGNALS, MetricRow
 
@@ -70,14 +71,25 @@ def true_forces(log, vehicle) -> np.ndarray:
     states = np.column_stack([log[a] for a in names])[rows]
     eff = (np.column_stack([log[f"efficiency_{a}"] for a in names])[rows]
            if f"efficiency_{names[0]}" in log.signals else np.ones((rows.size, n_act)))
-    B, lo, hi = np.zeros((6, n_act)), np.zeros(n_act), np.zeros(n_act)
+    B, efforts = np.zeros((rows.size, 6, n_act)), np.zeros((rows.size, n_act))
+    _effectiveness_and_efforts(act, np.ascontiguousarray(nu), np.ascontiguousarray(states), B, efforts,
+                               np.zeros(n_act), np.zeros(n_act))
+    applied = efforts * eff
     out = np.zeros((rows.size, 6))
-    for k in range(rows.size):
-        nu_k = np.ascontiguousarray(nu[k])
-        _effectiveness_matrix(act, nu_k, B, lo, hi)
-        e = np.array([_command_to_effort(act, j, nu_k, states[k, j]) for j in range(n_act)])
-        out[k] = B @ (e * eff[k])
+    for k in range(rows.size):  # numpy's product, as the stack's distribution checks it
+        out[k] = B[k] @ applied[k]
     return out
+
+
+@hot_kernel
+def _effectiveness_and_efforts(act, nu, states, B_out, efforts_out, lo, hi):
+    """Per control instant k: ``B_out[k]`` the effectiveness matrix at ``nu[k]`` and
+    ``efforts_out[k, j]`` actuator j's effort at its state ``states[k, j]``, in one kernel
+    call (a Python call per instant and actuator cost ~0.3 s per reproduce)."""
+    for k in range(nu.shape[0]):
+        _effectiveness_matrix(act, nu[k], B_out[k], lo, hi)
+        for j in range(states.shape[1]):
+            efforts_out[k, j] = _command_to_effort(act, j, nu[k], states[k, j])
 
 
 def run_fault_metrics(scenario, result, vehicle) -> dict[str, float]:

@@ -15,7 +15,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ..core.files import atomic_write_text
+from ..core.files import atomic_write_text, write_batch
 from .faults import compares_faults, fault_rows, fault_section
 from .figures import plot_experiment, plot_robustness, plot_stability_margin
 from .health import RunHealth, result_health, unhealthy_count, unhealthy_title
@@ -145,7 +145,11 @@ def write_experiment(scenario, results, folder: Path, timings: Timings, formats=
     before = {p.name for p in folder.iterdir()}
     written: list[Path] = []
     try:
-        return _write_experiment(scenario, results, folder, timings, formats, relative_to, written, readings)
+        with write_batch():  # the folder's files fsynced together, put in place at the end
+            output = _write_experiment(scenario, results, folder, timings, formats, relative_to, written, readings)
+            t0 = time.perf_counter()
+        timings.files += time.perf_counter() - t0
+        return output
     except BaseException as err:
         _discard_failed_write(folder, before, written, err)
         raise
@@ -355,11 +359,12 @@ def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timi
     text = (report_markdown([o.section for o in outputs], claims, header, EQ16_NOTE, readings_of_claims)
             + robustness + timing_md)
     claims_csv = claims_wide_csv(outputs)
-    files = [
-        atomic_write_text(out / "report.md", text),
-        atomic_write_text(out / "metrics.csv", _rows_csv(rows, health_column(outputs))),
-        atomic_write_text(out / "claims.csv", claims_csv),
-        atomic_write_text(out / "timings.json", json.dumps(asdict(timings), indent=1) + "\n"),
-    ] + figures
+    with write_batch():
+        files = [
+            atomic_write_text(out / "report.md", text),
+            atomic_write_text(out / "metrics.csv", _rows_csv(rows, health_column(outputs))),
+            atomic_write_text(out / "claims.csv", claims_csv),
+            atomic_write_text(out / "timings.json", json.dumps(asdict(timings), indent=1) + "\n"),
+        ] + figures
     timings.files += time.perf_counter() - t0
     return files

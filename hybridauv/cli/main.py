@@ -661,8 +661,7 @@ def reproduce_cmd(out, duration, formats, progress, strict):
 
     fmt = check_formats(formats)
     scenarios = [load_scenario(n).with_duration(duration) for n in reproduced_scenarios()]
-    for sc in scenarios:  # every file checked before anything runs
-        prepare(sc)
+    prepared = [prepare(sc) for sc in scenarios]  # every file checked before anything runs
     out_dir = check_output_folder(out)
     timings = Timings()
     t0 = time.perf_counter()
@@ -671,7 +670,8 @@ def reproduce_cmd(out, duration, formats, progress, strict):
     # Every claim under each other reading of the paper (hybridauv.studies.readings); only
     # scenarios with claims run them, only the variants a reading changes are run again.
     judges = reading_judges()
-    jobs = [ExperimentJob(sc, out_dir / sc.name, judges if sc.claims else ()) for sc in scenarios]
+    jobs = [ExperimentJob(sc, out_dir / sc.name, judges if sc.claims else (), checked)
+            for sc, checked in zip(scenarios, prepared)]
     jobs.append(SweepJob(out_dir))  # the paper's central argument: performance against speed
     t0 = time.perf_counter()
     workers = min(2, os.cpu_count() or 1)

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from .errors import ConfigError
 
 __all__ = ["ModelT", "Vec3", "Vec6", "Mat3", "Mat6", "Positive", "NonNegative", "FrozenModel",
-           "unknown_key_rule", "format_validation_error", "validate_mapping", "read_toml", "toml_value",
+           "unknown_key_rule", "format_validation_error", "validate_mapping", "read_toml", "read_toml_bytes", "toml_value",
            "toml_document", "builtin_names", "resolve_data_file"]
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
@@ -127,14 +127,19 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise ConfigError(f"{path}: no such file")
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        return read_toml_bytes(path, path.read_bytes())
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot be read ({err.strerror or err})") from None
+
+
+def read_toml_bytes(path: str | Path, content: bytes) -> dict[str, Any]:
+    """Parse ``content``, the bytes of the TOML file ``path``; a syntax error names the file."""
+    try:
+        return tomllib.loads(content.decode("utf-8"))
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     except UnicodeDecodeError as err:
         raise ConfigError(f"{path}: not a text (UTF-8 TOML) file: byte {err.start} cannot be decoded") from None
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot be read ({err.strerror or err})") from None
 
 
 def toml_value(value: Any, indent: str = "", multiline: bool = True) -> str:

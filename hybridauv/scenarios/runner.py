@@ -369,17 +369,20 @@ def _log_every(scenario: Scenario, cfg: ControllerBase) -> int | str:
 
 def run_scenario(scenario: Scenario, duration: float | None = None,
                  labels: list[str] | None = None, progress=None, advanced=None,
-                 memo: RunMemo | None = None) -> list[RunResult]:
+                 memo: RunMemo | None = None, prepared: tuple | None = None) -> list[RunResult]:
     """Every variant of ``scenario`` (or those in ``labels``); validated before any run.
 
     ``progress(scenario name, variant label)`` is called after each variant, ``advanced(s)``
     with the simulated seconds each chunk of a run advanced. ``memo``: runs already run in
     this process are taken from it, and the new ones kept in it (:class:`RunMemo`).
+    ``prepared``: what :func:`prepare` gave for ``scenario`` and ``duration`` already (the
+    caller checked it before any run: ``reproduce`` checks every scenario before forking its
+    workers), so it is not checked twice.
 
     Ctrl-C during a run ends the scenario there: the interrupted run is the last result
     (``interrupted`` set, its log up to the interruption); later variants are not run.
     """
-    vehicle, configs, duration = prepare(scenario, duration)
+    vehicle, configs, duration = prepare(scenario, duration) if prepared is None else prepared
     if labels:
         unknown = sorted(set(labels) - {v.label for v, _ in configs})
         if unknown:

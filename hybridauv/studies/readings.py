@@ -234,8 +234,9 @@ def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], ti
     ``timings.second_reading`` adds the time taken. ``memo``
     (:class:`~hybridauv.scenarios.runner.RunMemo`): a changed variant whose run is already
     in it (the same run in another experiment of this process) is taken from it."""
-    from ..scenarios.runner import prepare, run_variants
+    from ..scenarios.runner import run_variants
     from ..simulation.plant import build_plant
+    from ..vehicle.forms import load_vehicle
 
     t0 = time.perf_counter()
     configs = {r.label: r.config for r in results}
@@ -243,7 +244,10 @@ def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], ti
     if applied is None:
         return None
     other, rerun = applied
-    vehicle, _, duration = prepare(other)
+    # ``other`` is the checked scenario with its start or some controllers changed: nothing
+    # runner.prepare checks (files, faults, references, timing, memory) differs, so it is not
+    # checked again (~30 ms per reading and experiment).
+    vehicle, duration = load_vehicle(other.scenario.vehicle), other.scenario.duration
     plant = build_plant(vehicle)
     fresh = run_variants([(other, vehicle, v, rerun[v.label], duration, plant)
                           for v in other.variants if v.label in rerun], memo)  # as lanes of the batched kernel

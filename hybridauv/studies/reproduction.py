@@ -58,6 +58,8 @@ class ExperimentJob:
     scenario: object
     folder: Path
     readings: tuple = ()
+    #: runner.prepare(scenario) as the parent checked it (None: checked in the job)
+    prepared: tuple | None = None
 
     def estimated_seconds(self) -> float:
         info = self.scenario.scenario
@@ -74,7 +76,7 @@ class ExperimentJob:
         memo = RunMemo() if memo is None else memo
         timings = Timings()
         t0 = time.perf_counter()
-        results = run_scenario(self.scenario, memo=memo)
+        results = run_scenario(self.scenario, memo=memo, prepared=self.prepared)
         timings.simulation += time.perf_counter() - t0
         stopped = [r.interrupted for r in results if r.interrupted]
         if stopped:

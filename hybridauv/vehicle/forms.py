@@ -28,12 +28,13 @@ the arrays when Numba compiles the plant, so a compiled step contains one form's
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
 
 from numba.extending import overload
 
-from ..core.config import builtin_names, read_toml, resolve_data_file, validate_mapping
+from ..core.config import builtin_names, read_toml, read_toml_bytes, resolve_data_file, validate_mapping
 from ..core.errors import ConfigError
 from . import coefficients, dynamics, torpedo
 
@@ -78,6 +79,10 @@ def vehicle_path(name_or_path: str | Path) -> Path:
     return resolve_data_file("vehicle", "hybridauv.vehicle", name_or_path)
 
 
+#: How many validated vehicles :func:`load_vehicle` keeps (a study loads a handful of files).
+LOADED_VEHICLES_KEPT = 32
+
+
 def load_vehicle(name_or_path: str | Path):
     """Load and validate a vehicle data file (a built-in name or a path).
 
@@ -85,9 +90,28 @@ def load_vehicle(name_or_path: str | Path):
     :class:`~hybridauv.vehicle.params.Vehicle`, ``"coefficients"`` a
     :class:`~hybridauv.vehicle.coefficients.CoefficientVehicle`, ``"torpedo"`` a
     :class:`~hybridauv.vehicle.torpedo.TorpedoVehicle`.
+
+    The validated vehicle (frozen) is kept per path and file content: loading the same bytes
+    again returns it without parsing and validating them again (``reproduce`` loaded the
+    same vehicle files ~120 times, ~10 ms each); a changed file is read afresh.
     """
     path = vehicle_path(name_or_path)
-    data = read_toml(path)
+    try:
+        content = path.read_bytes()
+    except OSError:
+        content = None  # read_toml says why
+    if content is None:
+        return _validated_vehicle(path, None)
+    return _kept_vehicle(str(path), content)
+
+
+@lru_cache(maxsize=LOADED_VEHICLES_KEPT)
+def _kept_vehicle(path: str, content: bytes):
+    return _validated_vehicle(Path(path), content)
+
+
+def _validated_vehicle(path: Path, content: bytes | None):
+    data = read_toml(path) if content is None else read_toml_bytes(path, content)
     form = data.get("form", DEFAULT_FORM)
     if form not in form_keys():
         raise ConfigError(f"{path}: form = {form!r}: must be one of {list(form_keys())}")
