@@ -4,12 +4,14 @@ CSV logs print the digits of %.9g."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridauv.analysis.outputs import Timings
+from hybridauv.analysis.outputs import ExperimentOutput, Timings
 from hybridauv.scenarios.schema import load_scenario
 from hybridauv.simulation.log import SimulationLog, nine_significant_digits
 from hybridauv.simulation.warmup import warmup
@@ -107,6 +109,40 @@ def test_reproduce_command_writes_the_whole_report(tmp_path):
     timings = json.loads((out / "timings.json").read_text())
     assert timings["simulation"] > 0 and timings["extra"]["experiments"] > 0
     assert not list(out.rglob("*.svg"))  # PNG unless asked for
+    assert (out / "robustness.png").is_file() and "![robustness](robustness.png)" in report  # drawn early
+
+
+@dataclass(frozen=True)
+class _Job:
+    """A job of ``seconds`` (its estimate), with or without claims, that writes nothing."""
+
+    name: str
+    claims: bool
+    seconds: float
+
+    @property
+    def has_claims(self) -> bool:
+        return self.claims
+
+    def estimated_seconds(self) -> float:
+        return self.seconds
+
+    def run(self, formats, relative_to, memo=None):
+        return ExperimentOutput(self.name, [], [], [], ""), Timings(), []
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_what_needs_every_claim_is_called_once_when_the_jobs_with_claims_are_done(workers):
+    jobs = [_Job("a", False, 9.0), _Job("b", True, 1.0), _Job("c", True, 5.0), _Job("d", False, 2.0)]
+    finished, called = [], []
+    outputs, _ = run_jobs(jobs, Timings(), (), workers=workers, progress=finished.append,
+                          claims_done=lambda judged: called.append(([o.scenario for o in judged], list(finished))))
+    assert [o.scenario for o in outputs] == ["a", "b", "c", "d"]
+    assert len(called) == 1
+    judged, seen = called[0]
+    assert judged == ["b", "c"] and {"b", "c"} <= set(seen)
+    if workers == 1:  # the jobs with claims first (longest first), then the others
+        assert finished == ["c", "b", "a", "d"] and seen == ["c", "b"]
 
 
 # ----------------------------------------------------------------------------- runs reused

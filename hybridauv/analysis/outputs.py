@@ -35,7 +35,7 @@ from .report import (
 
 __all__ = ["MANIFEST", "Timings", "ExperimentOutput", "health_column", "run_configs",
            "write_experiment", "experiment_health", "claims_wide_csv", "robustness_rows", "stability_margins", "margin_rows",
-           "write_reproduction"]
+           "write_robustness_figure", "write_reproduction"]
 
 MANIFEST = "manifest.json"
 
@@ -325,10 +325,25 @@ def robustness_rows(outputs: list[ExperimentOutput]) -> tuple[list[tuple[str, li
     return rows, ["nominal"] + names
 
 
+def write_robustness_figure(outputs: list[ExperimentOutput], out: Path, timings: Timings,
+                            formats=("png",)) -> list[Path]:
+    """The reproduction's robustness figure (claims x readings, ``out / robustness.<format>``;
+    none without ``formats`` or claims) from ``outputs``: every output with claims, in the
+    report's order (outputs without claims add no row)."""
+    if not (formats and any(o.claims for o in outputs)):
+        return []
+    t0 = time.perf_counter()
+    figures = plot_robustness(*robustness_rows(outputs), out / "robustness", formats)
+    timings.figures += time.perf_counter() - t0
+    return figures
+
+
 def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timings, header: str,
-                       formats=("png",)) -> list[Path]:
+                       formats=("png",), robustness_figures: list[Path] | None = None) -> list[Path]:
     """The top-level report, metrics and claims of a whole reproduction, and the robustness
-    figure (claims x readings, ``robustness.<format>``; none without ``formats``)."""
+    figure (claims x readings, ``robustness.<format>``; none without ``formats``):
+    ``robustness_figures``, when :func:`write_robustness_figure` made it already (from the
+    same claims), else made here."""
     claims = [c for o in outputs for c in o.claims]
     rows = [r for o in outputs for r in o.rows]
     # The other readings of each claim, aligned with ``claims``: name -> (axis, result).
@@ -347,11 +362,8 @@ def write_reproduction(outputs: list[ExperimentOutput], out: Path, timings: Timi
     if unhealthy:  # said in the title: a claim "confirmed" over an unhealthy run is no reproduction
         first, _, rest = header.partition("\n")
         header = first + unhealthy_title(unhealthy) + ("\n" + rest if rest else "")
-    figures = []
-    if formats and claims:
-        t1 = time.perf_counter()
-        figures = plot_robustness(*robustness_rows(outputs), out / "robustness", formats)
-        timings.figures += time.perf_counter() - t1
+    figures = (write_robustness_figure(outputs, out, timings, formats) if robustness_figures is None
+               else list(robustness_figures))
     shown = next((p.name for p in figures if p.suffix == ".png"), figures[0].name if figures else "")
     robustness = (f"\n\n## Every claim under every reading\n\n![robustness]({shown})\n\nGreen confirmed, red "
                   "contradicted, grey indistinguishable, white not testable here, hatched: the reading does not apply "

@@ -4,9 +4,11 @@
 scenario's variants (and the variants each other reading of the paper changes,
 :mod:`hybridauv.studies.readings`), then draw and write its folder. Each
 experiment is therefore one job, and the jobs run on a pool of forked processes (the
-compiled kernels are loaded once in the parent, before the fork). Jobs are handed out
-longest first, so the last one to finish is a short one (a longest-processing-time
-schedule); the outputs come back in the order the experiments were listed. Experiments
+compiled kernels are loaded once in the parent, before the fork). Jobs with claims are
+handed out first, then those without (the fault experiments), each longest first, so the
+last one to finish is a short one (a longest-processing-time schedule) and what needs every
+claim (the robustness figure) is drawn in the parent while the workers run the jobs without
+claims; the outputs come back in the order the experiments were listed. Experiments
 that can share runs (the same vehicle, references, start, noise, current and faults, and a
 variant flown alike: fig7's three variants are fig1's switched ones) are one job on one
 worker with one :class:`~hybridauv.scenarios.runner.RunMemo`, so such a run is simulated once.
@@ -61,6 +63,11 @@ class ExperimentJob:
     #: runner.prepare(scenario) as the parent checked it (None: checked in the job)
     prepared: tuple | None = None
 
+    @property
+    def has_claims(self) -> bool:
+        """Its output may carry claims (the robustness figure waits for it)."""
+        return bool(self.scenario.claims)
+
     def estimated_seconds(self) -> float:
         info = self.scenario.scenario
         steps = len(self.scenario.variants) * info.duration / info.plant_step
@@ -92,6 +99,7 @@ class SweepJob:
     """Run and write the speed sweep (:mod:`hybridauv.studies.sweep`) into ``out``."""
 
     out: Path
+    has_claims = True  # the sweep's claims
 
     def estimated_seconds(self) -> float:
         from ..simulation.closed_loop import DEFAULT_PLANT_STEP
@@ -165,6 +173,10 @@ class JobGroup:
 
     jobs: tuple
 
+    @property
+    def has_claims(self) -> bool:
+        return any(job.has_claims for job in self.jobs)
+
     def estimated_seconds(self) -> float:
         return sum(job.estimated_seconds() for job in self.jobs)  # shared runs counted twice: an order only
 
@@ -184,26 +196,35 @@ def _run_job(args):
 
 
 def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path | None = None,
-             workers: int = 2, progress=None):
-    """Run ``jobs`` (longest first; those that may share runs as one group,
-    :func:`shared_run_groups`) on ``workers`` forked processes.
+             workers: int = 2, progress=None, claims_done=None):
+    """Run ``jobs`` (those with claims first, then the others, each longest first; those that
+    may share runs as one group, :func:`shared_run_groups`) on ``workers`` forked processes.
 
     Returns ``(outputs, diverged)``: the outputs in the order of ``jobs``, and
     ``(experiment, variant, message)`` for every run that diverged. ``timings`` adds up
     the jobs' own timings (process time, summed over the workers). ``progress(name)`` is
-    called in the parent as each job finishes.
+    called in the parent as each job finishes. ``claims_done(outputs)`` is called in the
+    parent once, when every job with claims has finished, with their outputs in the order
+    of ``jobs``: what needs every claim (the robustness figure) is made there while the
+    workers run the jobs without claims (the next job is handed out before it is called).
     """
     members = shared_run_groups(jobs)
     groups = [JobGroup(tuple(jobs[i] for i in group)) for group in members]
-    order = sorted(range(len(groups)), key=lambda g: -groups[g].estimated_seconds())
+    order = sorted(range(len(groups)), key=lambda g: (not groups[g].has_claims, -groups[g].estimated_seconds()))
     tasks = [(groups[g], formats, relative_to) for g in order]
     done: dict[int, tuple] = {}
+    with_claims = {i for group in members for i in group if jobs[i].has_claims}
 
     def finished(k, results):
         for i, result in zip(members[order[k]], results):
             done[i] = result
             if progress is not None:
                 progress(result[0].scenario)
+        if claims_done is not None and with_claims and with_claims <= set(done) and not reported:
+            reported.append(True)
+            claims_done([done[i][0] for i in sorted(with_claims)])
+
+    reported: list[bool] = []
 
     if workers <= 1 or len(groups) <= 1:
         for k, task in enumerate(tasks):
