@@ -82,7 +82,12 @@ def test_the_png_is_savefigs_picture_rgb_where_opaque(tmp_path):
     ours_img, ref_img = Image.open(ours), Image.open(tmp_path / "reference.png")
     assert ours_img.mode == "RGB" and ref_img.mode == "RGBA"
     assert np.array_equal(np.asarray(ours_img), np.asarray(ref_img)[..., :3])
+    assert np.allclose(ours_img.info["dpi"], (100, 100), atol=0.01)  # the resolution is stated, as savefig's
+    Image.open(ours).verify()  # every chunk's CRC checked by Pillow
     fig.patch.set_alpha(0.0)  # a see-through figure keeps its alpha channel
     (clear,) = save_figure(fig, tmp_path / "clear")
+    with rc_context(_SAVE_STYLE):
+        fig.savefig(tmp_path / "clear_reference.png", dpi=100)
     img = Image.open(clear)
     assert img.mode == "RGBA" and np.asarray(img)[..., 3].min() < 255
+    assert np.array_equal(np.asarray(img), np.asarray(Image.open(tmp_path / "clear_reference.png")))
