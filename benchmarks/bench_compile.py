@@ -1,7 +1,7 @@
 """Cold compile time: ``warmup()`` (every hot kernel a first run compiles) from an empty Numba cache.
 
 Usage:
-    python benchmarks/bench_compile.py [--baseline OTHER_PYTHON] [--rounds N] [--processes P]
+    python benchmarks/bench_compile.py [--baseline OTHER_PYTHON] [--rounds N]
 
 Each round runs, in a fresh process with its own empty ``NUMBA_CACHE_DIR`` (a temporary
 folder, removed after), ``hybridauv.simulation.warmup.warmup()`` and prints its wall time
@@ -9,10 +9,7 @@ folder, removed after), ``hybridauv.simulation.warmup.warmup()`` and prints its 
 the same again on the now full cache (warm: what every later run pays). ``--baseline``: the
 same for another installation (e.g. the previous main, in its own venv or a wrapper that sets
 its PYTHONPATH), interleaved round by round, and the ratio of the best cold times printed:
-the machine is shared, so only a ratio measured in one run means anything. ``--processes P``
-(default 2): this tree is measured twice per round, ``warmup()`` as a first run calls it (one
-process) and ``warmup(processes=P)`` (its parts compiled in P processes at once into the one
-cache); the CPU time counts the child processes too.
+the machine is shared, so only a ratio measured in one run means anything.
 """
 
 from __future__ import annotations
@@ -24,11 +21,10 @@ import sys
 import tempfile
 
 CHILD = """
-import sys, time, resource
+import time, resource
 from hybridauv.simulation.warmup import warmup
-processes = int(sys.argv[1])
 t0 = time.perf_counter()
-warmup() if processes == 1 else warmup(processes=processes)
+warmup()
 wall = time.perf_counter() - t0
 cpu = sum(ru.ru_utime + ru.ru_stime for ru in (resource.getrusage(resource.RUSAGE_SELF),
                                                resource.getrusage(resource.RUSAGE_CHILDREN)))
@@ -36,12 +32,11 @@ print(f"{wall:.3f} {cpu:.3f}")
 """
 
 
-def timed_warmup(python: str, cache: str, processes: int = 1) -> tuple[float, float]:
-    """(wall s, CPU s) of ``warmup()`` in a fresh process of ``python`` on the cache folder
-    ``cache``, its parts in ``processes`` processes (1: as the baseline's ``warmup()``)."""
+def timed_warmup(python: str, cache: str) -> tuple[float, float]:
+    """(wall s, CPU s) of ``warmup()`` in a fresh process of ``python`` on the cache folder ``cache``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, OPENBLAS_NUM_THREADS="1")
     # Run outside any source tree: "-c" puts the working folder first on sys.path.
-    proc = subprocess.run([python, "-c", CHILD, str(processes)], env=env, capture_output=True, text=True,
+    proc = subprocess.run([python, "-c", CHILD], env=env, capture_output=True, text=True,
                           cwd=tempfile.gettempdir())
     if proc.returncode != 0:
         sys.exit(f"{python}: warmup failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
@@ -53,28 +48,25 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--baseline", default=None, metavar="OTHER_PYTHON")
-    ap.add_argument("--processes", type=int, default=2)
     args = ap.parse_args()
-    parallel = f"this tree, {args.processes} processes"
-    installs = {"this tree": (sys.executable, 1), parallel: (sys.executable, args.processes)}
+    installs = {"this tree": sys.executable}
     if args.baseline:
-        installs["baseline"] = (args.baseline, 1)
+        installs["baseline"] = args.baseline
     best = {name: float("inf") for name in installs}
     best_cpu = dict(best)
     for k in range(args.rounds):
-        for name, (python, processes) in installs.items():
+        for name, python in installs.items():
             with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
-                cold, cold_cpu = timed_warmup(python, cache, processes)
-                warm, _ = timed_warmup(python, cache, processes)
+                cold, cold_cpu = timed_warmup(python, cache)
+                warm, _ = timed_warmup(python, cache)
             best[name], best_cpu[name] = min(best[name], cold), min(best_cpu[name], cold_cpu)
             print(f"round {k + 1} {name}: cold {cold:.1f} s wall ({cold_cpu:.1f} s CPU), warm {warm:.2f} s "
                   f"(load {os.getloadavg()[0]:.2f})", flush=True)
     print(f"\nbest cold of {args.rounds}: " + ", ".join(f"{n} {b:.1f} s wall ({best_cpu[n]:.1f} s CPU)"
                                                       for n, b in best.items()))
     if args.baseline:
-        for name in ("this tree", parallel):
-            print(f"{name} / baseline (cold): wall {best[name] / best['baseline']:.2f}, "
-                  f"CPU {best_cpu[name] / best_cpu['baseline']:.2f}")
+        print(f"this tree / baseline (cold): wall {best['this tree'] / best['baseline']:.2f}, "
+              f"CPU {best_cpu['this tree'] / best_cpu['baseline']:.2f}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Shared fixtures: a small, fully specified test vehicle (independent of shipped data); and
-which tests must run alone (the ``realtime`` mark, see :func:`pytest_collection_modifyitems`)."""
+which tests must run at normal priority, one at a time (the ``realtime`` mark, see
+:func:`pytest_collection_modifyitems`)."""
 
 from __future__ import annotations
 
@@ -54,9 +55,9 @@ def make_test_vehicle_dict(zg: float = 0.02, with_current_terms: bool = True) ->
 #: Test modules whose tests start real nodes on the wall clock (onboard, vehicle-sim, sil,
 #: their recorders), bind free TCP ports on 127.0.0.1 (picked by ``free_tcp_port``, which a
 #: second worker could pick too before the first binds it) or time a reaction against a
-#: deadline. `make test` runs them in a serial step of their own, after the parallel one:
-#: under a second busy worker the nodes miss control periods
-#: (``test_sil_matches_the_in_process_run``) and the 2 s stops run out.
+#: deadline. `make test` runs them one at a time in a step of their own at normal priority,
+#: beside the parallel step at nice 10: under a second busy worker of equal priority the nodes
+#: miss control periods (``test_sil_matches_the_in_process_run``) and the 2 s stops run out.
 REALTIME_MODULES = frozenset({
     "test_onboard_processes.py", "test_onboard_faults.py", "test_sil_truth.py", "test_errors_interrupts.py",
     "test_errors_cluster.py", "test_forked_workers.py",
@@ -72,8 +73,9 @@ REALTIME_TESTS = frozenset({
 def pytest_collection_modifyitems(config, items):
     """Mark the tests of :data:`REALTIME_MODULES` / :data:`REALTIME_TESTS` ``realtime``.
 
-    `make test` runs ``-m "not realtime"`` on two pytest-xdist workers, then ``-m realtime``
-    alone; a plain ``pytest`` runs both kinds one after another, as before.
+    `make test` runs ``-m "not realtime"`` on two pytest-xdist workers at nice 10 and, at the
+    same time, ``-m realtime`` in one process at normal priority (their deadlines are on the
+    wall clock; they mostly wait); a plain ``pytest`` runs both kinds one after another.
     """
     for item in items:
         module = item.path.name

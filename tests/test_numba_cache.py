@@ -1,17 +1,14 @@
 """Numba's on-disk cache shared by processes that compile at once (core/kernels.py): pytest-xdist
-workers, reproduce's forked workers, Dask workers and the parallel warm-up all write into one
+workers, reproduce's forked workers and Dask workers all write into one
 ``NUMBA_CACHE_DIR``. Real processes, real files."""
 
 from __future__ import annotations
 
 import fcntl
 import importlib
-import os
 import subprocess
 import sys
 import time
-
-import pytest
 
 from numba.core.caching import IndexDataCacheFile
 
@@ -82,40 +79,3 @@ def test_a_save_waits_while_another_process_holds_the_index_lock(tmp_path):
     out, _ = proc.communicate(timeout=60)
     assert out.strip() == "saved"
     assert IndexDataCacheFile(str(tmp_path), "f", "stamp").load(("a", 0)) == ("a", 0, "machine code of a0")
-
-
-PARALLEL_WARMUP = """
-from numba.core import event
-from hybridauv.simulation.warmup import cache_is_cold, warmup, warmup_parts
-
-class Compiled(event.Listener):
-    names = []
-    def on_start(self, ev):
-        pass
-    def on_end(self, ev):
-        self.names.append(ev.data["dispatcher"].py_func.__name__)
-
-assert cache_is_cold()
-lines = []
-with event.install_listener("numba:compile", Compiled()):
-    warmup(processes=2, write=lines.append)
-print("\\n".join(lines))
-print("parent compiled:", sorted(set(Compiled.names)))
-print("cold after:", cache_is_cold(), "parts:", len(warmup_parts()))
-"""
-
-
-@pytest.mark.slow
-def test_a_parallel_warmup_compiles_every_part_in_its_processes_and_the_parent_loads_them(tmp_path):
-    """A cold cache (~60 s wall on two cores): the parts compile in child processes into the one
-    cache; this process then loads the closed loops and lane kernels instead of compiling them."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    proc = subprocess.run([sys.executable, "-c", PARALLEL_WARMUP], env=env, capture_output=True, text=True,
-                          timeout=900)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    out = proc.stdout
-    assert "first run only, 4 parts in 2 processes" in out
-    assert all(f"compiling kernels: {part} ready" in out for part in ("splane", "msc", "pid", "open_loop")), out
-    assert "cold after: False parts: 4" in out
-    parent = out.split("parent compiled:")[1].splitlines()[0]
-    assert "_closed_loop_chunk" not in parent and "_batched_chunk" not in parent, parent

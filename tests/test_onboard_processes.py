@@ -21,6 +21,7 @@ import pytest
 import zenoh
 
 from hybridauv.runtime.messages import MessageError, decode, encode, topic
+from hybridauv.runtime.report import STATUS_INTERVAL
 from hybridauv.runtime.transport import Link, free_tcp_port, open_session
 
 RATE = 20.0
@@ -198,7 +199,10 @@ def test_killed_simulator_gives_the_safe_command_and_a_restart_resumes():
     obs = Observer("k", p_onboard)
     sim = _hybridauv(*sim_args)
     try:
-        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= 3.0)
+        # Control for longer than the node's status-line interval in wall time (the simulator
+        # runs at most RATE x real time), so a status line in control is printed before the kill.
+        in_control = 3.0 + RATE * (STATUS_INTERVAL + 0.5)
+        obs.wait_for("command", lambda m: m["mode"] == "control" and m["stamp"] >= in_control)
         # the node's own live view: what it sends and receives, and the pose
         live = _foxglove_channels(p_live, timeout=WAIT)
         assert {f"hybridauv/k/{k}" for k in ("measurement", "command", "status", "pose", "tf")} <= set(live)

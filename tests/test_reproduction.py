@@ -38,9 +38,9 @@ def _numbers(outputs):
 
 def test_two_processes_give_the_numbers_of_one_in_the_listed_order(tmp_path):
     warmup()
-    serial, _ = run_jobs(_jobs(tmp_path / "one"), Timings(), ("png",), workers=1)
+    serial = run_jobs(_jobs(tmp_path / "one"), Timings(), ("png",), workers=1).outputs
     timings = Timings()
-    parallel, diverged = run_jobs(_jobs(tmp_path / "two"), timings, ("png",), workers=2)
+    parallel, diverged, _ = run_jobs(_jobs(tmp_path / "two"), timings, ("png",), workers=2)
     assert [o.scenario for o in parallel] == list(NAMES)
     assert diverged == []
     a, b = _numbers(serial), _numbers(parallel)
@@ -135,10 +135,14 @@ class _Job:
 def test_what_needs_every_claim_is_called_once_when_the_jobs_with_claims_are_done(workers):
     jobs = [_Job("a", False, 9.0), _Job("b", True, 1.0), _Job("c", True, 5.0), _Job("d", False, 2.0)]
     finished, called = [], []
-    outputs, _ = run_jobs(jobs, Timings(), (), workers=workers, progress=finished.append,
-                          claims_done=lambda judged: called.append(([o.scenario for o in judged], list(finished))))
+    def claims_done(judged):
+        called.append(([o.scenario for o in judged], list(finished)))
+        return "drawn"
+
+    outputs, _, claims = run_jobs(jobs, Timings(), (), workers=workers, progress=finished.append,
+                                  claims_done=claims_done)
     assert [o.scenario for o in outputs] == ["a", "b", "c", "d"]
-    assert len(called) == 1
+    assert len(called) == 1 and claims == "drawn"
     judged, seen = called[0]
     assert judged == ["b", "c"] and {"b", "c"} <= set(seen)
     if workers == 1:  # the jobs with claims first (longest first), then the others

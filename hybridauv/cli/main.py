@@ -683,10 +683,9 @@ def reproduce_cmd(out, duration, formats, progress, strict):
 
         # The robustness figure needs every claim, not every job: drawn here while the
         # workers run the experiments without claims (run_jobs hands those out last).
-        drawn: dict[str, list] = {}
-        outputs, diverged = run_jobs(jobs, timings, fmt, out_dir, workers=workers, progress=done,
-                                     claims_done=lambda judged: drawn.setdefault(
-                                         "robustness", write_robustness_figure(judged, out_dir, timings, fmt)))
+        outputs, diverged, robustness_figure = run_jobs(
+            jobs, timings, fmt, out_dir, workers=workers, progress=done,
+            claims_done=lambda judged: write_robustness_figure(judged, out_dir, timings, fmt))
     timings.extra["experiments"] = time.perf_counter() - t0
     # Too long for reproduce's budget (minutes): the study in this folder if there is one,
     # else the one the project last measured, each said to be current or not.
@@ -703,7 +702,7 @@ def reproduce_cmd(out, duration, formats, progress, strict):
               "(`hybridauv design`; their reports in docs/design/). The verdicts that changed when the "
               "procedure began to check its own designs (issue 18), and why, are listed in docs/control.md, "
               "\"Reproduction verdicts changed by the checked design\".")
-    write_reproduction(outputs, out_dir, timings, header, fmt, drawn.get("robustness"))
+    write_reproduction(outputs, out_dir, timings, header, fmt, robustness_figure)
     wall = time.perf_counter() - start
     from ..analysis.report import headline_counts
 

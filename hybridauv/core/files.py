@@ -7,8 +7,8 @@ A folder of many files (an experiment's logs, tables and figures) is written ins
 :func:`write_batch`: each file is still written whole under its temporary name, but the
 temporary files are fsynced together (in threads, so the file system commits them in a few
 journal commits instead of one per file), then renamed in the order written, then each
-folder fsynced once. Measured on this project's machine: 20 small files, 146 ms one by one
-(file and folder fsync each), 20 ms as a batch.
+folder fsynced once. ``python benchmarks/bench_files.py`` (quiet machine): 20 small files 17.0 ms
+one by one (file and folder fsync each) against 10.1 ms as a batch; 200 files 147.9 against 61.3 ms.
 """
 
 from __future__ import annotations
@@ -111,15 +111,13 @@ def write_batch():
         elif pending:
             _fsync_path(pending[0][0])
         folders = {}
-        while pending:
-            tmp, path = pending[0]
+        for tmp, path in pending:
             os.replace(tmp, path)
-            pending.pop(0)
             folders[path.parent] = None
     finally:
         if token is not None:
             _PENDING.reset(token)
-        for tmp, _ in pending:  # not put in place: an exception or a signal inside
+        for tmp, _ in pending:  # not put in place (a renamed one is gone): an exception or a signal inside
             if os.path.exists(tmp):
                 os.unlink(tmp)
     for folder in folders:

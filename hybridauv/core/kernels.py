@@ -38,9 +38,8 @@ def _serialise_cache_saves() -> None:
     each atomically but not together: two processes saving two signatures of one function at
     once both pick number 1, and the index can end up naming one signature's machine code
     for the other's (numba issues 4807 and 10128, open: segfaults or wrong code on the next
-    load). Our processes do that: `make test`'s pytest-xdist workers, reproduce's forked
-    workers, a Dask study's workers and the parallel warm-up (:mod:`hybridauv.simulation.warmup`)
-    all share ``NUMBA_CACHE_DIR``. An exclusive ``flock`` on a lock file beside the index,
+    load). Our processes do that: `make test`'s pytest-xdist workers and its realtime step,
+    reproduce's forked workers and a Dask study's workers all share ``NUMBA_CACHE_DIR``. An exclusive ``flock`` on a lock file beside the index,
     around the whole save, makes the read-pick-write one step per process. Loads need no
     lock: a data file is only ever rewritten by a save of its own key.
     """

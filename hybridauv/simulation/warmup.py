@@ -20,7 +20,7 @@ import signal
 import sys
 import threading
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from typing import Callable
 
 import numpy as np
@@ -28,110 +28,43 @@ import numpy as np
 from ..core.errors import ExitCode
 from ..core.interrupts import handler_below
 
-__all__ = ["warmup", "warm_part", "warmup_parts", "cache_is_cold", "compile_in_processes",
-           "FIRST_RUN_COMPILE_SECONDS", "compile_notices"]
+__all__ = ["warmup", "FIRST_RUN_COMPILE_SECONDS", "compile_notices"]
 
 #: Rough compile time of a first run's kernels (a closed loop under one law, its metrics), s:
 #: measured cold on the 2-core reference machine (docs/architecture.md, "First run").
 FIRST_RUN_COMPILE_SECONDS = 60
 
 
-def warmup(vehicle_name: str = "oid1", processes: int = 1, write: Callable[[str], None] | None = None) -> None:
-    """Run a short open-loop run and, under every built-in law, a two-control-period closed
-    loop on ``vehicle_name``, alone and as a lane of the batched kernel (the studies' path).
+def warmup(vehicle_name: str = "oid1", write: Callable[[str], None] | None = None) -> None:
+    """Run, under every built-in law, a two-control-period closed loop on ``vehicle_name``,
+    alone and as a lane of the batched kernel (the studies' path), then a short open-loop run.
 
-    ``processes`` > 1 and a cold cache (:func:`cache_is_cold`): first compile those parts
-    (:func:`warmup_parts`) in that many child processes at once, each into the shared cache
-    (``core/kernels.py`` makes concurrent saves safe), then load them here. The parts are
-    independent kernels, so on free cores this shortens the wall time of a first run, not its
-    CPU time (docs/architecture.md, "Measured (issue 20)"). ``write`` gets a line as each
-    part is compiled (None: quiet).
+    ``write``: the compile's lines (:func:`compile_notices`) go to it; None: quiet. One
+    process: compiling the parts in several processes at once was measured no faster on two
+    cores (each process compiles the shared plant and stack itself: docs/architecture.md,
+    "Measured (issue 20)").
     """
-    if processes > 1 and cache_is_cold():
-        compile_in_processes(vehicle_name, processes, write)
-    for part in warmup_parts():
-        warm_part(part, vehicle_name)
-
-
-#: The part of :func:`warmup` that is not a law's: the open-loop run's kernels.
-OPEN_LOOP_PART = "open_loop"
-
-
-def warmup_parts() -> tuple[str, ...]:
-    """The parts of :func:`warmup`, each an independent set of kernels: per built-in law (its
-    ``KIND``) its closed loop and batched lane kernel, then the open loop. In this order the
-    largest comes first, so :func:`compile_in_processes` ends about together on two processes
-    (cold, measured part by part: splane 53 s, msc 27 s, pid 26 s, open loop 12 s)."""
     from ..control.laws import LAW_MODULES
-
-    return (*(law.KIND for law in LAW_MODULES), OPEN_LOOP_PART)
-
-
-def warm_part(part: str, vehicle_name: str = "oid1") -> None:
-    """Compile (or load) one part of :func:`warmup` (an entry of :func:`warmup_parts`)."""
-    from ..control.laws import load_controller
     from ..vehicle.forms import load_vehicle
-    from .batched import run_lane_list
-    from .closed_loop import prepare_run, run_closed_loop
     from .open_loop import run_open_loop
 
-    vehicle = load_vehicle(vehicle_name)
-    if part == OPEN_LOOP_PART:
+    with compile_notices(write) if write is not None else nullcontext():
+        vehicle = load_vehicle(vehicle_name)
+        for law in LAW_MODULES:
+            _warm_law(law.KIND, vehicle)
         run_open_loop(vehicle, {}, 0.2)
-        return
-    cfg = load_controller(f"{part}_{vehicle_name}", vehicle)
+
+
+def _warm_law(kind: str, vehicle) -> None:
+    """A two-control-period closed loop under the law ``kind``, alone and as a lane."""
+    from ..control.laws import load_controller
+    from .batched import run_lane_list
+    from .closed_loop import prepare_run, run_closed_loop
+
+    cfg = load_controller(f"{kind}_{vehicle.name}", vehicle)
     reference, duration = np.array([1.0, 0.0, 1.0]), 2 * cfg.controller.control_period
     run_closed_loop(vehicle, cfg, reference, duration)
     run_lane_list([prepare_run(vehicle, cfg, reference, duration)])
-
-
-def cache_is_cold() -> bool:
-    """True if the closed-loop kernel has no fresh entry in Numba's cache (an empty cache,
-    or one written by other sources): a first run would compile."""
-    from .closed_loop import _closed_loop_chunk
-
-    try:
-        return not _closed_loop_chunk._cache._cache_file._load_index()
-    except (AttributeError, OSError, EOFError):  # Numba's private layout changed: say warm, warm up serially
-        return False
-
-
-def compile_in_processes(vehicle_name: str, processes: int, write: Callable[[str], None] | None = None) -> None:
-    """Compile the parts of :func:`warmup` in up to ``processes`` fresh Python processes at
-    once (each :func:`warm_part`, its own stderr kept for its error), into the shared cache."""
-    import subprocess
-    import tempfile
-
-    pending, running, t0 = list(warmup_parts()), {}, time.perf_counter()
-    if write:
-        write(f"compiling kernels: first run only, {len(pending)} parts in {processes} processes")
-    try:
-        while pending or running:
-            while pending and len(running) < processes:
-                part = pending.pop(0)
-                err = tempfile.TemporaryFile()  # not a pipe: a chatty child never blocks on it
-                running[part] = (err, subprocess.Popen(
-                    [sys.executable, "-c", f"from hybridauv.simulation.warmup import warm_part; "
-                                           f"warm_part({part!r}, {vehicle_name!r})"],
-                    stdout=subprocess.DEVNULL, stderr=err))
-            time.sleep(0.1)
-            for part, (err_file, proc) in list(running.items()):
-                if proc.poll() is None:
-                    continue
-                err_file.seek(0)
-                err = err_file.read().decode(errors="replace").strip().splitlines()
-                err_file.close()
-                del running[part]
-                if proc.returncode != 0:  # the serial warm-up after this will say what fails
-                    if write:
-                        write(f"compiling kernels: {part} failed in its process ({err[-1] if err else proc.returncode})")
-                elif write:
-                    write(f"compiling kernels: {part} ready, {time.perf_counter() - t0:.0f} s")
-    finally:
-        for err_file, proc in running.values():
-            proc.kill()
-            proc.wait()
-            err_file.close()
 
 
 #: A signal this soon after a compile ended still counts as during the compile (s): a first

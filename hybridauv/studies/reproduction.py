@@ -24,6 +24,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, NamedTuple
 
 from ..analysis.outputs import ExperimentOutput, Timings, write_experiment
 from ..scenarios.schema import builtin_scenarios
@@ -195,18 +196,25 @@ def _run_job(args):
         raise JobInterrupted(str(err)) from None
 
 
+class JobsDone(NamedTuple):
+    """What :func:`run_jobs` gives back."""
+
+    outputs: list  # ExperimentOutput per job, in the order of the jobs
+    diverged: list  # (experiment, variant, message) per run that diverged
+    claims: Any  # what ``claims_done`` returned (None if it was not given or no job has claims)
+
+
 def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path | None = None,
-             workers: int = 2, progress=None, claims_done=None):
+             workers: int = 2, progress=None, claims_done=None) -> JobsDone:
     """Run ``jobs`` (those with claims first, then the others, each longest first; those that
     may share runs as one group, :func:`shared_run_groups`) on ``workers`` forked processes.
 
-    Returns ``(outputs, diverged)``: the outputs in the order of ``jobs``, and
-    ``(experiment, variant, message)`` for every run that diverged. ``timings`` adds up
-    the jobs' own timings (process time, summed over the workers). ``progress(name)`` is
-    called in the parent as each job finishes. ``claims_done(outputs)`` is called in the
-    parent once, when every job with claims has finished, with their outputs in the order
-    of ``jobs``: what needs every claim (the robustness figure) is made there while the
-    workers run the jobs without claims (the next job is handed out before it is called).
+    ``timings`` adds up the jobs' own timings (process time, summed over the workers).
+    ``progress(name)`` is called in the parent as each job finishes. ``claims_done(outputs)``
+    is called in the parent once, when every job with claims has finished, with their outputs
+    in the order of ``jobs``: what needs every claim (the robustness figure) is made there
+    while the workers run the jobs without claims (the next job is handed out before it is
+    called); what it returns is :attr:`JobsDone.claims`.
     """
     members = shared_run_groups(jobs)
     groups = [JobGroup(tuple(jobs[i] for i in group)) for group in members]
@@ -214,17 +222,17 @@ def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path |
     tasks = [(groups[g], formats, relative_to) for g in order]
     done: dict[int, tuple] = {}
     with_claims = {i for group in members for i in group if jobs[i].has_claims}
+    reported, claims = False, None
 
     def finished(k, results):
+        nonlocal reported, claims
         for i, result in zip(members[order[k]], results):
             done[i] = result
             if progress is not None:
                 progress(result[0].scenario)
         if claims_done is not None and with_claims and with_claims <= set(done) and not reported:
-            reported.append(True)
-            claims_done([done[i][0] for i in sorted(with_claims)])
-
-    reported: list[bool] = []
+            reported = True
+            claims = claims_done([done[i][0] for i in sorted(with_claims)])
 
     if workers <= 1 or len(groups) <= 1:
         for k, task in enumerate(tasks):
@@ -246,4 +254,4 @@ def run_jobs(jobs, timings: Timings, formats=("png", "svg"), relative_to: Path |
         timings.files += t.files
         timings.metrics += t.metrics
         timings.second_reading += t.second_reading
-    return outputs, diverged
+    return JobsDone(outputs, diverged, claims)

@@ -99,9 +99,7 @@ def load_vehicle(name_or_path: str | Path):
     try:
         content = path.read_bytes()
     except OSError:
-        content = None  # read_toml says why
-    if content is None:
-        return _validated_vehicle(path, None)
+        return _validated_vehicle(path, None)  # read_toml says why
     return _kept_vehicle(str(path), content)
 
 
