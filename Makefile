@@ -9,7 +9,7 @@ export MPLBACKEND ?= Agg
 # One BLAS thread per process: our parallelism is processes (see hybridauv/cli/__init__.py).
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: reproduce test test-suite test-realtime bench clean cache-check
+.PHONY: reproduce test test-suite test-realtime test-slow bench clean cache-check
 
 # Numba's cache does not notice edits in other files a kernel calls: drop it whenever any
 # source file is newer than the cache's stamp.
@@ -51,6 +51,11 @@ test-suite: $(STAMP)
 
 test-realtime: $(STAMP)
 	$(PY) -m pytest -q --durations=10 -m "realtime and not slow"
+
+# The full grids (the `slow` mark, pyproject.toml: every shipped vehicle's design checked over
+# the full grid, the robustness study on 8 vehicles): .ci/run runs them after `make test`.
+test-slow: $(STAMP) cache-check
+	$(PY) -m pytest -q --durations=10 -n $(TEST_WORKERS) --dist worksteal -m slow
 
 bench: $(STAMP) cache-check
 	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
