@@ -52,7 +52,7 @@ class Listener(event.Listener):
         start, inner = stack.pop()
         spent = time.perf_counter() - start
         fn = ev.data["dispatcher"].py_func
-        name = fn.__module__.replace("hybridauv.", "") + "." + fn.__name__
+        name = (fn.__module__ or "(numba)").replace("hybridauv.", "") + "." + fn.__name__
         own[name] += spent - inner
         count[name] += 1
         if stack:

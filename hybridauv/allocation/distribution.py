@@ -140,7 +140,7 @@ def _solve_group(B, lo, hi, rows, n_rows, members, n_mem, target, dof_scale, reg
     for a in range(n_rows):
         y[a] = target[rows[a]] / dof_scale[rows[a]]
     for _ in range(max_iter):
-        nf = 0
+        nf = np.int64(0)  # not a literal 0: core/kernels.py, "Literal counters"
         for k in range(n_mem):
             if fixed[k] == 0:
                 free_idx[nf] = k
@@ -279,7 +279,7 @@ def _distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, 
         for i in range(6):
             target[i] = 0.0
             share_pos[i] = False
-        n_rows = 0
+        n_rows = np.int64(0)
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
             served, share = _group_share(mask, other, None, i, g, eps)
@@ -289,7 +289,7 @@ def _distribute_kernel(B, lo, hi, thr_mask, srf_mask, dof_scale, reg, max_iter, 
             share_pos[i] = share > 0.0
             rows[n_rows] = i
             n_rows += 1
-        n_mem = 0
+        n_mem = np.int64(0)
         for j in range(n_act):
             take = False
             for a in range(n_rows):

@@ -114,7 +114,7 @@ def _solve_with_priority(B, lo, hi, rows, n_rows, members, n_mem, target, dof_sc
     sub_target = np.zeros(6)
     sub_rows = np.empty(n_rows, dtype=np.int64)
     included = np.empty(n_rows, dtype=np.int64)  # the levels kept so far, in priority order
-    n_inc = 0
+    n_inc = np.int64(0)  # not a literal 0: core/kernels.py, "Literal counters"
     trial_got = np.empty(n_rows)
     for p in range(n_ord):
         # Rows of this pass: the kept levels, then level p; level q weighs PRIORITY_WEIGHT
@@ -232,7 +232,7 @@ def _allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter,
         mask = thr_mask if g == 0 else srf_mask
         other = srf_mask if g == 0 else thr_mask
         target = np.zeros(6)
-        n_rows = 0
+        n_rows = np.int64(0)
         for a in range(CONTROLLED.shape[0]):
             i = CONTROLLED[a]
             served, share = _group_share(mask, other, usable, i, g, eps)
@@ -251,7 +251,7 @@ def _allocate_tolerant_kernel(act, thr_mask, srf_mask, dof_scale, reg, max_iter,
             target[i] = t
             rows[n_rows] = i
             n_rows += 1
-        n_mem = 0
+        n_mem = np.int64(0)
         for j in range(n_act):
             if not usable[j]:
                 continue

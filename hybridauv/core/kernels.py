@@ -7,6 +7,13 @@ under this decorator must therefore never allocate an array (scratch space is pa
 which Numba enforces by failing to compile one that does. The kernels also use the
 fast-math flags in :data:`FAST_MATH` (about 15 % off the oid1 plant step); results stay
 deterministic across processes, and agree with the plain-numpy reference to 1e-9.
+
+Literal counters: a counter started as ``n = 0`` and counted up in a loop is typed
+``Literal[int](0)`` until Numba's type inference has reached the loop, and a kernel it is
+passed to meanwhile gets compiled for that literal too, a specialisation that is never run
+(the same for a module constant passed where other calls pass a variable). Such counters
+start as ``np.int64(0)`` (and such constants are passed as ``np.int64(FLAG)``):
+``python benchmarks/bench_compile.py --profile`` counts each kernel's specialisations.
 """
 
 from __future__ import annotations

@@ -453,7 +453,8 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
         if not math.isfinite(mem_new[i]) or not math.isfinite(demand[i]):
             bad = True
     if bad:
-        _hold(ctrl, state, info, cmd_out, FLAG_COMMAND_INVALID)
+        # np.int64: not a literal (core/kernels.py, "Literal counters")
+        _hold(ctrl, state, info, cmd_out, np.int64(FLAG_COMMAND_INVALID))
         return
     for j in range(n):
         cmd_out[j] = _clip(cmd_out[j], ctrl.act.cmd_min[j], ctrl.act.cmd_max[j])
