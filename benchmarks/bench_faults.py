@@ -68,18 +68,19 @@ def _detector_loop(det, start, meas_table, fb_table, period, n_act):
 
 @njit(cache=True)
 def _alloc_loop(ctrl, nus, demands, eps, health, stuck, tolerant, n):
-    n_act = ctrl.n_act
+    s = ctrl.settings
+    n_act = s.n_act
     e, r, a, unc = np.zeros(n_act), np.zeros(6), np.zeros(6), np.zeros(6)
     acc = 0.0
     for k in range(n):
         m = k % nus.shape[0]
         if tolerant:
-            _allocate_tolerant_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale,
-                                     ctrl.regularisation, ctrl.max_iterations, nus[m], demands[m], eps[m],
-                                     health, stuck, ctrl.thr_priority, ctrl.srf_priority, e, r, a, unc)
+            _allocate_tolerant_kernel(s.act, s.thr_mask, s.srf_mask, s.force_scale,
+                                     s.regularisation, s.max_iterations, nus[m], demands[m], eps[m],
+                                     health, stuck, s.thr_priority, s.srf_priority, e, r, a, unc)
         else:
-            _allocate_kernel(ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                            ctrl.max_iterations, nus[m], demands[m], eps[m], e, r, a)
+            _allocate_kernel(s.act, s.thr_mask, s.srf_mask, s.force_scale, s.regularisation,
+                            s.max_iterations, nus[m], demands[m], eps[m], e, r, a)
         acc += e[0]
     return acc
 
@@ -158,8 +159,8 @@ def main() -> None:
               f"{t_aware / n_control * 1e6:6.2f} us (x{t_aware / t_today:4.2f})")
         if what == "fault-free":
             det_start = aware.detector.reset()
-            _detector_loop(aware.arrays.det, det_start, meas, fb, aware.period, n)
-            (t_det,) = interleaved([lambda: _detector_loop(aware.arrays.det, det_start, meas, fb, aware.period, n)])
+            _detector_loop(aware.arrays.settings.det, det_start, meas, fb, aware.period, n)
+            (t_det,) = interleaved([lambda: _detector_loop(aware.arrays.settings.det, det_start, meas, fb, aware.period, n)])
             print(f"  detector step alone (fault-free)          : {t_det / n_control * 1e6:6.2f} us")
 
     # The distributions alone, on random demands across the speed range.
@@ -167,7 +168,7 @@ def main() -> None:
     m = 2000
     nus = np.zeros((m, 6))
     nus[:, 0] = rng.uniform(0.0, 3.0, m)
-    demands = rng.normal(0.0, 1.0, (m, 6)) * aware.arrays.force_scale
+    demands = rng.normal(0.0, 1.0, (m, 6)) * aware.arrays.settings.force_scale
     from hybridauv.allocation.switching import switching_weight
 
     eps = switching_weight(nus[:, 0])

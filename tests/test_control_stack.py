@@ -101,7 +101,7 @@ reference = st.tuples(st.floats(-5, 5), ang, st.floats(-100, 1000))
 @given(st.sampled_from(CONTROLLERS), st.lists(st.tuples(measurement, reference), min_size=1, max_size=6))
 def test_finite_inputs_give_finite_commands_inside_limits(stacks, name, seq):
     s = stacks[name]
-    lo, hi = s.arrays.act.cmd_min, s.arrays.act.cmd_max
+    lo, hi = s.arrays.settings.act.cmd_min, s.arrays.settings.act.cmd_max
     state = s.reset()
     for k, (m, r) in enumerate(seq):
         cmd, state, info = s.step(state, 0.5 * k, np.array(m), np.array(r))
@@ -118,7 +118,7 @@ def test_even_absurd_finite_inputs_never_give_a_nan_command(stacks, name, m, r):
     cmd, state, info = s.step(state, 0.0, np.array(m), np.array(r))
     cmd, state, info = s.step(state, 0.5, np.array(m), np.array(r))
     assert np.all(np.isfinite(cmd))
-    assert np.all(cmd >= s.arrays.act.cmd_min) and np.all(cmd <= s.arrays.act.cmd_max)
+    assert np.all(cmd >= s.arrays.settings.act.cmd_min) and np.all(cmd <= s.arrays.settings.act.cmd_max)
     assert np.all(np.isfinite(state))
 
 
@@ -138,6 +138,6 @@ def test_pid_terms_are_logged_and_sum_to_the_output(stacks):
         assert info[f"pid_i_{d}"] == info[f"memory_{d}"]  # the integral term is the memory (%)
         # P + D in % of the DOF's authority at this speed, I in % of its force_scale.
         feedback = (info[f"pid_p_{d}"] + info[f"pid_d_{d}"]) / 100 * info[f"authority_{d}"]
-        static = info[f"pid_i_{d}"] / 100 * s.arrays.force_scale[i]
+        static = info[f"pid_i_{d}"] / 100 * s.arrays.settings.force_scale[i]
         assert info[f"demand_{d}"] == pytest.approx(feedback + static)  # small errors: no limit
     assert info["pid_i_Z"] > 0.0  # a persistent deeper-target error integrates downward force

@@ -85,9 +85,9 @@ def test_every_law_reaches_the_same_output_range(vehicle):
                     e[i] = sign * 1e3
                     fb, static, mem_out = np.zeros(6), np.zeros(6), np.zeros(6)
                     internals = np.zeros(len(law.INTERNALS) * 6)
-                    law.step(arrays.gains, e, np.zeros(6), u / arrays.u_ref, 0.5, arrays.output_limit,
+                    law.step(arrays.gains, e, np.zeros(6), u / arrays.settings.u_ref, 0.5, arrays.settings.output_limit,
                              np.zeros(6), fb, static, mem_out, internals)
-                    reached[kind] = float(np.clip(fb[i], -arrays.output_limit[i], arrays.output_limit[i]))
+                    reached[kind] = float(np.clip(fb[i], -arrays.settings.output_limit[i], arrays.settings.output_limit[i]))
                 assert reached == pytest.approx({k: sign * ks for k in cfgs}, rel=1e-9), (dof, u, reached)
 
 

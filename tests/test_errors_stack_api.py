@@ -25,7 +25,7 @@ def stacks():
 
 @pytest.fixture(scope="module")
 def limits(stacks):
-    act = stacks["msc_oid1"].arrays.act
+    act = stacks["msc_oid1"].arrays.settings.act
     return act.cmd_min.copy(), act.cmd_max.copy()
 
 

@@ -27,7 +27,7 @@ from hybridauv.vehicle.forms import load_vehicle
 VEHICLE = load_vehicle("oid1")
 CFG = load_controller("msc_oid1", VEHICLE)
 STACK = ControlStack(VEHICLE, CFG)
-LO, HI = STACK.arrays.act.cmd_min, STACK.arrays.act.cmd_max
+LO, HI = STACK.arrays.settings.act.cmd_min, STACK.arrays.settings.act.cmd_max
 ENV = VEHICLE.envelope
 
 

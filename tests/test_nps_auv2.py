@@ -702,7 +702,7 @@ def test_without_speed_the_stack_knows_what_the_surfaces_can_give(nps, nps_confi
             full[label] += abs(b[dof]) * hi
     for label in ("Z", "N"):
         assert d[f"authority_{label}"] == pytest.approx(full[label], rel=1e-9, abs=1e-12)
-        limit = stack.arrays.output_limit[2 if label == "Z" else 5] / 100.0
+        limit = stack.arrays.settings.output_limit[2 if label == "Z" else 5] / 100.0
         assert abs(d[f"demand_{label}"]) <= limit * full[label] + 1e-9
         assert abs(d[f"achieved_{label}"]) <= full[label] * (1 + 1e-6) + 1e-9
     if speed == 0.0:

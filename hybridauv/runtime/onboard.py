@@ -86,7 +86,7 @@ def safe_command_vector(vehicle, stack) -> np.ndarray:
     """The vehicle's safe action as a command vector (n_act,), checked against the limits."""
     action = vehicle.safe_action
     cmd = np.zeros(stack.n_act)
-    lo, hi = stack.arrays.act.cmd_min, stack.arrays.act.cmd_max
+    lo, hi = stack.arrays.settings.act.cmd_min, stack.arrays.settings.act.cmd_max
     for name, value in action.commands.items():
         j = vehicle.actuator_index(name)
         if not lo[j] <= value <= hi[j]:

@@ -122,7 +122,7 @@ def _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_n
         first bad state (-1 if none); the number of control steps and state rows written
         since the start of the run.
     """
-    n_act = ctrl.n_act
+    n_act = ctrl.settings.n_act
     ws = _make_workspace(x.shape[0])
     cmd = np.zeros(n_act)
     plant_cmd = np.zeros(n_act)
@@ -162,7 +162,7 @@ def _closed_loop_kernel(plant, ctrl, x0, stack_state, references, noise, current
     return _closed_loop_chunk(plant, ctrl, x, stack_state, references, noise, current_ned, float(h),
                               int(steps_per_control), int(log_every), states_log, commands_log, info_log,
                               stack_log, 0, int(references.shape[0]), 1, faults, meas_log, np.zeros(N_MEAS),
-                              np.zeros(ctrl.n_act))
+                              np.zeros(ctrl.settings.n_act))
 
 
 def closed_loop_log_bytes(n_control: int, steps_per_control: int, log_every: int, n_x: int,

@@ -129,13 +129,11 @@ MIN_DT_FRACTION = 0.1
 MAX_DT_PERIODS = 10.0
 
 
-class ControlArrays(NamedTuple):
-    """A controller configuration as kernel-ready arrays (see :func:`build_control_arrays`):
-    the common settings (timing, switching, guidance, scales, allocation), the law's own
-    gains (its module's ``Gains``: the type the stack's kernel is compiled for) and the
-    layout of the state and info vectors."""
+class StackSettings(NamedTuple):
+    """The stack's settings that do not depend on the law (timing, switching, guidance,
+    scales, allocation, the layout of the state and info vectors): the kernels that take
+    only these (errors, allocation, hold, detector, reset) compile once for every law."""
 
-    gains: tuple  # the law's Gains
     period: float  # s
     u_ref: float  # m/s
     switch_mode: int
@@ -162,6 +160,15 @@ class ControlArrays(NamedTuple):
     thr_priority: np.ndarray  # (k,) int64 DOF indices, highest first, thruster group (fault-aware only)
     srf_priority: np.ndarray  # (k,) int64, surface group
     det: DetectorArrays  # detector thresholds (fault-aware only)
+
+
+class ControlArrays(NamedTuple):
+    """A controller configuration as kernel-ready arrays (see :func:`build_control_arrays`):
+    the law's own gains (its module's ``Gains``: the type the stack's step kernel is compiled
+    for) and the law-independent settings."""
+
+    gains: tuple  # the law's Gains
+    settings: StackSettings
 
 
 def stack_layout_for(cfg: ControllerBase, n_act: int, fault_tolerant: bool = False) -> StackLayout:
@@ -212,8 +219,8 @@ def build_control_arrays(vehicle, cfg: ControllerBase, fault_tolerant: bool = Fa
     thr, srf = allocation_masks(vehicle, cfg.allocation)
     sw, g = cfg.switching, cfg.guidance
     layout = stack_layout_for(cfg, n_act, fault_tolerant)
-    return ControlArrays(
-        gains=law.gains(cfg), period=float(cfg.controller.control_period),
+    return ControlArrays(gains=law.gains(cfg), settings=StackSettings(
+        period=float(cfg.controller.control_period),
         u_ref=float(cfg.controller.reference_speed),
         switch_mode=SWITCH_MODES[sw.mode],
         u1=float(sw.u1), u2=float(sw.u2), u_switch=float(sw.switch_speed),
@@ -227,28 +234,28 @@ def build_control_arrays(vehicle, cfg: ControllerBase, fault_tolerant: bool = Fa
         max_iterations=int(cfg.allocation.max_iterations), act=act, n_act=n_act, layout=layout,
         thr_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.thruster_priority], dtype=np.int64),
         srf_priority=np.array([CONTROLLED_DOFS[d] for d in cfg.allocation.surface_priority], dtype=np.int64),
-        det=build_detector(vehicle, cfg.detection, cfg.controller.control_period))
+        det=build_detector(vehicle, cfg.detection, cfg.controller.control_period)))
 
 
 @njit(cache=True)
-def _stack_reset_kernel(ctrl, state):
+def _stack_reset_kernel(s, state):
     """Zero the stack state (no history, zero memories, zero last command); a fresh detector."""
     for i in range(state.shape[0]):
         state[i] = 0.0
-    L = ctrl.layout
+    L = s.layout
     if L.tolerant != 0:
-        _detector_reset_kernel(ctrl.n_act, state[L.s_detector:])
+        _detector_reset_kernel(s.n_act, state[L.s_detector:])
 
 
 @njit(cache=True)
-def _hold(ctrl, state, info, cmd_out, flag):
+def _hold(s, state, info, cmd_out, flag):
     """Hold the last command: finite and inside the limits whatever the state holds (a
     non-finite last command becomes 0, clipped into the limits)."""
-    for j in range(ctrl.n_act):
+    for j in range(s.n_act):
         c = state[S_CMD + j]
         if not math.isfinite(c):
             c = 0.0
-        c = _clip(c, ctrl.act.cmd_min[j], ctrl.act.cmd_max[j])
+        c = _clip(c, s.act.cmd_min[j], s.act.cmd_max[j])
         cmd_out[j] = c
         state[S_CMD + j] = c
     state[S_HOLDS] += 1.0
@@ -268,7 +275,7 @@ def _invalid_input(meas, ref):
 
 
 @njit(cache=True)
-def _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
+def _errors_kernel(s, state, t, meas, ref, e, ed, dof_ref):
     """Guidance (eq. 1, D1/D5), errors and error rates of the controlled DOFs (SI).
 
     e = r - y per DOF (speed, depth, pitch, heading wrapped to (-pi, pi]); the error rate
@@ -282,10 +289,10 @@ def _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     u, v, w, q, r = meas[6], meas[7], meas[8], meas[10], meas[11]
     z = meas[2]
     has_prev = state[S_HAS_PREV] > 0.0
-    dt = ctrl.period
+    dt = s.period
     if has_prev:
         elapsed = t - state[S_T_PREV]
-        if elapsed > 0.0 and elapsed < MAX_DT_PERIODS * ctrl.period:
+        if elapsed > 0.0 and elapsed < MAX_DT_PERIODS * s.period:
             dt = elapsed
     u_dot = (u - state[S_U_PREV]) / dt if has_prev else 0.0
     cphi, sphi = math.cos(phi), math.sin(phi)
@@ -296,11 +303,11 @@ def _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
     theta_dot = cphi * q - sphi * r
     psi_dot = (sphi * q + cphi * r) / cth
 
-    eps = _switching_weight_kernel(u, ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
-    u_n = _clip(u / ctrl.u_ref, -2.0, 2.0)
+    eps = _switching_weight_kernel(u, s.u1, s.u2, s.switch_mode, s.u_switch)
+    u_n = _clip(u / s.u_ref, -2.0, 2.0)
     depth_error = ref[2] - z
-    theta_d = _depth_to_pitch_kernel(depth_error, u, ctrl.mu, ctrl.max_pitch, ctrl.min_speed)
-    if ctrl.pitch_by_eps != 0:
+    theta_d = _depth_to_pitch_kernel(depth_error, u, s.mu, s.max_pitch, s.min_speed)
+    if s.pitch_by_eps != 0:
         theta_d *= eps
     for i in range(N_DOF):
         e[i] = 0.0
@@ -320,11 +327,11 @@ def _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref):
 
 
 @njit(cache=True)
-def _detect(ctrl, state, t, meas, feedback, info):
+def _detect(s, state, t, meas, feedback, info):
     """The detector's step (fault-aware stack): health, stuck positions, channel bits written
     straight into their places in info (no temporary arrays: this runs every step)."""
-    n, L = ctrl.n_act, ctrl.layout
-    _detector_step_kernel(ctrl.det, state[L.s_detector:], t, state[S_CMD:S_CMD + n], feedback, meas,
+    n, L = s.n_act, s.layout
+    _detector_step_kernel(s.det, state[L.s_detector:], t, state[S_CMD:S_CMD + n], feedback, meas,
                          info[L.i_health:L.i_health + n], info[L.i_stuck:L.i_stuck + n],
                          info[L.i_channel:L.i_channel + N_MEAS])
 
@@ -332,7 +339,7 @@ def _detect(ctrl, state, t, meas, feedback, info):
 @njit(cache=True)
 def _stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     """One control step (module doc); ``state`` is updated in place. Unchecked: the shapes
-    must be those of ``ctrl.layout`` (:meth:`ControlStack.step` is the checked door).
+    must be those of ``ctrl.settings.layout`` (:meth:`ControlStack.step` is the checked door).
 
     Parameters
     ----------
@@ -346,54 +353,55 @@ def _stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
     feedback : (n_act,) float64, fed-back actuator positions (rpm, N, rad), NaN where not
         sent (read by a fault-aware stack only)
     """
+    s = ctrl.settings
     for i in range(info.shape[0]):
         info[i] = 0.0
-    n, L = ctrl.n_act, ctrl.layout
+    n, L = s.n_act, s.layout
     if L.tolerant != 0:
-        _detect(ctrl, state, t, meas, feedback, info)
+        _detect(s, state, t, meas, feedback, info)
     bad_input = _invalid_input(meas, ref)
     if bad_input == 0 and not math.isfinite(t):
         bad_input = FLAG_TIME_INVALID
     dt_flag = 0
     if bad_input == 0 and state[S_HAS_PREV] > 0.0:
         elapsed = t - state[S_T_PREV]
-        if elapsed < MIN_DT_FRACTION * ctrl.period:
+        if elapsed < MIN_DT_FRACTION * s.period:
             bad_input = FLAG_DT_TOO_SHORT
-        elif elapsed >= MAX_DT_PERIODS * ctrl.period:
+        elif elapsed >= MAX_DT_PERIODS * s.period:
             dt_flag = FLAG_DT_FALLBACK
     if bad_input != 0:
-        _hold(ctrl, state, info, cmd_out, bad_input)
+        _hold(s, state, info, cmd_out, bad_input)
         return
     e, ed, dof_ref = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
-    dt, eps, u_n, theta_d = _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
+    dt, eps, u_n, theta_d = _errors_kernel(s, state, t, meas, ref, e, ed, dof_ref)
     e_n, ed_n = np.zeros(N_DOF), np.zeros(N_DOF)
     for i in range(N_DOF):
-        e_n[i] = e[i] / ctrl.error_scale[i]
-        ed_n[i] = ed[i] / ctrl.rate_scale[i]
+        e_n[i] = e[i] / s.error_scale[i]
+        ed_n[i] = ed[i] / s.rate_scale[i]
     mem = state[S_MEMORY:S_MEMORY + N_DOF].copy()
     fb, static, mem_new = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
     internals = np.zeros(L.n_internals)
-    law_step(ctrl.gains, e_n, ed_n, u_n, dt, ctrl.output_limit, mem, fb, static, mem_new, internals)
+    law_step(ctrl.gains, e_n, ed_n, u_n, dt, s.output_limit, mem, fb, static, mem_new, internals)
     nu_r = meas[NU_START:N_MEAS].copy()
     # The actuators' effectiveness once, for the authority and the distribution.
     B, lo, hi = np.zeros((N_DOF, n)), np.zeros(n), np.zeros(n)
-    _effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
+    _effectiveness_matrix(s.act, nu_r, B, lo, hi)
     authority = np.zeros(N_DOF)
-    _authority_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, eps, authority)
+    _authority_kernel(B, lo, hi, s.thr_mask, s.srf_mask, eps, authority)
     flags = dt_flag
     demand = np.zeros(N_DOF)
     f_pct = np.zeros(N_DOF)
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
-        lim = ctrl.output_limit[i]
+        lim = s.output_limit[i]
         if fb[i] > lim or fb[i] < -lim:
             flags |= FLAG_OUTPUT_LIMITED
             fb[i] = _clip(fb[i], -lim, lim)
         # eq. 4: f = static + feedback; the feedback's 100 % by the configured units (D19)
-        fb_scale = authority[i] if ctrl.feedback_units == FEEDBACK_AUTHORITY else ctrl.feedback_force[i]
-        demand[i] = fb[i] / 100.0 * fb_scale + static[i] / 100.0 * ctrl.force_scale[i]
-        f_pct[i] = 100.0 * demand[i] / ctrl.force_scale[i]
-    _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags)
+        fb_scale = authority[i] if s.feedback_units == FEEDBACK_AUTHORITY else s.feedback_force[i]
+        demand[i] = fb[i] / 100.0 * fb_scale + static[i] / 100.0 * s.force_scale[i]
+        f_pct[i] = 100.0 * demand[i] / s.force_scale[i]
+    _allocate_and_finish(s, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags)
     if info[I_FLAGS] == float(FLAG_COMMAND_INVALID):
         return
     for i in range(N_DOF):
@@ -414,7 +422,7 @@ def _stack_step_kernel(ctrl, state, t, meas, ref, cmd_out, info, feedback):
 
 
 @njit(cache=True)
-def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags):
+def _allocate_and_finish(s, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd_out, info, flags):
     """Thrust distribution of ``demand``, commands, and the state/info that go with them.
 
     ``B``, ``lo``, ``hi``: the actuators' effectiveness (6, n_act) and effort limits at
@@ -426,7 +434,7 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
     A non-finite intermediate (absurd but finite inputs can overflow) holds the last command
     and keeps the previous memories, as for an invalid measurement (flag COMMAND_INVALID).
     """
-    n, L = ctrl.n_act, ctrl.layout
+    n, L = s.n_act, s.layout
     efforts = np.zeros(n)
     residual = np.zeros(N_DOF)
     achieved = np.zeros(N_DOF)
@@ -435,16 +443,16 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
         for j in range(n):
             stuck = info[L.i_stuck + j]
             if math.isfinite(stuck):
-                stuck_effort[j] = _command_to_effort(ctrl.act, j, nu_r, stuck)
-        _distribute_fault_aware_kernel(B, lo, hi, ctrl.act, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale,
-                                      ctrl.regularisation, ctrl.max_iterations, nu_r, demand, eps,
-                                      info[L.i_health:L.i_health + n], stuck_effort, ctrl.thr_priority,
-                                      ctrl.srf_priority, efforts, residual, achieved,
+                stuck_effort[j] = _command_to_effort(s.act, j, nu_r, stuck)
+        _distribute_fault_aware_kernel(B, lo, hi, s.act, s.thr_mask, s.srf_mask, s.force_scale,
+                                      s.regularisation, s.max_iterations, nu_r, demand, eps,
+                                      info[L.i_health:L.i_health + n], stuck_effort, s.thr_priority,
+                                      s.srf_priority, efforts, residual, achieved,
                                       info[L.i_uncontrollable:L.i_uncontrollable + N_DOF])
     else:
-        _distribute_kernel(B, lo, hi, ctrl.thr_mask, ctrl.srf_mask, ctrl.force_scale, ctrl.regularisation,
-                          ctrl.max_iterations, demand, eps, efforts, residual, achieved)
-    _efforts_to_commands_kernel(ctrl.act, nu_r, efforts, cmd_out)
+        _distribute_kernel(B, lo, hi, s.thr_mask, s.srf_mask, s.force_scale, s.regularisation,
+                          s.max_iterations, demand, eps, efforts, residual, achieved)
+    _efforts_to_commands_kernel(s.act, nu_r, efforts, cmd_out)
     bad = False
     for j in range(n):
         if not math.isfinite(cmd_out[j]):
@@ -454,15 +462,15 @@ def _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem_new, cmd
             bad = True
     if bad:
         # np.int64: not a literal (core/kernels.py, "Literal counters")
-        _hold(ctrl, state, info, cmd_out, np.int64(FLAG_COMMAND_INVALID))
+        _hold(s, state, info, cmd_out, np.int64(FLAG_COMMAND_INVALID))
         return
     for j in range(n):
-        cmd_out[j] = _clip(cmd_out[j], ctrl.act.cmd_min[j], ctrl.act.cmd_max[j])
+        cmd_out[j] = _clip(cmd_out[j], s.act.cmd_min[j], s.act.cmd_max[j])
         state[S_CMD + j] = cmd_out[j]
         info[L.i_effort + j] = efforts[j]
     for i in range(N_DOF):
         state[S_MEMORY + i] = mem_new[i]
-        if abs(residual[i]) > 0.01 * ctrl.force_scale[i]:
+        if abs(residual[i]) > 0.01 * s.force_scale[i]:
             flags |= FLAG_RESIDUAL
         info[I_MEMORY + i] = mem_new[i]
         info[I_DEMAND + i] = demand[i]
@@ -481,40 +489,41 @@ def _stack_trim_kernel(ctrl, state, t, meas, ref, trim_force, cmd_out):
     memories are set by its trim rule (:func:`~hybridauv.control.laws.law_trim_memory`);
     the commands are the allocation of the demand the law then gives at zero error.
     """
-    _stack_reset_kernel(ctrl, state)  # a fresh detector too (fault-aware)
-    L = ctrl.layout
+    s = ctrl.settings
+    _stack_reset_kernel(s, state)  # a fresh detector too (fault-aware)
+    L = s.layout
     trim_pct = np.zeros(N_DOF)
     for i in range(N_DOF):
-        trim_pct[i] = 100.0 * trim_force[i] / ctrl.force_scale[i]
+        trim_pct[i] = 100.0 * trim_force[i] / s.force_scale[i]
     mem = np.zeros(N_DOF)
     law_trim_memory(ctrl.gains, trim_pct, mem)
     zeros = np.zeros(N_DOF)
     fb, static, mem_new = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
     internals = np.zeros(L.n_internals)
-    u_n = _clip(meas[6] / ctrl.u_ref, -2.0, 2.0)
+    u_n = _clip(meas[6] / s.u_ref, -2.0, 2.0)
     # One law evaluation at zero error with dt -> 0 leaves every memory where it is.
-    law_step(ctrl.gains, zeros, zeros, u_n, 1e-300, ctrl.output_limit, mem, fb, static, mem_new, internals)
+    law_step(ctrl.gains, zeros, zeros, u_n, 1e-300, s.output_limit, mem, fb, static, mem_new, internals)
     demand = np.zeros(N_DOF)
     for a in range(CONTROLLED_INDEX.shape[0]):
         i = CONTROLLED_INDEX[a]
-        demand[i] = static[i] / 100.0 * ctrl.force_scale[i]
+        demand[i] = static[i] / 100.0 * s.force_scale[i]
     nu_r = meas[NU_START:N_MEAS].copy()
-    eps = _switching_weight_kernel(meas[6], ctrl.u1, ctrl.u2, ctrl.switch_mode, ctrl.u_switch)
-    n = ctrl.n_act
+    eps = _switching_weight_kernel(meas[6], s.u1, s.u2, s.switch_mode, s.u_switch)
+    n = s.n_act
     info = np.zeros(L.info_size)
     if L.tolerant != 0:  # before any feedback: every actuator healthy, none stuck
         for j in range(n):
             info[L.i_health + j] = 1.0
             info[L.i_stuck + j] = np.nan
     B, lo, hi = np.zeros((N_DOF, n)), np.zeros(n), np.zeros(n)
-    _effectiveness_matrix(ctrl.act, nu_r, B, lo, hi)
-    _allocate_and_finish(ctrl, state, nu_r, B, lo, hi, eps, demand, mem, cmd_out, info, 0)
+    _effectiveness_matrix(s.act, nu_r, B, lo, hi)
+    _allocate_and_finish(s, state, nu_r, B, lo, hi, eps, demand, mem, cmd_out, info, np.int64(0))
     e, ed, dof_ref = np.zeros(N_DOF), np.zeros(N_DOF), np.zeros(N_DOF)
-    _errors_kernel(ctrl, state, t, meas, ref, e, ed, dof_ref)
+    _errors_kernel(s, state, t, meas, ref, e, ed, dof_ref)
     for i in range(N_DOF):
         state[S_REF_PREV + i] = dof_ref[i]
     state[S_HAS_PREV] = 1.0
-    state[S_T_PREV] = t - ctrl.period
+    state[S_T_PREV] = t - s.period
     state[S_U_PREV] = meas[6]
 
 
@@ -563,21 +572,21 @@ class ControlStack:
         self.fault_tolerant = bool(fault_tolerant)
         self.arrays = build_control_arrays(vehicle, config, fault_tolerant)
         self.envelope = PlausibilityEnvelope.of(vehicle)
-        self.layout = self.arrays.layout
+        self.layout = self.arrays.settings.layout
         self.detector = Detector(vehicle, config.detection) if self.fault_tolerant else None
         self.actuator_names = [a.name for a in vehicle.actuators]
-        self.command_units = command_units(self.arrays.act)
+        self.command_units = command_units(self.arrays.settings.act)
         self.info_names = info_names(self.layout, self.law.INTERNALS, self.actuator_names)
-        self.info_units = info_units(self.layout, self.law.INTERNALS, effort_units(self.arrays.act), self.command_units)
+        self.info_units = info_units(self.layout, self.law.INTERNALS, effort_units(self.arrays.settings.act), self.command_units)
 
     @property
     def n_act(self) -> int:
-        return self.arrays.n_act
+        return self.arrays.settings.n_act
 
     @property
     def period(self) -> float:
         """Control period, s."""
-        return self.arrays.period
+        return self.arrays.settings.period
 
     @property
     def state_size(self) -> int:
@@ -682,10 +691,10 @@ class ControlStack:
         """(6,) authority of each controlled DOF at the measured speed, N / N m: what 100 %
         of a law's feedback part means there (the same for every law)."""
         meas = self._measurement(measurement)
-        eps = _switching_weight_kernel(float(meas[6]), self.arrays.u1, self.arrays.u2,
-                                      self.arrays.switch_mode, self.arrays.u_switch)
+        eps = _switching_weight_kernel(float(meas[6]), self.arrays.settings.u1, self.arrays.settings.u2,
+                                      self.arrays.settings.switch_mode, self.arrays.settings.u_switch)
         out = np.zeros(6)
-        _dof_authority_kernel(self.arrays.act, self.arrays.thr_mask, self.arrays.srf_mask,
+        _dof_authority_kernel(self.arrays.settings.act, self.arrays.settings.thr_mask, self.arrays.settings.srf_mask,
                              np.ascontiguousarray(meas[NU_START:N_MEAS]), eps, out)
         return out
 
@@ -693,9 +702,9 @@ class ControlStack:
         """(6,) what 100 % of a law's feedback part is at the measurement, N / N m: the
         authority there (``feedback_units = "authority"``) or the fixed force scale
         (``"force"``, :func:`fixed_feedback_scale`; D19)."""
-        if self.arrays.feedback_units == FEEDBACK_FORCE:
+        if self.arrays.settings.feedback_units == FEEDBACK_FORCE:
             self._measurement(measurement)
-            return self.arrays.feedback_force.copy()
+            return self.arrays.settings.feedback_force.copy()
         return self.authority(measurement)
 
     def allocate(self, measurement, demand) -> np.ndarray:
