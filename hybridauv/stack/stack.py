@@ -599,7 +599,7 @@ class ControlStack:
     def reset(self) -> np.ndarray:
         """A fresh stack state: no history, zero accumulators/offsets/integrals, zero command."""
         state = np.zeros(self.state_size)
-        _stack_reset_kernel(self.arrays, state)
+        _stack_reset_kernel(self.arrays.settings, state)
         return state
 
     def _with_detector_state(self, state, change):
