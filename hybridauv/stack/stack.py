@@ -714,7 +714,7 @@ class ControlStack:
         dem = np.asarray(demand, dtype=np.float64).reshape(-1)
         if dem.shape != (6,) or not np.all(np.isfinite(dem)):
             raise ValueError(f"demand must be 6 finite values (N, N m); got {dem}")
-        a = self.arrays
+        a = self.arrays.settings
         eps = _switching_weight_kernel(float(meas[6]), a.u1, a.u2, a.switch_mode, a.u_switch)
         efforts, residual, achieved, cmd = np.zeros(self.n_act), np.zeros(6), np.zeros(6), np.zeros(self.n_act)
         nu_r = np.ascontiguousarray(meas[NU_START:N_MEAS])
