@@ -30,12 +30,13 @@ reproduce: $(STAMP) cache-check
 # The law and form contract tests once more with the JIT off: the kernels' Python is checked too.
 JIT_OFF_TESTS := tests/test_laws.py tests/test_forms.py tests/test_control_laws.py
 
-# The kernels warmed up first (one process; it says what it compiles), then two steps at once (a sub-make with -j2, each step's output printed whole when
-# it ends): the suite on TEST_WORKERS pytest-xdist workers at nice SUITE_NICE (the Numba cache
-# is shared: core/kernels.py serialises its saves), and at normal priority the tests marked
-# realtime (tests/conftest.py: real nodes on the wall clock, free ports, 2 s stops), which wait
-# on the wall clock more than they compute: the scheduler gives them the CPU they ask for and
-# the suite the rest, so their deadlines hold. Then the JIT-off step. Every test runs;
+# The kernels warmed up first (one process; it says what it compiles), then two steps at once
+# (a sub-make with -j2, each step's output printed whole when it ends): the suite on
+# TEST_WORKERS pytest-xdist workers at nice SUITE_NICE (the Numba cache is shared:
+# core/kernels.py serialises its saves), and at normal priority the tests marked realtime
+# (tests/conftest.py: real nodes on the wall clock, free ports, 2 s stops), which wait on the
+# wall clock more than they compute: the scheduler gives them the CPU they ask for and the
+# suite the rest, so their deadlines hold. Then the JIT-off step. Every test runs;
 # docs/architecture.md, "Measured (issue 20)", the times.
 TEST_WORKERS ?= 2
 SUITE_NICE ?= 10
