@@ -37,7 +37,7 @@ JIT_OFF_TESTS := tests/test_laws.py tests/test_forms.py tests/test_control_laws.
 # (tests/conftest.py: real nodes on the wall clock, free ports, 2 s stops), which wait on the
 # wall clock more than they compute: the scheduler gives them the CPU they ask for and the
 # suite the rest, so their deadlines hold. Then the JIT-off step. Every test runs;
-# docs/architecture.md, "Measured (issue 20)", the times.
+# docs/architecture.md, "Issue 20's targets: where they stand", the times.
 TEST_WORKERS ?= 2
 SUITE_NICE ?= 10
 test: $(STAMP) cache-check

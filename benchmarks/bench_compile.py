@@ -67,14 +67,21 @@ for name, t in sorted(own.items(), key=lambda kv: -kv[1]):
 """
 
 
-def profile_warmup(python: str, cache: str, top: int = 20) -> None:
-    """Print where a cold ``warmup()`` of ``python`` spends its compile time (module doc)."""
+def run_child(python: str, cache: str, code: str) -> str:
+    """The stdout of ``code`` run by a fresh ``python`` on the Numba cache folder ``cache``;
+    exits with the child's last error line if it fails."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, OPENBLAS_NUM_THREADS="1")
-    proc = subprocess.run([python, "-c", PROFILED], env=env, capture_output=True, text=True,
+    # Run outside any source tree: "-c" puts the working folder first on sys.path.
+    proc = subprocess.run([python, "-c", code], env=env, capture_output=True, text=True,
                           cwd=tempfile.gettempdir())
     if proc.returncode != 0:
         sys.exit(f"{python}: warmup failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
-    lines = proc.stdout.strip().splitlines()
+    return proc.stdout
+
+
+def profile_warmup(python: str, cache: str, top: int = 20) -> None:
+    """Print where a cold ``warmup()`` of ``python`` spends its compile time (module doc)."""
+    lines = run_child(python, cache, PROFILED).strip().splitlines()
     total = float(lines[0].split()[1])
     rows = [line.split(maxsplit=2) for line in lines[1:]]
     compiled = sum(float(t) for t, _, _ in rows)
@@ -88,13 +95,7 @@ def profile_warmup(python: str, cache: str, top: int = 20) -> None:
 
 def timed_warmup(python: str, cache: str) -> tuple[float, float]:
     """(wall s, CPU s) of ``warmup()`` in a fresh process of ``python`` on the cache folder ``cache``."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache, OPENBLAS_NUM_THREADS="1")
-    # Run outside any source tree: "-c" puts the working folder first on sys.path.
-    proc = subprocess.run([python, "-c", CHILD], env=env, capture_output=True, text=True,
-                          cwd=tempfile.gettempdir())
-    if proc.returncode != 0:
-        sys.exit(f"{python}: warmup failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
-    wall, cpu = (float(v) for v in proc.stdout.split()[-2:])
+    wall, cpu = (float(v) for v in run_child(python, cache, CHILD).split()[-2:])
     return wall, cpu
 
 
