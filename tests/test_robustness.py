@@ -197,9 +197,40 @@ def test_ctrl_c_stops_robustness_within_2_s(tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == ExitCode.INTERRUPTED, err
-    assert "interrupted" in err and "Traceback" not in err, err
+    # One line for the user: no worker's log of its lost scheduler, no resource tracker's warning.
+    assert "error: interrupted; nothing written" in err, err
+    assert not any(word in err for word in ("Traceback", "ERROR", "Warning")), err
     assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
     assert not out.exists() or not list(out.iterdir())
+
+
+_A_WORKER_LOGS_ITS_LOST_SCHEDULER = """
+import logging
+from distributed import Client
+from hybridauv.studies.execution import local_cluster
+
+def lost_heartbeat():
+    try:
+        raise OSError("Stream is closed")
+    except OSError:
+        logging.getLogger("distributed.worker").exception("Failed to communicate with scheduler during heartbeat.")
+    return 1
+
+cluster = local_cluster(1)
+with Client(cluster) as client:
+    assert client.submit(lost_heartbeat).result() == 1
+cluster.close()
+"""
+
+
+def test_a_local_workers_error_log_does_not_reach_the_users_stderr():
+    """What a worker logs when the CLI has exited at once on Ctrl-C (its heartbeat fails, an
+    ERROR with a traceback: seen once in CI, under load) is not printed: the embedded cluster's
+    processes log only CRITICAL messages."""
+    res = subprocess.run([sys.executable, "-c", _A_WORKER_LOGS_ITS_LOST_SCHEDULER], capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert "Failed to communicate" not in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
 @pytest.mark.slow

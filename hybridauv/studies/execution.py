@@ -22,6 +22,7 @@ joins, through the :class:`WarmupPlugin` worker plugin.
 from __future__ import annotations
 
 import logging
+import os
 import warnings
 from contextlib import contextmanager
 
@@ -181,16 +182,48 @@ def connect(scheduler: str, timeout: float | None = None):
     return client
 
 
+#: The warning filter given to this process's multiprocessing resource tracker: when the CLI
+#: exits at once on Ctrl-C (the cluster not closed, cli/common.py), the tracker unlinks the
+#: workers' semaphores itself and warns of them, which tells a user nothing to act on.
+_QUIET_TRACKER_WARNINGS = "ignore::UserWarning:multiprocessing.resource_tracker"
+
+
+def _start_quiet_resource_tracker() -> None:
+    """Start the resource tracker (if it is not running yet) with :data:`_QUIET_TRACKER_WARNINGS`.
+
+    The tracker is a process of its own and takes its warning filters from the environment
+    when it starts, so the variable is set for that start only and restored at once.
+    """
+    from multiprocessing import resource_tracker
+
+    before = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = f"{before},{_QUIET_TRACKER_WARNINGS}" if before else _QUIET_TRACKER_WARNINGS
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        if before is None:
+            del os.environ["PYTHONWARNINGS"]
+        else:
+            os.environ["PYTHONWARNINGS"] = before
+
+
 def local_cluster(workers: int):
-    """An embedded LocalCluster: ``workers`` processes, one thread each, no dashboard."""
+    """An embedded LocalCluster: ``workers`` processes, one thread each, no dashboard.
+
+    Its processes log only CRITICAL messages: after a Ctrl-C the CLI exits at once, and a
+    worker still in a kernel chunk then finds its scheduler gone and would log the lost
+    heartbeat as an ERROR with a traceback. A failed task still reaches the study through its
+    future.
+    """
     from distributed import LocalCluster
 
     if workers < 1:
         raise ConfigError(f"--workers {workers}: must be >= 1 (or 0 for no Dask)")
+    _start_quiet_resource_tracker()
     with warnings.catch_warnings():  # a second cluster on the machine finds the HTTP port taken: harmless
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                            silence_logs=logging.ERROR)
+                            silence_logs=logging.CRITICAL)
 
 
 @contextmanager
