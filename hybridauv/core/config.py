@@ -19,8 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from .errors import ConfigError
 
 __all__ = ["ModelT", "Vec3", "Vec6", "Mat3", "Mat6", "Positive", "NonNegative", "FrozenModel",
-           "unknown_key_rule", "format_validation_error", "validate_mapping", "read_toml", "read_toml_bytes", "toml_value",
-           "toml_document", "builtin_names", "resolve_data_file"]
+           "unknown_key_rule", "format_validation_error", "validate_mapping", "read_toml", "read_toml_bytes",
+           "toml_value", "toml_document", "builtin_names", "resolve_data_file"]
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
 

@@ -30,9 +30,11 @@ from ..core.interrupts import handler_below
 
 __all__ = ["warmup", "FIRST_RUN_COMPILE_SECONDS", "compile_notices"]
 
-#: Rough compile time of a first run's kernels (a closed loop under one law, its metrics), s:
-#: measured cold on the 2-core reference machine (docs/architecture.md, "First run").
-FIRST_RUN_COMPILE_SECONDS = 60
+#: Rough compile time of a first run's kernels (every law's closed loop, alone and as lanes, and
+#: the open loop: what :func:`warmup` compiles), s: 86-104 s cold on the 2-core reference
+#: machine, 94 s in a first `make reproduce` (docs/architecture.md, "Issue 20's targets: where
+#: they stand").
+FIRST_RUN_COMPILE_SECONDS = 90
 
 
 def warmup(vehicle_name: str = "oid1", write: Callable[[str], None] | None = None) -> None:

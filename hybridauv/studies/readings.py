@@ -231,6 +231,8 @@ def sweep_arguments(reading: Reading, configs: dict) -> dict:
 def judge_reading(scenario, reading: Reading, results, rows: list[MetricRow], timings=None, memo=None):
     """The claims of ``scenario`` under ``reading``: (rows, claims) with the variants it
     changes run again and the others' ``rows`` kept, or None where it does not apply.
+    ``scenario`` is the one its ``results`` ran (a ``--duration`` override already applied by
+    :meth:`~hybridauv.scenarios.schema.Scenario.with_duration`): the re-runs take its duration.
     ``timings.second_reading`` adds the time taken. ``memo``
     (:class:`~hybridauv.scenarios.runner.RunMemo`): a changed variant whose run is already
     in it (the same run in another experiment of this process) is taken from it."""
