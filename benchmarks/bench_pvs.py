@@ -6,7 +6,7 @@ Measures, in one process, interleaved round by round, the best of the rounds kep
    dependency of hybridauv: its location is the ``--pvs`` option): its ``remus100`` vehicle
    under its own depth and heading autopilot (``'depthHeadingAutopilot'``, the mode its
    ``main.py`` runs for this vehicle, with that file's setpoints: z_d = 30 m, psi_d = 50 deg,
-   1525 rpm, a 0.5 m/s current from 170 deg), integrated by its own ``simulate`` loop (its
+   1525 rpm, a 0.5 m/s current setting towards 170 deg), integrated by its own ``simulate`` loop (its
    forward Euler step) at its own sample time, 0.02 s; the same functions without that loop's
    log (autopilot, ``dynamics``, ``attitudeEuler`` called in turn) as a second figure;
 2. hybridauv's closed loop on ``remus100`` (the torpedo form, MSS's remus100.m) through
@@ -115,6 +115,8 @@ def main() -> None:
 
     vehicle = load_vehicle("remus100")
     plant = build_plant(vehicle)
+    # PVS's remus100 takes the current's body components as V_c (cos, sin)(beta_c - psi): the
+    # NED vector V_c (cos beta_c, sin beta_c), the direction it flows towards, as given here.
     beta = math.radians(CURRENT_DIRECTION_DEG)
     current_ned = (CURRENT_SPEED * math.cos(beta), CURRENT_SPEED * math.sin(beta), 0.0)
     references = (SPEED_SETPOINT, math.radians(HEADING_SETPOINT_DEG), DEPTH_SETPOINT)
