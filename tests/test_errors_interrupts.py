@@ -213,6 +213,44 @@ def test_a_signal_stops_tune_within_2_s_and_keeps_the_finished_trials(tmp_path, 
     assert (out / "best_controller.toml").exists() and "Traceback" not in err
 
 
+def test_ctrl_c_stops_a_montecarlo_on_dask_within_2_s_keeps_its_batches_and_resume_finishes_it(tmp_path):
+    """The embedded cluster's close gave a worker in a task 4 s before killing it: Ctrl-C took
+    4.2 s to stop ``montecarlo``. Now its workers are stopped at once; the finished batches stay
+    on disk and the one line says how many and how to go on."""
+    out = tmp_path / "mc"
+    # Three tasks of ~6 s (4 runs of 12,000 s each): the signal lands in the third.
+    args = ["montecarlo", "fig7_depth_sine", "--runs", "12", "--seed", "3", "--vary", "mass=normal(0, 0.5%)",
+            "--controllers", "msc", "--duration", "12000", "--batch-size", "4", "--workers", "2", "--out", str(out)]
+    proc = subprocess.Popen(CLI + args + ["--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    lines = StderrLines(proc)
+    try:
+        lines.wait(lambda line: "runs x 1 controllers" in line, 120)
+        wait_for(lambda: len(list((out / "parts").glob("part-*.parquet"))) >= 2, 120, "two finished batches")
+        time.sleep(1.0)
+        assert proc.poll() is None, lines.text()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+        elapsed = time.monotonic() - t0
+        lines.reader.join(timeout=10)
+        err = lines.text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == ExitCode.INTERRUPTED, err
+    assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
+    last = err.strip().splitlines()[-1]
+    kept = int(last.split("; ")[1].split(" of ")[0])
+    assert last == f"error: interrupted; {kept} of 12 runs finished and kept in {out} (continue with --resume)", err
+    assert kept == 8 and "Traceback" not in err, err
+    resumed = subprocess.run(CLI + args + ["--resume", "--no-progress"], capture_output=True, text=True,
+                             timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "4 runs now, 8 from before" in resumed.stdout, resumed.stdout
+    assert len(pd.read_csv(out / "runs.csv")) == 12
+
+
 def test_a_first_run_says_it_compiles_and_ctrl_c_during_the_compile_exits_130(tmp_path):
     """An empty Numba cache (its own folder): the command says at once that it compiles, with
     a line per kernel ready; Ctrl-C during the compile is one line and exit 130, no traceback."""

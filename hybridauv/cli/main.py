@@ -782,11 +782,16 @@ def montecarlo_cmd(scenario, runs, seed, vary, controllers, duration, workers, s
     folder = Path(out or default_out("montecarlo", study.scenario.name))
     StudyStore(folder).check(study, resume, overwrite)
     check_output_folder(folder)
-    with open_executor(workers, scheduler) as executor:
-        click.echo(f"{study.scenario.name}: {runs} runs x {len(study.labels)} controllers "
-                   f"({', '.join(study.labels)}) on {executor.description}", err=True)
-        result = run_study(study, runs, executor, folder, resume=resume, overwrite=overwrite,
-                           batch_size=batch_size, progress=progress)
+    try:
+        with open_executor(workers, scheduler) as executor:
+            click.echo(f"{study.scenario.name}: {runs} runs x {len(study.labels)} controllers "
+                       f"({', '.join(study.labels)}) on {executor.description}", err=True)
+            result = run_study(study, runs, executor, folder, resume=resume, overwrite=overwrite,
+                               batch_size=batch_size, progress=progress)
+    except KeyboardInterrupt as err:  # every finished batch is already on disk (StudyStore.write_batch)
+        kept = len({r for r in StudyStore(folder).completed_runs() if r < runs})
+        _fail(f"interrupted{': ' + str(err) if str(err) else ''}; {kept} of {runs} runs finished and kept in "
+              f"{folder} (continue with --resume)", ExitCode.INTERRUPTED)
     store = StudyStore(folder)
     nominal, nominal_traj = nominal_rows(study)
     trajectories = store.read_trajectories(study, result.table)

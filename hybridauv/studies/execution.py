@@ -29,8 +29,8 @@ from contextlib import contextmanager
 from ..core.errors import ClusterUnreachable, ConfigError
 from ..core.interrupts import deliver_deferred
 
-__all__ = ["DEFAULT_CONNECT_TIMEOUT", "SerialExecutor", "WarmupPlugin", "DaskExecutor", "connect",
-           "local_cluster", "open_executor"]
+__all__ = ["DEFAULT_CONNECT_TIMEOUT", "INTERRUPTED_WORKER_GRACE", "SerialExecutor", "WarmupPlugin", "DaskExecutor",
+           "connect", "local_cluster", "stop_workers_now", "open_executor"]
 
 #: Seconds to wait for a scheduler (and for its first worker) before giving up.
 DEFAULT_CONNECT_TIMEOUT = 5.0
@@ -86,6 +86,9 @@ class DaskExecutor:
     def __init__(self, client, description: str = "dask"):
         self.client = client
         self.description = description
+        #: a Ctrl-C stopped a :meth:`map_unordered` (its caller may go on, e.g. to write what
+        #: came back): :func:`open_executor` then stops the workers at once
+        self.interrupted = False
 
     @property
     def n_workers(self) -> int:
@@ -111,6 +114,9 @@ class DaskExecutor:
                 # was deferred (core/interrupts.py, NotInFinalisers) and stops the study now.
                 deliver_deferred()
                 yield job, out
+        except KeyboardInterrupt:
+            self.interrupted = True
+            raise
         finally:
             for fut in futures:
                 fut.cancel()
@@ -257,13 +263,46 @@ def open_executor(workers: int | None = None, scheduler: str | None = None,
 
     n = workers if workers is not None else cpu_count()
     cluster = local_cluster(n)
+    executor, interrupted = None, False
     try:
         client = Client(cluster)
         try:
             if warm:
                 client.register_plugin(WarmupPlugin())
-            yield DaskExecutor(client, f"local Dask cluster, {n} worker process(es)")
+            executor = DaskExecutor(client, f"local Dask cluster, {n} worker process(es)")
+            yield executor
         finally:
             client.close()
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
+        if interrupted or (executor is not None and executor.interrupted):
+            stop_workers_now(cluster)
         cluster.close()
+
+
+#: Seconds a worker of an interrupted study gets to stop before its process is killed.
+INTERRUPTED_WORKER_GRACE = 0.5
+
+
+def stop_workers_now(cluster, grace: float = INTERRUPTED_WORKER_GRACE) -> None:
+    """Stop the worker processes of the local ``cluster`` within ~``grace`` s (Ctrl-C).
+
+    A closing cluster asks each worker to stop and gives it 4 s (0.8 of its nanny's 5 s
+    default) before it kills the process: a worker in a kernel does not answer until its task
+    ends, so a Ctrl-C took 4.2 s to stop ``montecarlo``. Its nannies are closed with ``grace``
+    instead; what the workers were running is lost either way (a study keeps only what came
+    back).
+    """
+    import asyncio
+
+    nannies = list(cluster.workers.values())
+
+    async def close_all():  # close, not kill: a nanny whose worker was killed starts a new one
+        await asyncio.gather(*(w.close(timeout=grace) for w in nannies), return_exceptions=True)
+
+    try:
+        cluster.sync(close_all)
+    except Exception:  # a worker already gone: the close that follows deals with the rest
+        pass
