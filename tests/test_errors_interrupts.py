@@ -272,7 +272,7 @@ def test_a_first_run_says_it_compiles_and_ctrl_c_during_the_compile_exits_130(tm
             proc.kill()
     lines = [line for line in rest.splitlines() if not line.startswith("compiling kernels: ")]
     assert proc.returncode == ExitCode.INTERRUPTED, rest
-    assert lines == ["interrupted while compiling kernels (nothing written; the next run compiles again)"], rest
+    assert lines == ["interrupted while compiling kernels (no file half-written; the next run compiles again)"], rest
     assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
 
 

@@ -150,7 +150,7 @@ class _CompileNotice:
         raises_or_records = (handler_below(below) is signal.default_int_handler or not callable(below)
                              or getattr(below, "records_only", False))
         if compiling and raises_or_records:
-            self.write("interrupted while compiling kernels (nothing written; the next run compiles again)")
+            self.write("interrupted while compiling kernels (no file half-written; the next run compiles again)")
             sys.stderr.flush()
             sys.stdout.flush()
             os._exit(int(ExitCode.INTERRUPTED))
