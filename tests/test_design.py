@@ -100,6 +100,27 @@ def test_designed_controllers_hold_depth_and_heading_steps(vehicle, law):
     assert _settled_error(v, cfg, speed, "heading") <= 3.0
 
 
+def test_ctrl_c_during_the_design_checks_says_the_controllers_are_written_but_not_checked(tmp_path, monkeypatch):
+    """The controllers are written before the envelope checks; a Ctrl-C there said only
+    "interrupted", leaving a folder of controllers that look designed and checked."""
+    from click.testing import CliRunner
+
+    import hybridauv.studies.design_check as design_check
+    from hybridauv.cli.main import main
+    from hybridauv.core.errors import ExitCode
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(design_check, "check_design", interrupted)
+    out = tmp_path / "ctl"
+    res = CliRunner().invoke(main, ["design", "oid1", "--out", str(out)])
+    assert res.exit_code == ExitCode.INTERRUPTED, res.output
+    assert res.output.strip().splitlines()[-1] == (f"error: interrupted during the envelope checks; the controllers in "
+                                                   f"{out} are written but not checked (no design_report.md)")
+    assert sorted(p.name for p in out.iterdir()) == ["msc_oid1.toml", "pid_oid1.toml", "splane_oid1.toml"]
+
+
 def test_cli_design_writes_files_that_run_accepts(tmp_path):
     from click.testing import CliRunner
 

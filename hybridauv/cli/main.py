@@ -403,7 +403,11 @@ def design_cmd(vehicle, out, speed, accept_failures, feedback_units):
         click.echo(f"wrote {path}")
     for note in notes:
         click.echo(f"chose {note}")
-    check = check_design(veh, configs, vehicle_facts(veh, speed).check_speeds)
+    try:
+        check = check_design(veh, configs, vehicle_facts(veh, speed).check_speeds)
+    except KeyboardInterrupt:  # the controllers are on disk already: say what they are
+        _fail(f"interrupted during the envelope checks; the controllers in {folder} are written but not "
+              f"checked (no {REPORT_NAME})", ExitCode.INTERRUPTED)
     click.echo(design_table(check), nl=False)
     write_design_report(folder, check, design_command(veh.name, speed, feedback_units), notes,
                         [p.name for p in paths])
