@@ -180,10 +180,11 @@ def test_robustness_bad_input_is_one_line_before_any_work(tmp_path):
         assert len(res.output.strip().splitlines()) == 1 and not out.exists()
 
 
-def test_ctrl_c_stops_robustness_within_2_s(tmp_path):
+@pytest.mark.parametrize("workers", [[], ["--workers", "0"]], ids=["dask", "in-process"])
+def test_ctrl_c_stops_robustness_within_2_s(tmp_path, workers):
     out = tmp_path / "rb"
     proc = subprocess.Popen(CLI + ["robustness", "--vehicles", "16", "--out", str(out), "--experiments",
-                                   "fig4_speed_sine_heading,fig7_depth_sine", "--no-progress"],
+                                   "fig4_speed_sine_heading,fig7_depth_sine", "--no-progress"] + workers,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stderr.readline().startswith("robustness: "), proc.communicate()
@@ -198,7 +199,8 @@ def test_ctrl_c_stops_robustness_within_2_s(tmp_path):
             proc.kill()
     assert proc.returncode == ExitCode.INTERRUPTED, err
     # One line for the user: no worker's log of its lost scheduler, no resource tracker's warning.
-    assert "error: interrupted; nothing written" in err, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("error: interrupted") and last.endswith("; nothing written"), err
     assert not any(word in err for word in ("Traceback", "ERROR", "Warning")), err
     assert elapsed < 2.0, f"took {elapsed:.2f} s to stop"
     assert not out.exists() or not list(out.iterdir())

@@ -518,6 +518,8 @@ def robustness_cmd(vehicles, seed, experiments, duration, constants, readings, w
 
                 result = run_robustness(executor, scenarios, vehicles, seed, sweep=sweep, constants=constants,
                                         duration=duration, progress=judged, readings=readings)
+    except KeyboardInterrupt as err:  # in-process (--workers 0): the run's loop stopped between chunks
+        _fail(f"interrupted{': ' + str(err) if str(err) else ''}; nothing written", ExitCode.INTERRUPTED)
     finally:  # the files below are written atomically under the usual handlers
         for sig, handler in previous.items():
             signal.signal(sig, handler)
