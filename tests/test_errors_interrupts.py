@@ -251,6 +251,35 @@ def test_ctrl_c_stops_a_montecarlo_on_dask_within_2_s_keeps_its_batches_and_resu
     assert len(pd.read_csv(out / "runs.csv")) == 12
 
 
+def test_ctrl_c_stops_the_sweep_within_2_s_and_says_nothing_was_written(tmp_path):
+    """The sweep writes its files after its runs: a Ctrl-C during them ends it with one line that
+    says so (it said only which run was interrupted)."""
+    warm = subprocess.run(CLI + ["sweep", "--speeds", "1", "--out", str(tmp_path / "warm"), "--formats", "png"],
+                          capture_output=True, text=True, timeout=300)  # the sweep's own kernels compiled
+    assert warm.returncode in (0, ExitCode.UNHEALTHY), warm.stderr
+    out = tmp_path / "sweep"
+    speeds = ",".join(f"{0.7 + 0.05 * k:.2f}" for k in range(40))  # 0.7-2.65 m/s: a minute of runs
+    proc = subprocess.Popen(CLI + ["sweep", "--speeds", speeds, "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    lines = StderrLines(proc)
+    try:
+        time.sleep(3.0)
+        assert proc.poll() is None, lines.text()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+        elapsed = time.monotonic() - t0
+        lines.reader.join(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = lines.text()
+    assert proc.returncode == ExitCode.INTERRUPTED and elapsed < 2.0, (elapsed, err)
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("error: interrupted") and last.endswith("; nothing written"), err
+    assert not out.exists() or not [p for p in out.rglob("*") if p.is_file() and not p.name.startswith(".")]
+
+
 def test_a_first_run_says_it_compiles_and_ctrl_c_during_the_compile_exits_130(tmp_path):
     """An empty Numba cache (its own folder): the command says at once that it compiles, with
     a line per kernel ready; Ctrl-C during the compile is one line and exit 130, no traceback."""

@@ -570,7 +570,10 @@ def sweep_cmd(reading, overrides, speeds, out, formats, strict):
         arguments = sweep_arguments(known[reading], configs)
     folder = check_output_folder(out or default_out("sweep"))
     health: list = []
-    records = run_sweep(speeds=chosen, health=health, **arguments)
+    try:
+        records = run_sweep(speeds=chosen, health=health, **arguments)
+    except KeyboardInterrupt as err:  # its files are written after the runs
+        _fail(f"interrupted{': ' + str(err) if str(err) else ''}; nothing written", ExitCode.INTERRUPTED)
     output = write_sweep(folder, records, fmt, health=health)
     path = atomic_write_text(folder / "speed_sweep" / "sweep.md", output.section)
     what = f"under \"{reading}\"" if reading else "on the nominal reading"
