@@ -65,6 +65,17 @@ class StderrLines:
                  f"a line on the child's stderr; it wrote:\n{self.text()}")
 
 
+def interrupt_and_wait(proc, lines: StderrLines, sig=signal.SIGINT) -> float:
+    """Send ``sig`` to ``proc``, wait (bounded) for it to end and for its stderr to be read;
+    the seconds it took to end."""
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    elapsed = time.monotonic() - t0
+    lines.reader.join(timeout=10)
+    return elapsed
+
+
 def children(pid: int) -> list[int]:
     out = []
     for entry in Path("/proc").iterdir():
@@ -229,11 +240,7 @@ def test_ctrl_c_stops_a_montecarlo_on_dask_within_2_s_keeps_its_batches_and_resu
         wait_for(lambda: len(list((out / "parts").glob("part-*.parquet"))) >= 2, 120, "two finished batches")
         time.sleep(1.0)
         assert proc.poll() is None, lines.text()
-        t0 = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=30)
-        elapsed = time.monotonic() - t0
-        lines.reader.join(timeout=10)
+        elapsed = interrupt_and_wait(proc, lines)
         err = lines.text()
     finally:
         if proc.poll() is None:
@@ -265,11 +272,7 @@ def test_ctrl_c_stops_the_sweep_within_2_s_and_says_nothing_was_written(tmp_path
     try:
         time.sleep(3.0)
         assert proc.poll() is None, lines.text()
-        t0 = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=30)
-        elapsed = time.monotonic() - t0
-        lines.reader.join(timeout=10)
+        elapsed = interrupt_and_wait(proc, lines)
     finally:
         if proc.poll() is None:
             proc.kill()
