@@ -198,9 +198,11 @@ def test_a_signal_stops_tune_within_2_s_and_keeps_the_finished_trials(tmp_path, 
     came during one was recorded and then swallowed when the run finished, so tune ran on.
     With Dask, Ctrl-C discarded every finished trial."""
     out = tmp_path / "tune"
+    # PYTHONFAULTHANDLER: a child that lost the signal is sent SIGABRT and prints where it was.
     proc = subprocess.Popen(CLI + ["tune", "fig7_depth_sine", "--controller", "msc", "--budget", "100000",
                                    "--workers", workers, "--duration", "20", "--out", str(out), "--no-progress"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONFAULTHANDLER": "1"})
     lines = StderrLines(proc)
     try:
         lines.wait(lambda line: line.startswith("tuning "), 120)
@@ -208,8 +210,15 @@ def test_a_signal_stops_tune_within_2_s_and_keeps_the_finished_trials(tmp_path, 
         assert proc.poll() is None, lines.text()
         t0 = time.monotonic()
         proc.send_signal(sig)
-        # bounded: a signal that is lost must fail the test, not hang the suite
-        lines.wait(lambda line: "stopped; writing the" in line, 30)
+        # bounded: a signal that is lost must fail the test, not hang the suite (seen once in CI,
+        # SIGTERM without Dask, at 2026-12-25 12:36 UTC; not reproduced in 13 runs under load)
+        try:
+            lines.wait(lambda line: "stopped; writing the" in line, 30)
+        except AssertionError:
+            proc.send_signal(signal.SIGABRT)
+            proc.wait(timeout=30)
+            lines.reader.join(timeout=10)
+            raise AssertionError(f"the signal was lost; the child's stacks at SIGABRT:\n{lines.text()}") from None
         elapsed = time.monotonic() - t0
         proc.wait(timeout=60)
         lines.reader.join(timeout=10)
