@@ -66,6 +66,8 @@ REALTIME_MODULES = frozenset({
 REALTIME_TESTS = frozenset({
     "test_own_vehicle.py::test_sil_runs_the_scenario_on_another_vehicle_with_its_health",
     "test_robustness.py::test_ctrl_c_stops_robustness_within_2_s",
+    # the node's main loop on the wall clock, its send delay within 5 ms: 5.2 ms once in CI at nice 10
+    "test_onboard_node.py::test_the_main_loop_keeps_an_absolute_schedule_and_sends_the_safe_command_on_stop",
 })
 
 
